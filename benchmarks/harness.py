@@ -1,0 +1,55 @@
+"""Shared benchmark helpers: time a callable and merge figures into benchmarks/results.json."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+RESULTS_PATH = Path(__file__).resolve().parent / "results.json"
+
+
+def time_call(fn: Callable[[], object], *, runs: int = 200, warmup: int = 10) -> dict:
+    """Median and p99 wall time of fn() in milliseconds over `runs` calls."""
+    for _ in range(warmup):
+        fn()
+    samples = np.empty(runs)
+    for i in range(runs):
+        t0 = time.perf_counter()
+        fn()
+        samples[i] = time.perf_counter() - t0
+    samples *= 1e3
+    return {
+        "median_ms": float(np.median(samples)),
+        "p99_ms": float(np.percentile(samples, 99)),
+        "n": int(runs),
+    }
+
+
+def record(figures: dict[str, dict]) -> None:
+    """Merge figures into results.json atomically (other benchmarks' entries are kept)."""
+    current = {}
+    if RESULTS_PATH.exists():
+        try:
+            current = json.loads(RESULTS_PATH.read_text())
+        except json.JSONDecodeError:
+            current = {}
+    current.update(figures)
+    fd, tmp = tempfile.mkstemp(dir=RESULTS_PATH.parent, suffix=".json")
+    with os.fdopen(fd, "w") as f:
+        json.dump(current, f, indent=2, sort_keys=True)
+    os.replace(tmp, RESULTS_PATH)
+
+
+def print_table(figures: dict[str, dict]) -> None:
+    for name, fig in figures.items():
+        if "median_ms" in fig:
+            print(f"  {name:34s} median {fig['median_ms']:8.3f} ms   p99 {fig['p99_ms']:8.3f} ms"
+                  f"   (n={fig['n']})")
+        else:
+            print(f"  {name:34s} {fig['value']:.3f}")

@@ -1,0 +1,1 @@
+"""Pure math of the controller (numpy, pinocchio). No Drake System in this subpackage."""

@@ -1,0 +1,62 @@
+"""Rotation helpers on SO(3): skew, exp/log maps, roll-pitch-yaw (all numpy, no engine types).
+
+Quaternions never appear here: mcc_drake/conventions.py owns every quaternion ordering.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def skew(w: np.ndarray) -> np.ndarray:
+    """Cross-product matrix [w]x such that skew(w) @ u == np.cross(w, u)."""
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def exp_so3(w: np.ndarray) -> np.ndarray:
+    """Rotation matrix exp([w]x) of a rotation vector w [rad] (Rodrigues)."""
+    theta = float(np.linalg.norm(w))
+    K = skew(w)
+    if theta < 1e-9:
+        return np.eye(3) + K + 0.5 * K @ K
+    return np.eye(3) + np.sin(theta) / theta * K + (1.0 - np.cos(theta)) / theta**2 * K @ K
+
+
+def log_so3(R: np.ndarray) -> np.ndarray:
+    """Rotation vector w with exp_so3(w) == R, |w| <= pi."""
+    cos_theta = 0.5 * (np.trace(R) - 1.0)
+    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    sin_theta = 0.5 * float(np.linalg.norm(v))
+    theta = float(np.arctan2(sin_theta, cos_theta))
+    if theta < 1e-6:
+        return 0.5 * v
+    if sin_theta > 1e-4:
+        return theta / (2.0 * sin_theta) * v
+    # Near pi the antisymmetric part vanishes: M = (R + R^T)/2 - cos I = (1 - cos) a a^T.
+    M = 0.5 * (R + R.T) - cos_theta * np.eye(3)
+    i = int(np.argmax(np.diag(M)))
+    axis = M[i] / np.linalg.norm(M[i])
+    if v @ axis < 0:
+        axis = -axis
+    return theta * axis
+
+
+def rpy_to_matrix(rpy: np.ndarray) -> np.ndarray:
+    """R = Rz(yaw) Ry(pitch) Rx(roll), the URDF/Drake RollPitchYaw convention."""
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def matrix_to_rpy(R: np.ndarray) -> np.ndarray:
+    """Inverse of rpy_to_matrix, pitch in [-pi/2, pi/2]."""
+    pitch = np.arcsin(np.clip(-R[2, 0], -1.0, 1.0))
+    roll = np.arctan2(R[2, 1], R[2, 2])
+    yaw = np.arctan2(R[1, 0], R[0, 0])
+    return np.array([roll, pitch, yaw])

@@ -1,0 +1,1 @@
+"""mcc_drake.hardware"""
