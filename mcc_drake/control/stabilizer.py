@@ -1,0 +1,117 @@
+"""Centroidal stabilization (Murooka et al., RA-L 2024, eq. 5-6).
+
+The MPC plans a centroidal state x^d and contact forces lambda^mpc; the stabilizer adds a PD
+feedback on the centroidal error to the planned resultant wrench:
+
+    dw  = [ P_A log(R^d R^a^T) + D_A (omega^d - omega^a) ;      (moment, N m)
+            P_L (c^d - c^a)    + D_L (v^d - v^a) ]               (force, N)
+    w^d = w(lambda^mpc, c^d) + dw                                 (eq. 6)
+
+The paper writes the wrench [force; moment]; this project uses Drake's [moment; force].
+
+Centroidal states are x = [c (3) [m], alpha = rpy (3) [rad], v (3) [m/s], omega (3) [rad/s]],
+everything in the world frame (omega too, as in the MPC's Newton-Euler model). The orientation
+error is computed on SO(3) from the rotation matrices R = rpy_to_matrix(alpha), never by
+subtracting Euler angles: rpy differences are wrong for large rotations and near the pitch
+singularity, and log(R^d R^a^T) is the world-frame rotation vector taking R^a to R^d, which
+matches the world-frame moment it drives.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mcc_drake.control.so3 import log_so3, rpy_to_matrix
+from mcc_drake.errors import ConfigError, SensorError
+
+CENTROIDAL_STATE_SIZE = 12
+
+
+def _check_gain(name: str, value: list[float]) -> None:
+    gain = np.asarray(value, dtype=float)
+    if gain.shape != (3,) or not np.all(np.isfinite(gain)) or np.any(gain < 0.0):
+        raise ConfigError(f"StabilizerConfig.{name} must be 3 finite values >= 0, got {value!r}")
+
+
+@dataclass
+class StabilizerConfig:
+    """Gains of eq. 5 (diagonals, Table I defaults) and the measured-velocity filter."""
+
+    # P_L, CoM position gain diag(x, y, z) [N/m].
+    position_gain: list[float] = field(default_factory=lambda: [750.0, 750.0, 10000.0])
+    # D_L, CoM velocity gain diag(x, y, z) [N s/m].
+    velocity_gain: list[float] = field(default_factory=lambda: [150.0, 150.0, 150.0])
+    # P_A, base orientation gain diag(x, y, z) [N m/rad], on the world-frame rotation vector.
+    orientation_gain: list[float] = field(default_factory=lambda: [750.0, 750.0, 750.0])
+    # D_A, base angular velocity gain diag(x, y, z) [N m s/rad].
+    angular_velocity_gain: list[float] = field(default_factory=lambda: [150.0, 150.0, 150.0])
+    # Low-pass the measured v and omega before the D terms (the reference does).
+    filter_velocity: bool = True
+    # First-order filter time constant [s], > 0 when filter_velocity.
+    velocity_filter_time_constant: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ("position_gain", "velocity_gain", "orientation_gain",
+                     "angular_velocity_gain"):
+            _check_gain(name, getattr(self, name))
+        tau = self.velocity_filter_time_constant
+        if not np.isfinite(tau) or tau < 0.0 or (self.filter_velocity and tau == 0.0):
+            raise ConfigError(
+                "StabilizerConfig.velocity_filter_time_constant must be finite and > 0 [s] "
+                f"(>= 0 when filter_velocity is false), got {tau!r}"
+            )
+
+
+def _check_state(name: str, x: np.ndarray) -> np.ndarray:
+    x = np.asarray(x, dtype=float)
+    if x.shape != (CENTROIDAL_STATE_SIZE,) or not np.all(np.isfinite(x)):
+        raise SensorError(f"{name} must be a finite centroidal state (12,), got {x!r}")
+    return x
+
+
+def stabilizing_wrench_delta(
+    config: StabilizerConfig, x_des: np.ndarray, x_act: np.ndarray
+) -> np.ndarray:
+    """dw of eq. 5, [moment (3) [N m]; force (3) [N]] in the world frame.
+
+    x_des, x_act: centroidal states (12,) [c, rpy, v, omega], world frame.
+    """
+    x_des = _check_state("x_des", x_des)
+    x_act = _check_state("x_act", x_act)
+    c_d, rpy_d, v_d, omega_d = np.split(x_des, 4)
+    c_a, rpy_a, v_a, omega_a = np.split(x_act, 4)
+    R_d = rpy_to_matrix(rpy_d)
+    R_a = rpy_to_matrix(rpy_a)
+    moment = np.asarray(config.orientation_gain) * log_so3(R_d @ R_a.T) + np.asarray(
+        config.angular_velocity_gain
+    ) * (omega_d - omega_a)
+    force = np.asarray(config.position_gain) * (c_d - c_a) + np.asarray(config.velocity_gain) * (
+        v_d - v_a
+    )
+    return np.concatenate([moment, force])
+
+
+def stabilizing_wrench(
+    config: StabilizerConfig, x_des: np.ndarray, x_act: np.ndarray, w_mpc: np.ndarray
+) -> np.ndarray:
+    """w^d of eq. 6, [moment about c^d [N m]; force [N]] in the world frame.
+
+    w_mpc (6,): the MPC's resultant wrench w(lambda^mpc, c^d), [moment about c^d; force].
+    """
+    w_mpc = np.asarray(w_mpc, dtype=float)
+    if w_mpc.shape != (6,) or not np.all(np.isfinite(w_mpc)):
+        raise SensorError(f"w_mpc must be a finite wrench (6,), got {w_mpc!r}")
+    return w_mpc + stabilizing_wrench_delta(config, x_des, x_act)
+
+
+def filter_velocity(
+    filtered: np.ndarray, measured: np.ndarray, dt: float, time_constant: float
+) -> np.ndarray:
+    """One step of the first-order low-pass y += a (u - y), a = dt / (dt + tau) (backward Euler).
+
+    Stable and non-overshooting for every dt > 0; a = 1 (no filtering) when tau == 0.
+    """
+    a = dt / (dt + time_constant) if dt + time_constant > 0.0 else 1.0
+    return filtered + a * (np.asarray(measured, dtype=float) - filtered)

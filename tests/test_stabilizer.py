@@ -1,0 +1,117 @@
+"""Centroidal stabilizer (eq. 5-6): signs, gains, SO(3) orientation error, config validation."""
+
+import numpy as np
+import pytest
+
+from mcc_drake.control.so3 import exp_so3, matrix_to_rpy, rpy_to_matrix
+from mcc_drake.control.stabilizer import (
+    StabilizerConfig,
+    filter_velocity,
+    stabilizing_wrench,
+    stabilizing_wrench_delta,
+)
+from mcc_drake.errors import ConfigError, SensorError
+
+RNG = np.random.default_rng(3)
+
+
+def _state(c=(0, 0, 0.8), rpy=(0, 0, 0), v=(0, 0, 0), omega=(0, 0, 0)) -> np.ndarray:
+    return np.concatenate([c, rpy, v, omega]).astype(float)
+
+
+def test_zero_error_returns_mpc_wrench():
+    x = np.concatenate([RNG.normal(size=3), RNG.uniform(-0.5, 0.5, 3), RNG.normal(size=6)])
+    w_mpc = RNG.normal(size=6)
+    np.testing.assert_allclose(stabilizing_wrench(StabilizerConfig(), x, x, w_mpc), w_mpc,
+                               atol=1e-12)
+
+
+@pytest.mark.parametrize("axis", range(3))
+def test_each_linear_axis_sign_and_gain(axis):
+    config = StabilizerConfig()
+    x_des, x_act = _state(), _state()
+    x_act[axis] -= 0.01  # actual CoM behind the desired one -> push toward desired (+)
+    dw = stabilizing_wrench_delta(config, x_des, x_act)
+    expected = np.zeros(6)
+    expected[3 + axis] = config.position_gain[axis] * 0.01
+    np.testing.assert_allclose(dw, expected, atol=1e-12)
+
+    x_act = _state()
+    x_act[6 + axis] = 0.2  # actual velocity too fast -> brake (-)
+    dw = stabilizing_wrench_delta(config, x_des, x_act)
+    expected = np.zeros(6)
+    expected[3 + axis] = -config.velocity_gain[axis] * 0.2
+    np.testing.assert_allclose(dw, expected, atol=1e-12)
+
+
+@pytest.mark.parametrize("axis", range(3))
+def test_each_angular_axis_sign_and_gain(axis):
+    config = StabilizerConfig(orientation_gain=[100.0, 200.0, 300.0])
+    x_des = _state()
+    rpy_act = matrix_to_rpy(exp_so3(0.05 * np.eye(3)[axis]))
+    x_act = _state(rpy=rpy_act)  # rotated +0.05 rad about the world axis -> restore (-)
+    dw = stabilizing_wrench_delta(config, x_des, x_act)
+    expected = np.zeros(6)
+    expected[axis] = -config.orientation_gain[axis] * 0.05
+    np.testing.assert_allclose(dw, expected, atol=1e-9)
+
+    x_act = _state(omega=0.3 * np.eye(3)[axis])
+    dw = stabilizing_wrench_delta(config, x_des, x_act)
+    expected = np.zeros(6)
+    expected[axis] = -config.angular_velocity_gain[axis] * 0.3
+    np.testing.assert_allclose(dw, expected, atol=1e-12)
+
+
+def test_orientation_error_is_the_log_map_for_large_rotations():
+    config = StabilizerConfig(orientation_gain=[1.0, 1.0, 1.0])
+    R_d = rpy_to_matrix(np.array([0.3, -0.4, 2.5]))
+    error = np.array([0.9, -1.7, 1.2])  # |error| = 2.27 rad, rpy differences are wrong here
+    R_a = exp_so3(-error) @ R_d  # R_d R_a^T = exp(error)
+    dw = stabilizing_wrench_delta(config, _state(rpy=matrix_to_rpy(R_d)),
+                                  _state(rpy=matrix_to_rpy(R_a)))
+    np.testing.assert_allclose(dw[:3], error, atol=1e-9)
+    np.testing.assert_allclose(dw[3:], 0.0, atol=1e-12)
+
+
+def test_yaw_wrap_gives_the_short_way_round():
+    config = StabilizerConfig(orientation_gain=[1.0, 1.0, 1.0])
+    dw = stabilizing_wrench_delta(config, _state(rpy=(0, 0, np.pi - 0.1)),
+                                  _state(rpy=(0, 0, -np.pi + 0.1)))
+    np.testing.assert_allclose(dw[:3], [0, 0, -0.2], atol=1e-9)
+
+
+def test_filter_converges_without_overshoot():
+    y = np.zeros(6)
+    u = np.ones(6)
+    for _ in range(200):  # 1 s at 5 ms, 10 time constants
+        y_next = filter_velocity(y, u, 0.005, 0.1)
+        assert np.all(y_next >= y) and np.all(y_next <= u)
+        y = y_next
+    np.testing.assert_allclose(y, u, atol=1e-3)
+    np.testing.assert_allclose(filter_velocity(y, 2 * u, 0.005, 0.0), 2 * u)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"position_gain": [1.0, -1.0, 1.0]},
+        {"velocity_gain": [1.0, np.nan, 1.0]},
+        {"orientation_gain": [1.0, 1.0]},
+        {"angular_velocity_gain": [np.inf, 0, 0]},
+        {"velocity_filter_time_constant": 0.0},
+        {"velocity_filter_time_constant": -1.0, "filter_velocity": False},
+    ],
+)
+def test_config_rejects_bad_values(kwargs):
+    with pytest.raises(ConfigError):
+        StabilizerConfig(**kwargs)
+
+
+def test_nan_state_is_rejected():
+    x = _state()
+    bad = x.copy()
+    bad[4] = np.nan
+    with pytest.raises(SensorError):
+        stabilizing_wrench(StabilizerConfig(), x, bad, np.zeros(6))
+    with pytest.raises(SensorError):
+        stabilizing_wrench(StabilizerConfig(), x, x, np.full(6, np.nan))
