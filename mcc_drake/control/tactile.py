@@ -18,8 +18,6 @@ Pipeline: raw intensity -> `calibrate` (f_tau) -> fault masking (NaN, dead, stuc
 replaces the planned polygon. `simulate_raw_intensities` is the inverse path for simulators.
 """
 
-from __future__ import annotations
-
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -327,7 +325,7 @@ class ContactRegion:
     normal_force: float
 
     @staticmethod
-    def empty() -> ContactRegion:
+    def empty() -> "ContactRegion":
         return ContactRegion(np.zeros((4, 3)), 0, np.zeros(3), 0.0)
 
     def to_vector(self) -> np.ndarray:

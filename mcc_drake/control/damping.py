@@ -1,0 +1,239 @@
+"""Damping control of contact limbs (paper eq. 9-10, Table II; METHOD.md §6), pure numpy.
+
+Per contact area i the compliance offset dr = [dr_A; dr_L] (rotation vector [rad];
+translation [m], Drake [rotational; translational] order; the paper writes [linear; angular])
+obeys  K_d dr' + K_s dr = K_f (w^a - w^d)  (eq. 9), integrated as (eq. 10)
+  dr_L <- dr_L + dt dr'_L,   dr_A <- log(exp(dt dr'_A) exp(dr_A)),
+  dr'  = (-K_s dr + K_f (w^a - w^d)) / K_d   (element-wise, diagonal gains).
+
+Frames and signs:
+- The offset, the wrenches and the gains are all expressed in the limb's DESIRED contact frame
+  D (`LimbTarget.X_WL`, the LIMB_FRAMES contact frame: z = outward skin normal), wrenches
+  about its origin, as the wrench applied by the environment ON the robot. Using contact-frame
+  axes (rather than the paper's world axes) is what lets a flat tactile sheet switch off the
+  axes it cannot measure; the map is only a change of axes (dr_C = R_WD^T dr_W, and eq. 10
+  keeps its form), so the dynamics are the paper's.
+- Compliance pose: R_WC = R_WD exp(dr_A), p_WC = p_WD + R_WD dr_L.
+- Sign check: pushing harder than desired (w^a - w^d along the force on the robot) moves the
+  compliance pose along that force, i.e. away from the surface, which unloads the contact.
+- Gains are diagonal and symmetric under the z-in / z-out flip (diag(1,-1,-1)), so the same
+  numbers serve a ContactConstraint-frame wrench after `tactile.flip_contact_normal`.
+"""
+
+import copy
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mcc_drake.control.so3 import exp_so3, log_so3
+from mcc_drake.errors import ConfigError
+
+
+def _three(name: str, value: list[float], positive: bool = False) -> np.ndarray:
+    a = np.asarray(value, dtype=float)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ConfigError(f"{name} = {value!r}: must be 3 finite numbers")
+    if positive and not np.all(a > 0.0):
+        raise ConfigError(f"{name} = {value!r}: every entry must be > 0")
+    if not positive and not np.all(a >= 0.0):
+        raise ConfigError(f"{name} = {value!r}: every entry must be >= 0")
+    return a
+
+
+@dataclass
+class DampingGains:
+    """Diagonal gains of eq. 9 for one phase, split by block to avoid ordering mistakes.
+
+    Axes are x, y, z of the limb's contact frame (z = outward normal).
+    """
+
+    # K_d translation [N s/m], > 0.
+    kd_linear: list[float] = field(default_factory=lambda: [1e4, 1e4, 1e4])
+    # K_d rotation [N m s/rad], > 0.
+    kd_angular: list[float] = field(default_factory=lambda: [100.0, 100.0, 100.0])
+    # K_s translation [N/m], >= 0.
+    ks_linear: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    # K_s rotation [N m/rad], >= 0.
+    ks_angular: list[float] = field(default_factory=lambda: [0.0, 0.0, 2000.0])
+    # K_f on the force error [-], >= 0.
+    kf_linear: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0])
+    # K_f on the moment error [-], >= 0.
+    kf_angular: list[float] = field(default_factory=lambda: [1.0, 1.0, 0.0])
+
+    def __post_init__(self) -> None:
+        for name in ("kd_linear", "kd_angular"):
+            _three(f"DampingGains.{name}", getattr(self, name), positive=True)
+        for name in ("ks_linear", "ks_angular", "kf_linear", "kf_angular"):
+            _three(f"DampingGains.{name}", getattr(self, name))
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(K_d, K_s, K_f) as (6,) diagonals in [angular; linear] order."""
+        return (
+            np.r_[self.kd_angular, self.kd_linear],
+            np.r_[self.ks_angular, self.ks_linear],
+            np.r_[self.kf_angular, self.kf_linear],
+        )
+
+
+def _gains(kd, ks, kf) -> DampingGains:
+    """Build from the paper's [lin | ang] 6-lists."""
+    return DampingGains(
+        list(kd[:3]), list(kd[3:]), list(ks[:3]), list(ks[3:]), list(kf[:3]), list(kf[3:])
+    )
+
+
+# Table II, non-contact phase: springs pull the offset back to zero, no wrench feedback.
+NON_CONTACT_GAINS = _gains([300, 300, 300, 40, 40, 40], [2250, 2250, 2250, 400, 400, 400], [0] * 6)
+# Table II, contact phase (feet and hands with 6-axis measurement).
+CONTACT_GAINS = _gains([1e4, 1e4, 1e4, 100, 100, 100], [0, 0, 0, 0, 0, 2000], [1, 1, 1, 1, 1, 0])
+# METHOD.md §6 tactile limbs: a flat sheet measures only f_z, m_x, m_y; springs hold the rest.
+_TACTILE_KS, _TACTILE_KF = [2250, 2250, 0, 0, 0, 400], [0, 0, 1, 1, 1, 0]
+TACTILE_CONTACT_GAINS = {
+    "elbow": _gains([300, 300, 1e3, 80, 80, 40], _TACTILE_KS, _TACTILE_KF),
+    "knee": _gains([300, 300, 2e3, 80, 80, 40], _TACTILE_KS, _TACTILE_KF),
+    "thigh": _gains([300, 300, 1e5, 300, 250, 40], _TACTILE_KS, _TACTILE_KF),
+}
+LIMB_KINDS = ("foot", "hand", "elbow", "knee", "thigh")
+
+
+def limb_kind(limb: str) -> str:
+    """Kind of a limb name ('left_knee' -> 'knee'); raises ConfigError if unknown."""
+    for kind in LIMB_KINDS:
+        if limb.endswith(kind):
+            return kind
+    raise ConfigError(f"limb {limb!r}: name must end with one of {LIMB_KINDS}")
+
+
+@dataclass
+class LimbDampingGains:
+    """Gains of one limb in both phases."""
+
+    contact: DampingGains = field(default_factory=DampingGains)
+    non_contact: DampingGains = field(default_factory=lambda: copy.deepcopy(NON_CONTACT_GAINS))
+
+
+def default_limb_gains(limb: str) -> LimbDampingGains:
+    """Preset by limb kind: Table II for feet/hands, METHOD.md §6 for tactile limbs."""
+    kind = limb_kind(limb)
+    contact = TACTILE_CONTACT_GAINS.get(kind, CONTACT_GAINS)
+    return LimbDampingGains(copy.deepcopy(contact), copy.deepcopy(NON_CONTACT_GAINS))
+
+
+@dataclass
+class DampingConfig:
+    """Configuration of the DampingController stage."""
+
+    # Control period dt of eq. 10 [s], > 0.
+    period: float = 0.005
+    # Per-limb gain overrides; limbs not listed use `default_limb_gains`.
+    gains: dict[str, LimbDampingGains] = field(default_factory=dict)
+    # Blend weight 0 (non-contact gains) .. 1 (contact gains) follows the plan's contact weight
+    # rate-limited to a full switch in this time [s] (>= period), so gains never jump.
+    gain_ramp_time: float = 0.1
+    # Time constant of the first-order low-pass on the measured wrench [s] (0 = off).
+    wrench_filter_time_constant: float = 0.01
+    # False: K_f = 0 on tactile limbs (elbow, knee, thigh), the paper's "without tactile
+    # feedback" ablation.
+    tactile_feedback: bool = True
+
+    def __post_init__(self) -> None:
+        if not self.period > 0.0:
+            raise ConfigError(f"DampingConfig.period = {self.period}: must be > 0")
+        if not self.gain_ramp_time >= self.period:
+            raise ConfigError(
+                f"DampingConfig.gain_ramp_time = {self.gain_ramp_time}: must be"
+                f" >= period ({self.period})"
+            )
+        if not self.wrench_filter_time_constant >= 0.0:
+            raise ConfigError(
+                "DampingConfig.wrench_filter_time_constant = "
+                f"{self.wrench_filter_time_constant}: must be >= 0"
+            )
+        for limb in self.gains:
+            limb_kind(limb)
+
+    def limb_gains(self, limb: str) -> LimbDampingGains:
+        """Gains for `limb` (override or preset), with the tactile ablation applied."""
+        g = self.gains.get(limb) or default_limb_gains(limb)
+        if not self.tactile_feedback and limb_kind(limb) in TACTILE_CONTACT_GAINS:
+            c = g.contact
+            g = LimbDampingGains(
+                DampingGains(
+                    c.kd_linear, c.kd_angular, c.ks_linear, c.ks_angular, [0.0] * 3, [0.0] * 3
+                ),
+                g.non_contact,
+            )
+        return g
+
+
+GainArrays = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def blend_gains(gains: LimbDampingGains, s: float) -> GainArrays:
+    """(K_d, K_s, K_f) (6,) each, linear blend: s = 0 non-contact, s = 1 contact."""
+    c, n = gains.contact.arrays(), gains.non_contact.arrays()
+    return tuple(n_k + s * (c_k - n_k) for c_k, n_k in zip(c, n, strict=True))
+
+
+def blend_weight_step(s: float, target: float, dt: float, ramp_time: float) -> float:
+    """Move the blend weight toward target in [0, 1] by at most dt / ramp_time."""
+    step = dt / ramp_time
+    return float(np.clip(target, s - step, s + step))
+
+
+def lowpass_step(w_filt: np.ndarray, w: np.ndarray, dt: float, tau: float) -> np.ndarray:
+    """One step of a first-order low-pass (discretized as alpha = dt / (tau + dt))."""
+    if tau <= 0.0:
+        return np.asarray(w, dtype=float).copy()
+    return w_filt + dt / (tau + dt) * (w - w_filt)
+
+
+def offset_rate(
+    dr: np.ndarray, w_meas: np.ndarray, w_des: np.ndarray, gains: GainArrays
+) -> np.ndarray:
+    """dr' (6,) of eq. 9: (-K_s dr + K_f (w^a - w^d)) / K_d."""
+    K_d, K_s, K_f = gains
+    return (-K_s * dr + K_f * (w_meas - w_des)) / K_d
+
+
+def damping_step(
+    dr: np.ndarray, w_meas: np.ndarray, w_des: np.ndarray, gains: GainArrays, dt: float
+) -> np.ndarray:
+    """Eq. 10: the compliance offset (6,) [rad; m] after one period dt [s].
+
+    dr, w_meas, w_des (6,) in the desired contact frame ([moment; force] about its origin
+    [N m; N]); gains (K_d, K_s, K_f) diagonals in [angular; linear] order.
+    """
+    rate = offset_rate(dr, w_meas, w_des, gains)
+    out = np.empty(6)
+    out[:3] = log_so3(exp_so3(dt * rate[:3]) @ exp_so3(dr[:3]))
+    out[3:] = dr[3:] + dt * rate[3:]
+    return out
+
+
+def compliance_pose(X_WD: np.ndarray, dr: np.ndarray) -> np.ndarray:
+    """X_WC (4,4): the desired contact pose X_WD (4,4) displaced by the offset dr (6,)."""
+    X = np.eye(4)
+    R_WD = X_WD[:3, :3]
+    X[:3, :3] = R_WD @ exp_so3(dr[:3])
+    X[:3, 3] = X_WD[:3, 3] + R_WD @ dr[3:]
+    return X
+
+
+def compliance_offset(X_WD: np.ndarray, X_WC: np.ndarray) -> np.ndarray:
+    """Inverse of `compliance_pose`: dr (6,) = [log(R_WD^T R_WC); R_WD^T (p_WC - p_WD)]."""
+    R_WD = X_WD[:3, :3]
+    return np.r_[log_so3(R_WD.T @ X_WC[:3, :3]), R_WD.T @ (X_WC[:3, 3] - X_WD[:3, 3])]
+
+
+def steady_state_offset(w_err: np.ndarray, gains: GainArrays) -> np.ndarray:
+    """dr (6,) where eq. 9 is at rest for a constant error w^a - w^d: K_f e / K_s.
+
+    Axes with K_s = 0 have no rest point unless K_f e = 0 (NaN there otherwise, 0 if K_f e = 0).
+    """
+    _, K_s, K_f = gains
+    num = K_f * w_err
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(
+            K_s > 0.0, num / np.where(K_s > 0.0, K_s, 1.0), np.where(num == 0.0, 0.0, np.nan)
+        )
