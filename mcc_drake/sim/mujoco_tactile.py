@@ -1,0 +1,316 @@
+"""Distributed tactile sheets simulated in MuJoCo (METHOD.md §7).
+
+MuJoCo resolves a contact with a few points per geom pair (4 for a box on a box, 1-2 for a
+capsule), so binning its contact forces to the nearest cell would light a few cells only.
+Here each sheet gets a distributed reading in two steps, once per controller period:
+
+1. Footprint: for every cell, a ray from `ray_start_depth` inside the skin along the cell's
+   outward normal n_s is intersected with the environment geoms that touch the sheet's link
+   (`mju_rayGeom` on exactly those geoms, so the robot's own geoms never occlude it). The
+   signed overlap d_s = ray_start_depth - hit distance [m] is > 0 where the environment
+   penetrates the skin; a cell is in the footprint when d_s > -skin_thickness (the soft skin
+   is compressed before the rigid collision geometry touches).
+2. Pressure: the cell forces f_s >= 0 [N] sum to the link's total contact force from MuJoCo
+   (`mj_contactForce` over the link's contacts with the environment) projected on the
+   sheet's mean inward normal. Two pressure models:
+   - "affine" (default): a linear pressure field over the footprint whose centre of pressure
+     equals that of MuJoCo's contact forces, i.e. a rigid link pressed on an elastic
+     (Winkler) skin; the sheet then reproduces MuJoCo's normal force AND moment.
+   - "penetration": f_s proportional to d_s + skin_thickness.
+
+Contacts farther than `coverage_margin` from every cell are not under the sheet and do not
+count (a knee link touching the block beside its sheet gives no reading).
+
+The raw intensities (inverse calibration, noise, quantization, saturation, faulty cells) come
+from `mcc_drake.control.tactile.simulate_raw_intensities`; `MujocoTactile.raw_intensities`
+only supplies the cell forces and a seeded generator.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import mujoco
+import numpy as np
+
+from mcc_drake.control.tactile import (
+    TactileCalibration,
+    TactileSensorModel,
+    simulate_raw_intensities,
+)
+from mcc_drake.errors import ConfigError, ModelError
+
+_PRESSURE_MODELS = ("affine", "penetration")
+
+
+class SheetLayout(Protocol):
+    """What the simulation needs of a `mcc_drake.models.tactile_layout.TactileSheet`."""
+
+    name: str
+    link: str
+
+    def cell_positions_L(self) -> np.ndarray: ...
+
+    def cell_normals_L(self) -> np.ndarray: ...
+
+
+@dataclass
+class TactileSimConfig:
+    """Settings of the simulated sheets (geometry of the reading and the sensor model)."""
+
+    # Distance inside the skin where each cell's ray starts [m]; must exceed the deepest
+    # penetration MuJoCo produces (sub-millimetre for the reference solref), > 0.
+    ray_start_depth: float = 0.02
+    # Soft skin thickness [m]: a cell feels the environment closer than this, >= 0.
+    skin_thickness: float = 0.002
+    # Contacts farther than this from every cell of a sheet are not under it [m], > 0.
+    coverage_margin: float = 0.02
+    # "affine" (matches MuJoCo's normal force and CoP) or "penetration" (f ~ overlap).
+    pressure_model: str = "affine"
+    # Intensity-to-force map f_tau; its inverse turns cell forces into raw intensities.
+    calibration: TactileCalibration = field(default_factory=TactileCalibration)
+    # Noise, quantization, saturation, faulty cells of the simulated sheets. Default: a
+    # realistic noise level (2 raw units = 0.1 N with the default calibration), no faults.
+    sensor: TactileSensorModel = field(default_factory=lambda: TactileSensorModel(noise_std=2.0))
+
+    def __post_init__(self) -> None:
+        if not self.ray_start_depth > 0.0:
+            raise ConfigError(
+                f"TactileSimConfig.ray_start_depth = {self.ray_start_depth}: must be > 0 [m]"
+            )
+        if not self.skin_thickness >= 0.0:
+            raise ConfigError(
+                f"TactileSimConfig.skin_thickness = {self.skin_thickness}: must be >= 0 [m]"
+            )
+        if not self.coverage_margin > 0.0:
+            raise ConfigError(
+                f"TactileSimConfig.coverage_margin = {self.coverage_margin}: must be > 0 [m]"
+            )
+        if self.pressure_model not in _PRESSURE_MODELS:
+            raise ConfigError(
+                f"TactileSimConfig.pressure_model = {self.pressure_model!r}: must be one of "
+                f"{', '.join(_PRESSURE_MODELS)}"
+            )
+
+
+@dataclass
+class ContactSnapshot:
+    """All active MuJoCo contacts at one instant, in world coordinates.
+
+    The MuJoCo contact frame's x axis points from geom1 to geom2 and mj_contactForce gives
+    the force geom1 exerts on geom2, so `F_2_W` is the wrench ON body2 (and -F_2_W on body1)
+    about the contact point `p_W`.
+    """
+
+    geom1: np.ndarray  # (k,) int
+    geom2: np.ndarray  # (k,) int
+    body1: np.ndarray  # (k,) int
+    body2: np.ndarray  # (k,) int
+    p_W: np.ndarray  # (k, 3) [m] contact points
+    # (k, 6) [moment (torsional/rolling, about p_W) [N m]; force [N]] on body2, world frame.
+    F_2_W: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return len(self.geom1)
+
+
+def contact_snapshot(model: mujoco.MjModel, data: mujoco.MjData) -> ContactSnapshot:
+    """The contacts of `data` (after mj_forward / mj_step) with their world-frame wrenches."""
+    k = data.ncon
+    contact = data.contact
+    geoms = np.asarray(contact.geom[:k], dtype=int).reshape(k, 2)
+    F_C = np.zeros((k, 6))
+    for i in range(k):  # mj_contactForce decodes the cone; one C call per contact
+        mujoco.mj_contactForce(model, data, i, F_C[i])
+    R_CW = np.asarray(contact.frame[:k]).reshape(k, 3, 3)  # rows = contact axes in W
+    f_W = np.einsum("kij,ki->kj", R_CW, F_C[:, :3])
+    tau_W = np.einsum("kij,ki->kj", R_CW, F_C[:, 3:])
+    bodies = model.geom_bodyid[geoms] if k else np.zeros((0, 2), dtype=int)
+    return ContactSnapshot(
+        geom1=geoms[:, 0],
+        geom2=geoms[:, 1],
+        body1=bodies[:, 0],
+        body2=bodies[:, 1],
+        p_W=np.asarray(contact.pos[:k]).reshape(k, 3).copy(),
+        F_2_W=np.hstack([tau_W, f_W]),
+    )
+
+
+def robot_body_mask(model: mujoco.MjModel, root_body: str) -> np.ndarray:
+    """(nbody,) bool: the bodies of the kinematic tree rooted where `root_body` is."""
+    body_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, root_body)
+    if body_id < 0:
+        raise ModelError(f"robot root body '{root_body}' is not in the MuJoCo model")
+    return model.body_rootid == model.body_rootid[body_id]
+
+
+def ray_overlaps(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    geom_ids: np.ndarray,
+    p_W: np.ndarray,
+    n_W: np.ndarray,
+    ray_start_depth: float,
+) -> np.ndarray:
+    """Signed overlap d_s [m] (n,) of the given geoms with the skin along each cell normal.
+
+    The ray of cell s starts at p_s - ray_start_depth n_s and runs along n_s; d_s =
+    ray_start_depth - hit distance (> 0: penetration, < 0: gap), -inf when no geom is hit.
+    """
+    overlap = np.full(len(p_W), -np.inf)
+    starts = p_W - ray_start_depth * n_W
+    for g in geom_ids:
+        geom_type = model.geom_type[g]
+        if geom_type == mujoco.mjtGeom.mjGEOM_MESH:
+
+            def cast(pnt, vec, g=g):
+                return mujoco.mj_rayMesh(model, data, g, pnt, vec)
+        elif geom_type == mujoco.mjtGeom.mjGEOM_HFIELD:
+
+            def cast(pnt, vec, g=g):
+                return mujoco.mj_rayHfield(model, data, g, pnt, vec)
+        else:
+            pos, mat, size = data.geom_xpos[g], data.geom_xmat[g], model.geom_size[g]
+
+            def cast(pnt, vec, pos=pos, mat=mat, size=size, geom_type=geom_type):
+                return mujoco.mju_rayGeom(pos, mat, size, pnt, vec, geom_type)
+
+        for s in range(len(p_W)):
+            x = cast(starts[s], n_W[s])
+            if x >= 0.0:
+                overlap[s] = max(overlap[s], ray_start_depth - x)
+    return overlap
+
+
+def affine_pressure(u: np.ndarray, cop_u: np.ndarray, total: float) -> np.ndarray:
+    """Cell forces (n,) >= 0 of a linear pressure over cells at plane coordinates u (n,2),
+    summing to `total` [N] with centre of pressure `cop_u` (2,) (exact unless clipped).
+
+    p_s = total / n + g . (u_s - u_mean), with g from the first moment; cells driven below
+    zero are dropped and the fit repeated on the rest (the CoP moves to the footprint edge
+    when MuJoCo's lies outside the cells' hull).
+    """
+    active = np.ones(len(u), dtype=bool)
+    p = np.zeros(len(u))
+    for _ in range(len(u)):
+        ua = u[active]
+        du = ua - ua.mean(axis=0)
+        S = du.T @ du
+        g = np.linalg.pinv(S) @ (total * (cop_u - ua.mean(axis=0)))
+        p_a = total / len(ua) + du @ g
+        if np.all(p_a >= 0.0) or active.sum() <= 1:
+            p[:] = 0.0
+            p[active] = np.maximum(p_a, 0.0)
+            break
+        keep = p_a > 0.0
+        if not keep.any():
+            keep[np.argmax(p_a)] = True
+        active[np.flatnonzero(active)[~keep]] = False
+    s = p.sum()
+    return p * (total / s) if s > 0.0 else p
+
+
+def _plane_basis(n: np.ndarray) -> np.ndarray:
+    """(2,3) two unit vectors orthogonal to the unit vector n and to each other."""
+    a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = np.cross(n, a)
+    e1 /= np.linalg.norm(e1)
+    return np.stack([e1, np.cross(n, e1)])
+
+
+class MujocoTactile:
+    """Cell forces and raw intensities of every tactile sheet of a MuJoCo model.
+
+    Stateless across calls (safe for several Drake Contexts): everything is computed from
+    the given MjData and contact snapshot.
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        sheets: Mapping[str, SheetLayout],
+        *,
+        robot_bodies: np.ndarray,
+        config: TactileSimConfig | None = None,
+    ):
+        """robot_bodies: (nbody,) bool mask of the robot's bodies; every other geom is
+        environment (see `robot_body_mask`)."""
+        self.config = config or TactileSimConfig()
+        self._robot_bodies = np.asarray(robot_bodies, dtype=bool)
+        self._sheets = []
+        for name, sheet in sheets.items():
+            link_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, sheet.link)
+            if link_id < 0:
+                raise ModelError(f"tactile sheet '{name}': link '{sheet.link}' not in the model")
+            p_L = np.asarray(sheet.cell_positions_L(), dtype=float)
+            n_L = np.asarray(sheet.cell_normals_L(), dtype=float)
+            self._sheets.append((name, link_id, p_L, n_L))
+        self.sheet_names = tuple(name for name, *_ in self._sheets)
+        self.num_cells = {name: len(p_L) for name, _, p_L, _ in self._sheets}
+
+    def cell_forces(
+        self, model: mujoco.MjModel, data: mujoco.MjData, contacts: ContactSnapshot
+    ) -> dict[str, np.ndarray]:
+        """Sheet name -> true normal cell forces [N] (n_cells,) >= 0 at the current state."""
+        env1 = ~self._robot_bodies[contacts.body1]
+        env2 = ~self._robot_bodies[contacts.body2]
+        out = {}
+        for name, link_id, p_L, n_L in self._sheets:
+            forces = np.zeros(len(p_L))
+            # Wrench on the link: + when the link is body2, - when it is body1.
+            on2 = (contacts.body2 == link_id) & env1
+            on1 = (contacts.body1 == link_id) & env2
+            if on1.any() or on2.any():
+                forces = self._sheet_forces(model, data, contacts, link_id, p_L, n_L, on1, on2)
+            out[name] = forces
+        return out
+
+    def _sheet_forces(self, model, data, contacts, link_id, p_L, n_L, on1, on2) -> np.ndarray:
+        cfg = self.config
+        R_WL = data.xmat[link_id].reshape(3, 3)
+        p_W = p_L @ R_WL.T + data.xpos[link_id]
+        n_W = n_L @ R_WL.T
+        idx = np.flatnonzero(on1 | on2)
+        sign = np.where(on2[idx], 1.0, -1.0)
+        p_c = contacts.p_W[idx]
+        near = np.linalg.norm(p_c[:, None, :] - p_W[None], axis=2).min(axis=1)
+        covered = near <= cfg.coverage_margin
+        if not covered.any():
+            return np.zeros(len(p_L))
+        idx, sign, p_c = idx[covered], sign[covered], p_c[covered]
+        f_c = sign[:, None] * contacts.F_2_W[idx, 3:]  # (k,3) forces on the link
+        env_geoms = np.unique(np.where(on2[idx], contacts.geom1[idx], contacts.geom2[idx]))
+        overlap = ray_overlaps(model, data, env_geoms, p_W, n_W, cfg.ray_start_depth)
+        footprint = overlap > -cfg.skin_thickness
+        if not footprint.any():
+            return np.zeros(len(p_L))
+        n_mean = n_W[footprint].sum(axis=0)
+        n_mean /= np.linalg.norm(n_mean)
+        f_normal = -(f_c @ n_mean)  # per contact, pushing into the skin
+        total = float(f_normal.sum())
+        if total <= 0.0:
+            return np.zeros(len(p_L))
+        cos = n_W[footprint] @ n_mean  # a cell's force projects on n_mean by its cosine
+        if cfg.pressure_model == "penetration":
+            w = overlap[footprint] + cfg.skin_thickness
+            f_fp = w * (total / float(w @ cos))
+        else:
+            E = _plane_basis(n_mean)
+            cop_u = E @ (np.clip(f_normal, 0.0, None) @ p_c / max(f_normal.clip(0.0).sum(), 1e-12))
+            f_fp = affine_pressure(p_W[footprint] @ E.T, cop_u, total) / cos
+        forces = np.zeros(len(p_L))
+        forces[footprint] = f_fp
+        return forces
+
+    def raw_intensities(
+        self, forces: Mapping[str, np.ndarray], rng: np.random.Generator
+    ) -> dict[str, np.ndarray]:
+        """Sheet name -> raw intensities (sensor model of control/tactile.py) of cell forces."""
+        cfg = self.config
+        return {
+            name: simulate_raw_intensities(forces[name], cfg.calibration, cfg.sensor, rng)
+            for name in self.sheet_names
+        }
