@@ -4,9 +4,7 @@ All functions are pure (numpy). Wrenches are [moment; force] (Drake order) and a
 applied by the environment on the robot.
 """
 
-from __future__ import annotations
-
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial import ConvexHull
@@ -23,7 +21,7 @@ class FallCriteria:
     # Lowest allowed base (pelvis) height above the ground [m], >= 0.
     min_base_height: float = 0.45
     # Robot bodies allowed to touch the environment besides those in planned contact.
-    allowed_contact_bodies: list[str] | None = None
+    allowed_contact_bodies: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         if not 0.0 < self.max_tilt_deg <= 90.0:
@@ -51,7 +49,7 @@ def fall_reason(
         return f"base tilt {tilt:.1f} deg > {criteria.max_tilt_deg:.1f} deg"
     if p_WB[2] < criteria.min_base_height:
         return f"base height {p_WB[2]:.3f} m < {criteria.min_base_height:.3f} m"
-    allowed = set(planned_bodies) | set(criteria.allowed_contact_bodies or [])
+    allowed = set(planned_bodies) | set(criteria.allowed_contact_bodies)
     unplanned = sorted(set(touching_bodies) - allowed)
     if unplanned:
         return "unplanned contact of " + ", ".join(unplanned)

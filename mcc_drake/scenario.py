@@ -1,0 +1,274 @@
+"""The typed Scenario: everything one run needs, loaded from YAML and overridable by `--set`.
+
+A scenario file (mcc_drake/scenarios/<name>.yaml) names a motion file, a scene and its
+parameters, the simulation and controller options and the disturbances. Every field below has
+a comment with its unit; values are validated when the Scenario is built, before any
+simulation starts, and a bad value raises ConfigError naming the key.
+"""
+
+import dataclasses
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+from pydrake.common.yaml import yaml_load_typed
+
+from mcc_drake.analysis.metrics import FallCriteria
+from mcc_drake.errors import ConfigError
+
+SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
+MOTION_DIR = Path(__file__).resolve().parent / "models" / "motions"
+
+REGION_UPDATE_MODES = ("off", "start", "continuous")
+PLANNERS = ("ddp", "preview")
+BACKENDS = ("mujoco", "drake")
+
+
+@dataclass
+class Push:
+    """A timed external force on a robot body (a disturbance)."""
+
+    # Robot body (link) name the force acts on, e.g. "PELVIS_S".
+    body: str = "PELVIS_S"
+    # Start time [s]; a negative value means "at the start of the final balancing phase".
+    start: float = -1.0
+    # Duration [s], > 0.
+    duration: float = 1.0
+    # Force in the world frame [N].
+    force: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    # Application point in the body frame [m].
+    point: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+
+@dataclass
+class SimOptions:
+    """Physics-side options."""
+
+    # Physics backend: "mujoco" or "drake".
+    backend: str = "mujoco"
+    # Physics step [s].
+    timestep: float = 0.001
+    # Standard deviation of the gyro noise [rad/s].
+    gyro_noise: float = 0.001
+    # Constant gyro bias per axis [rad/s].
+    gyro_bias: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    # Standard deviation of the accelerometer noise [m/s^2].
+    accel_noise: float = 0.02
+    # Standard deviation of the tactile cell noise [N].
+    tactile_noise: float = 0.1
+    # Tactile cells that always read zero, as "sheet:index" strings.
+    dead_cells: list[str] = field(default_factory=list)
+    # Random seed of every simulated sensor noise.
+    seed: int = 0
+
+
+@dataclass
+class ControllerOptions:
+    """Controller-side options (the paper's ablations are the first two)."""
+
+    # Use the tactile sheets' measured wrenches in damping control ("tactile feedback").
+    tactile_feedback: bool = True
+    # When the contact region estimated from the sheets replaces the planned polygon:
+    # "off", "start" (once, at region_update_time) or "continuous" (with hysteresis).
+    region_update: str = "start"
+    # Controller time at which the region estimate is taken in "start" mode [s].
+    region_update_time: float = 2.0
+    # Controller period [s].
+    control_period: float = 0.005
+    # Centroidal planner: "ddp" (MPC, eq. 2-4) or "preview" (preview control).
+    planner: str = "ddp"
+    # MPC horizon knots N and knot period [s] (Table I: 40, 0.05).
+    horizon_steps: int = 40
+    horizon_dt: float = 0.05
+    # DDP iterations per control tick (the reference runs one).
+    ddp_iterations: int = 1
+
+
+@dataclass
+class Scenario:
+    """One run: motion, scene, options and disturbances."""
+
+    # Scenario name (the file's stem), e.g. "knee-contact".
+    name: str = ""
+    # One-line description shown by `mcc-drake list`.
+    description: str = ""
+    # Motion file name in mcc_drake/models/motions/ (or an absolute path).
+    motion: str = ""
+    # Scene name: flat, elbow-wall, knee-contact, sitting.
+    scene: str = "flat"
+    # Scene parameters overriding the scene's defaults (names as in models/scenes.py) [SI].
+    scene_params: dict[str, float] = field(default_factory=dict)
+    # Simulated duration [s], > 0.
+    duration: float = 10.0
+    # Start of the final balancing phase [s] (a push without a time happens here).
+    balance_phase_start: float = 0.0
+    # Controller start: before it the servos hold the initial posture (settling) [s].
+    controller_start: float = 0.0
+    sim: SimOptions = field(default_factory=SimOptions)
+    controller: ControllerOptions = field(default_factory=ControllerOptions)
+    fall: FallCriteria = field(default_factory=FallCriteria)
+    # Timed external forces.
+    pushes: list[Push] = field(default_factory=list)
+
+    def motion_path(self) -> Path:
+        p = Path(self.motion)
+        return p if p.is_absolute() else MOTION_DIR / p
+
+    def push_times(self) -> list[tuple[float, float]]:
+        """(start, end) [s] of every push, with the default start resolved."""
+        return [(self._push_start(p), self._push_start(p) + p.duration) for p in self.pushes]
+
+    def _push_start(self, p: Push) -> float:
+        return p.start if p.start >= 0.0 else self.balance_phase_start
+
+
+def validate(s: Scenario) -> Scenario:
+    """Check every field's range; raise ConfigError naming the key."""
+
+    def need(ok: bool, key: str, allowed: str, value: object) -> None:
+        if not ok:
+            raise ConfigError(f"scenario {s.name!r}: {key}={value!r} is invalid ({allowed})")
+
+    need(s.duration > 0, "duration", "> 0 s", s.duration)
+    need(s.sim.backend in BACKENDS, "sim.backend", f"one of {BACKENDS}", s.sim.backend)
+    need(0 < s.sim.timestep <= 0.01, "sim.timestep", "in (0, 0.01] s", s.sim.timestep)
+    need(s.sim.gyro_noise >= 0, "sim.gyro_noise", ">= 0", s.sim.gyro_noise)
+    need(s.sim.accel_noise >= 0, "sim.accel_noise", ">= 0", s.sim.accel_noise)
+    need(s.sim.tactile_noise >= 0, "sim.tactile_noise", ">= 0", s.sim.tactile_noise)
+    need(len(s.sim.gyro_bias) == 3, "sim.gyro_bias", "3 values", s.sim.gyro_bias)
+    c = s.controller
+    need(c.region_update in REGION_UPDATE_MODES, "controller.region_update",
+         f"one of {REGION_UPDATE_MODES}", c.region_update)
+    need(c.planner in PLANNERS, "controller.planner", f"one of {PLANNERS}", c.planner)
+    need(0 < c.control_period <= 0.05, "controller.control_period", "in (0, 0.05] s",
+         c.control_period)
+    ratio = c.control_period / s.sim.timestep
+    need(abs(ratio - round(ratio)) < 1e-9, "controller.control_period",
+         "a multiple of sim.timestep", c.control_period)
+    need(c.horizon_steps >= 2, "controller.horizon_steps", ">= 2", c.horizon_steps)
+    need(c.horizon_dt > 0, "controller.horizon_dt", "> 0 s", c.horizon_dt)
+    need(c.ddp_iterations >= 1, "controller.ddp_iterations", ">= 1", c.ddp_iterations)
+    for i, p in enumerate(s.pushes):
+        need(p.duration > 0, f"pushes[{i}].duration", "> 0 s", p.duration)
+        need(len(p.force) == 3, f"pushes[{i}].force", "3 values [N]", p.force)
+        need(len(p.point) == 3, f"pushes[{i}].point", "3 values [m]", p.point)
+    if s.motion:
+        need(s.motion_path().is_file(), "motion", "an existing motion file", s.motion)
+    return s
+
+
+def available_scenarios() -> dict[str, Path]:
+    """Scenario name -> file, for every file in mcc_drake/scenarios/."""
+    return {p.stem: p for p in sorted(SCENARIO_DIR.glob("*.yaml"))}
+
+
+def _parse_value(text: str) -> object:
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise ConfigError(f"--set value {text!r} is not valid YAML: {e}") from None
+
+
+def _field_type(cls: type, name: str) -> object:
+    hints = typing.get_type_hints(cls)
+    return hints.get(name)
+
+
+def apply_override(data: dict, key: str, text: str) -> None:
+    """Set `key` (dotted, e.g. controller.tactile_feedback) in the raw scenario dict, checking
+    the key against the Scenario schema so that a typo fails with a clear message."""
+    parts = key.split(".")
+    cls: object = Scenario
+    node = data
+    for i, part in enumerate(parts):
+        last = i == len(parts) - 1
+        if dataclasses.is_dataclass(cls):
+            names = [f.name for f in dataclasses.fields(cls)]
+            if part not in names:
+                raise ConfigError(
+                    f"--set {key}: unknown key {part!r} (known: {', '.join(names)})")
+            cls = _field_type(cls, part)
+        elif typing.get_origin(cls) is dict:
+            cls = typing.get_args(cls)[1]
+        else:
+            raise ConfigError(f"--set {key}: {'.'.join(parts[:i])} has no sub-keys")
+        if last:
+            node[part] = _parse_value(text)
+        else:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"--set {key}: {part} is not a mapping")
+
+
+def load_scenario(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
+    """Load a scenario by name (see available_scenarios) or path, apply `key=value` overrides,
+    and validate. Raises ConfigError with the file and key on any problem."""
+    path = Path(name_or_path)
+    if not path.suffix:
+        known = available_scenarios()
+        if name_or_path not in known:
+            raise ConfigError(
+                f"unknown scenario {name_or_path!r} (known: {', '.join(known) or 'none'})")
+        path = known[name_or_path]
+    if not path.is_file():
+        raise ConfigError(f"scenario file {path} does not exist")
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as e:
+        raise ConfigError(f"{path}: not valid YAML: {e}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: the top level must be a mapping")
+    data.setdefault("name", path.stem)
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"--set {item!r}: expected key=value")
+        key, text = item.split("=", 1)
+        apply_override(data, key.strip(), text.strip())
+    return scenario_from_dict(data, source=str(path))
+
+
+def _check_types(value: object, tp: object, key: str, source: str) -> None:
+    """Walk the raw data against the schema so that a wrong type names its key."""
+
+    def fail(expected: str) -> None:
+        raise ConfigError(f"{source}: {key or 'top level'}={value!r} is not {expected}")
+
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            fail("a mapping")
+        hints = typing.get_type_hints(tp)
+        for k, v in value.items():
+            if k not in hints:
+                raise ConfigError(f"{source}: unknown key {(key + '.' if key else '') + k!r} "
+                                  f"(known: {', '.join(hints)})")
+            _check_types(v, hints[k], f"{key}.{k}" if key else k, source)
+    elif origin is list:
+        if not isinstance(value, list):
+            fail("a list")
+        for i, v in enumerate(value):
+            _check_types(v, typing.get_args(tp)[0], f"{key}[{i}]", source)
+    elif origin is dict:
+        if not isinstance(value, dict):
+            fail("a mapping")
+        for k, v in value.items():
+            _check_types(v, typing.get_args(tp)[1], f"{key}.{k}", source)
+    elif tp is float and (isinstance(value, bool) or not isinstance(value, (int, float))):
+        fail("a number")
+    elif tp is int and (isinstance(value, bool) or not isinstance(value, int)):
+        fail("an integer")
+    elif tp is bool and not isinstance(value, bool):
+        fail("true or false")
+    elif tp is str and not isinstance(value, str):
+        fail("a string")
+
+
+def scenario_from_dict(data: dict, *, source: str = "<dict>") -> Scenario:
+    """Typed load of a raw dict: our own type walk names the key, then yaml_load_typed."""
+    _check_types(data, Scenario, "", source)
+    try:
+        scenario = yaml_load_typed(schema=Scenario, data=yaml.safe_dump(data))
+    except (RuntimeError, ValueError, TypeError) as e:
+        raise ConfigError(f"{source}: {e}") from None
+    return validate(scenario)

@@ -1,0 +1,54 @@
+import pytest
+
+from mcc_drake.errors import ConfigError
+from mcc_drake.scenario import apply_override, load_scenario, scenario_from_dict
+
+
+def test_defaults_and_nested_values_load():
+    s = scenario_from_dict({"name": "x", "duration": 3.0,
+                            "controller": {"tactile_feedback": False},
+                            "scene_params": {"block_height_error": 0.01}})
+    assert s.controller.tactile_feedback is False
+    assert s.controller.horizon_steps == 40
+    assert s.scene_params["block_height_error"] == 0.01
+
+
+@pytest.mark.parametrize("bad, needle", [
+    ({"durationx": 1.0}, "durationx"),
+    ({"duration": "abc"}, "duration"),
+    ({"duration": -1.0}, "duration"),
+    ({"controller": {"planner": "foo"}}, "controller.planner"),
+    ({"controller": {"tactile_feedback": 3}}, "controller.tactile_feedback"),
+    ({"pushes": [{"force": [1.0, 2.0]}]}, "pushes[0].force"),
+    ({"sim": {"backend": "bullet"}}, "sim.backend"),
+    ({"motion": "no_such_motion.yaml"}, "motion"),
+    ({"controller": {"control_period": 0.0055}}, "control_period"),
+])
+def test_bad_values_name_their_key(bad, needle):
+    with pytest.raises(ConfigError, match=needle.replace("[", r"\[").replace("]", r"\]")):
+        scenario_from_dict(bad)
+
+
+def test_overrides_check_the_schema():
+    d = {}
+    apply_override(d, "controller.tactile_feedback", "false")
+    apply_override(d, "scene_params.wall_height_error", "0.03")
+    assert d == {"controller": {"tactile_feedback": False},
+                 "scene_params": {"wall_height_error": 0.03}}
+    with pytest.raises(ConfigError, match="unknown key 'foo'"):
+        apply_override(d, "controller.foo", "1")
+    with pytest.raises(ConfigError, match="no sub-keys"):
+        apply_override(d, "duration.x", "1")
+
+
+def test_unknown_scenario_name_lists_known_ones():
+    with pytest.raises(ConfigError, match="unknown scenario 'nope'"):
+        load_scenario("nope")
+
+
+def test_push_default_start_is_balance_phase():
+    s = scenario_from_dict({"balance_phase_start": 7.0,
+                            "pushes": [{"force": [50.0, 0.0, 0.0]},
+                                       {"start": 2.0, "duration": 0.5,
+                                        "force": [0.0, 1.0, 0.0]}]})
+    assert s.push_times() == [(7.0, 8.0), (2.0, 2.5)]
