@@ -1,0 +1,283 @@
+"""Whole-body differential IK of the floating-base robot (METHOD.md §8).
+
+Velocity-based, not acceleration-based: the robot is position-controlled, so the product is a
+joint position command theta^c, and the commanded configuration q^c is simply integrated,
+q^c <- q^c (+) v dt, with v from one small QP per control tick. An acceleration-based IK (the
+paper's mc_rtc QP) also ends by double integration into positions; it earns its keep with
+torque/dynamics constraints that a position-controlled robot does not use. The velocity form
+needs no joint-velocity state, turns joint position limits into exact bounds on v for the next
+tick, and has the velocity feed-forward of the targets (CoM, swing limbs) as its natural input.
+
+QP over v = [v_B, omega_B, qdot] (nv = 38 for JVRC1), at configuration q^c:
+    min  sum_k  w_k || J_k v - (v_k^ff + g_k e_k / dt) ||^2 + w_p ||qdot - g_p (q_0 - q)/dt||^2
+         + eps ||v||^2
+    s.t. max(-qdot_max, (q_min - q)/dt) <= qdot <= min(qdot_max, (q_max - q)/dt)
+Tasks k: CoM position, base orientation, one 6-D pose task per limb (contact limbs at their
+compliance poses, swing limbs along their trajectories); e_k the task error, g_k in (0, 1] the
+fraction of it corrected per tick. The QP has bounds only, so it is solved exactly by a small
+primal active-set method on the normal equations (`solve_box_qp`): a generic solver through
+MathematicalProgram costs ~10x the 0.3 ms budget for 38 variables.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from mcc_drake.control.kinematics import RobotKinematics
+from mcc_drake.control.so3 import log_so3
+from mcc_drake.errors import ConfigError
+
+
+@dataclass
+class WholeBodyIkConfig:
+    """Weights [-] (on squared velocity errors, m/s or rad/s) and gains (fraction of the task
+    error corrected per tick, in (0, 1]) of the whole-body IK."""
+
+    # Control period: q^c is integrated over it [s].
+    period: float = 0.005
+    com_weight: float = 1e3
+    com_gain: float = 0.5
+    base_orientation_weight: float = 1e2
+    base_orientation_gain: float = 0.5
+    # Limbs in contact (at their compliance poses): [rotation, translation] weights.
+    contact_rotation_weight: float = 1e4
+    contact_position_weight: float = 1e4
+    contact_gain: float = 0.5
+    # Swing limbs (following their trajectories).
+    swing_rotation_weight: float = 1e2
+    swing_position_weight: float = 1e3
+    swing_gain: float = 0.5
+    # Posture task toward the initial joint angles (per joint, rad/s).
+    posture_weight: float = 1.0
+    posture_gain: float = 0.05
+    # Tikhonov regularization of v.
+    damping: float = 1e-6
+    # Joint limits are tightened by this margin [rad].
+    joint_limit_margin: float = 0.005
+    # Fraction of the URDF joint velocity limits usable, in (0, 1].
+    velocity_limit_scale: float = 1.0
+    # Per tick, the base of q^c moves this fraction toward the estimated base pose, in [0, 1]
+    # (0: the base floats freely, driven by the tasks; 1: re-placed on the estimate each tick).
+    base_reanchor_gain: float = 0.0
+    # Active-set iteration cap.
+    max_iterations: int = 60
+
+    def __post_init__(self) -> None:
+        positive = [
+            "period",
+            "com_weight",
+            "base_orientation_weight",
+            "contact_rotation_weight",
+            "contact_position_weight",
+            "swing_rotation_weight",
+            "swing_position_weight",
+            "posture_weight",
+            "damping",
+        ]
+        for name in positive:
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0.0):
+                raise ConfigError(f"WholeBodyIkConfig.{name} = {value!r}: must be finite and > 0")
+        unit = ["com_gain", "base_orientation_gain", "contact_gain", "swing_gain", "posture_gain"]
+        for name in unit + ["velocity_limit_scale"]:
+            value = getattr(self, name)
+            if not 0.0 < value <= 1.0:
+                raise ConfigError(f"WholeBodyIkConfig.{name} = {value!r}: allowed range (0, 1]")
+        if not 0.0 <= self.base_reanchor_gain <= 1.0:
+            raise ConfigError(
+                f"WholeBodyIkConfig.base_reanchor_gain = {self.base_reanchor_gain!r}: "
+                "allowed range [0, 1]"
+            )
+        if not 0.0 <= self.joint_limit_margin < 0.1:
+            raise ConfigError(
+                f"WholeBodyIkConfig.joint_limit_margin = {self.joint_limit_margin!r}: "
+                "allowed range [0, 0.1) rad"
+            )
+        if self.max_iterations < 1:
+            raise ConfigError(f"WholeBodyIkConfig.max_iterations = {self.max_iterations}: >= 1")
+
+
+@dataclass
+class LimbTask:
+    """Target of one limb's contact frame: X_WC (4,4), V_WC (6,) [omega; v] feed-forward
+    [rad/s, m/s] in world axes, and whether the limb is in contact (selects the weights)."""
+
+    X_WC: np.ndarray
+    V_WC: np.ndarray | None = None
+    in_contact: bool = True
+
+
+@dataclass
+class IkTargets:
+    """All targets of one tick. com_W (3,) [m], com_velocity_W (3,) [m/s], R_WB (3,3),
+    omega_W (3,) [rad/s] base angular-velocity feed-forward, limbs: limb -> LimbTask.
+    A None com_W or R_WB switches that task off (its error is reported as zero)."""
+
+    com_W: np.ndarray | None
+    R_WB: np.ndarray | None
+    com_velocity_W: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    omega_W: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    limbs: dict[str, LimbTask] = field(default_factory=dict)
+
+
+@dataclass
+class IkResult:
+    """q_next (nq,) integrated commanded configuration, v (nv,) the QP solution, errors of the
+    tasks at the start of the tick: com (3,) [m], base rotation (3,) [rad], per limb
+    (6,) [rotation rad; position m]; active_bounds: number of joints at a bound."""
+
+    q_next: np.ndarray
+    v: np.ndarray
+    com_error: np.ndarray
+    base_rotation_error: np.ndarray
+    limb_errors: dict[str, np.ndarray]
+    active_bounds: int
+
+
+def solve_box_qp(
+    H: np.ndarray,
+    g: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    max_iterations: int = 60,
+) -> tuple[np.ndarray, int]:
+    """argmin 0.5 x^T H x - g^T x s.t. lower <= x <= upper (H positive definite, bounds may be
+    +-inf). Primal active set: clamp the violated variables, release those whose multiplier has
+    the wrong sign, re-solve the free block. Returns (x, number of active bounds); x is always
+    clipped into the box, so the bounds hold even if the iteration cap is hit."""
+    n = g.size
+    at_lower = np.zeros(n, bool)
+    at_upper = np.zeros(n, bool)
+    x = np.zeros(n)
+    for _ in range(max_iterations):
+        active = at_lower | at_upper
+        free = ~active
+        x[at_lower] = lower[at_lower]
+        x[at_upper] = upper[at_upper]
+        rhs = g[free] - H[np.ix_(free, active)] @ x[active]
+        x[free] = np.linalg.solve(H[np.ix_(free, free)], rhs)
+        below = free & (x < lower - 1e-12)
+        above = free & (x > upper + 1e-12)
+        if below.any() or above.any():
+            at_lower |= below
+            at_upper |= above
+            continue
+        grad = H @ x - g  # multipliers: >= 0 at a lower bound, <= 0 at an upper bound
+        release = (at_lower & (grad < -1e-10)) | (at_upper & (grad > 1e-10))
+        if not release.any():
+            break
+        # Release only the worst one: releasing several at once can cycle.
+        worst = int(np.argmax(np.where(release, np.abs(grad), -1.0)))
+        at_lower[worst] = at_upper[worst] = False
+    return np.clip(x, lower, upper), int((at_lower | at_upper).sum())
+
+
+def pose_error(X_target: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """[log(R_t R^T); p_t - p] (6,) in world axes [rad; m]."""
+    return np.concatenate((log_so3(X_target[:3, :3] @ X[:3, :3].T), X_target[:3, 3] - X[:3, 3]))
+
+
+class WholeBodyIk:
+    """Velocity-based whole-body IK (see module doc). Stateless: q^c is passed in and out."""
+
+    def __init__(self, kin: RobotKinematics, q_posture: np.ndarray, config=None) -> None:
+        """q_posture (n,) port-ordered posture-task joint angles [rad] (the initial posture)."""
+        self.kin = kin
+        self.config = config or WholeBodyIkConfig()
+        self.q_posture = np.asarray(q_posture, float)
+        c = self.config
+        self._q_min = kin.joint_lower + c.joint_limit_margin
+        self._q_max = kin.joint_upper - c.joint_limit_margin
+        self._qdot_max = c.velocity_limit_scale * kin.joint_velocity_limit
+
+    def clamp_to_limits(self, q: np.ndarray) -> np.ndarray:
+        """q with its joint part clipped into the URDF limits (tightened by the margin)."""
+        q = np.array(q, float)
+        idx = self.kin.joint_q_index
+        q[idx] = np.clip(q[idx], self._q_min, self._q_max)
+        return q
+
+    def solve(self, q: np.ndarray, targets: IkTargets) -> IkResult:
+        """One tick from the commanded configuration q (nq,): QP, then q (+) v dt."""
+        c, kin = self.config, self.kin
+        dt = c.period
+        kin.update(q)
+        nv = kin.model.nv
+        rows, rhs = [], []
+
+        def add(J, target, weight):
+            s = np.sqrt(weight)
+            rows.append(s * J)
+            rhs.append(s * target)
+
+        com_error = np.zeros(3)
+        if targets.com_W is not None:
+            com_error = np.asarray(targets.com_W, float) - kin.com()
+            v_com = targets.com_velocity_W + c.com_gain / dt * com_error
+            add(kin.com_jacobian(), v_com, c.com_weight)
+
+        base_error = np.zeros(3)
+        if targets.R_WB is not None:
+            _, R_WB = kin.base_pose(q)
+            base_error = log_so3(np.asarray(targets.R_WB, float) @ R_WB.T)
+            omega = targets.omega_W + c.base_orientation_gain / dt * base_error
+            add(kin.base_rotation_jacobian(R_WB), omega, c.base_orientation_weight)
+
+        limb_errors = {}
+        for limb, task in targets.limbs.items():
+            error = pose_error(np.asarray(task.X_WC, float), kin.limb_pose(limb))
+            limb_errors[limb] = error
+            if task.in_contact:
+                w_rot, w_pos = c.contact_rotation_weight, c.contact_position_weight
+                gain = c.contact_gain
+            else:
+                w_rot, w_pos, gain = c.swing_rotation_weight, c.swing_position_weight, c.swing_gain
+            target = gain / dt * error
+            if task.V_WC is not None:
+                target = target + task.V_WC
+            J = kin.limb_jacobian(limb)
+            add(J[:3], target[:3], w_rot)
+            add(J[3:], target[3:], w_pos)
+
+        if rows:
+            A = np.vstack(rows)
+            H = A.T @ A
+            g = A.T @ np.concatenate(rhs)
+        else:
+            H, g = np.zeros((nv, nv)), np.zeros(nv)
+        iv = kin.joint_v_index
+        joints = q[kin.joint_q_index]
+        H[np.diag_indices(nv)] += c.damping
+        H[iv, iv] += c.posture_weight
+        g[iv] += c.posture_weight * c.posture_gain / dt * (self.q_posture - joints)
+
+        lower = np.full(nv, -np.inf)
+        upper = np.full(nv, np.inf)
+        lo = np.maximum(-self._qdot_max, (self._q_min - joints) / dt)
+        hi = np.minimum(self._qdot_max, (self._q_max - joints) / dt)
+        # Outside the (tightened) range already: move back in, never further out.
+        lower[iv] = np.minimum(lo, np.maximum(hi, 0.0))
+        upper[iv] = np.maximum(hi, np.minimum(lo, 0.0))
+        v, active = solve_box_qp(H, g, lower, upper, c.max_iterations)
+
+        q_next = self.clamp_to_limits(pin.integrate(kin.model, q, v * dt))
+        return IkResult(q_next, v, com_error, base_error, limb_errors, active)
+
+
+def reanchor_base(
+    kin: RobotKinematics, q_c: np.ndarray, q_est: np.ndarray, gain: float
+) -> np.ndarray:
+    """q_c with its base moved the fraction `gain` toward the base of q_est (on SE(3))."""
+    if gain <= 0.0:
+        return q_c
+    p_c, R_c = kin.base_pose(q_c)
+    p_e, R_e = kin.base_pose(q_est)
+    X = pin.SE3(R_c, p_c)
+    dX = pin.log6(X.inverse() * pin.SE3(R_e, p_e))
+    X_new = X * pin.exp6(gain * dX)
+    q = np.array(q_c, float)
+    q[:7] = pin.SE3ToXYZQUAT(X_new)
+    return q

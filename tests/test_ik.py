@@ -1,0 +1,208 @@
+import numpy as np
+import pinocchio as pin
+import pytest
+from scipy.optimize import minimize
+
+from mcc_drake.control.ik import (
+    IkTargets,
+    LimbTask,
+    WholeBodyIk,
+    WholeBodyIkConfig,
+    pose_error,
+    reanchor_base,
+    solve_box_qp,
+)
+from mcc_drake.control.kinematics import RobotKinematics
+from mcc_drake.control.so3 import exp_so3, rpy_to_matrix
+from mcc_drake.errors import ConfigError
+from mcc_drake.models import jvrc1
+
+
+@pytest.fixture(scope="module")
+def kin():
+    return RobotKinematics.jvrc1()
+
+
+@pytest.fixture
+def q0():
+    return jvrc1.initial_configuration()
+
+
+def feet_tasks(kin, q):
+    kin.update(q)
+    return {f: LimbTask(kin.limb_pose(f).copy()) for f in ("left_foot", "right_foot")}
+
+
+def run(ik, q, targets, ticks):
+    for _ in range(ticks):
+        result = ik.solve(q, targets)
+        q = result.q_next
+    return q, ik.solve(q, targets)
+
+
+def test_box_qp_matches_kkt_and_a_reference_solver():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        n = 12
+        M = rng.normal(size=(n + 4, n))
+        H = M.T @ M + 1e-3 * np.eye(n)
+        g = rng.normal(size=n) * 5.0
+        lower = -rng.uniform(0.1, 1.0, n)
+        upper = rng.uniform(0.1, 1.0, n)
+        lower[:2], upper[:2] = -np.inf, np.inf
+        x, _ = solve_box_qp(H, g, lower, upper)
+        assert np.all(x >= lower) and np.all(x <= upper)
+        grad = H @ x - g
+        interior = (x > lower + 1e-9) & (x < upper - 1e-9)
+        np.testing.assert_allclose(grad[interior], 0.0, atol=1e-8)
+        assert np.all(grad[np.isclose(x, lower)] >= -1e-8)
+        assert np.all(grad[np.isclose(x, upper)] <= 1e-8)
+        ref = minimize(
+            lambda y, H=H, g=g: 0.5 * y @ H @ y - g @ y,
+            np.zeros(n),
+            jac=lambda y, H=H, g=g: H @ y - g,
+            bounds=list(zip(lower, upper, strict=True)),
+            method="L-BFGS-B",
+            options={"ftol": 1e-15, "gtol": 1e-12},
+        )
+        np.testing.assert_allclose(x, ref.x, atol=1e-4)
+
+
+def test_limb_jacobian_matches_finite_difference(kin, q0):
+    rng = np.random.default_rng(1)
+    v = rng.normal(size=kin.model.nv)
+    h = 1e-4  # central differences
+    for limb in ("right_foot", "left_elbow", "right_hand"):
+        kin.update(q0)
+        J = kin.limb_jacobian(limb)
+        kin.update(pin.integrate(kin.model, q0, h * v))
+        X_plus = kin.limb_pose(limb).copy()
+        kin.update(pin.integrate(kin.model, q0, -h * v))
+        X_minus = kin.limb_pose(limb)
+        np.testing.assert_allclose(pose_error(X_plus, X_minus) / (2 * h), J @ v, atol=1e-6)
+    kin.update(q0)
+    Jc = kin.com_jacobian().copy()
+    kin.update(pin.integrate(kin.model, q0, h * v))
+    c_plus = kin.com()
+    kin.update(pin.integrate(kin.model, q0, -h * v))
+    np.testing.assert_allclose((c_plus - kin.com()) / (2 * h), Jc @ v, atol=1e-6)
+
+
+def test_com_task_alone_converges(kin, q0):
+    ik = WholeBodyIk(kin, kin.joints(q0))
+    kin.update(q0)
+    target = kin.com() + np.array([0.03, -0.02, -0.04])
+    _, result = run(ik, q0, IkTargets(com_W=target, R_WB=None), 150)
+    assert np.linalg.norm(result.com_error) < 1e-3
+
+
+def test_base_orientation_task_alone_converges(kin, q0):
+    ik = WholeBodyIk(kin, kin.joints(q0))
+    R_target = rpy_to_matrix(np.array([0.1, -0.15, 0.3]))
+    _, result = run(ik, q0, IkTargets(com_W=None, R_WB=R_target), 150)
+    assert np.linalg.norm(result.base_rotation_error) < 1e-4
+
+
+def test_foot_pose_task_converges_with_com_and_other_foot(kin, q0):
+    ik = WholeBodyIk(kin, kin.joints(q0))
+    tasks = feet_tasks(kin, q0)
+    com = kin.com() + np.array([0.0, 0.06, 0.0])  # over the left foot
+    X = tasks["right_foot"].X_WC.copy()
+    X[:3, 3] += [0.05, -0.02, 0.06]
+    X[:3, :3] = exp_so3(np.array([0.0, 0.15, 0.1])) @ X[:3, :3]
+    tasks["right_foot"] = LimbTask(X, np.zeros(6), in_contact=False)
+    _, result = run(ik, q0, IkTargets(com_W=com, R_WB=np.eye(3), limbs=tasks), 200)
+    for limb, error in result.limb_errors.items():
+        assert np.abs(error).max() < 1e-3, limb
+    assert np.linalg.norm(result.com_error) < 2e-3
+
+
+def test_velocity_feedforward_tracks_a_moving_target_without_lag(kin, q0):
+    ik = WholeBodyIk(kin, kin.joints(q0))
+    dt = ik.config.period
+    kin.update(q0)
+    c0 = kin.com()
+    speed = np.array([0.1, 0.0, 0.0])
+    q = q0
+    for k in range(60):
+        targets = IkTargets(com_W=c0 + speed * k * dt, R_WB=np.eye(3), com_velocity_W=speed)
+        q = ik.solve(q, targets).q_next
+    kin.update(q)
+    np.testing.assert_allclose(kin.com(), c0 + speed * 60 * dt, atol=5e-4)
+
+
+def test_conflicting_tasks_respect_weights(kin, q0):
+    """An unreachable CoM target against fixed feet: the heavier task keeps the smaller error."""
+    tasks = feet_tasks(kin, q0)
+    far = kin.com() + np.array([0.0, 0.0, -0.6])
+    errors = {}
+    for name, w_com, w_feet in (("feet_win", 1e2, 1e4), ("com_wins", 1e4, 1e2)):
+        config = WholeBodyIkConfig(
+            com_weight=w_com, contact_position_weight=w_feet, contact_rotation_weight=w_feet
+        )
+        ik = WholeBodyIk(kin, kin.joints(q0), config)
+        _, result = run(ik, q0, IkTargets(com_W=far, R_WB=None, limbs=tasks), 150)
+        feet = max(np.linalg.norm(e[3:]) for e in result.limb_errors.values())
+        errors[name] = (np.linalg.norm(result.com_error), feet)
+    assert errors["feet_win"][1] < errors["com_wins"][1]
+    assert errors["com_wins"][0] < errors["feet_win"][0]
+
+
+def test_limits_never_violated_with_far_targets(kin, q0):
+    rng = np.random.default_rng(2)
+    ik = WholeBodyIk(kin, kin.joints(q0))
+    vmax = kin.joint_velocity_limit
+    dt = ik.config.period
+    for trial in range(3):
+        kin.update(q0)
+        tasks = {}
+        for limb in ("right_foot", "left_hand", "right_elbow"):
+            X = np.eye(4)
+            X[:3, :3] = exp_so3(rng.normal(size=3))
+            X[:3, 3] = kin.limb_pose(limb)[:3, 3] + rng.uniform(-1.5, 1.5, 3)
+            tasks[limb] = LimbTask(X, rng.normal(size=6), in_contact=bool(trial % 2))
+        targets = IkTargets(
+            com_W=rng.uniform(-2.0, 2.0, 3), R_WB=exp_so3(rng.normal(size=3) * 2.0), limbs=tasks
+        )
+        q = q0
+        for _ in range(80):
+            q_next = ik.solve(q, targets).q_next
+            joints, joints_next = kin.joints(q), kin.joints(q_next)
+            assert np.all(joints_next >= kin.joint_lower) and np.all(joints_next <= kin.joint_upper)
+            assert np.all(np.abs(joints_next - joints) <= vmax * dt * (1 + 1e-9))
+            q = q_next
+        assert np.isfinite(q).all()
+
+
+def test_joints_start_outside_limits_are_brought_back(kin, q0):
+    ik = WholeBodyIk(kin, kin.joints(q0))
+    q = q0.copy()
+    i = kin.joint_q_index[3]  # R_KNEE
+    q[i] = kin.joint_upper[3] + 0.2
+    q_next = ik.solve(q, IkTargets(com_W=None, R_WB=None)).q_next
+    assert q_next[i] <= kin.joint_upper[3]
+
+
+def test_posture_task_returns_to_the_initial_posture(kin, q0):
+    ik = WholeBodyIk(kin, kin.joints(q0))
+    q = q0.copy()
+    q[kin.joint_q_index[20]] += 0.3  # right shoulder yaw
+    q, _ = run(ik, q, IkTargets(com_W=None, R_WB=None), 300)
+    assert abs(kin.joints(q)[20] - kin.joints(q0)[20]) < 1e-2
+
+
+def test_reanchor_base_moves_toward_the_estimate(kin, q0):
+    q_est = q0.copy()
+    q_est[:7] = pin.SE3ToXYZQUAT(pin.SE3(exp_so3(np.array([0.0, 0.2, 0.0])), np.array([0.1, 0, 0])))
+    half = reanchor_base(kin, q0, q_est, 0.5)
+    full = reanchor_base(kin, q0, q_est, 1.0)
+    np.testing.assert_allclose(full[:3], q_est[:3], atol=1e-12)
+    assert 0.0 < half[0] < q_est[0]
+    np.testing.assert_array_equal(reanchor_base(kin, q0, q_est, 0.0), q0)
+
+
+def test_config_validation_names_the_field():
+    with pytest.raises(ConfigError, match="com_gain"):
+        WholeBodyIkConfig(com_gain=1.5)
+    with pytest.raises(ConfigError, match="period"):
+        WholeBodyIkConfig(period=-1.0)
