@@ -1,0 +1,265 @@
+"""State estimation of the floating base (paper III-D, METHOD.md §4).
+
+1. `ImuOrientationEkf`: error-state EKF on SO(3) x R^3 (IMU orientation R_WI, gyro bias b_g).
+   Predict with the bias-corrected gyro, update with the accelerometer taken as a measurement
+   of the gravity direction in the IMU frame. Only roll and pitch are observable from gravity:
+   yaw (rotation about world z) is open-loop integration of the gyro and drifts with the
+   part of the bias along the vertical; the EKF says so through its growing yaw covariance.
+2. The anchor point: the planned-force-weighted average of the planned contact points
+   (`ContactPlan.anchor_W`). Its kinematic counterpart is the same weighted average of the
+   same points carried by the robot's limbs at the current joint angles.
+3. `FloatingBaseEstimator`: measured joint angles + estimated base orientation -> base position
+   such that the kinematic anchor coincides with `anchor_W`; base linear velocity such that the
+   anchor does not move (contacts hold); CoM and its velocity from the model.
+See https://scaron.info/robotics/floating-base-estimation.html.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mcc_drake.control.kinematics import RobotKinematics
+from mcc_drake.control.so3 import exp_so3, matrix_to_rpy, skew
+from mcc_drake.errors import ConfigError
+
+GRAVITY = 9.81
+E_Z = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass
+class ImuEkfConfig:
+    """Noise model of the IMU orientation EKF."""
+
+    # Gyro white-noise density [rad/s/sqrt(Hz)].
+    gyro_noise_density: float = 0.002
+    # Gyro bias random walk [rad/s^2/sqrt(Hz)].
+    gyro_bias_random_walk: float = 1e-4
+    # Accelerometer noise, including the robot's own accelerations [m/s^2].
+    accel_noise: float = 0.5
+    # Skip the gravity update when | |a| - g | exceeds this [m/s^2] (the robot is accelerating).
+    accel_magnitude_gate: float = 3.0
+    # Initial orientation standard deviation (roll, pitch and yaw) [rad].
+    initial_orientation_std: float = 0.05
+    # Initial gyro-bias standard deviation [rad/s].
+    initial_bias_std: float = 0.02
+
+    def __post_init__(self) -> None:
+        for name in (
+            "gyro_noise_density",
+            "gyro_bias_random_walk",
+            "accel_noise",
+            "accel_magnitude_gate",
+            "initial_orientation_std",
+            "initial_bias_std",
+        ):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0.0):
+                raise ConfigError(f"ImuEkfConfig.{name} = {value!r}: must be finite and > 0")
+
+
+def tilt_from_accel(accel_I: np.ndarray, yaw: float = 0.0) -> np.ndarray:
+    """R_WI whose gravity direction matches the specific force accel_I (3,), with this yaw."""
+    a = np.asarray(accel_I, float)
+    norm = float(np.linalg.norm(a))
+    if norm < 1e-6:
+        return exp_so3(np.array([0.0, 0.0, yaw]))
+    z_I = a / norm  # world z axis in the IMU frame
+    roll = np.arctan2(z_I[1], z_I[2])
+    pitch = np.arctan2(-z_I[0], np.hypot(z_I[1], z_I[2]))
+    cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
+    R_tilt = np.array([[cp, sp * sr, sp * cr], [0.0, cr, -sr], [-sp, cp * sr, cp * cr]])
+    return exp_so3(np.array([0.0, 0.0, yaw])) @ R_tilt
+
+
+class ImuOrientationEkf:
+    """Error-state EKF of the IMU orientation R_WI and gyro bias b_g [rad/s].
+
+    Error: R_WI = R_hat exp([d_theta]x) (local, IMU frame), b_g = b_hat + d_b; P (6, 6) is the
+    covariance of [d_theta, d_b]. The state packs into a flat vector (`to_vector`, 48 values:
+    R_WI row-major 9, b_g 3, P 36) so that a System can keep it in its Context.
+    """
+
+    VECTOR_SIZE = 48
+
+    def __init__(self, config: ImuEkfConfig | None = None) -> None:
+        self.config = config or ImuEkfConfig()
+        self.R_WI = np.eye(3)
+        self.gyro_bias = np.zeros(3)
+        self.P = self.initial_covariance()
+
+    def initial_covariance(self) -> np.ndarray:
+        c = self.config
+        return np.diag([c.initial_orientation_std**2] * 3 + [c.initial_bias_std**2] * 3)
+
+    def reset(self, R_WI: np.ndarray, gyro_bias: np.ndarray | None = None) -> None:
+        self.R_WI = np.array(R_WI, dtype=float)
+        self.gyro_bias = np.zeros(3) if gyro_bias is None else np.array(gyro_bias, float)
+        self.P = self.initial_covariance()
+
+    def to_vector(self) -> np.ndarray:
+        return np.concatenate((self.R_WI.ravel(), self.gyro_bias, self.P.ravel()))
+
+    def load_vector(self, x: np.ndarray) -> None:
+        self.R_WI = np.array(x[:9]).reshape(3, 3)
+        self.gyro_bias = np.array(x[9:12])
+        self.P = np.array(x[12:48]).reshape(6, 6)
+
+    def angular_velocity_I(self, gyro_I: np.ndarray) -> np.ndarray:
+        """Bias-corrected angular velocity omega_I (3,) [rad/s] in the IMU frame."""
+        return np.asarray(gyro_I, float) - self.gyro_bias
+
+    def predict(self, gyro_I: np.ndarray, dt: float) -> None:
+        """Propagate over dt [s] with the gyro reading gyro_I (3,) [rad/s], IMU frame."""
+        c = self.config
+        dR = exp_so3(self.angular_velocity_I(gyro_I) * dt)
+        self.R_WI = self.R_WI @ dR
+        # Error dynamics: d_theta' = -[omega]x d_theta - d_b - n_g,  d_b' = n_b.
+        F = np.eye(6)
+        F[:3, :3] = dR.T
+        F[:3, 3:] = -dt * np.eye(3)
+        Q = np.diag([c.gyro_noise_density**2 * dt] * 3 + [c.gyro_bias_random_walk**2 * dt] * 3)
+        self.P = F @ self.P @ F.T + Q
+        self._orthonormalize()
+
+    def update(self, accel_I: np.ndarray) -> bool:
+        """Gravity-direction update with the specific force accel_I (3,) [m/s^2], IMU frame.
+
+        Returns False (no update) when the magnitude is too far from g to be gravity."""
+        a = np.asarray(accel_I, float)
+        norm = float(np.linalg.norm(a))
+        if abs(norm - GRAVITY) > self.config.accel_magnitude_gate:
+            return False
+        z_meas = a / norm
+        z_pred = self.R_WI.T @ E_Z  # world up in the IMU frame
+        # R^T e_z with R = R_hat exp(d_theta) is z_pred + [z_pred]x d_theta to first order.
+        H = np.zeros((3, 6))
+        H[:, :3] = skew(z_pred)
+        sigma = self.config.accel_noise / GRAVITY
+        S = H @ self.P @ H.T + sigma**2 * np.eye(3)
+        K = np.linalg.solve(S, H @ self.P).T
+        dx = K @ (z_meas - z_pred)
+        self.R_WI = self.R_WI @ exp_so3(dx[:3])
+        self.gyro_bias = self.gyro_bias + dx[3:]
+        I_KH = np.eye(6) - K @ H
+        self.P = I_KH @ self.P @ I_KH.T + sigma**2 * K @ K.T  # Joseph form keeps P symmetric
+        self._orthonormalize()
+        return True
+
+    def _orthonormalize(self) -> None:
+        U, _, Vt = np.linalg.svd(self.R_WI)
+        self.R_WI = U @ Vt
+
+
+# -- anchor point ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class AnchorPoint:
+    """One contact's share of the anchor: point p_C (3,) [m] fixed in the limb's contact frame,
+    weight [-] (the planned contact weight)."""
+
+    limb: str
+    p_C: np.ndarray
+    weight: float
+
+
+def anchor_points(contacts) -> list[AnchorPoint]:
+    """Per planned contact, the centroid of its planned polygon expressed in the limb's contact
+    frame (through the planned pose X_WC), weighted by the contact's planned weight.
+
+    `contacts`: PlannedContact-like objects (.limb, .constraint.vertices_W (k,3), .weight and,
+    optionally, .X_WC (4,4)); without X_WC the polygon is taken as centred on the frame origin.
+    """
+    points = []
+    for contact in contacts:
+        weight = float(contact.weight)
+        if weight <= 0.0:
+            continue
+        X_WC = getattr(contact, "X_WC", None)
+        if X_WC is None:
+            p_C = np.zeros(3)
+        else:
+            centroid_W = np.mean(np.asarray(contact.constraint.vertices_W, float), axis=0)
+            X_WC = np.asarray(X_WC, float)
+            p_C = X_WC[:3, :3].T @ (centroid_W - X_WC[:3, 3])
+        points.append(AnchorPoint(contact.limb, p_C, weight))
+    return points
+
+
+def planned_anchor(contacts) -> np.ndarray | None:
+    """Planned-force-weighted average (3,) [m] of the planned polygon centroids (None if none)."""
+    total, acc = 0.0, np.zeros(3)
+    for contact in contacts:
+        weight = float(contact.weight)
+        if weight > 0.0:
+            acc += weight * np.mean(np.asarray(contact.constraint.vertices_W, float), axis=0)
+            total += weight
+    return acc / total if total > 0.0 else None
+
+
+def kinematic_anchor(
+    kin: RobotKinematics, points: list[AnchorPoint]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Anchor p_WA (3,) [m] on the robot and its Jacobian (3, nv); kin.update(q) called first."""
+    total = sum(p.weight for p in points)
+    p_WA = np.zeros(3)
+    J_A = np.zeros((3, kin.model.nv))
+    for point in points:
+        X_WC = kin.limb_pose(point.limb)
+        r_W = X_WC[:3, :3] @ point.p_C
+        J = kin.limb_jacobian(point.limb)  # [omega; v] of the frame origin
+        w = point.weight / total
+        p_WA += w * (X_WC[:3, 3] + r_W)
+        J_A += w * (J[3:] - skew(r_W) @ J[:3])
+    return p_WA, J_A
+
+
+@dataclass
+class BaseEstimate:
+    """Floating-base estimate: Pinocchio q (nq,), v (nv,) and the centroidal state
+    x = [c (3) [m], rpy of the base (3) [rad], v_c (3) [m/s], omega_W (3) [rad/s]] (12,)."""
+
+    q: np.ndarray
+    v: np.ndarray
+    x: np.ndarray
+
+
+class FloatingBaseEstimator:
+    """Anchor-point placement of the kinematic model (paper III-D)."""
+
+    def __init__(self, kin: RobotKinematics) -> None:
+        self.kin = kin
+
+    def estimate(
+        self,
+        joint_positions: np.ndarray,
+        joint_velocities: np.ndarray,
+        R_WB: np.ndarray,
+        omega_B: np.ndarray,
+        anchor_W: np.ndarray | None,
+        points: list[AnchorPoint],
+        p_WB_fallback: np.ndarray,
+    ) -> BaseEstimate:
+        """Place the base so that the kinematic anchor sits at anchor_W (3,) [m].
+
+        joint_* (n,) port order [rad, rad/s]; R_WB (3,3) estimated base orientation; omega_B (3,)
+        [rad/s] base angular velocity in the base frame. Without contacts (no points or no
+        anchor) the base keeps p_WB_fallback and its linear velocity is taken as zero."""
+        kin = self.kin
+        q = kin.configuration(np.zeros(3), R_WB, joint_positions)
+        v = kin.velocity(np.zeros(3), omega_B, joint_velocities)
+        kin.update(q)
+        if points and anchor_W is not None:
+            # Translating the base translates every point: p_A(q) = p_A(q at origin) + p_WB.
+            # Jacobians in world-aligned axes do not depend on that translation.
+            p_WA0, J_A = kinematic_anchor(kin, points)
+            p_WB = np.asarray(anchor_W, float) - p_WA0
+            # The anchor holds still: J_A v = 0 gives the base-frame linear velocity.
+            v[:3] = np.linalg.solve(J_A[:, :3], -J_A[:, 3:] @ v[3:])
+        else:
+            p_WB = np.asarray(p_WB_fallback, float)
+        q[:3] = p_WB
+        c = kin.com() + p_WB
+        v_c = kin.com_jacobian() @ v
+        x = np.concatenate((c, matrix_to_rpy(R_WB), v_c, R_WB @ omega_B))
+        return BaseEstimate(q=q, v=v, x=x)

@@ -1,0 +1,228 @@
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from mcc_drake.control.estimation import (
+    GRAVITY,
+    FloatingBaseEstimator,
+    ImuEkfConfig,
+    ImuOrientationEkf,
+    anchor_points,
+    kinematic_anchor,
+    planned_anchor,
+    tilt_from_accel,
+)
+from mcc_drake.control.kinematics import RobotKinematics
+from mcc_drake.control.so3 import exp_so3, log_so3, matrix_to_rpy, rpy_to_matrix
+from mcc_drake.errors import ConfigError
+from mcc_drake.models import jvrc1
+
+DT = 0.005
+E_Z = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass
+class Constraint:
+    vertices_W: np.ndarray
+
+
+@dataclass
+class Contact:
+    limb: str
+    constraint: Constraint
+    weight: float
+    X_WC: np.ndarray | None = None
+
+
+@pytest.fixture(scope="module")
+def kin():
+    return RobotKinematics.jvrc1()
+
+
+def simulate_imu(ekf, R0, omega_fn, bias, steps, rng, gyro_std=0.01, accel_std=0.05):
+    """Integrate the true orientation and feed noisy, biased readings; returns the truth."""
+    R = R0.copy()
+    for k in range(steps):
+        omega = omega_fn(k * DT)
+        R = R @ exp_so3(omega * DT)
+        ekf.predict(omega + bias + rng.normal(scale=gyro_std, size=3), DT)
+        ekf.update(R.T @ (GRAVITY * E_Z) + rng.normal(scale=accel_std, size=3))
+    return R
+
+
+def tilt_error(R_true, R_est):
+    """Roll/pitch part of the error: angle between the estimated and true world verticals."""
+    return float(np.arccos(np.clip((R_true.T @ E_Z) @ (R_est.T @ E_Z), -1.0, 1.0)))
+
+
+def test_tilt_from_accel_recovers_roll_and_pitch():
+    rpy = np.array([0.2, -0.3, 0.7])
+    R = rpy_to_matrix(rpy)
+    R_est = tilt_from_accel(R.T @ (GRAVITY * E_Z), yaw=0.7)
+    np.testing.assert_allclose(R_est, R, atol=1e-12)
+
+
+def test_ekf_static_with_bias_converges_in_roll_pitch_and_observable_bias():
+    rng = np.random.default_rng(0)
+    R_true = rpy_to_matrix(np.array([0.1, -0.05, 0.3]))
+    bias = np.array([0.01, -0.02, 0.005])
+    ekf = ImuOrientationEkf()
+    ekf.reset(rpy_to_matrix(np.array([0.0, 0.0, 0.3])))  # tilt 0.11 rad wrong, yaw right
+    R = simulate_imu(ekf, R_true, lambda t: np.zeros(3), bias, 4000, rng)
+    assert tilt_error(R, ekf.R_WI) < 5e-3
+    # Only the bias part orthogonal to the vertical is observable while standing still.
+    z_I = R.T @ E_Z
+    bias_error = ekf.gyro_bias - bias
+    assert np.linalg.norm(bias_error - (bias_error @ z_I) * z_I) < 2e-3
+
+
+def test_ekf_tracks_a_moving_imu():
+    rng = np.random.default_rng(1)
+    bias = np.array([-0.015, 0.01, 0.0])
+
+    def omega(t):
+        return np.array([0.4 * np.sin(2.0 * t), 0.3 * np.cos(1.3 * t), 0.2])
+
+    ekf = ImuOrientationEkf()
+    R0 = np.eye(3)
+    errors = []
+    R = R0
+    for _ in range(30):
+        R_next = simulate_imu(ekf, R, omega, bias, 100, rng)
+        errors.append(tilt_error(R_next, ekf.R_WI))
+        R = R_next
+    assert max(errors[10:]) < 0.02  # after 5 s
+    np.testing.assert_allclose(ekf.gyro_bias[:2], bias[:2], atol=5e-3)
+
+
+def test_yaw_drifts_with_the_vertical_bias_and_its_covariance_grows():
+    """Gravity says nothing about yaw: a vertical gyro bias integrates into a yaw error."""
+    rng = np.random.default_rng(2)
+    bias = np.array([0.0, 0.0, 0.01])
+    ekf = ImuOrientationEkf()
+    P_yaw0 = ekf.P[2, 2]
+    R = simulate_imu(ekf, np.eye(3), lambda t: np.zeros(3), bias, 2000, rng, gyro_std=1e-4)
+    yaw_error = log_so3(ekf.R_WI @ R.T)[2]
+    assert abs(yaw_error - 0.01 * 10.0) < 0.02
+    assert tilt_error(R, ekf.R_WI) < 5e-3
+    assert ekf.P[2, 2] > P_yaw0
+
+
+def test_accel_update_is_skipped_when_far_from_gravity():
+    ekf = ImuOrientationEkf()
+    before = ekf.R_WI.copy()
+    assert not ekf.update(np.array([5.0, 0.0, 15.0]))
+    np.testing.assert_array_equal(ekf.R_WI, before)
+    assert ekf.update(np.array([0.5, 0.0, 9.8]))
+
+
+def test_ekf_vector_round_trip():
+    ekf = ImuOrientationEkf()
+    ekf.reset(exp_so3(np.array([0.1, 0.2, 0.3])), np.array([0.01, 0.02, 0.03]))
+    ekf.predict(np.array([0.1, 0.0, 0.0]), DT)
+    other = ImuOrientationEkf()
+    other.load_vector(ekf.to_vector())
+    np.testing.assert_array_equal(other.to_vector(), ekf.to_vector())
+    assert ekf.to_vector().size == ImuOrientationEkf.VECTOR_SIZE
+
+
+def test_ekf_config_validation_names_the_field():
+    with pytest.raises(ConfigError, match="accel_noise"):
+        ImuEkfConfig(accel_noise=0.0)
+
+
+def random_state(kin, rng):
+    joints = jvrc1.initial_joint_vector() + rng.uniform(-0.3, 0.3, kin.num_joints)
+    joints = np.clip(joints, kin.joint_lower, kin.joint_upper)
+    R_WB = exp_so3(rng.normal(scale=0.3, size=3))
+    p_WB = rng.uniform(-1.0, 1.0, 3)
+    return joints, R_WB, p_WB
+
+
+def planned_contacts(kin, q, rng, limbs=("left_foot", "right_foot", "right_elbow")):
+    """Contacts placed where the limbs are at q: a rectangle around an offset in each frame."""
+    kin.update(q)
+    contacts = []
+    for limb in limbs:
+        X_WC = kin.limb_pose(limb).copy()
+        centre_C = np.array([*rng.uniform(-0.03, 0.03, 2), 0.0])
+        corners_C = centre_C + np.array(
+            [[0.1, 0.04, 0], [-0.1, 0.04, 0], [-0.1, -0.04, 0], [0.1, -0.04, 0]]
+        )
+        vertices_W = corners_C @ X_WC[:3, :3].T + X_WC[:3, 3]
+        contacts.append(Contact(limb, Constraint(vertices_W), rng.uniform(0.2, 1.0), X_WC))
+    return contacts
+
+
+def test_anchor_placement_recovers_the_base_position(kin):
+    rng = np.random.default_rng(3)
+    estimator = FloatingBaseEstimator(kin)
+    for _ in range(10):
+        joints, R_WB, p_WB = random_state(kin, rng)
+        q_true = kin.configuration(p_WB, R_WB, joints)
+        contacts = planned_contacts(kin, q_true, rng)
+        anchor_W = planned_anchor(contacts)
+        est = estimator.estimate(
+            joints,
+            np.zeros_like(joints),
+            R_WB,
+            np.zeros(3),
+            anchor_W,
+            anchor_points(contacts),
+            np.zeros(3),
+        )
+        np.testing.assert_allclose(est.q[:3], p_WB, atol=1e-10)
+        kin.update(q_true)
+        np.testing.assert_allclose(est.x[:3], kin.com(), atol=1e-10)
+        np.testing.assert_allclose(est.x[3:6], matrix_to_rpy(R_WB), atol=1e-12)
+
+
+def test_anchor_velocity_is_zero_and_base_velocity_matches_finite_difference(kin):
+    rng = np.random.default_rng(4)
+    estimator = FloatingBaseEstimator(kin)
+    joints, R_WB, p_WB = random_state(kin, rng)
+    qdot = rng.normal(scale=0.5, size=kin.num_joints)
+    omega_B = rng.normal(scale=0.3, size=3)
+    q_true = kin.configuration(p_WB, R_WB, joints)
+    contacts = planned_contacts(kin, q_true, rng)
+    points, anchor_W = anchor_points(contacts), planned_anchor(contacts)
+    est = estimator.estimate(joints, qdot, R_WB, omega_B, anchor_W, points, np.zeros(3))
+    kin.update(est.q)
+    _, J_A = kinematic_anchor(kin, points)
+    np.testing.assert_allclose(J_A @ est.v, 0.0, atol=1e-10)
+    h = 1e-5
+
+    def place(sign):
+        R = R_WB @ exp_so3(sign * h * omega_B)
+        return estimator.estimate(joints + sign * h * qdot, qdot, R, omega_B, anchor_W, points, 0)
+
+    plus, minus = place(1.0), place(-1.0)
+    np.testing.assert_allclose((plus.q[:3] - minus.q[:3]) / (2 * h), R_WB @ est.v[:3], atol=1e-6)
+    np.testing.assert_allclose((plus.x[:3] - minus.x[:3]) / (2 * h), est.x[6:9], atol=1e-6)
+    np.testing.assert_allclose(est.x[9:12], R_WB @ omega_B, atol=1e-12)
+
+
+def test_without_contacts_the_base_keeps_its_last_position(kin):
+    joints = jvrc1.initial_joint_vector()
+    est = FloatingBaseEstimator(kin).estimate(
+        joints, np.zeros_like(joints), np.eye(3), np.zeros(3), None, [], np.array([1.0, 2.0, 3.0])
+    )
+    np.testing.assert_allclose(est.q[:3], [1.0, 2.0, 3.0])
+    assert np.all(np.isfinite(est.x))
+
+
+def test_contact_without_planned_pose_uses_the_frame_origin(kin):
+    q = jvrc1.initial_configuration()
+    kin.update(q)
+    contacts = [
+        Contact(f, Constraint(kin.limb_pose(f)[:3, 3][None, :]), 1.0)
+        for f in ("left_foot", "right_foot")
+    ]
+    points = anchor_points(contacts)
+    np.testing.assert_allclose(points[0].p_C, 0.0)
+    p_WA, _ = kinematic_anchor(kin, points)
+    np.testing.assert_allclose(p_WA, planned_anchor(contacts), atol=1e-12)
+    _, R_WB = kin.base_pose(q)
+    np.testing.assert_allclose(pin.XYZQUATToSE3(q[:7]).rotation, R_WB)
