@@ -1,0 +1,85 @@
+"""CentroidalStabilizerSystem: the desired resultant wrench w^d of eq. 5-6."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from mcc_drake.control.stabilizer import (
+    CENTROIDAL_STATE_SIZE,
+    StabilizerConfig,
+    filter_velocity,
+    stabilizing_wrench,
+)
+from mcc_drake.errors import ConfigError
+
+# Filter state: [v (3) [m/s], omega (3) [rad/s], initialized (1)].
+_FILTER_STATE = 7
+
+
+class CentroidalStabilizerSystem(LeafSystem):
+    """PD stabilization of the centroidal state around the MPC plan (eq. 5-6).
+
+    Inputs:
+    - `desired_centroidal_state` (12,) x^d = [c [m], rpy [rad], v [m/s], omega [rad/s]], W.
+    - `estimated_centroidal_state` (12,) x^a, same layout (state estimator output).
+    - `mpc_wrench` (6,) w(lambda^mpc, c^d): [moment about c^d [N m]; force [N]] in W.
+    Output:
+    - `desired_wrench` (6,) w^d = mpc_wrench + dw, [moment about c^d [N m]; force [N]] in W.
+      Direct feed-through of all three inputs (no added period of latency).
+    State (only when config.filter_velocity): the low-passed measured [v; omega] and an
+    initialized flag, updated every `period` [s]. The output applies this tick's filter step
+    to the stored value, so it equals what the update then stores; the first sample
+    initializes the filter (no start-up transient from zero).
+    """
+
+    def __init__(self, config: StabilizerConfig | None = None, *, period: float = 0.005) -> None:
+        super().__init__()
+        if not (np.isfinite(period) and period > 0.0):
+            raise ConfigError(f"CentroidalStabilizerSystem period must be > 0 [s], got {period}")
+        self._config = config or StabilizerConfig()
+        self._period = float(period)
+        self.desired_state_input = self.DeclareVectorInputPort(
+            "desired_centroidal_state", CENTROIDAL_STATE_SIZE
+        )
+        self.estimated_state_input = self.DeclareVectorInputPort(
+            "estimated_centroidal_state", CENTROIDAL_STATE_SIZE
+        )
+        self.mpc_wrench_input = self.DeclareVectorInputPort("mpc_wrench", 6)
+        prerequisites = {
+            self.input_port_ticket(port.get_index())
+            for port in (self.desired_state_input, self.estimated_state_input,
+                         self.mpc_wrench_input)
+        }
+        self._filter_state = None
+        if self._config.filter_velocity:
+            self._filter_state = self.DeclareDiscreteState(_FILTER_STATE)
+            self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update_filter)
+            prerequisites.add(self.discrete_state_ticket(self._filter_state))
+        self.desired_wrench_output = self.DeclareVectorOutputPort(
+            "desired_wrench", 6, self._calc_desired_wrench, prerequisites_of_calc=prerequisites
+        )
+
+    def _filtered_velocity(self, context, measured: np.ndarray) -> np.ndarray:
+        state = context.get_discrete_state(self._filter_state).get_value()
+        if state[6] < 0.5:
+            return measured.copy()
+        return filter_velocity(state[:6], measured, self._period,
+                               self._config.velocity_filter_time_constant)
+
+    def _update_filter(self, context, discrete_state) -> None:
+        measured = self.estimated_state_input.Eval(context)[6:]
+        if not np.all(np.isfinite(measured)):
+            return  # keep the last good filter value; the output raises on the bad sample
+        filtered = self._filtered_velocity(context, measured)
+        discrete_state.get_mutable_vector(self._filter_state).SetFromVector(
+            np.concatenate([filtered, [1.0]])
+        )
+
+    def _calc_desired_wrench(self, context, output) -> None:
+        x_des = self.desired_state_input.Eval(context)
+        x_act = np.array(self.estimated_state_input.Eval(context), dtype=float)
+        if self._filter_state is not None and np.all(np.isfinite(x_act[6:])):
+            x_act[6:] = self._filtered_velocity(context, x_act[6:])
+        w_mpc = self.mpc_wrench_input.Eval(context)
+        output.SetFromVector(stabilizing_wrench(self._config, x_des, x_act, w_mpc))
