@@ -123,8 +123,12 @@ def test_gain_blend_and_weight_ramp_are_continuous():
         s = D.blend_weight_step(s, 1.0, DT, 0.1)
         ss.append(s)
     assert ss[19] == pytest.approx(1.0) and np.all(np.diff(ss) <= DT / 0.1 + 1e-12)
-    mid = D.blend_gains(g, 0.5)[0]
-    np.testing.assert_allclose(mid, 0.5 * (D.blend_gains(g, 0)[0] + D.blend_gains(g, 1)[0]))
+    mid = D.blend_gains(g, 0.5)
+    lo, hi = D.blend_gains(g, 0.0), D.blend_gains(g, 1.0)
+    np.testing.assert_allclose(1 / mid[0], 0.5 * (1 / lo[0] + 1 / hi[0]))  # admittance
+    rate = mid[1] / mid[0]  # K_s / K_d blends linearly
+    np.testing.assert_allclose(rate, 0.5 * (lo[1] / lo[0] + hi[1] / hi[0]))
+    np.testing.assert_allclose(D.blend_gains(g, 1.0)[0], g.contact.arrays()[0])
 
 
 def test_lowpass_step():

@@ -170,9 +170,22 @@ GainArrays = tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
 def blend_gains(gains: LimbDampingGains, s: float) -> GainArrays:
-    """(K_d, K_s, K_f) (6,) each, linear blend: s = 0 non-contact, s = 1 contact."""
-    c, n = gains.contact.arrays(), gains.non_contact.arrays()
-    return tuple(n_k + s * (c_k - n_k) for c_k, n_k in zip(c, n, strict=True))
+    """(K_d, K_s, K_f) (6,) each between phases: s = 0 non-contact, s = 1 contact.
+
+    What eq. 10 uses are the rate coefficients K_s / K_d and K_f / K_d; they blend linearly
+    (so dr' moves smoothly and monotonically from one phase's law to the other), with K_d
+    blended harmonically (its inverse, the admittance, is linear). Blending K_d linearly
+    instead would put almost the whole change in the last few percent of a 300 .. 1e4 ramp.
+    """
+    if s <= 0.0:
+        return gains.non_contact.arrays()
+    if s >= 1.0:
+        return gains.contact.arrays()
+    (cd, cs, cf), (nd, ns, nf) = gains.contact.arrays(), gains.non_contact.arrays()
+    K_d = 1.0 / ((1.0 - s) / nd + s / cd)
+    a = (1.0 - s) * ns / nd + s * cs / cd
+    b = (1.0 - s) * nf / nd + s * cf / cd
+    return K_d, a * K_d, b * K_d
 
 
 def blend_weight_step(s: float, target: float, dt: float, ramp_time: float) -> float:

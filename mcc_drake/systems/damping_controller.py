@@ -1,0 +1,175 @@
+"""DampingController: per-limb damping control (eq. 9-10) -> compliance poses of the limbs."""
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from mcc_drake.control.damping import (
+    DampingConfig,
+    blend_gains,
+    blend_weight_step,
+    compliance_pose,
+    damping_step,
+    lowpass_step,
+)
+from mcc_drake.errors import ConfigError
+
+# Per-limb discrete state: [dr (6) [rad; m], gain blend s (1), filtered measured wrench (6)
+# (NaN until the first finite measurement)].
+_LIMB_STATE = 13
+
+
+def contact_weight(plan, limb: str) -> float:
+    """Contact weight of `limb` in [0, 1]: its PlannedContact.weight if listed, else 1 when its
+    LimbTarget says in_contact, else 0 (duck-typed ContactPlan, docs/INTERFACES.md)."""
+    for contact in plan.contacts:
+        if contact.limb == limb:
+            return float(np.clip(contact.weight, 0.0, 1.0))
+    target = plan.limb_targets.get(limb)
+    return 1.0 if target is not None and target.in_contact else 0.0
+
+
+def limb_update(
+    x: np.ndarray,
+    weight: float,
+    w_meas: np.ndarray | None,
+    w_des: np.ndarray | None,
+    gains,
+    config: DampingConfig,
+) -> np.ndarray:
+    """Next per-limb state (13,) from the state x (13,) and this tick's inputs.
+
+    w_meas / w_des (6,) in the desired contact frame, or None when unavailable (then the wrench
+    error is zero: the springs act alone). Non-finite measurements are ignored.
+    """
+    dt = config.period
+    dr, s, w_filt = x[:6], float(x[6]), x[7:]
+    s = blend_weight_step(s, weight, dt, config.gain_ramp_time)
+    if w_meas is not None and np.all(np.isfinite(w_meas)):
+        if not np.all(np.isfinite(w_filt)):  # first sample seeds the filter (no transient)
+            w_filt = np.asarray(w_meas, dtype=float)
+        w_filt = lowpass_step(w_filt, w_meas, dt, config.wrench_filter_time_constant)
+        have_meas = True
+    else:
+        have_meas = False
+    err = np.zeros(6)
+    if have_meas and w_des is not None and np.all(np.isfinite(w_des)):
+        err = w_filt - w_des
+    dr_new = damping_step(dr, err, np.zeros(6), blend_gains(gains, s), dt)
+    if not np.all(np.isfinite(dr_new)):
+        dr_new = dr
+    return np.concatenate([dr_new, [s], w_filt])
+
+
+class DampingController(LeafSystem):
+    """Compliance poses of a set of limbs by damping control (eq. 9-10, Table II).
+
+    Inputs:
+    - `contact_plan` (abstract ContactPlan): .limb_targets[limb].X_WL (4,4) desired pose D of
+      the limb's contact frame (z = outward skin normal), .in_contact, .contacts[..].weight.
+    - `desired_contact_wrenches` (abstract dict limb -> (6,)) w^d [moment about D's origin
+      [N m]; force [N]] expressed in D, on the robot (wrench distribution output); missing
+      limbs have no wrench feedback.
+    - `measured_wrench_<limb>` (6,) per limb, w^a in the same frame and convention (e.g. the
+      ContactEstimator `measured_wrench` of that limb's sheet); a vector port per limb so that
+      sensors wire directly without an aggregator; leaving it unconnected disables the wrench
+      feedback of that limb.
+    Outputs:
+    - `compliance_poses` (abstract dict limb -> X_WL (4,4)): desired pose displaced by the
+      offset (R = R_WD exp(dr_A), p = p_WD + R_WD dr_L) for every limb of the plan's targets.
+    - `compliance_offsets` (6 * n_limbs,) the offsets dr [rad; m] in D, limbs in constructor
+      order.
+    State: 13 per limb [dr (6), gain blend 0..1 (1), filtered w^a (6), NaN until the first
+    finite sample], updated every `config.period`. The gain blend starts at the initial
+    contact weight, then follows it with a rate limit, so the gains (and hence dr') change
+    smoothly when a limb makes or breaks contact.
+    """
+
+    def __init__(self, limbs: Sequence[str], config: DampingConfig | None = None) -> None:
+        super().__init__()
+        self._config = config or DampingConfig()
+        self._limbs = tuple(limbs)
+        if len(set(self._limbs)) != len(self._limbs) or not self._limbs:
+            raise ConfigError(f"DampingController limbs {limbs!r}: must be distinct, non-empty")
+        self._gains = {limb: self._config.limb_gains(limb) for limb in self._limbs}
+        self.contact_plan_input = self.DeclareAbstractInputPort(
+            "contact_plan", AbstractValue.Make(object())
+        )
+        self.desired_wrenches_input = self.DeclareAbstractInputPort(
+            "desired_contact_wrenches", AbstractValue.Make({})
+        )
+        self.measured_wrench_inputs = {
+            limb: self.DeclareVectorInputPort(f"measured_wrench_{limb}", 6) for limb in self._limbs
+        }
+        x0 = np.tile(np.r_[np.zeros(7), np.full(6, np.nan)], len(self._limbs))
+        self._state = self.DeclareDiscreteState(x0)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._config.period, 0.0, self._update)
+        self.compliance_poses_output = self.DeclareAbstractOutputPort(
+            "compliance_poses",
+            lambda: AbstractValue.Make({}),
+            self._calc_poses,
+            prerequisites_of_calc={
+                self.input_port_ticket(self.contact_plan_input.get_index()),
+                self.discrete_state_ticket(self._state),
+            },
+        )
+        self.compliance_offsets_output = self.DeclareVectorOutputPort(
+            "compliance_offsets",
+            6 * len(self._limbs),
+            self._calc_offsets,
+            prerequisites_of_calc={self.discrete_state_ticket(self._state)},
+        )
+
+    @property
+    def limbs(self) -> tuple[str, ...]:
+        return self._limbs
+
+    def _limb_states(self, context) -> np.ndarray:
+        x = context.get_discrete_state(self._state).value()
+        return x.reshape(len(self._limbs), _LIMB_STATE)
+
+    def _measured(self, context, limb: str) -> np.ndarray | None:
+        port = self.measured_wrench_inputs[limb]
+        return np.asarray(port.Eval(context)) if port.HasValue(context) else None
+
+    def _initialize(self, context, discrete_state) -> None:
+        """Start each limb's gain blend at its current contact weight (no start-up ramp)."""
+        plan = self.contact_plan_input.Eval(context)
+        xs = self._limb_states(context).copy()
+        xs[:, 6] = [contact_weight(plan, limb) for limb in self._limbs]
+        discrete_state.get_mutable_vector(self._state).SetFromVector(xs.ravel())
+
+    def _update(self, context, discrete_state) -> None:
+        plan = self.contact_plan_input.Eval(context)
+        w_des: Mapping = {}
+        if self.desired_wrenches_input.HasValue(context):
+            w_des = self.desired_wrenches_input.Eval(context) or {}
+        xs = self._limb_states(context)
+        new = np.empty_like(xs)
+        for i, limb in enumerate(self._limbs):
+            des = w_des.get(limb)
+            new[i] = limb_update(
+                xs[i],
+                contact_weight(plan, limb),
+                self._measured(context, limb),
+                None if des is None else np.asarray(des, dtype=float),
+                self._gains[limb],
+                self._config,
+            )
+        discrete_state.get_mutable_vector(self._state).SetFromVector(new.ravel())
+
+    def _calc_poses(self, context, output) -> None:
+        plan = self.contact_plan_input.Eval(context)
+        xs = self._limb_states(context)
+        poses = {}
+        for i, limb in enumerate(self._limbs):
+            target = plan.limb_targets.get(limb)
+            if target is not None:
+                poses[limb] = compliance_pose(np.asarray(target.X_WL), xs[i, :6])
+        output.set_value(poses)
+
+    def _calc_offsets(self, context, output: BasicVector) -> None:
+        output.SetFromVector(self._limb_states(context)[:, :6].ravel())
