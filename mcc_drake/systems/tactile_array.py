@@ -1,0 +1,115 @@
+"""TactileArray: raw cell intensities of one tactile sheet -> calibrated, fault-masked forces."""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from mcc_drake.control.tactile import (
+    TactileCalibration,
+    TactileFaultConfig,
+    calibrate,
+    initial_monitor_state,
+    masked_cell_forces,
+    neighbour_table,
+    update_fault_monitor,
+)
+from mcc_drake.errors import ConfigError
+
+HEALTH_SIZE = 4  # [non-finite, dead, stuck, valid] cell counts
+
+
+@dataclass
+class TactileArrayConfig:
+    """Settings of one TactileArray stage."""
+
+    # Raw intensity -> force map f_tau (eq. 11).
+    calibration: TactileCalibration = field(default_factory=TactileCalibration)
+    # NaN / dead / stuck cell detection.
+    faults: TactileFaultConfig = field(default_factory=TactileFaultConfig)
+    # Period of the fault-monitor update [s] (the control period by default).
+    period: float = 0.005
+    # Cells within this many pitches of each other are neighbours (dead-cell test).
+    neighbour_radius_pitches: float = 1.5
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.period) and self.period > 0.0):
+            raise ConfigError(f"TactileArrayConfig.period = {self.period!r}: must be > 0 s")
+        if not self.neighbour_radius_pitches >= 1.0:
+            raise ConfigError(
+                "TactileArrayConfig.neighbour_radius_pitches = "
+                f"{self.neighbour_radius_pitches!r}: must be >= 1"
+            )
+
+
+class TactileArray(LeafSystem):
+    """Calibrated cell forces of one sheet with NaN, dead and stuck cells masked to zero.
+
+    Input: `raw` (n,) raw cell intensities [sensor units], the sheet's cell order.
+    Outputs: `cell_forces` (n,) [N] normal force of each cell (>= 0, never NaN; masked cells 0),
+    `cell_health` (4,) counts of [non-finite, dead (configured or detected), stuck, valid] cells.
+    The fault monitor [last raw, time since change, time at zero while surrounded] (3n,) lives in
+    the discrete state, updated every `period`; outputs use the current raw input with the
+    flags of the last update (no extra latency on the forces).
+    """
+
+    def __init__(self, sheet, config: TactileArrayConfig | None = None) -> None:
+        """sheet: a TactileSheet (uses .name, .pitch, .cell_positions_L())."""
+        super().__init__()
+        self._config = config or TactileArrayConfig()
+        positions = np.asarray(sheet.cell_positions_L(), dtype=float)
+        n = len(positions)
+        bad = [i for i in self._config.faults.dead_cells if not 0 <= i < n]
+        if bad:
+            raise ConfigError(
+                f"TactileFaultConfig.dead_cells {bad}: sheet {sheet.name!r} has cells 0..{n - 1}"
+            )
+        self._n = n
+        self._neighbours = neighbour_table(
+            positions, self._config.neighbour_radius_pitches * sheet.pitch
+        )
+        self.raw_input = self.DeclareVectorInputPort("raw", n)
+        self._state = self.DeclareDiscreteState(initial_monitor_state(n))
+        self.DeclarePeriodicDiscreteUpdateEvent(self._config.period, 0.0, self._update)
+        self.cell_forces_output = self.DeclareVectorOutputPort(
+            "cell_forces",
+            n,
+            self._calc_forces,
+            prerequisites_of_calc={
+                self.input_port_ticket(self.raw_input.get_index()),
+                self.discrete_state_ticket(self._state),
+            },
+        )
+        self.cell_health_output = self.DeclareVectorOutputPort(
+            "cell_health",
+            HEALTH_SIZE,
+            self._calc_health,
+            prerequisites_of_calc={
+                self.input_port_ticket(self.raw_input.get_index()),
+                self.discrete_state_ticket(self._state),
+            },
+        )
+
+    @property
+    def num_cells(self) -> int:
+        return self._n
+
+    def _masked(self, context) -> tuple[np.ndarray, np.ndarray]:
+        raw = self.raw_input.Eval(context)
+        state = context.get_discrete_state(self._state).value()
+        return masked_cell_forces(raw, state, self._config.calibration, self._config.faults)
+
+    def _calc_forces(self, context, output: BasicVector) -> None:
+        output.SetFromVector(self._masked(context)[0])
+
+    def _calc_health(self, context, output: BasicVector) -> None:
+        output.SetFromVector(self._masked(context)[1])
+
+    def _update(self, context, discrete_state) -> None:
+        raw = np.asarray(self.raw_input.Eval(context), dtype=float)
+        state = context.get_discrete_state(self._state).value()
+        forces = calibrate(raw, self._config.calibration)
+        new = update_fault_monitor(
+            state, raw, forces, self._neighbours, self._config.faults, self._config.period
+        )
+        discrete_state.get_mutable_vector(self._state).SetFromVector(new)

@@ -1,0 +1,94 @@
+"""TactileArray and ContactEstimator systems on the real sheet layouts (FixValue / Eval)."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from mcc_drake.control import tactile as T
+from mcc_drake.errors import ConfigError
+from mcc_drake.models.jvrc1 import LIMB_FRAMES
+from mcc_drake.models.tactile_layout import TACTILE_SHEETS
+from mcc_drake.systems.contact_estimator import ContactEstimator
+from mcc_drake.systems.tactile_array import TactileArray, TactileArrayConfig
+
+CAL = T.TactileCalibration()
+
+
+def build(limb, array_config=None):
+    sheet = TACTILE_SHEETS[limb]
+    builder = DiagramBuilder()
+    array = builder.AddSystem(TactileArray(sheet, array_config))
+    estimator = builder.AddSystem(ContactEstimator(sheet, LIMB_FRAMES[limb][1]))
+    builder.Connect(array.cell_forces_output, estimator.cell_forces_input)
+    builder.ExportInput(array.raw_input, "raw")
+    diagram = builder.Build()
+    return sheet, array, estimator, diagram
+
+
+@pytest.mark.parametrize("limb", sorted(TACTILE_SHEETS))
+def test_uniform_pressure_on_every_sheet(limb):
+    sheet, array, estimator, diagram = build(limb)
+    ctx = diagram.CreateDefaultContext()
+    f = np.full(sheet.num_cells, 4.0)
+    diagram.get_input_port(0).FixValue(ctx, T.inverse_calibrate(f, CAL))
+    est_ctx = estimator.GetMyContextFromRoot(ctx)
+    w = estimator.measured_wrench_output.Eval(est_ctx)
+    # X_LS == X_LC for these sheets: force on the robot along -z_C, sum of the cells.
+    np.testing.assert_allclose(w[3:], [0, 0, -f.sum()], atol=1e-9)
+    region = estimator.contact_region_output.Eval(est_ctx)
+    assert region.num_cells == sheet.num_cells
+    p_C = estimator.cell_positions_C
+    np.testing.assert_allclose(region.cop_C, p_C.mean(axis=0), atol=1e-12)
+    # CoP from the moments (cells on the plane z = 0 of C).
+    np.testing.assert_allclose([-w[1] / w[5], w[0] / w[5]], region.cop_C[:2], atol=1e-12)
+    half = 0.5 * sheet.pitch
+    lo, hi = p_C[:, :2].min(0) - half, p_C[:, :2].max(0) + half
+    np.testing.assert_allclose(region.corners_C[0, :2], lo, atol=1e-12)
+    np.testing.assert_allclose(region.corners_C[2, :2], hi, atol=1e-12)
+    health = array.cell_health_output.Eval(array.GetMyContextFromRoot(ctx))
+    np.testing.assert_array_equal(health, [0, 0, 0, sheet.num_cells])
+
+
+def test_patch_on_knee_gives_rectangle_and_cop():
+    sheet, _, estimator, diagram = build("left_knee")
+    ctx = diagram.CreateDefaultContext()
+    p_C = estimator.cell_positions_C
+    patch = (p_C[:, 0] > 0.0) & (p_C[:, 1] > 0.0)
+    f = np.where(patch, 10.0, 1.0)  # 1 N cells are below the 3 N contact threshold
+    diagram.get_input_port(0).FixValue(ctx, T.inverse_calibrate(f, CAL))
+    est_ctx = estimator.GetMyContextFromRoot(ctx)
+    region = estimator.contact_region_output.Eval(est_ctx)
+    assert region.num_cells == patch.sum()
+    np.testing.assert_allclose(region.corners_C[0, :2], p_C[patch, :2].min(0) - sheet.pitch / 2)
+    np.testing.assert_allclose(region.cop_C, (f @ p_C) / f.sum(), atol=1e-12)
+    w = estimator.measured_wrench_output.Eval(est_ctx)
+    np.testing.assert_allclose(w[:3], np.cross(p_C, -f[:, None] * [0, 0, 1.0]).sum(0), atol=1e-12)
+
+
+def test_faulty_cells_are_masked_counted_and_never_nan():
+    cfg = TactileArrayConfig(faults=T.TactileFaultConfig(dead_cells=[0], stuck_time=0.05))
+    sheet, array, estimator, diagram = build("right_elbow", cfg)
+    sim = Simulator(diagram)
+    ctx = sim.get_mutable_context()
+    rng = np.random.default_rng(4)
+    model = T.TactileSensorModel(noise_std=3.0, nan_cells=[1], stuck_cells=[2])
+    port = diagram.get_input_port(0)
+    for k in range(30):  # 0.15 s of noisy readings with a stuck cell
+        raw = T.simulate_raw_intensities(np.full(sheet.num_cells, 6.0), CAL, model, rng)
+        port.FixValue(ctx, raw)
+        sim.AdvanceTo((k + 1) * 0.005)
+    arr_ctx = array.GetMyContextFromRoot(ctx)
+    forces = array.cell_forces_output.Eval(arr_ctx)
+    health = array.cell_health_output.Eval(arr_ctx)
+    assert np.all(np.isfinite(forces))
+    np.testing.assert_array_equal(forces[:3], 0.0)
+    np.testing.assert_array_equal(health, [1, 1, 1, sheet.num_cells - 3])
+    w = estimator.measured_wrench_output.Eval(estimator.GetMyContextFromRoot(ctx))
+    assert np.all(np.isfinite(w)) and w[5] == pytest.approx(-forces.sum())
+
+
+def test_dead_cell_index_out_of_range_is_rejected():
+    cfg = TactileArrayConfig(faults=T.TactileFaultConfig(dead_cells=[99]))
+    with pytest.raises(ConfigError, match="dead_cells"):
+        TactileArray(TACTILE_SHEETS["right_elbow"], cfg)
