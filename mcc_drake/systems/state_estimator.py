@@ -1,0 +1,214 @@
+"""StateEstimator: IMU orientation EKF + anchor-point placement of the kinematic model (III-D)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+
+from mcc_drake.control.estimation import (
+    BaseEstimate,
+    FloatingBaseEstimator,
+    ImuEkfConfig,
+    ImuOrientationEkf,
+    anchor_points,
+    planned_anchor,
+    tilt_from_accel,
+)
+from mcc_drake.control.kinematics import RobotKinematics
+from mcc_drake.errors import ConfigError
+
+STATUS_SIZE = 3  # [held (0/1), invalid sample count, EKF initialized (0/1)]
+
+
+@dataclass
+class StateEstimatorConfig:
+    """Settings of the StateEstimator stage."""
+
+    # Update period of the EKF [s].
+    period: float = 0.005
+    # IMU orientation EKF noise model.
+    ekf: ImuEkfConfig = field(default_factory=ImuEkfConfig)
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.period) and 0.0 < self.period <= 0.1):
+            raise ConfigError(f"StateEstimatorConfig.period = {self.period!r}: allowed (0, 0.1] s")
+
+
+class StateEstimator(LeafSystem):
+    """Estimated floating-base state from joint encoders, the pelvis IMU and the contact plan.
+
+    Inputs: `joint_positions` (n,) [rad], `joint_velocities` (n,) [rad/s] (JOINT_NAMES order),
+    `imu` (10,) [quat_WI wxyz (unused), gyro (3) rad/s, specific force (3) m/s^2, IMU frame],
+    `contact_plan` (abstract ContactPlan: .anchor_W (3,) and .contacts, see INTERFACES.md).
+    Outputs: `estimated_centroidal_state` (12,) [c m, base rpy rad, v_c m/s, omega_W rad/s],
+    `estimated_configuration` (nq,) and `estimated_velocity` (nv,) (Pinocchio convention),
+    `estimator_status` (3,) [held: 1 while inputs are non-finite and the last valid estimate is
+    output, count of rejected samples, 1 once the EKF is initialized].
+    The EKF state [R_WI, b_g, P] and the last valid estimate live in the discrete state; the
+    outputs are computed from it and the current encoders (no extra tick of latency on them).
+    """
+
+    def __init__(
+        self,
+        config: StateEstimatorConfig | None = None,
+        *,
+        kinematics: RobotKinematics | None = None,
+        q_initial: np.ndarray | None = None,
+    ) -> None:
+        super().__init__()
+        self._config = config or StateEstimatorConfig()
+        self._kin = kinematics or RobotKinematics.jvrc1()
+        self._ekf = ImuOrientationEkf(self._config.ekf)
+        self._base = FloatingBaseEstimator(self._kin)
+        model = self._kin.model
+        n, nq, nv = self._kin.num_joints, model.nq, model.nv
+        if q_initial is None:
+            from mcc_drake.models import jvrc1
+
+            q_initial = jvrc1.initial_configuration()
+        q_initial = np.asarray(q_initial, float)
+        # State layout: [ekf (48) | q (nq) | v (nv) | x (12) | invalid count | initialized].
+        self._i_q = ImuOrientationEkf.VECTOR_SIZE
+        self._i_v = self._i_q + nq
+        self._i_x = self._i_v + nv
+        self._i_count = self._i_x + 12
+        self._i_init = self._i_count + 1
+        _, R_WB0 = self._kin.base_pose(q_initial)
+        x0 = np.concatenate(
+            (self._ekf.to_vector(), q_initial, np.zeros(nv), np.zeros(12), [0.0, 0.0])
+        )
+        x0[:9] = (R_WB0 @ self._kin.R_BI).ravel()
+        self._state = self.DeclareDiscreteState(x0)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._config.period, 0.0, self._update)
+
+        self.joint_positions_input = self.DeclareVectorInputPort("joint_positions", n)
+        self.joint_velocities_input = self.DeclareVectorInputPort("joint_velocities", n)
+        self.imu_input = self.DeclareVectorInputPort("imu", 10)
+        self.contact_plan_input = self.DeclareAbstractInputPort(
+            "contact_plan", AbstractValue.Make(None)
+        )
+        self._estimate_cache = self.DeclareCacheEntry(
+            "estimate",
+            ValueProducer(
+                allocate=AbstractValue.Make((None, True)).Clone, calc=self._calc_estimate
+            ),
+            prerequisites_of_calc={self.all_sources_ticket()},
+        )
+        self.estimated_centroidal_state_output = self.DeclareVectorOutputPort(
+            "estimated_centroidal_state",
+            12,
+            self._calc_centroidal_state,
+            prerequisites_of_calc={self._estimate_cache.ticket()},
+        )
+        self.estimated_configuration_output = self.DeclareVectorOutputPort(
+            "estimated_configuration",
+            nq,
+            self._calc_configuration,
+            prerequisites_of_calc={self._estimate_cache.ticket()},
+        )
+        self.estimated_velocity_output = self.DeclareVectorOutputPort(
+            "estimated_velocity",
+            nv,
+            self._calc_velocity,
+            prerequisites_of_calc={self._estimate_cache.ticket()},
+        )
+        self.estimator_status_output = self.DeclareVectorOutputPort(
+            "estimator_status",
+            STATUS_SIZE,
+            self._calc_status,
+            prerequisites_of_calc={self._estimate_cache.ticket()},
+        )
+
+    def kinematics(self) -> RobotKinematics:
+        return self._kin
+
+    # -- computation -----------------------------------------------------------------------
+    def _read_inputs(self, context):
+        joints = self.joint_positions_input.Eval(context)
+        rates = self.joint_velocities_input.Eval(context)
+        imu = self.imu_input.Eval(context)
+        plan = self.contact_plan_input.Eval(context)
+        contacts = list(getattr(plan, "contacts", []) or [])
+        anchor_W = getattr(plan, "anchor_W", None)
+        if anchor_W is None:
+            anchor_W = planned_anchor(contacts)
+        valid = bool(np.isfinite(joints).all() and np.isfinite(rates).all())
+        valid = valid and bool(np.isfinite(imu[4:10]).all())
+        if anchor_W is not None:
+            anchor_W = np.asarray(anchor_W, float)
+            valid = valid and bool(np.isfinite(anchor_W).all())
+        return joints, rates, imu, contacts, anchor_W, valid
+
+    def _estimate(self, x_state, joints, rates, imu, contacts, anchor_W) -> BaseEstimate:
+        kin = self._kin
+        if x_state[self._i_init] > 0.5:
+            self._ekf.load_vector(x_state[: self._i_q])
+            R_WI = self._ekf.R_WI
+        else:
+            self._ekf.reset(tilt_from_accel(imu[7:10]))
+            R_WI = self._ekf.R_WI
+        omega_I = self._ekf.angular_velocity_I(imu[4:7])
+        R_WB = R_WI @ kin.R_BI.T
+        omega_B = kin.R_BI @ omega_I
+        p_WB_last = x_state[self._i_q : self._i_q + 3]
+        return self._base.estimate(
+            joints, rates, R_WB, omega_B, anchor_W, anchor_points(contacts), p_WB_last
+        )
+
+    def _held(self, x_state) -> BaseEstimate:
+        return BaseEstimate(
+            q=x_state[self._i_q : self._i_v].copy(),
+            v=x_state[self._i_v : self._i_x].copy(),
+            x=x_state[self._i_x : self._i_count].copy(),
+        )
+
+    def _calc_estimate(self, context, value) -> None:
+        x_state = context.get_discrete_state(self._state).get_value()
+        joints, rates, imu, contacts, anchor_W, valid = self._read_inputs(context)
+        if valid:
+            estimate = self._estimate(x_state, joints, rates, imu, contacts, anchor_W)
+        else:
+            estimate = self._held(x_state)
+        value.set_value((estimate, not valid))
+
+    def _update(self, context, discrete_state) -> None:
+        x_state = np.array(context.get_discrete_state(self._state).get_value())
+        joints, rates, imu, contacts, anchor_W, valid = self._read_inputs(context)
+        if not valid:
+            x_state[self._i_count] += 1.0
+            discrete_state.get_mutable_vector(self._state).set_value(x_state)
+            return
+        if x_state[self._i_init] > 0.5:
+            self._ekf.load_vector(x_state[: self._i_q])
+            self._ekf.predict(imu[4:7], self._config.period)
+            self._ekf.update(imu[7:10])
+        else:
+            self._ekf.reset(tilt_from_accel(imu[7:10]))
+            x_state[self._i_init] = 1.0
+        x_state[: self._i_q] = self._ekf.to_vector()
+        estimate = self._estimate(x_state, joints, rates, imu, contacts, anchor_W)
+        x_state[self._i_q : self._i_v] = estimate.q
+        x_state[self._i_v : self._i_x] = estimate.v
+        x_state[self._i_x : self._i_count] = estimate.x
+        discrete_state.get_mutable_vector(self._state).set_value(x_state)
+
+    # -- outputs ---------------------------------------------------------------------------
+    def _calc_centroidal_state(self, context, output: BasicVector) -> None:
+        estimate, _ = self._estimate_cache.Eval(context)
+        output.SetFromVector(estimate.x)
+
+    def _calc_configuration(self, context, output: BasicVector) -> None:
+        estimate, _ = self._estimate_cache.Eval(context)
+        output.SetFromVector(estimate.q)
+
+    def _calc_velocity(self, context, output: BasicVector) -> None:
+        estimate, _ = self._estimate_cache.Eval(context)
+        output.SetFromVector(estimate.v)
+
+    def _calc_status(self, context, output: BasicVector) -> None:
+        _, held = self._estimate_cache.Eval(context)
+        x_state = context.get_discrete_state(self._state).get_value()
+        output.SetFromVector([float(held), x_state[self._i_count], x_state[self._i_init]])

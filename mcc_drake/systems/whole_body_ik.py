@@ -1,0 +1,154 @@
+"""WholeBodyIK: kinematic targets -> joint position command theta^c (METHOD.md §8)."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from mcc_drake.control.ik import (
+    IkTargets,
+    LimbTask,
+    WholeBodyIk,
+    WholeBodyIkConfig,
+    reanchor_base,
+)
+from mcc_drake.control.kinematics import RobotKinematics
+from mcc_drake.control.so3 import rpy_to_matrix
+from mcc_drake.errors import ConfigError
+
+# ik_info layout: com error (3) [m], base rotation error (3) [rad], max limb position error [m],
+# max limb rotation error [rad], joints at a bound, held (1 while inputs are non-finite),
+# count of rejected ticks.
+IK_INFO_SIZE = 11
+
+
+def _finite(a) -> bool:
+    return bool(np.isfinite(np.asarray(a, float)).all())
+
+
+def limb_tasks(compliance_poses, contact_plan, known_limbs) -> dict[str, LimbTask] | None:
+    """Contact limbs at their compliance poses; other planned limbs at their plan targets
+    (swing limbs with their velocity feed-forward). None if a target is non-finite."""
+    tasks: dict[str, LimbTask] = {}
+    for limb, X_WL in (compliance_poses or {}).items():
+        tasks[limb] = LimbTask(np.asarray(X_WL, float), None, True)
+    targets = getattr(contact_plan, "limb_targets", None) or {}
+    for limb, target in targets.items():
+        if limb in tasks:
+            continue
+        V_WL = None if bool(target.in_contact) else np.asarray(target.V_WL, float)
+        tasks[limb] = LimbTask(np.asarray(target.X_WL, float), V_WL, bool(target.in_contact))
+    for limb, task in tasks.items():
+        if limb not in known_limbs:
+            raise ConfigError(f"WholeBodyIK: unknown limb {limb!r}; known: {sorted(known_limbs)}")
+        if not _finite(task.X_WC) or (task.V_WC is not None and not _finite(task.V_WC)):
+            return None
+    return tasks
+
+
+class WholeBodyIK(LeafSystem):
+    """Velocity-based whole-body IK, integrating the commanded configuration q^c each tick.
+
+    Inputs: `desired_centroidal_state` (12,) [c m, base rpy rad, v_c m/s, omega_W rad/s] (x^d),
+    `compliance_poses` (abstract dict limb -> X_WL (4,4), contact limbs' targets),
+    `contact_plan` (abstract ContactPlan; .limb_targets limb -> LimbTarget(X_WL, V_WL, A_WL,
+    in_contact)), `estimated_configuration` (nq,) Pinocchio q (first tick: q^c starts there;
+    then the base of q^c floats, optionally re-anchored by `base_reanchor_gain`).
+    Outputs: `joint_position_command` (n,) [rad] JOINT_NAMES order, always within the URDF
+    limits and finite (non-finite inputs hold the last command); `ik_info` (IK_INFO_SIZE,).
+    State: q^c (nq) | initialized | ik_info. Outputs read the state (a zero-order hold).
+    """
+
+    def __init__(
+        self,
+        config: WholeBodyIkConfig | None = None,
+        *,
+        kinematics: RobotKinematics | None = None,
+        q_initial: np.ndarray | None = None,
+    ) -> None:
+        super().__init__()
+        self._config = config or WholeBodyIkConfig()
+        self._kin = kinematics or RobotKinematics.jvrc1()
+        if q_initial is None:
+            from mcc_drake.models import jvrc1
+
+            q_initial = jvrc1.initial_configuration()
+        q_initial = np.asarray(q_initial, float)
+        self._ik = WholeBodyIk(self._kin, self._kin.joints(q_initial), self._config)
+        nq, n = self._kin.model.nq, self._kin.num_joints
+        self._nq = nq
+        x0 = np.concatenate((self._ik.clamp_to_limits(q_initial), [0.0], np.zeros(IK_INFO_SIZE)))
+        self._state = self.DeclareDiscreteState(x0)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._config.period, 0.0, self._update)
+
+        self.desired_centroidal_state_input = self.DeclareVectorInputPort(
+            "desired_centroidal_state", 12
+        )
+        self.compliance_poses_input = self.DeclareAbstractInputPort(
+            "compliance_poses", AbstractValue.Make({})
+        )
+        self.contact_plan_input = self.DeclareAbstractInputPort(
+            "contact_plan", AbstractValue.Make(None)
+        )
+        self.estimated_configuration_input = self.DeclareVectorInputPort(
+            "estimated_configuration", nq
+        )
+        self.joint_position_command_output = self.DeclareVectorOutputPort(
+            "joint_position_command",
+            n,
+            self._calc_command,
+            prerequisites_of_calc={self.xd_ticket()},
+        )
+        self.ik_info_output = self.DeclareVectorOutputPort(
+            "ik_info", IK_INFO_SIZE, self._calc_info, prerequisites_of_calc={self.xd_ticket()}
+        )
+
+    def kinematics(self) -> RobotKinematics:
+        return self._kin
+
+    def _update(self, context, discrete_state) -> None:
+        x = np.array(context.get_discrete_state(self._state).get_value())
+        q_c, info = x[: self._nq], x[self._nq + 1 :]
+        x_d = self.desired_centroidal_state_input.Eval(context)
+        q_est = self.estimated_configuration_input.Eval(context)
+        tasks = limb_tasks(
+            self.compliance_poses_input.Eval(context),
+            self.contact_plan_input.Eval(context),
+            self._kin.limb_frame_id,
+        )
+        if tasks is None or not (_finite(x_d) and _finite(q_est)):
+            info[9] = 1.0
+            info[10] += 1.0
+            discrete_state.get_mutable_vector(self._state).set_value(x)
+            return
+        if x[self._nq] < 0.5:
+            q_c = self._ik.clamp_to_limits(q_est)
+            x[self._nq] = 1.0
+        else:
+            q_c = reanchor_base(self._kin, q_c, q_est, self._config.base_reanchor_gain)
+        targets = IkTargets(
+            com_W=x_d[:3],
+            R_WB=rpy_to_matrix(x_d[3:6]),
+            com_velocity_W=x_d[6:9],
+            omega_W=x_d[9:12],
+            limbs=tasks,
+        )
+        result = self._ik.solve(q_c, targets)
+        x[: self._nq] = result.q_next
+        info[:3] = result.com_error
+        info[3:6] = result.base_rotation_error
+        limb_errors = list(result.limb_errors.values())
+        info[6] = max((np.linalg.norm(e[3:]) for e in limb_errors), default=0.0)
+        info[7] = max((np.linalg.norm(e[:3]) for e in limb_errors), default=0.0)
+        info[8] = result.active_bounds
+        info[9] = 0.0
+        discrete_state.get_mutable_vector(self._state).set_value(x)
+
+    def _calc_command(self, context, output: BasicVector) -> None:
+        x = context.get_discrete_state(self._state).get_value()
+        output.SetFromVector(self._kin.joints(x[: self._nq]))
+
+    def _calc_info(self, context, output: BasicVector) -> None:
+        x = context.get_discrete_state(self._state).get_value()
+        output.SetFromVector(x[self._nq + 1 :])

@@ -1,0 +1,123 @@
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+from pydrake.systems.analysis import Simulator
+
+from mcc_drake.control.estimation import GRAVITY, planned_anchor
+from mcc_drake.control.so3 import rpy_to_matrix
+from mcc_drake.models import jvrc1
+from mcc_drake.systems.state_estimator import StateEstimator, StateEstimatorConfig
+
+
+@dataclass
+class Constraint:
+    vertices_W: np.ndarray
+
+
+@dataclass
+class Contact:
+    limb: str
+    constraint: Constraint
+    weight: float
+    X_WC: np.ndarray
+
+
+@dataclass
+class Plan:
+    contacts: list = field(default_factory=list)
+    anchor_W: np.ndarray | None = None
+
+
+@pytest.fixture(scope="module")
+def estimator():
+    return StateEstimator()
+
+
+def truth(estimator, p_WB, rpy):
+    kin = estimator.kinematics()
+    joints = jvrc1.initial_joint_vector()
+    q = kin.configuration(p_WB, rpy_to_matrix(rpy), joints)
+    kin.update(q)
+    contacts = []
+    for foot in ("left_foot", "right_foot"):
+        X_WC = kin.limb_pose(foot).copy()
+        corners = np.array([[0.1, 0.04, 0], [-0.1, 0.04, 0], [-0.1, -0.04, 0], [0.1, -0.04, 0]])
+        contacts.append(
+            Contact(foot, Constraint(corners @ X_WC[:3, :3].T + X_WC[:3, 3]), 1.0, X_WC)
+        )
+    plan = Plan(contacts, planned_anchor(contacts))
+    R_WI = rpy_to_matrix(rpy) @ kin.R_BI
+    imu = np.concatenate(([1.0, 0.0, 0.0, 0.0], np.zeros(3), R_WI.T @ [0.0, 0.0, GRAVITY]))
+    return q, joints, imu, plan, kin.com()
+
+
+def fix(estimator, context, joints, imu, plan):
+    estimator.joint_positions_input.FixValue(context, joints)
+    estimator.joint_velocities_input.FixValue(context, np.zeros_like(joints))
+    estimator.imu_input.FixValue(context, imu)
+    estimator.contact_plan_input.FixValue(context, AbstractValue.Make(plan))
+
+
+def test_ports_and_sizes(estimator):
+    assert estimator.get_input_port(0).get_name() == "joint_positions"
+    assert estimator.estimated_centroidal_state_output.size() == 12
+    assert estimator.estimated_configuration_output.size() == 39
+    assert estimator.estimated_velocity_output.size() == 38
+    assert estimator.estimator_status_output.get_name() == "estimator_status"
+
+
+def test_standing_still_recovers_base_and_com(estimator):
+    rpy = np.array([0.05, -0.08, 0.0])
+    q, joints, imu, plan, com = truth(estimator, np.array([0.1, -0.2, 0.85]), rpy)
+    context = estimator.CreateDefaultContext()
+    fix(estimator, context, joints, imu, plan)
+    simulator = Simulator(estimator, context)
+    simulator.AdvanceTo(0.5)
+    x = estimator.estimated_centroidal_state_output.Eval(context)
+    q_est = estimator.estimated_configuration_output.Eval(context)
+    np.testing.assert_allclose(q_est[:3], q[:3], atol=1e-6)
+    np.testing.assert_allclose(x[:3], com, atol=1e-6)
+    np.testing.assert_allclose(x[3:6], rpy, atol=1e-6)
+    np.testing.assert_allclose(x[6:], 0.0, atol=1e-9)
+    np.testing.assert_allclose(estimator.estimator_status_output.Eval(context), [0, 0, 1])
+
+
+def test_before_the_first_update_the_tilt_comes_from_the_accelerometer(estimator):
+    rpy = np.array([0.1, 0.05, 0.0])
+    _, joints, imu, plan, com = truth(estimator, np.array([0.0, 0.0, 0.8]), rpy)
+    context = estimator.CreateDefaultContext()
+    fix(estimator, context, joints, imu, plan)
+    x = estimator.estimated_centroidal_state_output.Eval(context)
+    np.testing.assert_allclose(x[3:6], rpy, atol=1e-9)
+    np.testing.assert_allclose(x[:3], com, atol=1e-9)
+
+
+def test_nan_sensor_data_holds_the_last_estimate_and_is_flagged(estimator):
+    _, joints, imu, plan, _ = truth(estimator, np.array([0.0, 0.0, 0.8]), np.zeros(3))
+    context = estimator.CreateDefaultContext()
+    fix(estimator, context, joints, imu, plan)
+    simulator = Simulator(estimator, context)
+    simulator.AdvanceTo(0.1)
+    x_good = estimator.estimated_centroidal_state_output.Eval(context).copy()
+    bad_imu = imu.copy()
+    bad_imu[5] = np.nan
+    estimator.imu_input.FixValue(context, bad_imu)
+    bad_joints = joints.copy()
+    bad_joints[3] = np.nan
+    estimator.joint_positions_input.FixValue(context, bad_joints)
+    simulator.AdvanceTo(0.2)
+    x = estimator.estimated_centroidal_state_output.Eval(context)
+    np.testing.assert_array_equal(x, x_good)
+    assert np.isfinite(estimator.estimated_configuration_output.Eval(context)).all()
+    status = estimator.estimator_status_output.Eval(context)
+    assert status[0] == 1.0 and status[1] >= 19
+    fix(estimator, context, joints, imu, plan)
+    simulator.AdvanceTo(0.25)
+    assert estimator.estimator_status_output.Eval(context)[0] == 0.0
+
+
+def test_config_rejects_a_bad_period():
+    with pytest.raises(ValueError, match="period"):
+        StateEstimatorConfig(period=0.0)

@@ -1,0 +1,107 @@
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+from pydrake.systems.analysis import Simulator
+
+from mcc_drake.errors import ConfigError
+from mcc_drake.models import jvrc1
+from mcc_drake.systems.whole_body_ik import IK_INFO_SIZE, WholeBodyIK
+
+
+@dataclass
+class LimbTarget:
+    X_WL: np.ndarray
+    V_WL: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    A_WL: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    in_contact: bool = True
+
+
+@dataclass
+class Plan:
+    limb_targets: dict = field(default_factory=dict)
+
+
+@pytest.fixture(scope="module")
+def ik():
+    return WholeBodyIK()
+
+
+def setup(ik, com_offset=(0.0, 0.0, 0.0), swing=None):
+    kin = ik.kinematics()
+    q = jvrc1.initial_configuration()
+    kin.update(q)
+    feet = {f: kin.limb_pose(f).copy() for f in ("left_foot", "right_foot")}
+    x_d = np.zeros(12)
+    x_d[:3] = kin.com() + np.asarray(com_offset)
+    context = ik.CreateDefaultContext()
+    ik.desired_centroidal_state_input.FixValue(context, x_d)
+    compliance = {f: X for f, X in feet.items() if f != swing}
+    ik.compliance_poses_input.FixValue(context, AbstractValue.Make(compliance))
+    targets = {f: LimbTarget(X, in_contact=f != swing) for f, X in feet.items()}
+    ik.contact_plan_input.FixValue(context, AbstractValue.Make(Plan(targets)))
+    ik.estimated_configuration_input.FixValue(context, q)
+    return context, x_d, feet, q
+
+
+def test_ports(ik):
+    assert ik.joint_position_command_output.get_name() == "joint_position_command"
+    assert ik.joint_position_command_output.size() == jvrc1.NUM_JOINTS
+    assert ik.ik_info_output.size() == IK_INFO_SIZE
+    names = [ik.get_input_port(i).get_name() for i in range(ik.num_input_ports())]
+    assert names == [
+        "desired_centroidal_state",
+        "compliance_poses",
+        "contact_plan",
+        "estimated_configuration",
+    ]
+
+
+def test_com_moves_to_its_target_with_the_feet_held(ik):
+    context, _, _, _ = setup(ik, com_offset=np.array([0.02, 0.03, -0.03]))
+    Simulator(ik, context).AdvanceTo(0.5)
+    info = ik.ik_info_output.Eval(context)
+    assert np.linalg.norm(info[:3]) < 2e-3
+    assert info[6] < 1e-4 and info[7] < 1e-3
+    command = ik.joint_position_command_output.Eval(context)
+    kin = ik.kinematics()
+    assert np.all(command >= kin.joint_lower) and np.all(command <= kin.joint_upper)
+
+
+def test_swing_foot_follows_its_plan_target(ik):
+    context, x_d, feet, _ = setup(ik, com_offset=np.array([0.0, 0.08, 0.0]), swing="right_foot")
+    X = feet["right_foot"].copy()
+    X[:3, 3] += [0.05, 0.0, 0.05]
+    plan = Plan(
+        {"left_foot": LimbTarget(feet["left_foot"]), "right_foot": LimbTarget(X, in_contact=False)}
+    )
+    ik.contact_plan_input.FixValue(context, AbstractValue.Make(plan))
+    Simulator(ik, context).AdvanceTo(0.5)
+    assert ik.ik_info_output.Eval(context)[6] < 2e-3
+
+
+def test_nan_input_holds_the_last_command(ik):
+    context, x_d, _, _ = setup(ik, com_offset=np.array([0.02, 0.0, 0.0]))
+    simulator = Simulator(ik, context)
+    simulator.AdvanceTo(0.1)
+    held = ik.joint_position_command_output.Eval(context).copy()
+    bad = x_d.copy()
+    bad[1] = np.nan
+    ik.desired_centroidal_state_input.FixValue(context, bad)
+    simulator.AdvanceTo(0.2)
+    np.testing.assert_array_equal(ik.joint_position_command_output.Eval(context), held)
+    info = ik.ik_info_output.Eval(context)
+    assert info[9] == 1.0 and info[10] >= 19
+    ik.desired_centroidal_state_input.FixValue(context, x_d)
+    bad_pose = np.full((4, 4), np.nan)
+    ik.compliance_poses_input.FixValue(context, AbstractValue.Make({"left_foot": bad_pose}))
+    simulator.AdvanceTo(0.25)
+    np.testing.assert_array_equal(ik.joint_position_command_output.Eval(context), held)
+
+
+def test_unknown_limb_is_rejected(ik):
+    context, _, feet, _ = setup(ik)
+    ik.compliance_poses_input.FixValue(context, AbstractValue.Make({"tail": np.eye(4)}))
+    with pytest.raises(ConfigError, match="tail"):
+        Simulator(ik, context).AdvanceTo(0.01)
