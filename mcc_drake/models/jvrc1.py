@@ -284,3 +284,24 @@ def _cached_initial_configuration() -> np.ndarray:
     soles = [data.oMf[model.getFrameId(limb)].translation for limb in ("left_foot", "right_foot")]
     q[:3] -= 0.5 * (soles[0] + soles[1])
     return q
+
+
+def collision_links() -> list[str]:
+    """Links carrying collision primitives, in COLLISION_PRIMITIVES order (no repeats)."""
+    return list(dict.fromkeys(p.link for p in COLLISION_PRIMITIVES))
+
+
+def collision_exclusions() -> list[tuple[str, str]]:
+    """Pairs of links that must never collide: each collision link and its nearest ancestor
+    that carries collision geometry (adjacent along the chain, e.g. thigh-pelvis through the
+    geometry-less hip pitch/roll links). Applied identically in MuJoCo and Drake."""
+    tree = model_tree()
+    with_geometry = set(collision_links())
+    pairs = []
+    for link in collision_links():
+        joint = tree.parent_joint(link)
+        while joint is not None and joint.parent not in with_geometry:
+            joint = tree.parent_joint(joint.parent)
+        if joint is not None:
+            pairs.append((joint.parent, link))
+    return pairs
