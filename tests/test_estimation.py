@@ -94,6 +94,7 @@ def test_ekf_tracks_a_moving_imu():
         errors.append(tilt_error(R_next, ekf.R_WI))
         R = R_next
     assert max(errors[10:]) < 0.02  # after 5 s
+    np.testing.assert_allclose(ekf.R_WI @ ekf.R_WI.T, np.eye(3), atol=1e-12)
     np.testing.assert_allclose(ekf.gyro_bias[:2], bias[:2], atol=5e-3)
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 
 from mcc_drake.control.kinematics import RobotKinematics
 from mcc_drake.control.so3 import exp_so3, matrix_to_rpy, skew
@@ -113,7 +114,7 @@ class ImuOrientationEkf:
     def predict(self, gyro_I: np.ndarray, dt: float) -> None:
         """Propagate over dt [s] with the gyro reading gyro_I (3,) [rad/s], IMU frame."""
         c = self.config
-        dR = exp_so3(self.angular_velocity_I(gyro_I) * dt)
+        dR = pin.exp3(self.angular_velocity_I(gyro_I) * dt)
         self.R_WI = self.R_WI @ dR
         # Error dynamics: d_theta' = -[omega]x d_theta - d_b - n_g,  d_b' = n_b.
         F = np.eye(6)
@@ -121,7 +122,6 @@ class ImuOrientationEkf:
         F[:3, 3:] = -dt * np.eye(3)
         Q = np.diag([c.gyro_noise_density**2 * dt] * 3 + [c.gyro_bias_random_walk**2 * dt] * 3)
         self.P = F @ self.P @ F.T + Q
-        self._orthonormalize()
 
     def update(self, accel_I: np.ndarray) -> bool:
         """Gravity-direction update with the specific force accel_I (3,) [m/s^2], IMU frame.
@@ -140,7 +140,7 @@ class ImuOrientationEkf:
         S = H @ self.P @ H.T + sigma**2 * np.eye(3)
         K = np.linalg.solve(S, H @ self.P).T
         dx = K @ (z_meas - z_pred)
-        self.R_WI = self.R_WI @ exp_so3(dx[:3])
+        self.R_WI = self.R_WI @ pin.exp3(dx[:3])
         self.gyro_bias = self.gyro_bias + dx[3:]
         I_KH = np.eye(6) - K @ H
         self.P = I_KH @ self.P @ I_KH.T + sigma**2 * K @ K.T  # Joseph form keeps P symmetric
@@ -148,8 +148,8 @@ class ImuOrientationEkf:
         return True
 
     def _orthonormalize(self) -> None:
-        U, _, Vt = np.linalg.svd(self.R_WI)
-        self.R_WI = U @ Vt
+        # One Newton step toward the nearest rotation: enough for the 1e-16 drift per tick.
+        self.R_WI = 0.5 * self.R_WI @ (3.0 * np.eye(3) - self.R_WI.T @ self.R_WI)
 
 
 # -- anchor point ---------------------------------------------------------------------------
@@ -179,7 +179,7 @@ def anchor_points(contacts) -> list[AnchorPoint]:
         if X_WC is None:
             p_C = np.zeros(3)
         else:
-            centroid_W = np.mean(np.asarray(contact.constraint.vertices_W, float), axis=0)
+            centroid_W = np.asarray(contact.constraint.vertices_W, float).mean(axis=0)
             X_WC = np.asarray(X_WC, float)
             p_C = X_WC[:3, :3].T @ (centroid_W - X_WC[:3, 3])
         points.append(AnchorPoint(contact.limb, p_C, weight))
@@ -192,7 +192,7 @@ def planned_anchor(contacts) -> np.ndarray | None:
     for contact in contacts:
         weight = float(contact.weight)
         if weight > 0.0:
-            acc += weight * np.mean(np.asarray(contact.constraint.vertices_W, float), axis=0)
+            acc += weight * np.asarray(contact.constraint.vertices_W, float).mean(axis=0)
             total += weight
     return acc / total if total > 0.0 else None
 
@@ -207,10 +207,10 @@ def kinematic_anchor(
     for point in points:
         X_WC = kin.limb_pose(point.limb)
         r_W = X_WC[:3, :3] @ point.p_C
-        J = kin.limb_jacobian(point.limb)  # [omega; v] of the frame origin
+        J = kin.frame_jacobian_pinocchio_order(point.limb)  # [v; omega] of the frame origin
         w = point.weight / total
         p_WA += w * (X_WC[:3, 3] + r_W)
-        J_A += w * (J[3:] - skew(r_W) @ J[:3])
+        J_A += w * (J[:3] - skew(r_W) @ J[3:])  # v_point = v_origin + omega x r
     return p_WA, J_A
 
 

@@ -27,7 +27,6 @@ import numpy as np
 import pinocchio as pin
 
 from mcc_drake.control.kinematics import RobotKinematics
-from mcc_drake.control.so3 import log_so3
 from mcc_drake.errors import ConfigError
 
 
@@ -148,10 +147,12 @@ def solve_box_qp(
     +-inf). Primal active set: clamp the violated variables, release those whose multiplier has
     the wrong sign, re-solve the free block. Returns (x, number of active bounds); x is always
     clipped into the box, so the bounds hold even if the iteration cap is hit."""
-    n = g.size
-    at_lower = np.zeros(n, bool)
-    at_upper = np.zeros(n, bool)
-    x = np.zeros(n)
+    x = np.linalg.solve(H, g)
+    if np.all(x >= lower) and np.all(x <= upper):
+        return x, 0
+    # Warm start of the active set: the bounds the unconstrained minimum violates.
+    at_lower = x < lower
+    at_upper = x > upper
     for _ in range(max_iterations):
         active = at_lower | at_upper
         free = ~active
@@ -177,7 +178,8 @@ def solve_box_qp(
 
 def pose_error(X_target: np.ndarray, X: np.ndarray) -> np.ndarray:
     """[log(R_t R^T); p_t - p] (6,) in world axes [rad; m]."""
-    return np.concatenate((log_so3(X_target[:3, :3] @ X[:3, :3].T), X_target[:3, 3] - X[:3, 3]))
+    rotation = pin.log3(X_target[:3, :3] @ X[:3, :3].T)
+    return np.concatenate((rotation, X_target[:3, 3] - X[:3, 3]))
 
 
 class WholeBodyIk:
@@ -206,27 +208,41 @@ class WholeBodyIk:
         dt = c.period
         kin.update(q)
         nv = kin.model.nv
-        rows, rhs = [], []
+        A, b, com_error, base_error, limb_errors = self._tasks(q, targets)
+        H = A.T @ A
+        g = A.T @ b
+        iv = kin.joint_v_index
+        joints = q[kin.joint_q_index]
+        H[np.diag_indices(nv)] += c.damping
+        H[iv, iv] += c.posture_weight
+        g[iv] += c.posture_weight * c.posture_gain / dt * (self.q_posture - joints)
+        lower, upper = self._bounds(joints)
+        v, active = solve_box_qp(H, g, lower, upper, c.max_iterations)
+        q_next = self.clamp_to_limits(pin.integrate(kin.model, q, v * dt))
+        return IkResult(q_next, v, com_error, base_error, limb_errors, active)
 
-        def add(J, target, weight):
-            s = np.sqrt(weight)
-            rows.append(s * J)
-            rhs.append(s * target)
-
+    def _tasks(self, q: np.ndarray, targets: IkTargets):
+        """Weighted task rows A (m, nv), b (m,) and the task errors; kin.update(q) called."""
+        c, kin = self.config, self.kin
+        dt = c.period
+        A = np.zeros((6 + 6 * len(targets.limbs), kin.model.nv))
+        b = np.zeros(A.shape[0])
+        sqrt_w = np.zeros(A.shape[0])
         com_error = np.zeros(3)
         if targets.com_W is not None:
             com_error = np.asarray(targets.com_W, float) - kin.com()
-            v_com = targets.com_velocity_W + c.com_gain / dt * com_error
-            add(kin.com_jacobian(), v_com, c.com_weight)
-
+            A[0:3] = kin.com_jacobian()
+            b[0:3] = targets.com_velocity_W + c.com_gain / dt * com_error
+            sqrt_w[0:3] = np.sqrt(c.com_weight)
         base_error = np.zeros(3)
         if targets.R_WB is not None:
             _, R_WB = kin.base_pose(q)
-            base_error = log_so3(np.asarray(targets.R_WB, float) @ R_WB.T)
-            omega = targets.omega_W + c.base_orientation_gain / dt * base_error
-            add(kin.base_rotation_jacobian(R_WB), omega, c.base_orientation_weight)
-
+            base_error = pin.log3(np.asarray(targets.R_WB, float) @ R_WB.T)
+            A[3:6, 3:6] = R_WB  # omega_W = R_WB omega_B
+            b[3:6] = targets.omega_W + c.base_orientation_gain / dt * base_error
+            sqrt_w[3:6] = np.sqrt(c.base_orientation_weight)
         limb_errors = {}
+        r = 6
         for limb, task in targets.limbs.items():
             error = pose_error(np.asarray(task.X_WC, float), kin.limb_pose(limb))
             limb_errors[limb] = error
@@ -238,22 +254,18 @@ class WholeBodyIk:
             target = gain / dt * error
             if task.V_WC is not None:
                 target = target + task.V_WC
-            J = kin.limb_jacobian(limb)
-            add(J[:3], target[:3], w_rot)
-            add(J[3:], target[3:], w_pos)
+            # Pinocchio's frame Jacobian rows are [v; omega]: swap the Drake-ordered target.
+            A[r : r + 6] = kin.frame_jacobian_pinocchio_order(limb)
+            b[r : r + 3], b[r + 3 : r + 6] = target[3:], target[:3]
+            sqrt_w[r : r + 3], sqrt_w[r + 3 : r + 6] = np.sqrt(w_pos), np.sqrt(w_rot)
+            r += 6
+        A *= sqrt_w[:, None]
+        b *= sqrt_w
+        return A, b, com_error, base_error, limb_errors
 
-        if rows:
-            A = np.vstack(rows)
-            H = A.T @ A
-            g = A.T @ np.concatenate(rhs)
-        else:
-            H, g = np.zeros((nv, nv)), np.zeros(nv)
-        iv = kin.joint_v_index
-        joints = q[kin.joint_q_index]
-        H[np.diag_indices(nv)] += c.damping
-        H[iv, iv] += c.posture_weight
-        g[iv] += c.posture_weight * c.posture_gain / dt * (self.q_posture - joints)
-
+    def _bounds(self, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Box on v (nv,): joint rates within velocity limits and keeping q + qdot dt in range."""
+        dt, nv, iv = self.config.period, self.kin.model.nv, self.kin.joint_v_index
         lower = np.full(nv, -np.inf)
         upper = np.full(nv, np.inf)
         lo = np.maximum(-self._qdot_max, (self._q_min - joints) / dt)
@@ -261,10 +273,7 @@ class WholeBodyIk:
         # Outside the (tightened) range already: move back in, never further out.
         lower[iv] = np.minimum(lo, np.maximum(hi, 0.0))
         upper[iv] = np.maximum(hi, np.minimum(lo, 0.0))
-        v, active = solve_box_qp(H, g, lower, upper, c.max_iterations)
-
-        q_next = self.clamp_to_limits(pin.integrate(kin.model, q, v * dt))
-        return IkResult(q_next, v, com_error, base_error, limb_errors, active)
+        return lower, upper
 
 
 def reanchor_base(

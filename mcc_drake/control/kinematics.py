@@ -145,6 +145,12 @@ class RobotKinematics:
         )
         return np.vstack((J[3:], J[:3]))
 
+    def frame_jacobian_pinocchio_order(self, limb: str) -> np.ndarray:
+        """(6, nv) Jacobian of the contact frame's [v_W; omega_W] (Pinocchio order, world axes)."""
+        return pin.getFrameJacobian(
+            self.model, self.data, self.limb_frame_id[limb], pin.LOCAL_WORLD_ALIGNED
+        )
+
     def base_rotation_jacobian(self, R_WB: np.ndarray) -> np.ndarray:
         """(3, nv) Jacobian of the base angular velocity in world axes: omega_W = R_WB omega_B."""
         J = np.zeros((3, self.model.nv))

@@ -189,10 +189,13 @@ class StateEstimator(LeafSystem):
             self._ekf.reset(tilt_from_accel(imu[7:10]))
             x_state[self._i_init] = 1.0
         x_state[: self._i_q] = self._ekf.to_vector()
-        estimate = self._estimate(x_state, joints, rates, imu, contacts, anchor_W)
-        x_state[self._i_q : self._i_v] = estimate.q
-        x_state[self._i_v : self._i_x] = estimate.v
-        x_state[self._i_x : self._i_count] = estimate.x
+        # The last valid estimate (what the outputs showed at this tick, from the EKF state
+        # before this step): usually already cached since downstream stages evaluated it.
+        estimate, held = self._estimate_cache.Eval(context)
+        if not held:
+            x_state[self._i_q : self._i_v] = estimate.q
+            x_state[self._i_v : self._i_x] = estimate.v
+            x_state[self._i_x : self._i_count] = estimate.x
         discrete_state.get_mutable_vector(self._state).set_value(x_state)
 
     # -- outputs ---------------------------------------------------------------------------
