@@ -66,6 +66,20 @@ def test_rotation_integration_matches_exp_composition():
     np.testing.assert_allclose(dr[:3], axis, atol=1e-12)
 
 
+def test_scalar_rotation_helpers_match_so3():
+    rng = np.random.default_rng(5)
+    for theta in [0.0, 1e-9, 1e-4, 0.3, 2.0, np.pi - 1e-3, np.pi - 1e-7]:
+        for _ in range(5):
+            a = rng.normal(size=3)
+            a *= theta / np.linalg.norm(a)
+            b = rng.normal(size=3) * 0.01
+            np.testing.assert_allclose(D._exp_rows(*a), exp_so3(a), atol=1e-14)
+            R = exp_so3(b) @ exp_so3(a)
+            got = D._compose_rotvec(b, a)
+            np.testing.assert_allclose(exp_so3(got), R, atol=1e-9)
+            assert np.linalg.norm(got) <= np.pi + 1e-12
+
+
 def test_compliance_pose_round_trip():
     rng = np.random.default_rng(1)
     for _ in range(10):

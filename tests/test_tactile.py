@@ -83,6 +83,7 @@ def test_wrench_moves_with_contact_frame_origin():
     p_C, n_C = T.cells_in_frame(X_LC, p, n)
     w_C = T.tactile_wrench(f, p_C, n_C)
     w_L = T.tactile_wrench(f, p, n)
+    np.testing.assert_allclose(T.wrench_matrix(p_C, n_C) @ f, w_C, atol=1e-12)
     R, o = X_LC[:3, :3], X_LC[:3, 3]
     F_L = w_L[3:]
     np.testing.assert_allclose(R @ w_C[3:], F_L, atol=1e-12)

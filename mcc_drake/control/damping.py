@@ -21,11 +21,13 @@ Frames and signs:
 """
 
 import copy
+import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
-from mcc_drake.control.so3 import exp_so3, log_so3
+from mcc_drake.control.so3 import log_so3
 from mcc_drake.errors import ConfigError
 
 
@@ -111,6 +113,10 @@ class LimbDampingGains:
     contact: DampingGains = field(default_factory=DampingGains)
     non_contact: DampingGains = field(default_factory=lambda: copy.deepcopy(NON_CONTACT_GAINS))
 
+    def phase_arrays(self) -> "PhaseGains":
+        """Both phases as arrays (compute once, blend every tick)."""
+        return PhaseGains(self.contact.arrays(), self.non_contact.arrays())
+
 
 def default_limb_gains(limb: str) -> LimbDampingGains:
     """Preset by limb kind: Table II for feet/hands, METHOD.md §6 for tactile limbs."""
@@ -169,7 +175,14 @@ class DampingConfig:
 GainArrays = tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
-def blend_gains(gains: LimbDampingGains, s: float) -> GainArrays:
+class PhaseGains(NamedTuple):
+    """(K_d, K_s, K_f) (6,) diagonals [angular; linear] of the contact and non-contact phases."""
+
+    contact: GainArrays
+    non_contact: GainArrays
+
+
+def blend_gains(gains: LimbDampingGains | PhaseGains, s: float) -> GainArrays:
     """(K_d, K_s, K_f) (6,) each between phases: s = 0 non-contact, s = 1 contact.
 
     What eq. 10 uses are the rate coefficients K_s / K_d and K_f / K_d; they blend linearly
@@ -177,11 +190,13 @@ def blend_gains(gains: LimbDampingGains, s: float) -> GainArrays:
     blended harmonically (its inverse, the admittance, is linear). Blending K_d linearly
     instead would put almost the whole change in the last few percent of a 300 .. 1e4 ramp.
     """
+    if isinstance(gains, LimbDampingGains):
+        gains = gains.phase_arrays()
     if s <= 0.0:
-        return gains.non_contact.arrays()
+        return gains.non_contact
     if s >= 1.0:
-        return gains.contact.arrays()
-    (cd, cs, cf), (nd, ns, nf) = gains.contact.arrays(), gains.non_contact.arrays()
+        return gains.contact
+    (cd, cs, cf), (nd, ns, nf) = gains.contact, gains.non_contact
     K_d = 1.0 / ((1.0 - s) / nd + s / cd)
     a = (1.0 - s) * ns / nd + s * cs / cd
     b = (1.0 - s) * nf / nd + s * cf / cd
@@ -209,6 +224,38 @@ def offset_rate(
     return (-K_s * dr + K_f * (w_meas - w_des)) / K_d
 
 
+def _exp_rows(x: float, y: float, z: float) -> list[list[float]]:
+    """exp([w]x) as nested lists (scalar Rodrigues; the 3-vector hot path of eq. 10 is ~5x
+    faster in plain floats than with numpy, checked against so3.exp_so3 in the tests)."""
+    t2 = x * x + y * y + z * z
+    if t2 < 1e-12:
+        a, b = 1.0 - t2 / 6.0, 0.5 - t2 / 24.0
+    else:
+        t = math.sqrt(t2)
+        a, b = math.sin(t) / t, (1.0 - math.cos(t)) / t2
+    c = 1.0 - b * t2
+    return [
+        [b * x * x + c, b * x * y - a * z, b * x * z + a * y],
+        [b * x * y + a * z, b * y * y + c, b * y * z - a * x],
+        [b * x * z - a * y, b * y * z + a * x, b * z * z + c],
+    ]
+
+
+def _compose_rotvec(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """log(exp(a) exp(b)) (3,) for rotation vectors a, b [rad]."""
+    A, B = _exp_rows(*a.tolist()), _exp_rows(*b.tolist())
+    (b0, b1, b2) = B
+    R = [[r[0] * b0[j] + r[1] * b1[j] + r[2] * b2[j] for j in (0, 1, 2)] for r in A]
+    v = (R[2][1] - R[1][2], R[0][2] - R[2][0], R[1][0] - R[0][1])
+    sin_t = 0.5 * math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    cos_t = 0.5 * (R[0][0] + R[1][1] + R[2][2] - 1.0)
+    theta = math.atan2(sin_t, cos_t)
+    if sin_t < 1e-4 and cos_t < 0.0:  # near pi: the general routine handles the axis
+        return log_so3(np.array(R))
+    k = 0.5 * (1.0 + theta * theta / 6.0) if theta < 1e-6 else theta / (2.0 * sin_t)
+    return np.array([k * v[0], k * v[1], k * v[2]])
+
+
 def damping_step(
     dr: np.ndarray, w_meas: np.ndarray, w_des: np.ndarray, gains: GainArrays, dt: float
 ) -> np.ndarray:
@@ -219,7 +266,7 @@ def damping_step(
     """
     rate = offset_rate(dr, w_meas, w_des, gains)
     out = np.empty(6)
-    out[:3] = log_so3(exp_so3(dt * rate[:3]) @ exp_so3(dr[:3]))
+    out[:3] = _compose_rotvec(dt * rate[:3], dr[:3])
     out[3:] = dr[3:] + dt * rate[3:]
     return out
 
@@ -228,7 +275,7 @@ def compliance_pose(X_WD: np.ndarray, dr: np.ndarray) -> np.ndarray:
     """X_WC (4,4): the desired contact pose X_WD (4,4) displaced by the offset dr (6,)."""
     X = np.eye(4)
     R_WD = X_WD[:3, :3]
-    X[:3, :3] = R_WD @ exp_so3(dr[:3])
+    X[:3, :3] = R_WD @ np.array(_exp_rows(*dr[:3].tolist()))
     X[:3, 3] = X_WD[:3, 3] + R_WD @ dr[3:]
     return X
 

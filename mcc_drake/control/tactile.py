@@ -209,13 +209,13 @@ def fault_masks(
     since_change, zero_time = state[n : 2 * n], state[2 * n :]
     finite = np.isfinite(forces)
     recent = finite & (since_change < config.stuck_time)
-    needed = config.stuck_min_varying_fraction * max(int(finite.sum()) - 1, 1)
-    others_vary = (recent.sum() - recent) >= needed
-    with np.errstate(invalid="ignore"):
-        loaded = forces > config.dead_force
-    stuck = finite & ~recent & loaded & others_vary
+    needed = config.stuck_min_varying_fraction * max(np.count_nonzero(finite) - 1, 1)
+    others_vary = (np.count_nonzero(recent) - recent) >= needed
+    loaded = np.where(finite, forces, 0.0) > config.dead_force
+    stuck = ~recent & loaded & others_vary
     dead = zero_time >= config.dead_time
-    dead[list(config.dead_cells)] = True
+    if config.dead_cells:
+        dead[config.dead_cells] = True
     return dead, stuck
 
 
@@ -270,8 +270,8 @@ def masked_cell_forces(
     dead &= ~bad_value
     stuck &= ~(bad_value | dead)
     valid = ~(bad_value | dead | stuck)
-    health = np.array([bad_value.sum(), dead.sum(), stuck.sum(), valid.sum()], dtype=float)
-    return np.where(valid, forces, 0.0), health
+    counts = [np.count_nonzero(m) for m in (bad_value, dead, stuck, valid)]
+    return np.where(valid, forces, 0.0), np.array(counts, dtype=float)
 
 
 # --------------------------------------------------------------------------------------------
@@ -306,6 +306,12 @@ def tactile_wrench(forces: np.ndarray, p_C: np.ndarray, n_C: np.ndarray) -> np.n
     """
     f_C = -forces[:, None] * n_C
     return np.concatenate([np.cross(p_C, f_C).sum(axis=0), f_C.sum(axis=0)])
+
+
+def wrench_matrix(p_C: np.ndarray, n_C: np.ndarray) -> np.ndarray:
+    """(6, n) matrix A with A @ forces == tactile_wrench(forces, p_C, n_C) (constant per sheet,
+    so the per-tick eq. 11 is one small matrix product)."""
+    return np.vstack([-np.cross(p_C, n_C).T, -n_C.T])
 
 
 @dataclass
@@ -359,23 +365,21 @@ def contact_rectangle(
     pitch x pitch region), then expressed in C via X_CS (4x4).
     """
     total = float(forces.sum())
-    cop_S = (forces @ p_S) / total if total > 0.0 else None
     on = forces > threshold
-    if not on.any():
-        cop_C = transform_points(X_CS, cop_S[None])[0] if cop_S is not None else np.zeros(3)
-        return ContactRegion(np.zeros((4, 3)), 0, cop_C, total)
+    num = int(np.count_nonzero(on))
+    if total <= 0.0:
+        return ContactRegion(np.zeros((4, 3)), num, np.zeros(3), total)
+    cop_S = (forces @ p_S) / total
+    if num == 0:
+        return ContactRegion(np.zeros((4, 3)), 0, transform_points(X_CS, cop_S[None])[0], total)
     q = p_S[on]
-    lo, hi = q[:, :2].min(axis=0) - margin, q[:, :2].max(axis=0) + margin
+    lo, hi = q.min(axis=0) - margin, q.max(axis=0) + margin
     z = q[:, 2].mean()
-    corners_S = np.array(
-        [[lo[0], lo[1], z], [hi[0], lo[1], z], [hi[0], hi[1], z], [lo[0], hi[1], z]]
+    pts_S = np.array(
+        [[lo[0], lo[1], z], [hi[0], lo[1], z], [hi[0], hi[1], z], [lo[0], hi[1], z], cop_S]
     )
-    return ContactRegion(
-        transform_points(X_CS, corners_S),
-        int(on.sum()),
-        transform_points(X_CS, cop_S[None])[0],
-        total,
-    )
+    pts_C = transform_points(X_CS, pts_S)
+    return ContactRegion(pts_C[:4], num, pts_C[4], total)
 
 
 # --------------------------------------------------------------------------------------------

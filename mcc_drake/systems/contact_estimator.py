@@ -11,8 +11,8 @@ from mcc_drake.control.tactile import (
     cells_in_frame,
     contact_rectangle,
     inverse_transform,
-    tactile_wrench,
     transform_points,
+    wrench_matrix,
 )
 from mcc_drake.errors import ConfigError
 
@@ -64,6 +64,7 @@ class ContactEstimator(LeafSystem):
         p_L = np.asarray(sheet.cell_positions_L(), dtype=float)
         n_L = np.asarray(sheet.cell_normals_L(), dtype=float)
         self._p_C, self._n_C = cells_in_frame(X_LC, p_L, n_L)
+        self._A = wrench_matrix(self._p_C, self._n_C)  # eq. 11 as w = A f
         self._p_S = transform_points(inverse_transform(X_LS), p_L)
         self._X_CS = inverse_transform(X_LC) @ X_LS
         self._margin = 0.5 * sheet.pitch if self._config.extend_half_pitch else 0.0
@@ -91,7 +92,7 @@ class ContactEstimator(LeafSystem):
         return np.where(np.isfinite(f), np.maximum(f, 0.0), 0.0)  # defensive: never NaN out
 
     def _calc_wrench(self, context, output: BasicVector) -> None:
-        output.SetFromVector(tactile_wrench(self._forces(context), self._p_C, self._n_C))
+        output.SetFromVector(self._A @ self._forces(context))
 
     def _calc_region(self, context, output) -> None:
         region = contact_rectangle(

@@ -93,7 +93,7 @@ class DampingController(LeafSystem):
         self._limbs = tuple(limbs)
         if len(set(self._limbs)) != len(self._limbs) or not self._limbs:
             raise ConfigError(f"DampingController limbs {limbs!r}: must be distinct, non-empty")
-        self._gains = {limb: self._config.limb_gains(limb) for limb in self._limbs}
+        self._gains = {limb: self._config.limb_gains(limb).phase_arrays() for limb in self._limbs}
         self.contact_plan_input = self.DeclareAbstractInputPort(
             "contact_plan", AbstractValue.Make(object())
         )
