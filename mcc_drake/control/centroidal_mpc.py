@@ -1,0 +1,412 @@
+"""Centroidal MPC (eq. 2-4) solved by control-limited DDP (Tassa et al., ICRA 2014).
+
+x = [c [m], alpha (rpy) [rad], v [m/s], omega (world) [rad/s]] (12,), input lambda >= 0
+(ridge forces [N], stacked per knot as in mcc_drake.control.contact). The hot loop lives in
+mcc_drake.control.ddp (numba); this module packs the horizon into padded arrays, warm-starts
+(shifted in time), validates and reports. A failed solve never yields NaN: the previous good
+solution is returned and the failure counted.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mcc_drake.control import ddp
+from mcc_drake.control.centroidal_model import GRAVITY_W, CentroidalModel
+from mcc_drake.control.contact import ContactConstraint
+from mcc_drake.control.preview_control import PreviewControlConfig
+from mcc_drake.errors import ConfigError
+
+# Fixed projection vectors of the per-knot layout signature (detects contact-set changes).
+_SIG_A = np.array([0.1370, 0.7310, 0.4190])
+_SIG_B = np.array([0.5830, 0.2710, 0.9110])
+PLANNERS = ("ddp", "preview")
+
+
+def _check_vector(name: str, value: list[float], size: int, positive: bool = False) -> None:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (size,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise ConfigError(f"{name} must be {size} finite values >= 0, got {value}")
+    if positive and np.any(arr <= 0):
+        raise ConfigError(f"{name} must be {size} values in (0, inf), got {value}")
+
+
+@dataclass
+class CentroidalMpcConfig:
+    """Centroidal planner settings; defaults are Table I and a JVRC1-like robot."""
+
+    # "ddp" (eq. 4 by DDP) or "preview" (METHOD.md §2 preview control).
+    planner: str = "ddp"
+    # [kg] total mass m.
+    mass: float = 62.4
+    # [kg m^2] diagonal of the centroidal inertia I (constant, world axes).
+    inertia_diag: list[float] = field(default_factory=lambda: [10.0, 10.0, 3.0])
+    # Number of horizon knots N_h (Table I).
+    horizon_steps: int = 40
+    # [s] knot period (Table I).
+    dt: float = 0.05
+    # State weights (eq. 4) on c [1/m^2], alpha [1/rad^2], v [s^2/m^2], omega [s^2/rad^2].
+    weight_c: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0])
+    weight_alpha: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0])
+    weight_v: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0])
+    weight_omega: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0])
+    # Multiplier of the state weights at the terminal knot N.
+    terminal_weight_scale: float = 1.0
+    # [1/N^2] input weight w_lambda (Table I).
+    w_lambda: float = 5e-6
+    # DDP iterations per call (the reference runs 1 per control tick).
+    iterations_per_call: int = 1
+    # Iteration cap of solve-to-convergence mode (solve(..., iterations=None) on a cold start).
+    max_iterations: int = 100
+    # Convergence: relative cost decrease below tol_cost or max |k|/(|u|+1) below tol_grad.
+    tol_cost: float = 1e-10
+    tol_grad: float = 1e-6
+    # Padded input capacity per knot (e.g. 64 = four 4-vertex, 4-ridge contacts).
+    max_inputs: int = 64
+    # Initial Levenberg-Marquardt regularization of V'_xx.
+    regularization_init: float = 1e-6
+    # Preview-control planner settings (used when planner == "preview").
+    preview: PreviewControlConfig = field(default_factory=PreviewControlConfig)
+
+    def __post_init__(self) -> None:
+        if self.planner not in PLANNERS:
+            raise ConfigError(f"planner must be one of {PLANNERS}, got {self.planner!r}")
+        if not (np.isfinite(self.mass) and self.mass > 0):
+            raise ConfigError(f"mass must be in (0, inf) kg, got {self.mass}")
+        _check_vector("inertia_diag", self.inertia_diag, 3, positive=True)
+        for name in ["weight_c", "weight_alpha", "weight_v", "weight_omega"]:
+            _check_vector(name, getattr(self, name), 3)
+        if int(self.horizon_steps) != self.horizon_steps or self.horizon_steps < 1:
+            raise ConfigError(f"horizon_steps must be an int >= 1, got {self.horizon_steps}")
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise ConfigError(f"dt must be in (0, inf) s, got {self.dt}")
+        for name in ["terminal_weight_scale", "tol_cost", "tol_grad", "regularization_init"]:
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ConfigError(f"{name} must be in [0, inf), got {value}")
+        if not (np.isfinite(self.w_lambda) and self.w_lambda > 0):
+            raise ConfigError(f"w_lambda must be in (0, inf), got {self.w_lambda}")
+        for name in ["iterations_per_call", "max_iterations", "max_inputs"]:
+            value = getattr(self, name)
+            if int(value) != value or value < 1:
+                raise ConfigError(f"{name} must be an int >= 1, got {value}")
+
+    def state_weights(self) -> np.ndarray:
+        """diag of the running state weight (12,)."""
+        return np.concatenate([self.weight_c, self.weight_alpha, self.weight_v, self.weight_omega])
+
+    def model(self) -> CentroidalModel:
+        return CentroidalModel(self.mass, np.diag(self.inertia_diag), self.dt)
+
+
+@dataclass(frozen=True, eq=False)
+class HorizonLayout:
+    """Padded per-knot input data: nu (N,), Rho and PxR = p x rho (N, n_max, 3), umax
+    (N, n_max) [N], sig (N,) layout signatures."""
+
+    nu: np.ndarray
+    Rho: np.ndarray
+    PxR: np.ndarray
+    umax: np.ndarray
+    sig: np.ndarray
+
+
+@dataclass
+class MpcSolution:
+    """Result of one MPC call.
+
+    xs (N+1, 12) planned states; lambdas per knot (n_l,) [N]; cost of eq. 4; iterations run;
+    solve_time_s [s] wall time of the DDP; converged; failures (cumulative failed calls);
+    us (N, n_max), nu (N,), sig (N,), reg (2,) the padded warm start data.
+    """
+
+    xs: np.ndarray
+    lambdas: list[np.ndarray]
+    cost: float
+    iterations: int
+    solve_time_s: float
+    converged: bool
+    failures: int
+    us: np.ndarray
+    nu: np.ndarray
+    sig: np.ndarray
+    reg: np.ndarray
+
+
+def _knot_arrays(contacts: Sequence[ContactConstraint], n_max: int):
+    n = sum(c.num_inputs for c in contacts)
+    if n > n_max:
+        raise ConfigError(f"a knot has {n} inputs, more than max_inputs = {n_max}")
+    Rho = np.zeros((n_max, 3))
+    PxR = np.zeros((n_max, 3))
+    umax = np.zeros(n_max)
+    start = 0
+    for c in contacts:
+        end = start + c.num_inputs
+        Rho[start:end] = c.ridges_per_input
+        PxR[start:end] = np.cross(c.points_per_input, c.ridges_per_input)
+        umax[start:end] = c.max_ridge_force
+        start = end
+    sig = float(np.sum(np.arange(1, n_max + 1) @ (Rho @ _SIG_A + PxR @ _SIG_B)))
+    return n, Rho, PxR, umax, sig
+
+
+def static_balance_inputs(Rho, PxR, umax, c, weight, regularization=1e-3):
+    """lambda >= 0 (n,) [N] closest to holding the weight [N] still about c [m]:
+    min ||G(c) lambda - [0; 0, 0, weight]||^2 + regularization ||lambda||^2 (NNLS)."""
+    from scipy.optimize import nnls
+
+    n = Rho.shape[0]
+    G = np.vstack([(PxR - np.cross(c, Rho)).T, Rho.T, np.sqrt(regularization) * np.eye(n)])
+    target = np.zeros(6 + n)
+    target[5] = weight
+    lam, _ = nnls(G, target)
+    return np.minimum(lam, umax)
+
+
+def pack_horizon(contacts_per_knot: Sequence[Sequence[ContactConstraint]], n_max: int):
+    """HorizonLayout of a contact plan; knots sharing the same contact objects share rows."""
+    keys = [tuple(map(id, knot)) for knot in contacts_per_knot]
+    patterns: dict[tuple, int] = {}
+    rows = []
+    index = np.empty(len(keys), dtype=np.int64)
+    for l, key in enumerate(keys):
+        if key not in patterns:
+            patterns[key] = len(rows)
+            rows.append(_knot_arrays(contacts_per_knot[l], n_max))
+        index[l] = patterns[key]
+    nu, Rho, PxR, umax, sig = (np.array(v) for v in zip(*rows, strict=True))
+    return HorizonLayout(
+        nu[index].astype(np.int64), Rho[index], PxR[index], umax[index], sig[index]
+    )
+
+
+class CentroidalMpc:
+    """Centroidal MPC of eq. 4 by control-limited DDP; holds only config and constants."""
+
+    def __init__(self, config: CentroidalMpcConfig | None = None) -> None:
+        self.config = config or CentroidalMpcConfig()
+        cfg = self.config
+        self.N = int(cfg.horizon_steps)
+        self.n_max = int(cfg.max_inputs)
+        self._I_W = np.diag(np.asarray(cfg.inertia_diag, dtype=float))
+        self._I_inv = np.linalg.inv(self._I_W)
+        self._wx = cfg.state_weights()
+        self._wxN = cfg.terminal_weight_scale * self._wx
+        self._weight = cfg.mass * float(-GRAVITY_W[2])
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Compile (or load from the numba cache) every kernel on a 1-knot problem."""
+        us = np.zeros((1, 4))
+        Rho = np.zeros((1, 4, 3))
+        Rho[0, :, 2] = 1.0
+        args = (np.ones(1, np.int64), Rho, np.zeros((1, 4, 3)), np.full((1, 4), np.inf))
+        ddp.gravity_share_into(4, Rho[0], args[3][0], self._weight, us[0])
+        ddp.shift_warm_start(
+            us,
+            args[0],
+            np.zeros(1),
+            args[0],
+            np.zeros(1),
+            Rho,
+            args[3],
+            0.5,
+            self._weight,
+            us.copy(),
+            np.zeros(1, np.bool_),
+        )
+        ddp.solve_kernel(
+            np.zeros(12),
+            us,
+            *args,
+            1.0,
+            self._I_W,
+            self._I_inv,
+            GRAVITY_W,
+            0.01,
+            np.zeros((2, 12)),
+            self._wx,
+            self._wxN,
+            1e-5,
+            2,
+            0.0,
+            0.0,
+            np.array([1e-6, 1.0]),
+            np.zeros((2, 12)),
+            np.zeros(4),
+        )
+
+    def pack(self, contacts_per_knot: Sequence[Sequence[ContactConstraint]]) -> HorizonLayout:
+        if len(contacts_per_knot) != self.N:
+            raise ConfigError(
+                f"contacts_per_knot must have N = {self.N} knots, got {len(contacts_per_knot)}"
+            )
+        return pack_horizon(contacts_per_knot, self.n_max)
+
+    def initial_inputs(
+        self,
+        layout: HorizonLayout,
+        x_ref: np.ndarray,
+        warm: MpcSolution | None = None,
+        time_shift_s: float = 0.0,
+    ) -> np.ndarray:
+        """Warm start (N, n_max): previous inputs shifted by time_shift_s [s] or gravity share."""
+        us = np.zeros((self.N, self.n_max))
+        if warm is None:
+            prev_us, prev_nu, prev_sig = us, np.zeros(0, np.int64), np.zeros(0)
+        else:
+            prev_us, prev_nu, prev_sig = warm.us, warm.nu, warm.sig
+        self.shift_into(prev_us, prev_nu, prev_sig, layout, time_shift_s, us, x_ref)
+        return us
+
+    def shift_into(self, prev_us, prev_nu, prev_sig, layout, time_shift_s, us, x_ref) -> None:
+        """Shifted warm start in place on us; knots whose contact set changed get the
+        static-balance inputs about x_ref's CoM (`static_balance_inputs`)."""
+        shift = max(float(time_shift_s), 0.0) / self.config.dt
+        reinit = np.zeros(self.N, dtype=np.bool_)
+        ddp.shift_warm_start(
+            prev_us,
+            prev_nu,
+            prev_sig,
+            layout.nu,
+            layout.sig,
+            layout.Rho,
+            layout.umax,
+            shift,
+            self._weight,
+            us,
+            reinit,
+        )
+        if not reinit.any():
+            return
+        done: dict[float, int] = {}
+        for l in np.flatnonzero(reinit):
+            if layout.sig[l] in done:
+                us[l] = us[done[layout.sig[l]]]
+                continue
+            n = int(layout.nu[l])
+            if n > 0:
+                us[l, :n] = static_balance_inputs(
+                    layout.Rho[l, :n],
+                    layout.PxR[l, :n],
+                    layout.umax[l, :n],
+                    x_ref[l, :3],
+                    self._weight,
+                )
+            done[layout.sig[l]] = l
+
+    def solve_padded(self, x0, layout: HorizonLayout, x_ref, us, reg, iterations: int, xs):
+        """Run the DDP kernel in place on us (N, n_max), xs (N+1, 12), reg (2,).
+
+        Returns info (4,) = [cost, iterations, converged, status]. Inputs are not validated.
+        """
+        info = np.empty(4)
+        cfg = self.config
+        ddp.solve_kernel(
+            x0,
+            us,
+            layout.nu,
+            layout.Rho,
+            layout.PxR,
+            layout.umax,
+            cfg.mass,
+            self._I_W,
+            self._I_inv,
+            GRAVITY_W,
+            cfg.dt,
+            x_ref,
+            self._wx,
+            self._wxN,
+            cfg.w_lambda,
+            int(iterations),
+            cfg.tol_cost,
+            cfg.tol_grad,
+            reg,
+            xs,
+            info,
+        )
+        return info
+
+    def validate(self, x0: np.ndarray, x_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x0 = np.ascontiguousarray(x0, dtype=float)
+        x_ref = np.ascontiguousarray(x_ref, dtype=float)
+        if x0.shape != (12,) or not np.all(np.isfinite(x0)):
+            raise ConfigError(f"x0 must be a finite (12,) state, got {x0}")
+        if x_ref.shape != (self.N + 1, 12) or not np.all(np.isfinite(x_ref)):
+            raise ConfigError(f"x_ref must be a finite ({self.N + 1}, 12) array")
+        if abs(x0[4]) > 1.4:
+            raise ConfigError(f"base pitch {x0[4]} rad is too close to the rpy singularity")
+        return x0, x_ref
+
+    def solve(
+        self,
+        x0: np.ndarray,
+        contacts_per_knot: Sequence[Sequence[ContactConstraint]],
+        x_ref: np.ndarray,
+        warm_start: MpcSolution | None = None,
+        *,
+        time_shift_s: float = 0.0,
+        iterations: int | None = None,
+    ) -> MpcSolution:
+        """Plan over the horizon (eq. 4) from x0 (12,), contacts per knot l = 0..N-1 and x_ref
+        (N+1, 12). iterations: None = config.iterations_per_call when warm-started, else
+        config.max_iterations (solve to convergence)."""
+        x0, x_ref = self.validate(x0, x_ref)
+        layout = self.pack(contacts_per_knot)
+        us = self.initial_inputs(layout, x_ref, warm_start, time_shift_s)
+        if iterations is None:
+            cold = warm_start is None
+            iterations = self.config.max_iterations if cold else self.config.iterations_per_call
+        if warm_start is None:
+            reg = np.array([self.config.regularization_init, 1.0])
+        else:
+            reg = warm_start.reg.copy()
+        xs = np.empty((self.N + 1, 12))
+        t0 = time.perf_counter()
+        info = self.solve_padded(x0, layout, x_ref, us, reg, iterations, xs)
+        elapsed = time.perf_counter() - t0
+        failures = 0 if warm_start is None else warm_start.failures
+        if not (np.isfinite(info[0]) and np.all(np.isfinite(xs)) and np.all(np.isfinite(us))):
+            return self._failed(warm_start, failures + 1, elapsed)
+        lambdas = [us[l, : layout.nu[l]].copy() for l in range(self.N)]
+        return MpcSolution(
+            xs,
+            lambdas,
+            float(info[0]),
+            int(info[1]),
+            elapsed,
+            bool(info[2]),
+            failures,
+            us,
+            layout.nu,
+            layout.sig,
+            reg,
+        )
+
+    def _failed(self, warm: MpcSolution | None, failures: int, elapsed: float) -> MpcSolution:
+        if warm is None:
+            raise ddp_failure()
+        return MpcSolution(
+            warm.xs,
+            warm.lambdas,
+            warm.cost,
+            0,
+            elapsed,
+            False,
+            failures,
+            warm.us,
+            warm.nu,
+            warm.sig,
+            warm.reg,
+        )
+
+
+def ddp_failure():
+    from mcc_drake.errors import SolverError
+
+    return SolverError("centroidal DDP produced non-finite values on a cold start")
