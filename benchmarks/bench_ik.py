@@ -15,7 +15,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 
 from benchmarks.harness import time_call
-from mcc_drake.control.estimation import GRAVITY, planned_anchor
+from mcc_drake.control.estimation import GRAVITY, anchor_points, planned_anchor
 from mcc_drake.control.ik import IkTargets, LimbTask, WholeBodyIk
 from mcc_drake.control.kinematics import RobotKinematics
 from mcc_drake.models import jvrc1
@@ -69,7 +69,7 @@ def _scene(kin: RobotKinematics):
         limb: _LimbTarget(X, np.zeros(6), np.zeros(6), limb != "left_hand")
         for limb, X in poses.items()
     }
-    plan = _Plan(contacts, planned_anchor(contacts), targets)
+    plan = _Plan(contacts, planned_anchor(anchor_points(contacts)), targets)
     x_d = np.zeros(12)
     x_d[:3] = kin.com() + np.array([0.01, -0.02, -0.01])
     x_d[6:9] = [0.05, 0.0, 0.0]

@@ -164,15 +164,8 @@ def test_anchor_placement_recovers_the_base_position(kin):
         joints, R_WB, p_WB = random_state(kin, rng)
         q_true = kin.configuration(p_WB, R_WB, joints)
         contacts = planned_contacts(kin, q_true, rng)
-        anchor_W = planned_anchor(contacts)
         est = estimator.estimate(
-            joints,
-            np.zeros_like(joints),
-            R_WB,
-            np.zeros(3),
-            anchor_W,
-            anchor_points(contacts),
-            np.zeros(3),
+            joints, np.zeros_like(joints), R_WB, np.zeros(3), anchor_points(contacts), np.zeros(3)
         )
         np.testing.assert_allclose(est.q[:3], p_WB, atol=1e-10)
         kin.update(q_true)
@@ -188,8 +181,8 @@ def test_anchor_velocity_is_zero_and_base_velocity_matches_finite_difference(kin
     omega_B = rng.normal(scale=0.3, size=3)
     q_true = kin.configuration(p_WB, R_WB, joints)
     contacts = planned_contacts(kin, q_true, rng)
-    points, anchor_W = anchor_points(contacts), planned_anchor(contacts)
-    est = estimator.estimate(joints, qdot, R_WB, omega_B, anchor_W, points, np.zeros(3))
+    points = anchor_points(contacts)
+    est = estimator.estimate(joints, qdot, R_WB, omega_B, points, np.zeros(3))
     kin.update(est.q)
     _, J_A = kinematic_anchor(kin, points)
     np.testing.assert_allclose(J_A @ est.v, 0.0, atol=1e-10)
@@ -197,7 +190,7 @@ def test_anchor_velocity_is_zero_and_base_velocity_matches_finite_difference(kin
 
     def place(sign):
         R = R_WB @ exp_so3(sign * h * omega_B)
-        return estimator.estimate(joints + sign * h * qdot, qdot, R, omega_B, anchor_W, points, 0)
+        return estimator.estimate(joints + sign * h * qdot, qdot, R, omega_B, points, np.zeros(3))
 
     plus, minus = place(1.0), place(-1.0)
     np.testing.assert_allclose((plus.q[:3] - minus.q[:3]) / (2 * h), R_WB @ est.v[:3], atol=1e-6)
@@ -205,10 +198,29 @@ def test_anchor_velocity_is_zero_and_base_velocity_matches_finite_difference(kin
     np.testing.assert_allclose(est.x[9:12], R_WB @ omega_B, atol=1e-12)
 
 
+def test_anchor_weights_pair_planned_and_kinematic_points(kin):
+    """Per-contact anchor weights (weight x planned force) are used for both averages, and a
+    contact of zero weight drops out."""
+    rng = np.random.default_rng(5)
+    joints, R_WB, p_WB = random_state(kin, rng)
+    contacts = planned_contacts(kin, kin.configuration(p_WB, R_WB, joints), rng)
+    contacts[0].anchor_weight = 300.0
+    contacts[1].anchor_weight = 10.0
+    contacts[2].anchor_weight = 0.0
+    points = anchor_points(contacts)
+    assert [p.limb for p in points] == [contacts[0].limb, contacts[1].limb]
+    expected = (300.0 * points[0].p_W + 10.0 * points[1].p_W) / 310.0
+    np.testing.assert_allclose(planned_anchor(points), expected)
+    est = FloatingBaseEstimator(kin).estimate(
+        joints, np.zeros_like(joints), R_WB, np.zeros(3), points, np.zeros(3)
+    )
+    np.testing.assert_allclose(est.q[:3], p_WB, atol=1e-10)
+
+
 def test_without_contacts_the_base_keeps_its_last_position(kin):
     joints = jvrc1.initial_joint_vector()
     est = FloatingBaseEstimator(kin).estimate(
-        joints, np.zeros_like(joints), np.eye(3), np.zeros(3), None, [], np.array([1.0, 2.0, 3.0])
+        joints, np.zeros_like(joints), np.eye(3), np.zeros(3), [], np.array([1.0, 2.0, 3.0])
     )
     np.testing.assert_allclose(est.q[:3], [1.0, 2.0, 3.0])
     assert np.all(np.isfinite(est.x))
@@ -224,6 +236,6 @@ def test_contact_without_planned_pose_uses_the_frame_origin(kin):
     points = anchor_points(contacts)
     np.testing.assert_allclose(points[0].p_C, 0.0)
     p_WA, _ = kinematic_anchor(kin, points)
-    np.testing.assert_allclose(p_WA, planned_anchor(contacts), atol=1e-12)
+    np.testing.assert_allclose(p_WA, planned_anchor(points), atol=1e-12)
     _, R_WB = kin.base_pose(q)
     np.testing.assert_allclose(pin.XYZQUATToSE3(q[:7]).rotation, R_WB)

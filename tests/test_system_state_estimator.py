@@ -5,7 +5,7 @@ import pytest
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 
-from mcc_drake.control.estimation import GRAVITY, planned_anchor
+from mcc_drake.control.estimation import GRAVITY
 from mcc_drake.control.so3 import rpy_to_matrix
 from mcc_drake.models import jvrc1
 from mcc_drake.systems.state_estimator import StateEstimator, StateEstimatorConfig
@@ -47,7 +47,7 @@ def truth(estimator, p_WB, rpy):
         contacts.append(
             Contact(foot, Constraint(corners @ X_WC[:3, :3].T + X_WC[:3, 3]), 1.0, X_WC)
         )
-    plan = Plan(contacts, planned_anchor(contacts))
+    plan = Plan(contacts, np.array([9.0, 9.0, 9.0]))  # unused: see control/estimation.py
     R_WI = rpy_to_matrix(rpy) @ kin.R_BI
     imu = np.concatenate(([1.0, 0.0, 0.0, 0.0], np.zeros(3), R_WI.T @ [0.0, 0.0, GRAVITY]))
     return q, joints, imu, plan, kin.com()

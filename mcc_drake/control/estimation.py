@@ -5,12 +5,18 @@
    of the gravity direction in the IMU frame. Only roll and pitch are observable from gravity:
    yaw (rotation about world z) is open-loop integration of the gyro and drifts with the
    part of the bias along the vertical; the EKF says so through its growing yaw covariance.
-2. The anchor point: the planned-force-weighted average of the planned contact points
-   (`ContactPlan.anchor_W`). Its kinematic counterpart is the same weighted average of the
-   same points carried by the robot's limbs at the current joint angles.
+2. The anchor point: the weighted average of the planned contact points (`AnchorPoint`: one
+   per planned contact, the centroid of its planned polygon). Its kinematic counterpart is the
+   same weighted average of the same points carried by the robot's limbs at the current joint
+   angles. Both averages are computed here with ONE set of weights (a contact's
+   `anchor_weight` if it has one, i.e. weight x planned force, else its ramp `weight`): the
+   plan's own `anchor_W` is not used, because pairing it with a kinematic anchor of other
+   weights would shift the base by the difference of the two weightings of the contact
+   positions (decimetres with a foot and an elbow on a wall), while with the same weights the
+   placement is exact whenever the limbs are where they were planned.
 3. `FloatingBaseEstimator`: measured joint angles + estimated base orientation -> base position
-   such that the kinematic anchor coincides with `anchor_W`; base linear velocity such that the
-   anchor does not move (contacts hold); CoM and its velocity from the model.
+   such that the kinematic anchor coincides with the planned one; base linear velocity such
+   that the anchor does not move (contacts hold); CoM and its velocity from the model.
 See https://scaron.info/robotics/floating-base-estimation.html.
 """
 
@@ -155,46 +161,44 @@ class ImuOrientationEkf:
 # -- anchor point ---------------------------------------------------------------------------
 @dataclass(frozen=True)
 class AnchorPoint:
-    """One contact's share of the anchor: point p_C (3,) [m] fixed in the limb's contact frame,
-    weight [-] (the planned contact weight)."""
+    """One contact's share of the anchor: the planned point p_W (3,) [m] in the world, the same
+    point p_C (3,) [m] fixed in the limb's contact frame, and its weight [-] (> 0)."""
 
     limb: str
+    p_W: np.ndarray
     p_C: np.ndarray
     weight: float
 
 
 def anchor_points(contacts) -> list[AnchorPoint]:
-    """Per planned contact, the centroid of its planned polygon expressed in the limb's contact
-    frame (through the planned pose X_WC), weighted by the contact's planned weight.
+    """Per planned contact, the centroid of its planned polygon, in the world and in the limb's
+    contact frame (through the planned pose X_WC), with the contact's anchor weight.
 
-    `contacts`: PlannedContact-like objects (.limb, .constraint.vertices_W (k,3), .weight and,
-    optionally, .X_WC (4,4)); without X_WC the polygon is taken as centred on the frame origin.
-    """
+    `contacts`: PlannedContact-like objects (.limb, .constraint.vertices_W (k,3), .weight,
+    optionally .anchor_weight and .X_WC (4,4)); without X_WC the polygon is taken as centred
+    on the frame origin. Contacts of zero weight are left out."""
     points = []
     for contact in contacts:
-        weight = float(contact.weight)
-        if weight <= 0.0:
+        weight = float(getattr(contact, "anchor_weight", contact.weight))
+        if not weight > 0.0:
             continue
+        p_W = np.asarray(contact.constraint.vertices_W, float).mean(axis=0)
         X_WC = getattr(contact, "X_WC", None)
         if X_WC is None:
             p_C = np.zeros(3)
         else:
-            centroid_W = np.asarray(contact.constraint.vertices_W, float).mean(axis=0)
             X_WC = np.asarray(X_WC, float)
-            p_C = X_WC[:3, :3].T @ (centroid_W - X_WC[:3, 3])
-        points.append(AnchorPoint(contact.limb, p_C, weight))
+            p_C = X_WC[:3, :3].T @ (p_W - X_WC[:3, 3])
+        points.append(AnchorPoint(contact.limb, p_W, p_C, weight))
     return points
 
 
-def planned_anchor(contacts) -> np.ndarray | None:
-    """Planned-force-weighted average (3,) [m] of the planned polygon centroids (None if none)."""
-    total, acc = 0.0, np.zeros(3)
-    for contact in contacts:
-        weight = float(contact.weight)
-        if weight > 0.0:
-            acc += weight * np.asarray(contact.constraint.vertices_W, float).mean(axis=0)
-            total += weight
-    return acc / total if total > 0.0 else None
+def planned_anchor(points: list[AnchorPoint]) -> np.ndarray | None:
+    """Weighted average (3,) [m] of the planned points (None without points)."""
+    if not points:
+        return None
+    total = sum(p.weight for p in points)
+    return sum(p.weight * p.p_W for p in points) / total
 
 
 def kinematic_anchor(
@@ -236,24 +240,23 @@ class FloatingBaseEstimator:
         joint_velocities: np.ndarray,
         R_WB: np.ndarray,
         omega_B: np.ndarray,
-        anchor_W: np.ndarray | None,
         points: list[AnchorPoint],
         p_WB_fallback: np.ndarray,
     ) -> BaseEstimate:
-        """Place the base so that the kinematic anchor sits at anchor_W (3,) [m].
+        """Place the base so that the kinematic anchor sits at the planned anchor of `points`.
 
         joint_* (n,) port order [rad, rad/s]; R_WB (3,3) estimated base orientation; omega_B (3,)
-        [rad/s] base angular velocity in the base frame. Without contacts (no points or no
-        anchor) the base keeps p_WB_fallback and its linear velocity is taken as zero."""
+        [rad/s] base angular velocity in the base frame. Without contacts (no points) the base
+        keeps p_WB_fallback (3,) [m] and its linear velocity is taken as zero."""
         kin = self.kin
         q = kin.configuration(np.zeros(3), R_WB, joint_positions)
         v = kin.velocity(np.zeros(3), omega_B, joint_velocities)
         kin.update(q)
-        if points and anchor_W is not None:
+        if points:
             # Translating the base translates every point: p_A(q) = p_A(q at origin) + p_WB.
             # Jacobians in world-aligned axes do not depend on that translation.
             p_WA0, J_A = kinematic_anchor(kin, points)
-            p_WB = np.asarray(anchor_W, float) - p_WA0
+            p_WB = planned_anchor(points) - p_WA0
             # The anchor holds still: J_A v = 0 gives the base-frame linear velocity.
             v[:3] = np.linalg.solve(J_A[:, :3], -J_A[:, 3:] @ v[3:])
         else:

@@ -14,7 +14,6 @@ from mcc_drake.control.estimation import (
     ImuEkfConfig,
     ImuOrientationEkf,
     anchor_points,
-    planned_anchor,
     tilt_from_accel,
 )
 from mcc_drake.control.kinematics import RobotKinematics
@@ -42,7 +41,8 @@ class StateEstimator(LeafSystem):
 
     Inputs: `joint_positions` (n,) [rad], `joint_velocities` (n,) [rad/s] (JOINT_NAMES order),
     `imu` (10,) [quat_WI wxyz (unused), gyro (3) rad/s, specific force (3) m/s^2, IMU frame],
-    `contact_plan` (abstract ContactPlan: .anchor_W (3,) and .contacts, see INTERFACES.md).
+    `contact_plan` (abstract ContactPlan: its .contacts, see INTERFACES.md; the anchor is
+    recomputed from them with the kinematic anchor's weights, see control/estimation.py).
     Outputs: `estimated_centroidal_state` (12,) [c m, base rpy rad, v_c m/s, omega_W rad/s],
     `estimated_configuration` (nq,) and `estimated_velocity` (nv,) (Pinocchio convention),
     `estimator_status` (3,) [held: 1 while inputs are non-finite and the last valid estimate is
@@ -131,18 +131,13 @@ class StateEstimator(LeafSystem):
         rates = self.joint_velocities_input.Eval(context)
         imu = self.imu_input.Eval(context)
         plan = self.contact_plan_input.Eval(context)
-        contacts = list(getattr(plan, "contacts", []) or [])
-        anchor_W = getattr(plan, "anchor_W", None)
-        if anchor_W is None:
-            anchor_W = planned_anchor(contacts)
+        points = anchor_points(getattr(plan, "contacts", None) or [])
         valid = bool(np.isfinite(joints).all() and np.isfinite(rates).all())
         valid = valid and bool(np.isfinite(imu[4:10]).all())
-        if anchor_W is not None:
-            anchor_W = np.asarray(anchor_W, float)
-            valid = valid and bool(np.isfinite(anchor_W).all())
-        return joints, rates, imu, contacts, anchor_W, valid
+        valid = valid and all(np.isfinite(p.p_C).all() and np.isfinite(p.p_W).all() for p in points)
+        return joints, rates, imu, points, valid
 
-    def _estimate(self, x_state, joints, rates, imu, contacts, anchor_W) -> BaseEstimate:
+    def _estimate(self, x_state, joints, rates, imu, points) -> BaseEstimate:
         kin = self._kin
         if x_state[self._i_init] > 0.5:
             self._ekf.load_vector(x_state[: self._i_q])
@@ -154,9 +149,7 @@ class StateEstimator(LeafSystem):
         R_WB = R_WI @ kin.R_BI.T
         omega_B = kin.R_BI @ omega_I
         p_WB_last = x_state[self._i_q : self._i_q + 3]
-        return self._base.estimate(
-            joints, rates, R_WB, omega_B, anchor_W, anchor_points(contacts), p_WB_last
-        )
+        return self._base.estimate(joints, rates, R_WB, omega_B, points, p_WB_last)
 
     def _held(self, x_state) -> BaseEstimate:
         return BaseEstimate(
@@ -167,16 +160,16 @@ class StateEstimator(LeafSystem):
 
     def _calc_estimate(self, context, value) -> None:
         x_state = context.get_discrete_state(self._state).get_value()
-        joints, rates, imu, contacts, anchor_W, valid = self._read_inputs(context)
+        joints, rates, imu, points, valid = self._read_inputs(context)
         if valid:
-            estimate = self._estimate(x_state, joints, rates, imu, contacts, anchor_W)
+            estimate = self._estimate(x_state, joints, rates, imu, points)
         else:
             estimate = self._held(x_state)
         value.set_value((estimate, not valid))
 
     def _update(self, context, discrete_state) -> None:
         x_state = np.array(context.get_discrete_state(self._state).get_value())
-        joints, rates, imu, contacts, anchor_W, valid = self._read_inputs(context)
+        _, _, imu, _, valid = self._read_inputs(context)
         if not valid:
             x_state[self._i_count] += 1.0
             discrete_state.get_mutable_vector(self._state).set_value(x_state)
