@@ -1,0 +1,62 @@
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.common.value import AbstractValue
+
+from mcc_drake.control.contact import ContactConstraint
+from mcc_drake.control.motion import ContactPlan, PlannedContact
+from mcc_drake.control.tactile import ContactRegion, RegionUpdateConfig, R_FLIP_NORMAL
+from mcc_drake.systems.contact_region_update import ContactRegionUpdate
+
+
+def _plan(t: float, weight: float) -> ContactPlan:
+    X_WC = np.eye(4)
+    X_WC[:3, :3] = R_FLIP_NORMAL  # knee surface facing down, z out of the skin
+    X_WC[:3, 3] = [0.3, 0.1, 0.35]
+    corners_C = np.array([[0.03, 0.03, 0], [-0.03, 0.03, 0], [-0.03, -0.03, 0],
+                          [0.03, -0.03, 0.0]])
+    V_W = corners_C @ X_WC[:3, :3].T + X_WC[:3, 3]
+    knee = ContactConstraint("left_knee", V_W, X_WC[:3, :3] @ R_FLIP_NORMAL, 0.5)
+    contacts = [PlannedContact("left_knee", knee, weight, X_WC, True)]
+    return ContactPlan(t, contacts, [[knee]] * 3, np.zeros((4, 12)), {}, X_WC[:3, 3])
+
+
+def _region(offset_x: float) -> ContactRegion:
+    corners = np.array([[0.01, 0.01, 0], [-0.01, 0.01, 0], [-0.01, -0.01, 0],
+                        [0.01, -0.01, 0.0]])
+    corners[:, 0] += offset_x
+    return ContactRegion(corners, 5, np.array([offset_x, 0, 0]), 100.0)
+
+
+def _run(system, plan, region, t_end):
+    ctx = system.CreateDefaultContext()
+    system.contact_plan_input.FixValue(ctx, AbstractValue.Make(plan))
+    system.region_inputs["left_knee"].FixValue(ctx, AbstractValue.Make(region))
+    sim = Simulator(system, ctx)
+    sim.AdvanceTo(t_end)
+    return sim.get_context()
+
+
+def test_small_real_region_replaces_planned_polygon_in_plan_and_horizon():
+    system = ContactRegionUpdate(["left_knee"], RegionUpdateConfig(mode="once", start_time=0.0))
+    ctx = _run(system, _plan(0.0, 1.0), _region(0.01), 0.02)
+    plan = system.contact_plan_output.Eval(ctx)
+    V = plan.contacts[0].constraint.vertices_W
+    # The 2 x 2 cm region centred 1 cm along C's x axis, placed at the planned pose.
+    assert abs(np.ptp(V[:, 0]) - 0.02) < 1e-12
+    np.testing.assert_allclose(V.mean(axis=0), [0.31, 0.1, 0.35], atol=1e-12)
+    assert all(k[0].vertices_W is plan.contacts[0].constraint.vertices_W
+               for k in plan.horizon_contacts)
+    used = system.regions_used_output.Eval(ctx).reshape(4, 2)
+    np.testing.assert_allclose(used[:, 0].mean(), 0.01, atol=1e-12)
+
+
+def test_no_replacement_when_off_or_not_in_contact():
+    off = ContactRegionUpdate(["left_knee"], RegionUpdateConfig(mode="off"))
+    ctx = _run(off, _plan(0.0, 1.0), _region(0.01), 0.02)
+    V = off.contact_plan_output.Eval(ctx).contacts[0].constraint.vertices_W
+    assert abs(np.ptp(V[:, 0]) - 0.06) < 1e-12
+    ramping = ContactRegionUpdate(["left_knee"], RegionUpdateConfig(mode="once",
+                                                                    start_time=0.0))
+    ctx = _run(ramping, _plan(0.0, 0.5), _region(0.01), 0.02)
+    V = ramping.contact_plan_output.Eval(ctx).contacts[0].constraint.vertices_W
+    assert abs(np.ptp(V[:, 0]) - 0.06) < 1e-12
