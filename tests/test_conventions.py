@@ -96,7 +96,8 @@ def test_engines_agree_with_the_table():
     np.testing.assert_allclose(V.translational(), v_W, atol=1e-12)
 
     m = mujoco.MjModel.from_xml_string(
-        "<mujoco><worldbody><body name='b'><freejoint/><geom size='0.1'/></body></worldbody></mujoco>"
+        "<mujoco><worldbody><body name='b'><freejoint/><geom size='0.1'/></body>"
+        "</worldbody></mujoco>"
     )
     d = mujoco.MjData(m)
     d.qpos[:] = cv.pin_to_mujoco_q(q)

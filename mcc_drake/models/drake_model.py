@@ -61,10 +61,14 @@ class DrakeOptions:
 
     def __post_init__(self) -> None:
         if not 0.0 < self.time_step <= 0.01:
-            raise ConfigError(f"DrakeOptions.time_step = {self.time_step}: allowed range (0, 0.01] s")
+            raise ConfigError(
+                f"DrakeOptions.time_step = {self.time_step}: allowed range (0, 0.01] s"
+            )
         allowed = ("hydroelastic_with_fallback", "hydroelastic", "point")
         if self.contact_model not in allowed:
-            raise ConfigError(f"DrakeOptions.contact_model = {self.contact_model!r}: allowed {allowed}")
+            raise ConfigError(
+                f"DrakeOptions.contact_model = {self.contact_model!r}: allowed {allowed}"
+            )
         allowed = ("sap", "lagged", "similar", "tamsi")
         if self.discrete_contact_approximation not in allowed:
             raise ConfigError(
@@ -77,8 +81,9 @@ def _X(X: np.ndarray) -> RigidTransform:
     return RigidTransform(RotationMatrix(np.asarray(X)[:3, :3]), np.asarray(X)[:3, 3])
 
 
-def add_jvrc1(plant: MultibodyPlant, scene_graph: SceneGraph | None = None,
-              parser: Parser | None = None) -> ModelInstanceIndex:
+def add_jvrc1(
+    plant: MultibodyPlant, scene_graph: SceneGraph | None = None, parser: Parser | None = None
+) -> ModelInstanceIndex:
     """Parse JVRC1 into `plant` (not finalized), add PD servo actuators and collision filters.
 
     scene_graph: needed for the collision filters (omit only for a plant without geometry).
@@ -95,7 +100,9 @@ def add_jvrc1(plant: MultibodyPlant, scene_graph: SceneGraph | None = None,
     return robot
 
 
-def _filter_adjacent(plant: MultibodyPlant, scene_graph: SceneGraph, robot: ModelInstanceIndex) -> None:
+def _filter_adjacent(
+    plant: MultibodyPlant, scene_graph: SceneGraph, robot: ModelInstanceIndex
+) -> None:
     manager = scene_graph.collision_filter_manager()
     for a, b in jvrc1.collision_exclusions():
         ga = plant.GetCollisionGeometriesForBody(plant.GetBodyByName(a, robot))
@@ -115,30 +122,38 @@ def _rigid_props(mu: float) -> ProximityProperties:
     props = ProximityProperties()
     AddRigidHydroelasticProperties(props)
     m = drake_friction(mu)
-    AddContactMaterial(dissipation=5.0, point_stiffness=1e6, friction=CoulombFriction(m, m),
-                       properties=props)  # fmt: skip
+    AddContactMaterial(
+        dissipation=5.0, point_stiffness=1e6, friction=CoulombFriction(m, m), properties=props
+    )
     return props
 
 
-def _register_box(plant, body, X_BG: RigidTransform, half: np.ndarray, name: str, mu: float,
-                  rgba) -> None:  # fmt: skip
+def _register_box(
+    plant, body, X_BG: RigidTransform, half: np.ndarray, name: str, mu: float, rgba
+) -> None:
     shape = Box(*(2.0 * np.asarray(half)))
     plant.RegisterCollisionGeometry(body, X_BG, shape, name, _rigid_props(mu))
     plant.RegisterVisualGeometry(body, X_BG, shape, name + "_visual", np.asarray(rgba))
 
 
-def _add_board(plant: MultibodyPlant, instance: ModelInstanceIndex, board: scenes.HingedBoard) -> None:
+def _add_board(
+    plant: MultibodyPlant, instance: ModelInstanceIndex, board: scenes.HingedBoard
+) -> None:
     size = 2.0 * np.asarray(board.half_size)
     M_GGo_G = SpatialInertia.SolidBoxWithMass(board.mass, *size)
     body = plant.AddRigidBody(board.name, instance, M_GGo_G)
-    _register_box(plant, body, RigidTransform(), board.half_size, board.name, board.friction,
-                  board.rgba)  # fmt: skip
-    frame_W = plant.AddFrame(FixedOffsetFrame(f"{board.name}_hinge_W", plant.world_frame(),
-                                              _X(board.X_WH)))  # fmt: skip
-    frame_G = plant.AddFrame(FixedOffsetFrame(f"{board.name}_hinge_G", body.body_frame(),
-                                              _X(np.linalg.inv(board.X_HG))))  # fmt: skip
-    joint = plant.AddJoint(RevoluteJoint(f"{board.name}_hinge", frame_W, frame_G, [0.0, 1.0, 0.0],
-                                         board.damping))  # fmt: skip
+    _register_box(
+        plant, body, RigidTransform(), board.half_size, board.name, board.friction, board.rgba
+    )
+    frame_W = plant.AddFrame(
+        FixedOffsetFrame(f"{board.name}_hinge_W", plant.world_frame(), _X(board.X_WH))
+    )
+    frame_G = plant.AddFrame(
+        FixedOffsetFrame(f"{board.name}_hinge_G", body.body_frame(), _X(np.linalg.inv(board.X_HG)))
+    )
+    joint = plant.AddJoint(
+        RevoluteJoint(f"{board.name}_hinge", frame_W, frame_G, [0.0, 1.0, 0.0], board.damping)
+    )
     joint.set_position_limits([board.lower], [board.upper])
     plant.AddForceElement(RevoluteSpring(joint, 0.0, board.stiffness))
 
@@ -146,18 +161,26 @@ def _add_board(plant: MultibodyPlant, instance: ModelInstanceIndex, board: scene
 _FLOOR_SIZE = (100.0, 100.0, 1.0)  # [m], top face at z = 0
 
 
-def add_scene(plant: MultibodyPlant, scene: str | scenes.FlatScene | None = "flat", *,
-              scene_params: dict | None = None) -> ModelInstanceIndex:
-    """Add the ground and the scene's objects to `plant` (not finalized); returns instance "scene"."""
+def add_scene(
+    plant: MultibodyPlant,
+    scene: str | scenes.FlatScene | None = "flat",
+    *,
+    scene_params: dict | None = None,
+) -> ModelInstanceIndex:
+    """Add the ground and the scene's objects to `plant` (not finalized).
+
+    Returns the model instance "scene" (it holds the hinged boards)."""
     scene = scenes.resolve_scene(scene, scene_params)
     instance = plant.AddModelInstance("scene")
     world = plant.world_body()
     # A large thin box rather than a HalfSpace: same contact, and no deformable-contact warning.
     X_WF = RigidTransform([0.0, 0.0, -0.5 * _FLOOR_SIZE[2]])
-    plant.RegisterCollisionGeometry(world, X_WF, Box(*_FLOOR_SIZE), "floor",
-                                    _rigid_props(scene.ground_friction))  # fmt: skip
-    plant.RegisterVisualGeometry(world, X_WF, Box(*_FLOOR_SIZE), "floor_visual",
-                                 np.array([0.35, 0.4, 0.45, 1.0]))  # fmt: skip
+    plant.RegisterCollisionGeometry(
+        world, X_WF, Box(*_FLOOR_SIZE), "floor", _rigid_props(scene.ground_friction)
+    )
+    plant.RegisterVisualGeometry(
+        world, X_WF, Box(*_FLOOR_SIZE), "floor_visual", np.array([0.35, 0.4, 0.45, 1.0])
+    )
     for box in scene.boxes():
         _register_box(plant, world, _X(box.X_WG), box.half_size, box.name, box.friction, box.rgba)
     for board in scene.hinged_boards():
@@ -176,16 +199,22 @@ class DrakeModel:
     scene: ModelInstanceIndex
 
 
-def build_plant(scene: str | scenes.FlatScene | None = "flat", *, scene_params: dict | None = None,
-                options: DrakeOptions | None = None, builder: DiagramBuilder | None = None) -> DrakeModel:
+def build_plant(
+    scene: str | scenes.FlatScene | None = "flat",
+    *,
+    scene_params: dict | None = None,
+    options: DrakeOptions | None = None,
+    builder: DiagramBuilder | None = None,
+) -> DrakeModel:
     """JVRC1 in a scene in a finalized discrete MultibodyPlant (default positions: the robot at
     jvrc1.initial_configuration())."""
     options = options or DrakeOptions()
     builder = builder or DiagramBuilder()
     config = MultibodyPlantConfig(
-        time_step=options.time_step, contact_model=options.contact_model,
+        time_step=options.time_step,
+        contact_model=options.contact_model,
         discrete_contact_approximation=options.discrete_contact_approximation,
-    )  # fmt: skip
+    )
     plant, scene_graph = AddMultibodyPlant(config, builder)
     robot = add_jvrc1(plant, scene_graph)
     scene_instance = add_scene(plant, scene, scene_params=scene_params)
@@ -200,7 +229,9 @@ def build_plant(scene: str | scenes.FlatScene | None = "flat", *, scene_params: 
 def check_joint_order(plant: MultibodyPlant, robot: ModelInstanceIndex) -> None:
     """Raise ModelError unless the robot's q is [quat, p, JOINT_NAMES order] in the instance."""
     start = plant.GetBodyByName(jvrc1.BASE_LINK, robot).floating_positions_start()
-    offsets = [plant.GetJointByName(n, robot).position_start() - start - 7 for n in jvrc1.JOINT_NAMES]
+    offsets = [
+        plant.GetJointByName(n, robot).position_start() - start - 7 for n in jvrc1.JOINT_NAMES
+    ]
     if offsets != list(range(jvrc1.NUM_JOINTS)):
         raise ModelError(f"Drake joint order differs from JOINT_NAMES (offsets {offsets})")
 

@@ -111,7 +111,9 @@ def generated_urdf_text(collision_xml: dict[str, list[ET.Element]], fixed_joints
                 for sub in joint.findall(tag):
                     joint.remove(sub)
     ET.indent(robot, space="  ")
-    return '<?xml version="1.0" encoding="utf-8"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"
+    return (
+        '<?xml version="1.0" encoding="utf-8"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"
+    )
 
 
 def write_model(urdf_text: str) -> Path:

@@ -71,7 +71,9 @@ def _joint_kind(name: str) -> str:
     return next(k for k in _GAIN_BY_KIND if k in name)
 
 
-SERVO_GAINS: dict[str, tuple[float, float]] = {n: _GAIN_BY_KIND[_joint_kind(n)] for n in JOINT_NAMES}
+SERVO_GAINS: dict[str, tuple[float, float]] = {
+    n: _GAIN_BY_KIND[_joint_kind(n)] for n in JOINT_NAMES
+}
 
 #: A standing posture [rad]: knees bent 0.45 rad, pelvis upright (hip + knee + ankle pitch = 0),
 #: arms slightly abducted and elbows bent so the forearms stay clear of the torso and pelvis.
@@ -127,7 +129,8 @@ def _limb_primitives(s: str) -> list[CollisionPrimitive]:
         P(f"{s}_ELBOW_P_S", f"{s}_forearm", "capsule", (-0.015, 0.0, -0.12), (0.042, 0.14)),
         P(f"{s}_ELBOW_P_S", f"{s}_elbow_pad", "box", (-0.015, _side(s, -0.035), -0.07),
           (0.04, 0.01, 0.055)),
-        P(f"{s}_WRIST_Y_S", f"{s}_hand", "box", (0.0, _side(s, 0.008), -0.075), (0.04, 0.03, 0.075)),
+        P(f"{s}_WRIST_Y_S", f"{s}_hand", "box", (0.0, _side(s, 0.008), -0.075),
+          (0.04, 0.03, 0.075)),
     ]  # fmt: skip
 
 
@@ -164,7 +167,10 @@ def _limb_frames() -> dict[str, tuple[str, np.ndarray]]:
             _frame((-0.015, _side(s, -0.045), -0.07), down, (0, _side(s, -1.0), 0)),
         )
         # Grasp point between the fingers, z out of the hand along the forearm axis.
-        frames[f"{side}_hand"] = (f"{s}_WRIST_Y_S", _frame((0.0, _side(s, 0.008), -0.12), (1, 0, 0), down))
+        frames[f"{side}_hand"] = (
+            f"{s}_WRIST_Y_S",
+            _frame((0.0, _side(s, 0.008), -0.12), (1, 0, 0), down),
+        )
     return frames
 
 
@@ -197,7 +203,9 @@ TOTAL_MASS: float = _total_mass()
 def _collision_element(prim: CollisionPrimitive) -> ET.Element:
     drake = "{" + generate.DRAKE_NS + "}"
     col = ET.Element("collision", name=prim.name)
-    ET.SubElement(col, "origin", xyz=" ".join(map(repr, prim.xyz)), rpy=" ".join(map(repr, prim.rpy)))
+    ET.SubElement(
+        col, "origin", xyz=" ".join(map(repr, prim.xyz)), rpy=" ".join(map(repr, prim.rpy))
+    )
     geom = ET.SubElement(col, "geometry")
     if prim.shape == "box":
         ET.SubElement(geom, "box", size=" ".join(repr(2 * h) for h in prim.size))

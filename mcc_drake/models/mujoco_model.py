@@ -64,7 +64,9 @@ class MujocoOptions:
 
     def __post_init__(self) -> None:
         if not 0.0 < self.timestep <= 0.01:
-            raise ConfigError(f"MujocoOptions.timestep = {self.timestep}: allowed range (0, 0.01] s")
+            raise ConfigError(
+                f"MujocoOptions.timestep = {self.timestep}: allowed range (0, 0.01] s"
+            )
         choices = {
             "solver": ("Newton", "CG", "PGS"),
             "cone": ("pyramidal", "elliptic"),
@@ -72,10 +74,14 @@ class MujocoOptions:
         }
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
-                raise ConfigError(f"MujocoOptions.{name} = {getattr(self, name)!r}: allowed {allowed}")
+                raise ConfigError(
+                    f"MujocoOptions.{name} = {getattr(self, name)!r}: allowed {allowed}"
+                )
         for name in ("iterations", "noslip_iterations"):
             if not 0 <= getattr(self, name) <= 10000:
-                raise ConfigError(f"MujocoOptions.{name} = {getattr(self, name)}: allowed [0, 10000]")
+                raise ConfigError(
+                    f"MujocoOptions.{name} = {getattr(self, name)}: allowed [0, 10000]"
+                )
 
 
 def _fmt(values) -> str:
@@ -98,17 +104,26 @@ def _add_inertial(body: ET.Element, tree: UrdfTree, link: str) -> None:
         return
     I = inertial.inertia_about_com_in_link()
     ET.SubElement(
-        body, "inertial", pos=_fmt(inertial.X_LI[:3, 3]), mass=repr(inertial.mass),
+        body,
+        "inertial",
+        pos=_fmt(inertial.X_LI[:3, 3]),
+        mass=repr(inertial.mass),
         fullinertia=_fmt([I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]),
-    )  # fmt: skip
+    )
 
 
 def _add_geoms(body: ET.Element, tree: UrdfTree, link: str) -> None:
     for i, vis in enumerate(tree.links[link].visuals):
         ET.SubElement(
-            body, "geom", name=f"{link}_visual{i}", type="mesh", mesh=Path(vis.mesh).stem,
-            rgba=_fmt(vis.rgba), **{"class": "visual"}, **_pose_attrs(vis.X_LV),
-        )  # fmt: skip
+            body,
+            "geom",
+            name=f"{link}_visual{i}",
+            type="mesh",
+            mesh=Path(vis.mesh).stem,
+            rgba=_fmt(vis.rgba),
+            **{"class": "visual"},
+            **_pose_attrs(vis.X_LV),
+        )
     for prim in jvrc1.COLLISION_PRIMITIVES:
         if prim.link != link:
             continue
@@ -128,22 +143,35 @@ def _add_sites(body: ET.Element, link: str) -> None:
         if sheet.link != link:
             continue
         for i, p in enumerate(sheet.cell_positions_L()):
-            ET.SubElement(body, "site", name=f"{sheet.name}_cell{i}", pos=_fmt(p), size="0.004",
-                          group="5", rgba="0 0.6 1 1")  # fmt: skip
+            ET.SubElement(
+                body,
+                "site",
+                name=f"{sheet.name}_cell{i}",
+                pos=_fmt(p),
+                size="0.004",
+                group="5",
+                rgba="0 0.6 1 1",
+            )
 
 
 def _add_children(body: ET.Element, tree: UrdfTree, link: str) -> None:
     for joint in tree.child_joints(link):
         if joint.type == "fixed" and _is_site_link(tree, joint.child):
-            ET.SubElement(body, "site", name=joint.child, size="0.005", group="4",
-                          **_pose_attrs(joint.X_PJ))  # fmt: skip
+            ET.SubElement(
+                body, "site", name=joint.child, size="0.005", group="4", **_pose_attrs(joint.X_PJ)
+            )
             continue
         child = ET.SubElement(body, "body", name=joint.child, **_pose_attrs(joint.X_PJ))
         if joint.type != "fixed":
             ET.SubElement(
-                child, "joint", name=joint.name, type="hinge", axis=_fmt(joint.axis),
-                range=_fmt([joint.lower, joint.upper]), limited="true",
-            )  # fmt: skip
+                child,
+                "joint",
+                name=joint.name,
+                type="hinge",
+                axis=_fmt(joint.axis),
+                range=_fmt([joint.lower, joint.upper]),
+                limited="true",
+            )
         _fill_body(child, tree, joint.child)
 
 
@@ -167,8 +195,12 @@ def _defaults(root: ET.Element, options: MujocoOptions) -> None:
     vis = ET.SubElement(default, "default", **{"class": "visual"})
     ET.SubElement(vis, "geom", contype="0", conaffinity="0", group="2")
     col = ET.SubElement(default, "default", **{"class": "collision"})
-    geom = {"group": "3", "condim": "3", "friction": f"{jvrc1.ROBOT_FRICTION} 0.005 0.0001",
-            "rgba": "0.2 0.8 0.2 0.4"}  # fmt: skip
+    geom = {
+        "group": "3",
+        "condim": "3",
+        "friction": f"{jvrc1.ROBOT_FRICTION} 0.005 0.0001",
+        "rgba": "0.2 0.8 0.2 0.4",
+    }
     if options.solref is not None:
         geom["solref"] = _fmt(options.solref)
     ET.SubElement(col, "geom", **geom)
@@ -178,45 +210,102 @@ def _assets(root: ET.Element, tree: UrdfTree) -> None:
     asset = ET.SubElement(root, "asset")
     for stem in sorted({Path(v.mesh).stem for lk in tree.links.values() for v in lk.visuals}):
         ET.SubElement(asset, "mesh", name=stem, file=f"{stem}.obj")
-    ET.SubElement(asset, "texture", name="grid", type="2d", builtin="checker", width="512",
-                  height="512", rgb1="0.25 0.3 0.35", rgb2="0.35 0.4 0.45")  # fmt: skip
-    ET.SubElement(asset, "material", name="grid", texture="grid", texrepeat="8 8", reflectance="0.1")
+    ET.SubElement(
+        asset,
+        "texture",
+        name="grid",
+        type="2d",
+        builtin="checker",
+        width="512",
+        height="512",
+        rgb1="0.25 0.3 0.35",
+        rgb2="0.35 0.4 0.45",
+    )
+    ET.SubElement(
+        asset, "material", name="grid", texture="grid", texrepeat="8 8", reflectance="0.1"
+    )
 
 
 def _scene_geoms(world: ET.Element, scene: scenes.FlatScene) -> None:
     ET.SubElement(world, "light", pos="0 0 4", dir="0 0 -1", directional="true")
-    ET.SubElement(world, "geom", name="floor", type="plane", size="0 0 0.05", material="grid",
-                  priority="1", friction=f"{scene.ground_friction} 0.005 0.0001")  # fmt: skip
+    ET.SubElement(
+        world,
+        "geom",
+        name="floor",
+        type="plane",
+        size="0 0 0.05",
+        material="grid",
+        priority="1",
+        friction=f"{scene.ground_friction} 0.005 0.0001",
+    )
     for box in scene.boxes():
-        ET.SubElement(world, "geom", name=box.name, type="box", size=_fmt(box.half_size),
-                      rgba=_fmt(box.rgba), priority="1", friction=f"{box.friction} 0.005 0.0001",
-                      **_pose_attrs(box.X_WG))  # fmt: skip
+        ET.SubElement(
+            world,
+            "geom",
+            name=box.name,
+            type="box",
+            size=_fmt(box.half_size),
+            rgba=_fmt(box.rgba),
+            priority="1",
+            friction=f"{box.friction} 0.005 0.0001",
+            **_pose_attrs(box.X_WG),
+        )
     for board in scene.hinged_boards():
         body = ET.SubElement(world, "body", name=board.name, **_pose_attrs(board.X_WH))
         ET.SubElement(
-            body, "joint", name=f"{board.name}_hinge", type="hinge", axis="0 1 0",
-            stiffness=repr(board.stiffness), damping=repr(board.damping), springref="0",
-            range=_fmt([board.lower, board.upper]), limited="true",
-        )  # fmt: skip
+            body,
+            "joint",
+            name=f"{board.name}_hinge",
+            type="hinge",
+            axis="0 1 0",
+            stiffness=repr(board.stiffness),
+            damping=repr(board.damping),
+            springref="0",
+            range=_fmt([board.lower, board.upper]),
+            limited="true",
+        )
         I = board.inertia_about_com()
-        ET.SubElement(body, "inertial", pos=_fmt(board.X_HG[:3, 3]), mass=repr(board.mass),
-                      diaginertia=_fmt(np.diag(I)))  # fmt: skip
-        ET.SubElement(body, "geom", name=board.name, type="box", size=_fmt(board.half_size),
-                      rgba=_fmt(board.rgba), priority="1",
-                      friction=f"{board.friction} 0.005 0.0001", **_pose_attrs(board.X_HG))  # fmt: skip
+        ET.SubElement(
+            body,
+            "inertial",
+            pos=_fmt(board.X_HG[:3, 3]),
+            mass=repr(board.mass),
+            diaginertia=_fmt(np.diag(I)),
+        )
+        ET.SubElement(
+            body,
+            "geom",
+            name=board.name,
+            type="box",
+            size=_fmt(board.half_size),
+            rgba=_fmt(board.rgba),
+            priority="1",
+            friction=f"{board.friction} 0.005 0.0001",
+            **_pose_attrs(board.X_HG),
+        )
 
 
 def _actuators_and_sensors(root: ET.Element) -> None:
     act = ET.SubElement(root, "actuator")
     for name in jvrc1.JOINT_NAMES:
         kp, kd = jvrc1.SERVO_GAINS[name]
-        ET.SubElement(act, "general", name=name, joint=name, gaintype="fixed", biastype="affine",
-                      gainprm=_fmt([kp]), biasprm=_fmt([0.0, -kp, -kd]))  # fmt: skip
+        ET.SubElement(
+            act,
+            "general",
+            name=name,
+            joint=name,
+            gaintype="fixed",
+            biastype="affine",
+            gainprm=_fmt([kp]),
+            biasprm=_fmt([0.0, -kp, -kd]),
+        )
     sensor = ET.SubElement(root, "sensor")
     for frame in (jvrc1.LEFT_FT_FRAME, jvrc1.RIGHT_FT_FRAME):
         ET.SubElement(sensor, "force", name=f"{frame}_force", site=frame)
         ET.SubElement(sensor, "torque", name=f"{frame}_torque", site=frame)
-    ET.SubElement(sensor, "framequat", name="imu_quat", objtype="site", objname=jvrc1.IMU_ACCEL_FRAME)
+    ET.SubElement(
+        sensor, "framequat", name="imu_quat", objtype="site", objname=jvrc1.IMU_ACCEL_FRAME
+    )
     ET.SubElement(sensor, "gyro", name="imu_gyro", site=jvrc1.IMU_GYRO_FRAME)
     ET.SubElement(sensor, "accelerometer", name="imu_accel", site=jvrc1.IMU_ACCEL_FRAME)
 
@@ -231,18 +320,35 @@ def _keyframe(root: ET.Element, scene: scenes.FlatScene) -> None:
     key.set("ctrl", _fmt(jvrc1.initial_joint_vector()))
 
 
-def mjcf_text(scene: str | scenes.FlatScene | None = None, *, scene_params: dict | None = None,
-              options: MujocoOptions | None = None) -> str:
+def mjcf_text(
+    scene: str | scenes.FlatScene | None = None,
+    *,
+    scene_params: dict | None = None,
+    options: MujocoOptions | None = None,
+) -> str:
     """MJCF of JVRC1 (at its initial configuration) in `scene` (name or scene object)."""
     scene = scenes.resolve_scene(scene, scene_params)
     options = options or MujocoOptions()
     tree = jvrc1.model_tree()
     root = ET.Element("mujoco", model=f"jvrc1_{scene.name}")
-    ET.SubElement(root, "compiler", angle="radian", inertiafromgeom="false", autolimits="true",
-                  meshdir=str(jvrc1.urdf_path().parent / "meshes"))  # fmt: skip
-    ET.SubElement(root, "option", timestep=repr(options.timestep), solver=options.solver,
-                  cone=options.cone, iterations=str(options.iterations),
-                  noslip_iterations=str(options.noslip_iterations), integrator=options.integrator)  # fmt: skip
+    ET.SubElement(
+        root,
+        "compiler",
+        angle="radian",
+        inertiafromgeom="false",
+        autolimits="true",
+        meshdir=str(jvrc1.urdf_path().parent / "meshes"),
+    )
+    ET.SubElement(
+        root,
+        "option",
+        timestep=repr(options.timestep),
+        solver=options.solver,
+        cone=options.cone,
+        iterations=str(options.iterations),
+        noslip_iterations=str(options.noslip_iterations),
+        integrator=options.integrator,
+    )
     ET.SubElement(root, "visual").append(ET.Element("global", offwidth="1280", offheight="720"))
     _defaults(root, options)
     _assets(root, tree)
@@ -258,8 +364,12 @@ def mjcf_text(scene: str | scenes.FlatScene | None = None, *, scene_params: dict
     return ET.tostring(root, encoding="unicode") + "\n"
 
 
-def mjcf_path(scene: str | scenes.FlatScene | None = None, *, scene_params: dict | None = None,
-              options: MujocoOptions | None = None) -> Path:
+def mjcf_path(
+    scene: str | scenes.FlatScene | None = None,
+    *,
+    scene_params: dict | None = None,
+    options: MujocoOptions | None = None,
+) -> Path:
     """Write the MJCF into the model cache (named by its hash) and return its path."""
     text = mjcf_text(scene, scene_params=scene_params, options=options)
     path = jvrc1.urdf_path().parent / f"jvrc1-{hashlib.sha256(text.encode()).hexdigest()[:16]}.xml"
@@ -268,8 +378,12 @@ def mjcf_path(scene: str | scenes.FlatScene | None = None, *, scene_params: dict
     return path
 
 
-def build_model(scene: str | scenes.FlatScene | None = "flat", *, scene_params: dict | None = None,
-                robot_options: MujocoOptions | None = None) -> mujoco.MjModel:
+def build_model(
+    scene: str | scenes.FlatScene | None = "flat",
+    *,
+    scene_params: dict | None = None,
+    robot_options: MujocoOptions | None = None,
+) -> mujoco.MjModel:
     """Compiled MjModel of JVRC1 in a scene (name or scene object, see scenes.SCENES)."""
     return _compile(mjcf_text(scene, scene_params=scene_params, options=robot_options))
 
@@ -317,7 +431,9 @@ class MujocoIndex:
         q = conventions.mujoco_to_pin_q(qpos)
         return q, conventions.mujoco_to_pin_v(q, qvel)
 
-    def set_pin_state(self, data: mujoco.MjData, q: np.ndarray, v: np.ndarray | None = None) -> None:
+    def set_pin_state(
+        self, data: mujoco.MjData, q: np.ndarray, v: np.ndarray | None = None
+    ) -> None:
         """Write Pinocchio q (39,) and v (38,) (default 0) into MjData."""
         v = np.zeros(len(q) - 1) if v is None else v
         qpos, qvel = conventions.pin_to_mujoco_q(q), conventions.pin_to_mujoco_v(q, v)

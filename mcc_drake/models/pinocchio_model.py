@@ -30,17 +30,23 @@ def _link_inertia(tree: UrdfTree, link: str) -> pin.Inertia | None:
     inertial = tree.links[link].inertial
     if inertial is None or inertial.mass <= 0.0:
         return None
-    return pin.Inertia(inertial.mass, inertial.X_LI[:3, 3].copy(), inertial.inertia_about_com_in_link())
+    return pin.Inertia(
+        inertial.mass, inertial.X_LI[:3, 3].copy(), inertial.inertia_about_com_in_link()
+    )
 
 
-def _add_link(model: pin.Model, tree: UrdfTree, link: str, jid: int, X_JL: pin.SE3, prev: int) -> int:
+def _add_link(
+    model: pin.Model, tree: UrdfTree, link: str, jid: int, X_JL: pin.SE3, prev: int
+) -> int:
     inertia = _link_inertia(tree, link)
     if inertia is not None:
         model.appendBodyToJoint(jid, inertia, X_JL)
     return model.addBodyFrame(link, jid, X_JL, prev)
 
 
-def build_pinocchio_model(tree: UrdfTree, limb_frames: dict[str, tuple[str, np.ndarray]]) -> pin.Model:
+def build_pinocchio_model(
+    tree: UrdfTree, limb_frames: dict[str, tuple[str, np.ndarray]]
+) -> pin.Model:
     """A pin.Model with a JointModelFreeFlyer on tree.root; limb frames added as OP_FRAMEs.
 
     Args:
@@ -53,14 +59,23 @@ def build_pinocchio_model(tree: UrdfTree, limb_frames: dict[str, tuple[str, np.n
     root_frame = model.addJointFrame(root_jid, 0)
     # link -> (joint id, X_JL placement of the link frame in that joint, body frame id)
     where = {tree.root: (root_jid, pin.SE3.Identity(), 0)}
-    where[tree.root] = (root_jid, pin.SE3.Identity(),
-                        _add_link(model, tree, tree.root, root_jid, pin.SE3.Identity(), root_frame))
+    where[tree.root] = (
+        root_jid,
+        pin.SE3.Identity(),
+        _add_link(model, tree, tree.root, root_jid, pin.SE3.Identity(), root_frame),
+    )
     for joint in tree.depth_first_joints():
         jid_p, X_JpLp, frame_p = where[joint.parent]
         X_JpJ = X_JpLp * _se3(joint.X_PJ)
         if joint.type == "fixed":
-            fid = model.addFrame(pin.Frame(joint.name, jid_p, frame_p, X_JpJ, pin.FrameType.FIXED_JOINT))
-            where[joint.child] = (jid_p, X_JpJ, _add_link(model, tree, joint.child, jid_p, X_JpJ, fid))
+            fid = model.addFrame(
+                pin.Frame(joint.name, jid_p, frame_p, X_JpJ, pin.FrameType.FIXED_JOINT)
+            )
+            where[joint.child] = (
+                jid_p,
+                X_JpJ,
+                _add_link(model, tree, joint.child, jid_p, X_JpJ, fid),
+            )
         elif joint.type in ("revolute", "continuous"):
             jid = model.addJoint(jid_p, _revolute_model(joint.axis), X_JpJ, joint.name)
             iq = model.joints[jid].idx_q
@@ -69,8 +84,11 @@ def build_pinocchio_model(tree: UrdfTree, limb_frames: dict[str, tuple[str, np.n
             model.effortLimit[model.joints[jid].idx_v] = joint.effort
             model.velocityLimit[model.joints[jid].idx_v] = joint.velocity
             fid = model.addJointFrame(jid, frame_p)
-            where[joint.child] = (jid, pin.SE3.Identity(),
-                                  _add_link(model, tree, joint.child, jid, pin.SE3.Identity(), fid))
+            where[joint.child] = (
+                jid,
+                pin.SE3.Identity(),
+                _add_link(model, tree, joint.child, jid, pin.SE3.Identity(), fid),
+            )
         else:
             raise ModelError(f"unsupported joint type {joint.type!r} for {joint.name}")
     for limb, (link, X_LC) in limb_frames.items():

@@ -263,10 +263,18 @@ class SittingScene(FlatScene):
         X_HG = make_pose(np.eye(3), np.array([self.board_offset_x, 0.0, half[2]]))
         return [
             HingedBoard(
-                "seat_board", half, X_WH, X_HG, self.board_mass, self.hinge_stiffness,
-                self.hinge_damping, -self.hinge_range, self.hinge_range, self.seat_friction,
+                "seat_board",
+                half,
+                X_WH,
+                X_HG,
+                self.board_mass,
+                self.hinge_stiffness,
+                self.hinge_damping,
+                -self.hinge_range,
+                self.hinge_range,
+                self.seat_friction,
             )
-        ]  # fmt: skip
+        ]
 
 
 SCENES: dict[str, type[FlatScene]] = {

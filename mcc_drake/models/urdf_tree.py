@@ -121,7 +121,9 @@ def _floats(text: str | None, default: str) -> np.ndarray:
 def _origin(el: ET.Element | None) -> np.ndarray:
     if el is None:
         return np.eye(4)
-    return make_pose(rpy_to_matrix(_floats(el.get("rpy"), "0 0 0")), _floats(el.get("xyz"), "0 0 0"))
+    return make_pose(
+        rpy_to_matrix(_floats(el.get("rpy"), "0 0 0")), _floats(el.get("xyz"), "0 0 0")
+    )
 
 
 def _parse_inertial(el: ET.Element | None) -> Inertial | None:
@@ -130,7 +132,11 @@ def _parse_inertial(el: ET.Element | None) -> Inertial | None:
     i = el.find("inertia")
     g = {k: float(i.get(k, 0.0)) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
     I_I = np.array(
-        [[g["ixx"], g["ixy"], g["ixz"]], [g["ixy"], g["iyy"], g["iyz"]], [g["ixz"], g["iyz"], g["izz"]]]
+        [
+            [g["ixx"], g["ixy"], g["ixz"]],
+            [g["ixy"], g["iyy"], g["iyz"]],
+            [g["ixz"], g["iyz"], g["izz"]],
+        ]
     )
     return Inertial(float(el.find("mass").get("value")), _origin(el.find("origin")), I_I)
 
@@ -142,7 +148,11 @@ def _parse_visuals(link_el: ET.Element, materials: dict[str, tuple]) -> list[Vis
         if mesh is None:
             continue
         mat = v.find("material")
-        rgba = materials.get(mat.get("name"), (0.7, 0.7, 0.7, 1.0)) if mat is not None else (0.7,) * 3 + (1.0,)
+        rgba = (
+            materials.get(mat.get("name"), (0.7, 0.7, 0.7, 1.0))
+            if mat is not None
+            else (0.7,) * 3 + (1.0,)
+        )
         visuals.append(Visual(mesh.get("filename"), _origin(v.find("origin")), tuple(rgba)))
     return visuals
 
@@ -177,7 +187,9 @@ def parse_urdf(path: Path) -> UrdfTree:
         if m.find("color") is not None
     }
     links = {
-        el.get("name"): Link(el.get("name"), _parse_inertial(el.find("inertial")), _parse_visuals(el, materials))
+        el.get("name"): Link(
+            el.get("name"), _parse_inertial(el.find("inertial")), _parse_visuals(el, materials)
+        )
         for el in root_el.findall("link")
     }
     joints = [_parse_joint(el) for el in root_el.findall("joint")]
