@@ -1,0 +1,49 @@
+# (B) Knee contact (METHOD.md §10): stand on the right foot with the left knee on a block.
+#
+# Scene assumed (the `scene` values below are the single source; the contact pose reuses them):
+#   knee block: 0.10 x 0.10 m, 0.35 m high, top face centred at (0.25, 0.096, 0.35) in W, i.e.
+#   in front of the left foot (its back face at x = 0.20, clear of the left sole which spans
+#   x in [-0.13, 0.13] at the start). The robot starts from jvrc1.initial_configuration():
+#   feet at y = +-0.096, sole centres at x = 0.
+# Reachability (pinocchio damped least-squares IK on the JVRC1 model): with the right sole fixed
+#   at its initial pose and the left knee-pad frame at the block pose below, a solution exists
+#   with R_HIP_P -0.33, R_KNEE 1.08, R_ANKLE_P -0.74, L_HIP_P -0.65, L_KNEE 2.22, L_ANKLE_P -0.23,
+#   pelvis at z 0.77, CoM (0.10, -0.02, 0.84); the left foot then hangs at
+#   (-0.145, 0.096, 0.355), sole facing backwards (the shin lies horizontal on the block).
+#   A second solution with the CoM still over the right foot, (0.03, -0.075), also exists.
+# Sequence: shift the CoM over the right foot, lift the left foot (it moves to where it hangs
+#   once the knee is down), swing the left knee onto the block, then move the CoM above the
+#   support (between the right foot and the knee). The optional bar grasp of the reference
+#   motion is not used.
+name: knee_contact
+description: Stand on the right foot with the left knee on a 0.35 m block.
+duration: 12.0
+scene:
+  knee_block_top_center: &knee_top [0.25, 0.096, 0.35]  # [m] top-face centre in W
+  knee_block_size: [0.10, 0.10, 0.35]                    # [m] x, y, z
+com:
+  targets:
+    - {time: 0.0, position: [-0.014, 0.0, 0.88]}
+    - {time: 1.0, position: [0.02, -0.08, 0.86]}   # over the right sole (y in [-0.136, -0.056])
+    - {time: 5.2, position: [0.10, -0.02, 0.84]}   # above the foot + knee support
+limbs:
+  right_foot:
+    initial_contact: {position: [0.0, -0.096, 0.0], rpy: [3.14159265, 0.0, 0.0]}
+  left_foot:
+    initial_contact: {position: [0.0, 0.096, 0.0], rpy: [3.14159265, 0.0, 0.0]}
+    commands:
+      # Unload, then carry the foot to where it hangs with the knee on the block.
+      - action: remove
+        start: 3.0
+        end: 5.0
+        pose: {position: [-0.145, 0.096, 0.355], rpy: [3.14159265, 1.342, 0.0]}
+  left_knee:
+    # Knee-pad frame after the CoM shift over the right foot (FK of the IK solution).
+    initial_pose: {position: [0.118, 0.056, 0.369], rpy: [2.7532, 1.2255, 2.7314]}
+    commands:
+      - action: add
+        start: 3.1
+        end: 5.0
+        # rpy (0, pi, 0): frame x along the shin towards the ankle (backwards), z down.
+        contact: {position: *knee_top, rpy: [0.0, 3.14159265, 0.0], tactile: true}
+        swing: {withdraw_offset: 0.0, approach_offset: 0.03, mid_offset: 0.08}
