@@ -1,0 +1,102 @@
+"""ContactSequence: the motion file played over time -> the contact plan (METHOD.md §9)."""
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import Context, EventStatus, LeafSystem, State
+
+from mcc_drake.control.motion import (
+    ContactPlan,
+    Motion,
+    SequenceState,
+    detect_touch_down,
+    plan_at,
+)
+from mcc_drake.errors import ConfigError
+
+
+class ContactSequence(LeafSystem):
+    """Outputs the ContactPlan of a motion at the current time (docs/INTERFACES.md).
+
+    Input `measured_contact_wrenches` (abstract dict limb -> (6,) [moment; force] [N m, N],
+    the wrench applied on the robot, in the limb's contact frame C about C's origin, as the
+    ContactEstimator / FootWrenchConverter give it; optional): every `period` [s] a swinging
+    limb is detected as touched down early when its swing has at most 0.2 s left, its swing pose
+    is within 5 cm of the target and its normal force -f_z(C) >= 50 N (the motion file's
+    `touch_down` section). The touch-down state (a SequenceState) lives in the Context.
+
+    Output `contact_plan` (abstract ContactPlan): plan_at(motion, t - start_time, horizon,
+    horizon_dt, state); it depends on time and the state only, so it adds no feed-through.
+    The motion clock starts at `start_time` [s] (e.g. after the settle time of a scenario);
+    before it the plan of motion time 0 is held.
+    """
+
+    def __init__(
+        self,
+        motion: Motion,
+        *,
+        horizon: int = 40,
+        horizon_dt: float = 0.05,
+        period: float = 0.005,
+        start_time: float = 0.0,
+    ) -> None:
+        super().__init__()
+        if horizon < 1 or not horizon_dt > 0.0 or not period > 0.0 or not start_time >= 0.0:
+            raise ConfigError(
+                f"ContactSequence: need horizon >= 1 (got {horizon}), horizon_dt > 0 s (got "
+                f"{horizon_dt}), period > 0 s (got {period}), start_time >= 0 s (got {start_time})"
+            )
+        self._motion = motion
+        self._horizon = int(horizon)
+        self._horizon_dt = float(horizon_dt)
+        self._start_time = float(start_time)
+        self.measured_contact_wrenches_input = self.DeclareAbstractInputPort(
+            "measured_contact_wrenches", AbstractValue.Make({})
+        )
+        self._state_index = self.DeclareAbstractState(AbstractValue.Make(SequenceState()))
+        model = plan_at(motion, 0.0, self._horizon, self._horizon_dt)
+        self.contact_plan_output = self.DeclareAbstractOutputPort(
+            "contact_plan",
+            lambda: AbstractValue.Make(model),
+            self._calc_contact_plan,
+            prerequisites_of_calc={
+                self.time_ticket(),
+                self.abstract_state_ticket(self._state_index),
+            },
+        )
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._detect_touch_down)
+
+    @property
+    def motion(self) -> Motion:
+        return self._motion
+
+    def motion_time(self, context: Context) -> float:
+        """[s] time along the motion."""
+        return max(context.get_time() - self._start_time, 0.0)
+
+    def sequence_state(self, context: Context) -> SequenceState:
+        return context.get_abstract_state(self._state_index).get_value()
+
+    def _calc_contact_plan(self, context: Context, output: AbstractValue) -> None:
+        plan: ContactPlan = plan_at(
+            self._motion,
+            self.motion_time(context),
+            self._horizon,
+            self._horizon_dt,
+            self.sequence_state(context),
+        )
+        output.set_value(plan)
+
+    def _detect_touch_down(self, context: Context, state: State) -> EventStatus:
+        if not self.measured_contact_wrenches_input.HasValue(context):
+            return EventStatus.DidNothing()
+        normal_forces = {}
+        for limb, wrench_C in self.measured_contact_wrenches_input.Eval(context).items():
+            f_n = -float(np.asarray(wrench_C)[5])
+            if np.isfinite(f_n):  # a NaN reading never triggers a touch-down
+                normal_forces[limb] = f_n
+        current = self.sequence_state(context)
+        new = detect_touch_down(self._motion, current, self.motion_time(context), normal_forces)
+        if new is current:
+            return EventStatus.DidNothing()
+        state.get_mutable_abstract_state(self._state_index).set_value(new)
+        return EventStatus.Succeeded()
