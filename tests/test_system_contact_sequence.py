@@ -2,12 +2,30 @@
 
 import numpy as np
 import pytest
+import yaml
 from pydrake.systems.analysis import Simulator
 
 from mcc_drake.control.motion import load_motion, parse_motion, plan_at
 from mcc_drake.errors import ConfigError
 from mcc_drake.systems.contact_sequence import ContactSequence
-from tests.test_motion import _step_motion
+
+# Double support; the left foot unloads at 0.75 s and steps 0.2 m forward over [1.0, 2.0].
+STEP_MOTION = """
+duration: 4.0
+com: {targets: [{time: 0.0, position: [0.0, -0.05, 0.8]}]}
+limbs:
+  right_foot: {initial_contact: {position: [0.0, -0.1, 0.0], rpy: [3.14159265, 0, 0]}}
+  left_foot:
+    initial_contact: {position: [0.0, 0.1, 0.0], rpy: [3.14159265, 0, 0]}
+    commands:
+      - {action: remove, start: 0.75, end: 1.0}
+      - {action: add, start: 1.0, end: 2.0,
+         contact: {position: [0.2, 0.1, 0.0], rpy: [3.14159265, 0, 0]}}
+"""
+
+
+def _step_motion():
+    return parse_motion(yaml.safe_load(STEP_MOTION), "step")
 
 
 def _plan(system, context, t):
@@ -32,7 +50,7 @@ def test_plan_matches_plan_at_at_several_times():
 
 
 def test_start_time_offsets_the_motion_clock():
-    motion = parse_motion(_step_motion())
+    motion = _step_motion()
     system = ContactSequence(motion, start_time=2.0)
     context = system.CreateDefaultContext()
     assert _plan(system, context, 1.0).t == 0.0
@@ -42,7 +60,7 @@ def test_start_time_offsets_the_motion_clock():
 
 
 def _simulate(forces: dict[str, np.ndarray] | None, t_end: float):
-    system = ContactSequence(parse_motion(_step_motion()), horizon=4, horizon_dt=0.05)
+    system = ContactSequence(_step_motion(), horizon=4, horizon_dt=0.05)
     simulator = Simulator(system)
     context = simulator.get_mutable_context()
     if forces is not None:
@@ -76,4 +94,4 @@ def test_no_touch_down_without_force_or_input():
 
 def test_bad_settings_fail():
     with pytest.raises(ConfigError, match="horizon_dt"):
-        ContactSequence(parse_motion(_step_motion()), horizon_dt=0.0)
+        ContactSequence(_step_motion(), horizon_dt=0.0)
