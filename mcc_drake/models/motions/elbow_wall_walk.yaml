@@ -64,7 +64,7 @@ limbs:
         start: 1.0
         end: 3.0
         contact: {position: [0.25, -0.62, 1.02], rpy: [2.35619449, 0.0, 0.0], tactile: true}
-        swing: {withdraw_offset: 0.0, mid_offset: 0.05}
+        swing: {withdraw_ratio: 0.05, withdraw_offset: 0.0, mid_offset: 0.05}
       - {action: remove, start: 8.4, end: 8.6}
       - action: add
         start: 8.6

@@ -46,4 +46,5 @@ limbs:
         end: 5.0
         # rpy (0, pi, 0): frame x along the shin towards the ankle (backwards), z down.
         contact: {position: *knee_top, rpy: [0.0, 3.14159265, 0.0], tactile: true}
-        swing: {withdraw_offset: 0.0, approach_offset: 0.03, mid_offset: 0.08}
+        # Free start: no withdraw (a short pause phase), mid offset up, approach from above.
+        swing: {withdraw_ratio: 0.05, withdraw_offset: 0.0, approach_offset: 0.03, mid_offset: 0.08}
