@@ -317,6 +317,9 @@ class ContactPhase:
     constraint: ContactConstraint
     tactile: bool
 
+    def __post_init__(self) -> None:
+        self.X_WL.flags.writeable = False  # shared by every plan that lists this contact
+
     def weight(self, t: float, ramp: float) -> float:
         """Weight in [0, 1]: ramps up over [t_on, t_on + ramp], down over [t_off, t_off + ramp]."""
         up = (t - self.t_on) / ramp
