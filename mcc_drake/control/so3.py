@@ -30,7 +30,7 @@ def log_so3(R: np.ndarray) -> np.ndarray:
     theta = float(np.arctan2(sin_theta, cos_theta))
     if theta < 1e-6:
         return 0.5 * v
-    if sin_theta > 1e-4:
+    if sin_theta > 1e-4 or cos_theta > 0.0:
         return theta / (2.0 * sin_theta) * v
     # Near pi the antisymmetric part vanishes: M = (R + R^T)/2 - cos I = (1 - cos) a a^T.
     M = 0.5 * (R + R.T) - cos_theta * np.eye(3)

@@ -157,7 +157,7 @@ class KneeContactScene(FlatScene):
     """(B) A block in front of the robot for the left knee, and a bar for the right hand."""
 
     # Block top centre (x, y) [m] and nominal top height [m].
-    block_xy: list[float] = field(default_factory=lambda: [0.32, 0.096])
+    block_xy: list[float] = field(default_factory=lambda: [0.25, 0.096])
     block_height: float = 0.35
     # Height error [m] of the real block w.r.t. the nominal one (+ = higher).
     block_height_error: float = 0.0
