@@ -7,9 +7,11 @@ Exit codes: 0 success, 1 a run that completed but failed its check (e.g. engines
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 
-from mcc_drake.errors import MccError
+from mcc_drake.errors import ConfigError, MccError
+from mcc_drake.scenario import BACKENDS, available_scenarios, load_scenario
 
 
 def _cmd_models(args: argparse.Namespace) -> int:
@@ -18,6 +20,67 @@ def _cmd_models(args: argparse.Namespace) -> int:
     if args.models_command == "check":
         return check.run_check()
     return check.run_show(args.scene, args.html)
+
+
+def _parse_push(text: str) -> list[str]:
+    """--push FX,FY,FZ[@T:DURATION] -> scenario overrides for one push on the base."""
+    force_text, _, when = text.partition("@")
+    try:
+        force = [float(v) for v in force_text.split(",")]
+    except ValueError:
+        raise ConfigError(f"--push {text!r}: forces must be numbers (FX,FY,FZ[@T:DURATION])")
+    if len(force) != 3:
+        raise ConfigError(f"--push {text!r}: expected 3 force components FX,FY,FZ [N]")
+    push = {"body": "PELVIS_S", "force": force}
+    if when:
+        try:
+            start, duration = (float(v) for v in when.split(":"))
+        except ValueError:
+            raise ConfigError(f"--push {text!r}: expected @T:DURATION with numbers [s]")
+        push.update(start=start, duration=duration)
+    return [f"pushes=[{json.dumps(push)}]"]
+
+
+def _print_summary(summary: dict, out_dir) -> None:
+    status = "FELL" if summary["fell"] else ("completed" if summary["completed"] else "stopped")
+    print(f"{summary['scenario']} on {summary['backend']}: {status}")
+    if summary["fell"]:
+        print(f"  fell at t = {summary['fall_time_s']:.3f} s: {summary['fall_reason']}")
+    print(f"  simulated {summary['simulated_s']:.2f} s in {summary['wall_s']:.1f} s "
+          f"(real-time factor {summary['real_time_factor']:.2f})")
+    for p in summary["pushes"]:
+        print(f"  push {p['force_N']} N on {p['body']} from {p['start_s']:.2f} s "
+              f"to {p['end_s']:.2f} s")
+    for key, value in summary["margins"].items():
+        print(f"  {key}: {value}")
+    if out_dir is not None:
+        print(f"  output: {out_dir}")
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from mcc_drake.run import prepare_out_dir, run_scenario
+
+    overrides = list(args.set or [])
+    if args.sim:
+        overrides.append(f"sim.backend={args.sim}")
+    if args.no_tactile_feedback:
+        overrides.append("controller.tactile_feedback=false")
+    if args.no_region_update:
+        overrides.append("controller.region_update=off")
+    for push in args.push or []:
+        overrides += _parse_push(push)
+    scenario = load_scenario(args.scenario, overrides)
+    out_dir = prepare_out_dir(args.out or f"runs/{scenario.name}")
+    result = run_scenario(scenario, out_dir, progress=not args.quiet,
+                          record_html=not args.no_html)
+    _print_summary(result.summary, out_dir)
+    return 1 if result.summary["fell"] else 0
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    for name in available_scenarios():
+        print(f"{name:16s} {load_scenario(name).description}")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -34,6 +97,25 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("--scene", default="flat", help="scene name (default: flat)")
     show.add_argument("--html", default=None, help="write a static HTML snapshot to FILE")
     models.set_defaults(func=_cmd_models)
+
+    run = sub.add_parser("run", help="run a scenario in closed loop")
+    run.add_argument("scenario", help="scenario name (see `mcc-drake list`) or YAML file")
+    run.add_argument("--sim", choices=BACKENDS, default=None, help="physics backend")
+    run.add_argument("--no-tactile-feedback", action="store_true",
+                     help="damping control ignores the tactile sheets (paper's ablation)")
+    run.add_argument("--no-region-update", action="store_true",
+                     help="keep the planned contact polygons (no tactile region update)")
+    run.add_argument("--push", action="append", metavar="FX,FY,FZ[@T:DURATION]",
+                     help="push the base [N] (default: at the final balancing phase, 1 s)")
+    run.add_argument("--set", action="append", metavar="KEY=VALUE",
+                     help="override a scenario value, e.g. controller.planner=preview")
+    run.add_argument("--out", default=None, help="output folder (default runs/SCENARIO)")
+    run.add_argument("--no-html", action="store_true", help="skip the Meshcat recording")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(func=_cmd_run)
+
+    lst = sub.add_parser("list", help="list the scenarios")
+    lst.set_defaults(func=_cmd_list)
     return parser
 
 

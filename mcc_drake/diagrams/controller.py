@@ -1,0 +1,162 @@
+"""MakeControllerDiagram: every stage of the controller wired into one Diagram.
+
+The diagram's ports are the robot-side ports of docs/INTERFACES.md, so the same controller
+connects to MujocoRobot, DrakeRobot or the hardware interface:
+- inputs `joint_positions`, `joint_velocities`, `imu`, `foot_wrenches`, `tactile_<sheet>`;
+- output `joint_position_command`, plus, for logging and plots, `contact_plan`,
+  `desired_centroidal_state`, `estimated_centroidal_state`, `desired_contact_wrenches`,
+  `measured_wrench_<limb>`, `cell_forces_<sheet>`, `regions_used`, `compliance_poses`,
+  `mpc_info`, `ik_info`, `estimator_status`.
+"""
+
+from dataclasses import dataclass
+
+from pydrake.systems.framework import Diagram, DiagramBuilder
+
+from mcc_drake.control.damping import DampingConfig
+from mcc_drake.control.motion import Motion, load_motion
+from mcc_drake.control.tactile import RegionUpdateConfig
+from mcc_drake.models import jvrc1
+from mcc_drake.models.tactile_layout import TACTILE_SHEETS
+from mcc_drake.scenario import Scenario
+from mcc_drake.systems.centroidal_mpc import CentroidalMpcSystem
+from mcc_drake.systems.centroidal_stabilizer import CentroidalStabilizerSystem
+from mcc_drake.systems.contact_estimator import ContactEstimator
+from mcc_drake.systems.contact_region_update import ContactRegionUpdate
+from mcc_drake.systems.contact_sequence import ContactSequence
+from mcc_drake.systems.damping_controller import DampingController
+from mcc_drake.systems.foot_wrench_converter import FOOT_SENSORS, FootWrenchConverter
+from mcc_drake.systems.state_estimator import StateEstimator
+from mcc_drake.systems.tactile_array import TactileArray
+from mcc_drake.systems.whole_body_ik import WholeBodyIK
+from mcc_drake.systems.wrench_distributor import WrenchDistributorSystem
+
+_REGION_MODES = {"off": "off", "start": "once", "continuous": "continuous"}
+
+
+@dataclass
+class ControllerParts:
+    """Handles on the stages of a built controller (for tests and tools)."""
+
+    sequence: ContactSequence
+    region_update: ContactRegionUpdate
+    estimator: StateEstimator
+    mpc: CentroidalMpcSystem
+    stabilizer: CentroidalStabilizerSystem
+    distributor: WrenchDistributorSystem
+    damping: DampingController
+    ik: WholeBodyIK
+    contact_limbs: tuple[str, ...]
+    tactile_limbs: tuple[str, ...]
+
+
+class ControllerDiagram(Diagram):
+    """The built controller; `parts` gives the stages (see ControllerParts)."""
+
+    parts: ControllerParts
+
+
+def _load_motion(scenario: Scenario) -> Motion:
+    return load_motion(scenario.motion_path())
+
+
+def MakeControllerDiagram(
+    scenario: Scenario, *, meshcat=None, motion: Motion | None = None
+) -> ControllerDiagram:
+    """The controller of METHOD.md for `scenario` (tactile feedback and region update as its
+    `controller` options say). `meshcat` is accepted for symmetry with the other builders;
+    the controller draws nothing itself."""
+    options = scenario.controller
+    period = options.control_period
+    motion = motion or _load_motion(scenario)
+    contact_limbs = tuple(motion.limbs)
+    tactile_limbs = tuple(limb for limb in contact_limbs if limb in TACTILE_SHEETS)
+    builder = DiagramBuilder()
+
+    sequence = builder.AddNamedSystem("contact_sequence", ContactSequence(
+        motion, horizon=options.horizon_steps, horizon_dt=options.horizon_dt, period=period,
+        start_time=scenario.controller_start))
+    region = builder.AddNamedSystem("contact_region_update", ContactRegionUpdate(
+        tactile_limbs, RegionUpdateConfig(mode=_REGION_MODES[options.region_update],
+                                          start_time=options.region_update_time),
+        period=period))
+    builder.Connect(sequence.contact_plan_output, region.contact_plan_input)
+    plan = region.contact_plan_output
+
+    estimator = builder.AddNamedSystem("state_estimator", StateEstimator())
+    mpc = builder.AddNamedSystem("centroidal_mpc", CentroidalMpcSystem.from_options(options))
+    stabilizer = builder.AddNamedSystem("centroidal_stabilizer",
+                                        CentroidalStabilizerSystem(period=period))
+    distributor = builder.AddNamedSystem("wrench_distributor",
+                                         WrenchDistributorSystem(period=period))
+    damping = builder.AddNamedSystem("damping_controller", DampingController(
+        contact_limbs, DampingConfig(period=period,
+                                     tactile_feedback=options.tactile_feedback)))
+    ik = builder.AddNamedSystem("whole_body_ik", WholeBodyIK())
+    feet = builder.AddNamedSystem("foot_wrench_converter", FootWrenchConverter())
+
+    for port in (estimator.contact_plan_input, mpc.contact_plan_input,
+                 distributor.contact_plan_input, damping.contact_plan_input,
+                 ik.contact_plan_input):
+        builder.Connect(plan, port)
+    builder.Connect(estimator.GetOutputPort("estimated_centroidal_state"),
+                    mpc.GetInputPort("estimated_centroidal_state"))
+    builder.Connect(estimator.GetOutputPort("estimated_centroidal_state"),
+                    stabilizer.GetInputPort("estimated_centroidal_state"))
+    desired_state = mpc.GetOutputPort("desired_centroidal_state")
+    for system in (stabilizer, distributor, ik):
+        builder.Connect(desired_state, system.GetInputPort("desired_centroidal_state"))
+    builder.Connect(mpc.GetOutputPort("mpc_wrench"), stabilizer.GetInputPort("mpc_wrench"))
+    builder.Connect(stabilizer.GetOutputPort("desired_wrench"),
+                    distributor.GetInputPort("desired_wrench"))
+    builder.Connect(distributor.GetOutputPort("desired_contact_wrenches"),
+                    damping.desired_wrenches_input)
+    builder.Connect(damping.compliance_poses_output, ik.GetInputPort("compliance_poses"))
+    builder.Connect(estimator.GetOutputPort("estimated_configuration"),
+                    ik.GetInputPort("estimated_configuration"))
+
+    # Robot-side inputs.
+    builder.ExportInput(estimator.GetInputPort("joint_positions"), "joint_positions")
+    builder.ExportInput(estimator.GetInputPort("joint_velocities"), "joint_velocities")
+    builder.ExportInput(estimator.GetInputPort("imu"), "imu")
+    builder.ExportInput(feet.foot_wrenches_input, "foot_wrenches")
+    for limb, _ in FOOT_SENSORS:
+        if limb in damping.measured_wrench_inputs:
+            builder.Connect(feet.measured_wrench_outputs[limb],
+                            damping.measured_wrench_inputs[limb])
+        builder.ExportOutput(feet.measured_wrench_outputs[limb], f"measured_wrench_{limb}")
+    for name, sheet in TACTILE_SHEETS.items():
+        array = builder.AddNamedSystem(f"tactile_array_{name}", TactileArray(sheet))
+        builder.ExportInput(array.GetInputPort("raw"), f"tactile_{name}")
+        builder.ExportOutput(array.GetOutputPort("cell_forces"), f"cell_forces_{name}")
+        if name not in tactile_limbs:
+            continue
+        _, X_LC = jvrc1.LIMB_FRAMES[name]
+        estimator_i = builder.AddNamedSystem(f"contact_estimator_{name}",
+                                             ContactEstimator(sheet, X_LC))
+        builder.Connect(array.GetOutputPort("cell_forces"), estimator_i.cell_forces_input)
+        builder.Connect(estimator_i.contact_region_output, region.region_inputs[name])
+        builder.Connect(estimator_i.measured_wrench_output,
+                        damping.measured_wrench_inputs[name])
+        builder.ExportOutput(estimator_i.measured_wrench_output, f"measured_wrench_{name}")
+
+    # Robot-side output and the signals a run logs.
+    builder.ExportOutput(ik.GetOutputPort("joint_position_command"), "joint_position_command")
+    builder.ExportOutput(plan, "contact_plan")
+    builder.ExportOutput(desired_state, "desired_centroidal_state")
+    builder.ExportOutput(estimator.GetOutputPort("estimated_centroidal_state"),
+                         "estimated_centroidal_state")
+    builder.ExportOutput(distributor.GetOutputPort("desired_contact_wrenches"),
+                         "desired_contact_wrenches")
+    builder.ExportOutput(region.regions_used_output, "regions_used")
+    builder.ExportOutput(damping.compliance_poses_output, "compliance_poses")
+    builder.ExportOutput(mpc.GetOutputPort("mpc_info"), "mpc_info")
+    builder.ExportOutput(ik.GetOutputPort("ik_info"), "ik_info")
+    builder.ExportOutput(estimator.GetOutputPort("estimator_status"), "estimator_status")
+
+    diagram = ControllerDiagram()
+    builder.BuildInto(diagram)
+    diagram.set_name("mcc_controller")
+    diagram.parts = ControllerParts(sequence, region, estimator, mpc, stabilizer, distributor,
+                                    damping, ik, contact_limbs, tactile_limbs)
+    return diagram

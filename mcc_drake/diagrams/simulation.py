@@ -1,0 +1,91 @@
+"""Closed-loop builders: the controller diagram connected to a robot-side system.
+
+Every robot-side system (MujocoRobot, DrakeRobot, the hardware interface) has the ports of
+docs/INTERFACES.md, so `ConnectRobotAndController` wires any of them by port name.
+"""
+
+from pydrake.systems.framework import Diagram, DiagramBuilder
+
+from mcc_drake.diagrams.controller import ControllerDiagram, MakeControllerDiagram
+from mcc_drake.errors import ConfigError
+from mcc_drake.scenario import Scenario
+from mcc_drake.sim.disturbance import ExternalForce
+from mcc_drake.sim.mujoco_robot import MujocoRobot, MujocoRobotConfig
+from mcc_drake.sim.mujoco_tactile import TactileSimConfig
+
+
+class ClosedLoopDiagram(Diagram):
+    """Robot + controller; `robot` and `controller` are the two subsystems."""
+
+    robot: object
+    controller: ControllerDiagram
+
+
+def disturbances_of(scenario: Scenario) -> list[ExternalForce]:
+    """The scenario's pushes with their default start times resolved."""
+    out = []
+    for push, (start, end) in zip(scenario.pushes, scenario.push_times(), strict=True):
+        out.append(ExternalForce(body=push.body, start=start, duration=end - start,
+                                 force_W=list(push.force), point_B=list(push.point)))
+    return out
+
+
+def mujoco_robot_config(scenario: Scenario) -> MujocoRobotConfig:
+    """MujocoRobot settings from the scenario's sim options."""
+    sim = scenario.sim
+    tactile = TactileSimConfig()
+    tactile.sensor.noise_std = sim.tactile_noise / tactile.calibration.gain
+    dead = {}
+    for item in sim.dead_cells:
+        sheet, _, index = item.partition(":")
+        if not index.isdigit():
+            raise ConfigError(f"sim.dead_cells entry {item!r}: expected 'sheet:index'")
+        dead.setdefault(sheet, []).append(int(index))
+    if dead:
+        tactile.sensor.dead_cells = dead
+    return MujocoRobotConfig(
+        control_period=scenario.controller.control_period, time_step=sim.timestep,
+        seed=sim.seed, gyro_noise_std=sim.gyro_noise, gyro_bias=list(sim.gyro_bias),
+        accel_noise_std=sim.accel_noise, tactile=tactile, disturbances=disturbances_of(scenario))
+
+
+def ConnectRobotAndController(builder: DiagramBuilder, robot, controller) -> None:
+    """Connect every controller input to the robot output of the same name, and the command
+    back; export the robot's remaining outputs (ground truth) and the controller's logs."""
+    for i in range(controller.num_input_ports()):
+        port = controller.get_input_port(i)
+        if not robot.HasOutputPort(port.get_name()):
+            raise ConfigError(f"robot system {robot.get_name()!r} has no output port "
+                              f"{port.get_name()!r} that the controller needs")
+        builder.Connect(robot.GetOutputPort(port.get_name()), port)
+    builder.Connect(controller.GetOutputPort("joint_position_command"),
+                    robot.GetInputPort("joint_position_command"))
+    for i in range(robot.num_output_ports()):
+        port = robot.get_output_port(i)
+        builder.ExportOutput(port, port.get_name())
+    for i in range(controller.num_output_ports()):
+        port = controller.get_output_port(i)
+        if port.get_name() != "joint_position_command":
+            builder.ExportOutput(port, f"controller_{port.get_name()}")
+    builder.ExportOutput(controller.GetOutputPort("joint_position_command"),
+                         "joint_position_command")
+
+
+def MakeMujocoSimDiagram(
+    scenario: Scenario, *, meshcat=None, controller: ControllerDiagram | None = None
+) -> ClosedLoopDiagram:
+    """The scenario's closed loop on MuJoCo: MujocoRobot (1 ms physics, servos, sensors,
+    simulated tactile sheets, the scenario's pushes) + MakeControllerDiagram."""
+    builder = DiagramBuilder()
+    robot = builder.AddNamedSystem("mujoco_robot", MujocoRobot(
+        scenario.scene, scene_params=dict(scenario.scene_params),
+        config=mujoco_robot_config(scenario)))
+    controller = builder.AddNamedSystem(
+        "controller", controller or MakeControllerDiagram(scenario, meshcat=meshcat))
+    ConnectRobotAndController(builder, robot, controller)
+    diagram = ClosedLoopDiagram()
+    builder.BuildInto(diagram)
+    diagram.set_name(f"closed_loop_{scenario.name}")
+    diagram.robot = robot
+    diagram.controller = controller
+    return diagram

@@ -1,0 +1,329 @@
+"""Run one scenario in closed loop: simulate, detect falls, log, and write the output folder.
+
+The output folder holds `summary.json`, `log.npz` (format: analysis/log_format.py), PNG plots
+and `recording.html` (a self-contained Meshcat replay). Files are written atomically, the
+summary last, so a folder with a summary.json is complete.
+"""
+
+import json
+import os
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+from pydrake.systems.analysis import Simulator
+
+from mcc_drake import conventions
+from mcc_drake.analysis.metrics import (
+    cop_from_wrench,
+    fall_reason,
+    feet_only_zmp,
+    polygon_margin,
+)
+from mcc_drake.control.so3 import matrix_to_rpy
+from mcc_drake.errors import ConfigError
+from mcc_drake.models import jvrc1
+from mcc_drake.models.tactile_layout import TACTILE_SHEETS
+from mcc_drake.scenario import Scenario
+from mcc_drake.systems.foot_wrench_converter import FOOT_SENSORS
+
+FEET = ("left_foot", "right_foot")
+
+
+@dataclass
+class RunResult:
+    """What a run returns besides its files."""
+
+    summary: dict
+    log: dict = field(repr=False)
+    out_dir: Path | None = None
+
+
+def prepare_out_dir(out_dir: str | Path) -> Path:
+    """Create the output folder, failing early (ConfigError) when it cannot be written."""
+    path = Path(out_dir)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".write_test"
+        probe.write_text("ok")
+        probe.unlink()
+    except OSError as e:
+        raise ConfigError(f"output folder {path} is not writable: {e}") from None
+    return path
+
+
+def _write_json_atomic(path: Path, data: dict) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json.tmp")
+    with os.fdopen(fd, "w") as f:
+        json.dump(data, f, indent=2, default=_json_default)
+    os.replace(tmp, path)
+
+
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(type(o))
+
+
+class _Recorder:
+    """Samples the closed loop's ports once per control period into growing lists."""
+
+    def __init__(self, diagram, context, limbs: tuple[str, ...]) -> None:
+        self.diagram = diagram
+        self.context = context
+        self.limbs = limbs
+        self.rows: dict[str, list] = {}
+        self._ports = {name: diagram.GetOutputPort(name) for name in (
+            "true_base_pose", "true_com", "joint_positions", "foot_wrenches",
+            "joint_position_command", "controller_desired_centroidal_state",
+            "controller_estimated_centroidal_state", "controller_desired_contact_wrenches",
+            "controller_regions_used", "controller_contact_plan", "true_contact_bodies")}
+        self._measured = {
+            limb: diagram.GetOutputPort(f"controller_measured_wrench_{limb}")
+            for limb in limbs if diagram.HasOutputPort(f"controller_measured_wrench_{limb}")}
+        self._cells = {s: diagram.GetOutputPort(f"controller_cell_forces_{s}")
+                       for s in TACTILE_SHEETS}
+        self._region_limbs = diagram.controller.parts.tactile_limbs
+
+    def _add(self, key: str, value) -> None:
+        self.rows.setdefault(key, []).append(np.array(value, dtype=float, copy=True))
+
+    def eval(self, name: str):
+        return self._ports[name].Eval(self.context)
+
+    def sample(self, push_W: np.ndarray) -> None:
+        ctx = self.context
+        pose = self.eval("true_base_pose")
+        q_pin = np.concatenate([pose[:3], conventions.wxyz_to_xyzw(pose[3:]),
+                                self.eval("joint_positions")])
+        self._add("t", ctx.get_time())
+        self._add("q", q_pin)
+        self._add("base_position", pose[:3])
+        self._add("base_rpy", matrix_to_rpy(conventions.quat_wxyz_to_matrix(pose[3:])))
+        self._add("com_true", self.eval("true_com"))
+        self._add("com_desired", self.eval("controller_desired_centroidal_state")[:3])
+        self._add("com_estimated", self.eval("controller_estimated_centroidal_state")[:3])
+        self._add("joint_command", self.eval("joint_position_command"))
+        self._add("foot_wrenches", self.eval("foot_wrenches"))
+        self._add("push_force_W", push_W)
+        plan = self.eval("controller_contact_plan")
+        desired = self.eval("controller_desired_contact_wrenches")
+        weights = {c.limb: c for c in plan.contacts}
+        regions = self.eval("controller_regions_used")
+        for limb in self.limbs:
+            contact = weights.get(limb)
+            active = contact is not None and contact.weight > 0.0
+            w_meas = (self._measured[limb].Eval(ctx) if limb in self._measured
+                      else np.full(6, np.nan))
+            self._add(f"active_{limb}", active)
+            self._add(f"wrench_measured_{limb}", w_meas)
+            self._add(f"wrench_desired_{limb}", desired.get(limb, np.zeros(6)))
+            cop = cop_from_wrench(np.asarray(w_meas)) if active else None
+            self._add(f"cop_{limb}", cop if cop is not None else [np.nan, np.nan])
+            planned = _planned_region_C(contact)
+            self._add(f"region_planned_{limb}", planned)
+            if limb in self._region_limbs:
+                i = self._region_limbs.index(limb)
+                used = regions[8 * i: 8 * i + 8].reshape(4, 2)
+                self._add(f"region_{limb}", used if active else planned)
+            else:
+                self._add(f"region_{limb}", planned)
+        for sheet, port in self._cells.items():
+            self._add(f"tactile_{sheet}", port.Eval(ctx))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        out = {k: np.asarray(v) for k, v in self.rows.items()}
+        for limb in self.limbs:
+            out[f"active_{limb}"] = out[f"active_{limb}"].astype(bool)
+        out["limbs"] = np.array(self.limbs)
+        return out
+
+
+def _planned_region_C(contact) -> np.ndarray:
+    """(4, 2) planned polygon (x, y) in the limb contact frame; NaN when not 4 vertices."""
+    if contact is None or contact.constraint.num_vertices != 4:
+        return np.full((4, 2), np.nan)
+    X = contact.X_WC
+    V_C = (contact.constraint.vertices_W - X[:3, 3]) @ X[:3, :3]
+    return V_C[:, :2]
+
+
+def _feet_quantities(log: dict) -> None:
+    """Feet-only ZMP and the soles' support corners in W, from the logged configuration and
+    F/T readings (computed after the run with Pinocchio, off the control loop)."""
+    model, data = jvrc1.load_pinocchio()
+    sensor_ids = [model.getFrameId(s) for _, s in FOOT_SENSORS]
+    sole = {limb: (model.getFrameId(jvrc1.LIMB_FRAMES[limb][0]),
+                   pin.SE3(np.asarray(jvrc1.LIMB_FRAMES[limb][1]))) for limb in FEET}
+    half = np.array([[0.1, 0.04], [-0.1, 0.04], [-0.1, -0.04], [0.1, -0.04]])
+    T = len(log["t"])
+    zmp = np.full((T, 2), np.nan)
+    support = np.zeros((T, 2, 4, 2))
+    for k in range(T):
+        pin.framesForwardKinematics(model, data, log["q"][k])
+        feet = []
+        for i, (limb, _) in enumerate(FOOT_SENSORS):
+            X_WS = data.oMf[sensor_ids[i]]
+            w_S = log["foot_wrenches"][k, 6 * i: 6 * i + 6]
+            w_W = np.concatenate([X_WS.rotation @ w_S[:3], X_WS.rotation @ w_S[3:]])
+            feet.append((X_WS.translation, w_W))
+            fid, X_LC = sole[limb]
+            X_WC = data.oMf[fid] * X_LC
+            corners = np.column_stack([half, np.zeros(4)]) @ X_WC.rotation.T
+            support[k, i] = (corners + X_WC.translation)[:, :2]
+        z = feet_only_zmp(feet)
+        if z is not None:
+            zmp[k] = z
+    log["feet_zmp"] = zmp
+    log["foot_support_W"] = support
+    log["foot_active"] = np.column_stack([log[f"active_{f}"] for f in FEET])
+
+
+def _margins(log: dict, tactile_limbs) -> dict:
+    """Key margins of a run for the summary: CoP margins in the contact regions, feet ZMP."""
+    out = {}
+    for limb in tactile_limbs:
+        active = log[f"active_{limb}"]
+        cop, region = log[f"cop_{limb}"], log[f"region_{limb}"]
+        m = [polygon_margin(cop[k], region[k]) for k in np.flatnonzero(active)
+             if np.all(np.isfinite(cop[k])) and np.all(np.isfinite(region[k]))]
+        f = -log[f"wrench_measured_{limb}"][active, 5]
+        out[limb] = {
+            "min_cop_margin_m": float(min(m)) if m else None,
+            "mean_normal_force_N": float(np.nanmean(f)) if f.size else None,
+        }
+    margins = []
+    for k in range(len(log["t"])):
+        corners = [log["foot_support_W"][k, i] for i in range(2) if log["foot_active"][k, i]]
+        if corners and np.all(np.isfinite(log["feet_zmp"][k])):
+            margins.append(polygon_margin(log["feet_zmp"][k], np.vstack(corners)))
+    out["feet_zmp_min_margin_m"] = float(min(margins)) if margins else None
+    return out
+
+
+def _planned_bodies(plan) -> set[str]:
+    return {jvrc1.LIMB_FRAMES[c.limb][0] for c in plan.contacts}
+
+
+def run_scenario(
+    scenario: Scenario,
+    out_dir: str | Path | None = None,
+    *,
+    record_html: bool = True,
+    progress: bool = False,
+    plots: bool = True,
+) -> RunResult:
+    """Simulate `scenario` in closed loop and (if out_dir) write the output folder."""
+    from mcc_drake.diagrams.simulation import MakeMujocoSimDiagram
+
+    if scenario.sim.backend != "mujoco":
+        raise ConfigError(f"sim.backend={scenario.sim.backend!r} is not available in this build"
+                          " (available: mujoco)")
+    path = prepare_out_dir(out_dir) if out_dir is not None else None
+    wall0 = time.perf_counter()
+    diagram = MakeMujocoSimDiagram(scenario)
+    build_s = time.perf_counter() - wall0
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    limbs = diagram.controller.parts.contact_limbs
+    allowed_links = {jvrc1.LIMB_FRAMES[limb][0] for limb in limbs}
+    recorder = _Recorder(diagram, context, limbs)
+    recording = _make_recording(scenario) if (record_html and path is not None) else None
+    period = scenario.controller.control_period
+    steps = int(round(scenario.duration / period))
+    pushes = scenario.push_times()
+    fell, fall_time, reason = False, None, None
+    bar = _progress_bar(steps, progress)
+    simulator.Initialize()
+    wall1 = time.perf_counter()
+    for k in range(steps + 1):
+        t = k * period
+        if k > 0:
+            simulator.AdvanceTo(t)
+        push_W = np.zeros(3)
+        for p, (t0, t1) in zip(scenario.pushes, pushes, strict=True):
+            if t0 <= t < t1:
+                push_W += np.asarray(p.force)
+        recorder.sample(push_W)
+        pose = recorder.eval("true_base_pose")
+        R_WB = conventions.quat_wxyz_to_matrix(pose[3:])
+        touching = set(recorder.eval("true_contact_bodies"))
+        reason = fall_reason(scenario.fall, R_WB, pose[:3], touching, allowed_links)
+        if recording is not None:
+            recording.maybe_add_frame(t, recorder.rows["q"][-1], _tactile_of(recorder))
+        if bar is not None and k % 20 == 0:
+            elapsed = time.perf_counter() - wall1
+            bar.set_postfix_str(f"t={t:5.2f}s rtf={t / max(elapsed, 1e-9):.2f}")
+            bar.update(20)
+        if reason is not None:
+            fell, fall_time = True, t
+            break
+    sim_wall = time.perf_counter() - wall1
+    if bar is not None:
+        bar.close()
+    log = recorder.arrays()
+    _feet_quantities(log)
+    sim_time = float(log["t"][-1])
+    summary = {
+        "scenario": scenario.name,
+        "backend": scenario.sim.backend,
+        "options": asdict(scenario.controller),
+        "scene": scenario.scene,
+        "scene_params": dict(scenario.scene_params),
+        "pushes": [{"force_N": list(p.force), "start_s": t0, "end_s": t1, "body": p.body}
+                   for p, (t0, t1) in zip(scenario.pushes, pushes, strict=True)],
+        "fell": fell,
+        "fall_time_s": fall_time,
+        "fall_reason": reason,
+        "completed": (not fell) and sim_time >= scenario.duration - 1e-9,
+        "simulated_s": sim_time,
+        "wall_s": sim_wall,
+        "build_s": build_s,
+        "real_time_factor": sim_time / max(sim_wall, 1e-9),
+        "margins": _margins(log, diagram.controller.parts.tactile_limbs),
+    }
+    if path is not None:
+        _write_outputs(path, scenario, log, summary, recording, plots)
+    return RunResult(summary, log, path)
+
+
+def _tactile_of(recorder: _Recorder) -> dict[str, np.ndarray]:
+    return {s: recorder.rows[f"tactile_{s}"][-1] for s in TACTILE_SHEETS}
+
+
+def _make_recording(scenario: Scenario):
+    from mcc_drake.analysis.recording import MeshcatRecorder
+
+    return MeshcatRecorder(scenario.scene, dict(scenario.scene_params))
+
+
+def _progress_bar(steps: int, enabled: bool):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=steps, unit="tick", leave=False, dynamic_ncols=True)
+
+
+def _write_outputs(path: Path, scenario: Scenario, log: dict, summary: dict, recording,
+                   plots: bool) -> None:
+    from mcc_drake.analysis.log_format import save_log
+
+    save_log(path / "log.npz", log)
+    files = ["log.npz"]
+    if plots:
+        from mcc_drake.analysis.plots import plot_all
+
+        files += [Path(p).name for p in plot_all(log, path, scenario.push_times())]
+    if recording is not None:
+        recording.save_html(path / "recording.html")
+        files.append("recording.html")
+    summary["files"] = files + ["summary.json"]
+    _write_json_atomic(path / "summary.json", summary)
