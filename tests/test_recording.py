@@ -1,0 +1,77 @@
+"""MeshcatRecorder: a 1 s synthetic motion recorded and saved as a self-contained HTML file
+that holds the animation, the meshes and the tactile colours."""
+
+from __future__ import annotations
+
+import base64
+import re
+
+import numpy as np
+import pytest
+
+from mcc_drake.analysis.recording import MeshcatRecorder, demo_recording, force_color
+from mcc_drake.errors import ConfigError, SensorError
+from mcc_drake.models import jvrc1
+
+
+def _embedded_commands(html: str) -> list[bytes]:
+    """The msgpack commands that StaticHtml inlines as base64 data: URLs."""
+    return [
+        base64.b64decode(b)
+        for b in re.findall(r"data:application/octet-binary;base64,([^\"']+)", html)
+    ]
+
+
+@pytest.fixture(scope="module")
+def recorder() -> MeshcatRecorder:
+    return demo_recording(duration=1.0)
+
+
+@pytest.fixture(scope="module")
+def html(recorder, tmp_path_factory) -> str:
+    path = recorder.save_html(tmp_path_factory.mktemp("rec") / "recording.html")
+    return path.read_text(encoding="utf-8")
+
+
+def test_frames_follow_the_frame_period(recorder):
+    assert recorder.num_frames == 30  # 1 s at 30 Hz from 200 calls at 5 ms
+
+
+def test_html_is_self_contained_with_animation_and_meshes(html):
+    assert len(html) > 1_000_000  # three.js + the robot's meshes
+    commands = _embedded_commands(html)
+    animation = [c for c in commands if b"set_animation" in c]
+    assert len(animation) == 1
+    for track in (b".position", b".quaternion", b".material.color", b".scale", b".visible"):
+        assert track in animation[0], track
+    meshes = [c for c in commands if b"_meshfile_geometry" in c and b"\xa6format\xa3obj" in c]
+    assert len(meshes) >= 30  # the robot's OBJ visual meshes, inlined as text
+    assert any(b"tactile/left_knee/c35" in c for c in commands)
+    assert any(b"forces/left_knee" in c for c in commands)
+    # Nothing is loaded from the network: no script, stylesheet or module URL outside the file.
+    assert not re.search(r"<(script|link)[^>]+(src|href)=[\"']https?://", html)
+    assert not re.search(r"import[^;]*from\s*[\"']https?://", html)
+
+
+def test_colors_go_green_to_red():
+    green, red = force_color(0.0, 10.0), force_color(10.0, 10.0)
+    assert green[1] > green[0] and red[0] > red[1]
+    np.testing.assert_array_equal(force_color(50.0, 10.0), red)
+
+
+def test_bad_inputs_raise():
+    with pytest.raises(ConfigError, match="frame_period"):
+        MeshcatRecorder("flat", frame_period=0.0)
+    rec = MeshcatRecorder("flat", sheets={})
+    with pytest.raises(SensorError, match="q_pin"):
+        rec.add_frame(0.0, np.zeros(32))
+    rec = MeshcatRecorder("flat")
+    with pytest.raises(SensorError, match="left_knee"):
+        rec.add_frame(0.0, jvrc1.initial_configuration(), {"left_knee": np.zeros(3)})
+
+
+def test_maybe_add_frame_skips_within_period():
+    rec = MeshcatRecorder("flat", sheets={}, frame_period=0.1)
+    q = jvrc1.initial_configuration()
+    added = [rec.maybe_add_frame(k * 0.005, q) for k in range(100)]
+    assert sum(added) == 5 and rec.num_frames == 5
