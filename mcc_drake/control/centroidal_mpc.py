@@ -11,20 +11,23 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
+from scipy.optimize import nnls
 
 from mcc_drake.control import ddp
 from mcc_drake.control.centroidal_model import GRAVITY_W, CentroidalModel
 from mcc_drake.control.contact import ContactConstraint
 from mcc_drake.control.preview_control import PreviewControlConfig
-from mcc_drake.errors import ConfigError
+from mcc_drake.errors import ConfigError, SolverError
 
 # Fixed projection vectors of the per-knot layout signature (detects contact-set changes).
 _SIG_A = np.array([0.1370, 0.7310, 0.4190])
 _SIG_B = np.array([0.5830, 0.2710, 0.9110])
 PLANNERS = ("ddp", "preview")
+# [rad] largest accepted |pitch| of x0 (the rpy rates are singular at pi/2).
+_MAX_PITCH = 1.4
 
 
 def _check_vector(name: str, value: list[float], size: int, positive: bool = False) -> None:
@@ -148,7 +151,7 @@ def _knot_arrays(contacts: Sequence[ContactConstraint], n_max: int):
     for c in contacts:
         end = start + c.num_inputs
         Rho[start:end] = c.ridges_per_input
-        PxR[start:end] = np.cross(c.points_per_input, c.ridges_per_input)
+        PxR[start:end] = c.moments_per_input
         umax[start:end] = c.max_ridge_force
         start = end
     sig = float(np.sum(np.arange(1, n_max + 1) @ (Rho @ _SIG_A + PxR @ _SIG_B)))
@@ -158,8 +161,6 @@ def _knot_arrays(contacts: Sequence[ContactConstraint], n_max: int):
 def static_balance_inputs(Rho, PxR, umax, c, weight, regularization=1e-3):
     """lambda >= 0 (n,) [N] closest to holding the weight [N] still about c [m]:
     min ||G(c) lambda - [0; 0, 0, weight]||^2 + regularization ||lambda||^2 (NNLS)."""
-    from scipy.optimize import nnls
-
     n = Rho.shape[0]
     G = np.vstack([(PxR - np.cross(c, Rho)).T, Rho.T, np.sqrt(regularization) * np.eye(n)])
     target = np.zeros(6 + n)
@@ -201,146 +202,90 @@ class CentroidalMpc:
         self._warm_up()
 
     def _warm_up(self) -> None:
-        """Compile (or load from the numba cache) every kernel on a 1-knot problem."""
-        us = np.zeros((1, 4))
-        Rho = np.zeros((1, 4, 3))
-        Rho[0, :, 2] = 1.0
-        args = (np.ones(1, np.int64), Rho, np.zeros((1, 4, 3)), np.full((1, 4), np.inf))
-        ddp.gravity_share_into(4, Rho[0], args[3][0], self._weight, us[0])
-        ddp.shift_warm_start(
-            us,
-            args[0],
-            np.zeros(1),
-            args[0],
-            np.zeros(1),
-            Rho,
-            args[3],
-            0.5,
-            self._weight,
-            us.copy(),
-            np.zeros(1, np.bool_),
-        )
-        ddp.solve_kernel(
-            np.zeros(12),
-            us,
-            *args,
-            1.0,
-            self._I_W,
-            self._I_inv,
-            GRAVITY_W,
-            0.01,
-            np.zeros((2, 12)),
-            self._wx,
-            self._wxN,
-            1e-5,
-            2,
-            0.0,
-            0.0,
-            np.array([1e-6, 1.0]),
-            np.zeros((2, 12)),
-            np.zeros(4),
-        )
+        """Compile (or load from the numba cache) every kernel on a 1-knot problem, so that
+        the first control tick is not slow."""
+        X = np.eye(4)
+        contact = ContactConstraint.rectangle("warm_up", X, 0.1, 0.05, 0.5)
+        mpc = _WarmUpView(self)
+        layout = pack_horizon([[contact]] * mpc.N, self.n_max)
+        x0 = np.zeros(12)
+        x_ref = np.zeros((mpc.N + 1, 12))
+        xs, us, _ = mpc.plan(x0, layout, x_ref, None, np.array([1e-6, 1.0]), 0.0, 2)
+        mpc.plan(x0, layout, x_ref, (us, layout.nu, layout.sig, xs), np.array([1e-6, 1.0]),
+                 0.01, 1)
+        self.next_state(x0, layout, us[0], 0.005)
 
     def pack(self, contacts_per_knot: Sequence[Sequence[ContactConstraint]]) -> HorizonLayout:
+        """Padded horizon data of a contact plan with N knots (ConfigError otherwise)."""
         if len(contacts_per_knot) != self.N:
             raise ConfigError(
                 f"contacts_per_knot must have N = {self.N} knots, got {len(contacts_per_knot)}"
             )
         return pack_horizon(contacts_per_knot, self.n_max)
 
-    def initial_inputs(
-        self,
-        layout: HorizonLayout,
-        x_ref: np.ndarray,
-        warm: MpcSolution | None = None,
-        time_shift_s: float = 0.0,
-    ) -> np.ndarray:
-        """Warm start (N, n_max): previous inputs shifted by time_shift_s [s] or gravity share."""
-        us = np.zeros((self.N, self.n_max))
-        if warm is None:
-            prev_us, prev_nu, prev_sig = us, np.zeros(0, np.int64), np.zeros(0)
-        else:
-            prev_us, prev_nu, prev_sig = warm.us, warm.nu, warm.sig
-        self.shift_into(prev_us, prev_nu, prev_sig, layout, time_shift_s, us, x_ref)
-        return us
-
-    def shift_into(self, prev_us, prev_nu, prev_sig, layout, time_shift_s, us, x_ref) -> None:
-        """Shifted warm start in place on us; knots whose contact set changed get the
+    def initial_inputs(self, layout: HorizonLayout, x_ref: np.ndarray, prev=None,
+                       time_shift_s: float = 0.0) -> np.ndarray:
+        """Warm start (N, n_max): the previous inputs prev = (us, nu, sig, ...) shifted by
+        time_shift_s [s]; knots whose contact set changed (or all, without prev) get the
         static-balance inputs about x_ref's CoM (`static_balance_inputs`)."""
+        us = np.zeros((self.N, self.n_max))
+        if prev is None:
+            prev = (us, np.zeros(0, np.int64), np.zeros(0))
         shift = max(float(time_shift_s), 0.0) / self.config.dt
         reinit = np.zeros(self.N, dtype=np.bool_)
-        ddp.shift_warm_start(
-            prev_us,
-            prev_nu,
-            prev_sig,
-            layout.nu,
-            layout.sig,
-            layout.Rho,
-            layout.umax,
-            shift,
-            self._weight,
-            us,
-            reinit,
-        )
-        if not reinit.any():
-            return
+        ddp.shift_warm_start(prev[0], prev[1], prev[2], layout.nu, layout.sig, layout.Rho,
+                             layout.umax, shift, self._weight, us, reinit)
         done: dict[float, int] = {}
         for l in np.flatnonzero(reinit):
+            n = int(layout.nu[l])
             if layout.sig[l] in done:
                 us[l] = us[done[layout.sig[l]]]
-                continue
-            n = int(layout.nu[l])
-            if n > 0:
-                us[l, :n] = static_balance_inputs(
-                    layout.Rho[l, :n],
-                    layout.PxR[l, :n],
-                    layout.umax[l, :n],
-                    x_ref[l, :3],
-                    self._weight,
-                )
+            elif n > 0:
+                us[l, :n] = static_balance_inputs(layout.Rho[l, :n], layout.PxR[l, :n],
+                                                  layout.umax[l, :n], x_ref[l, :3], self._weight)
             done[layout.sig[l]] = l
+        return us
 
-    def solve_padded(self, x0, layout: HorizonLayout, x_ref, us, reg, iterations: int, xs):
-        """Run the DDP kernel in place on us (N, n_max), xs (N+1, 12), reg (2,).
+    def plan(self, x0, layout: HorizonLayout, x_ref, prev, reg, time_shift_s: float,
+             iterations: int):
+        """One MPC call on padded data: returns xs (N+1, 12), us (N, n_max), info (4,) =
+        [cost, iterations, converged, status]; reg (2,) is updated in place.
 
-        Returns info (4,) = [cost, iterations, converged, status]. Inputs are not validated.
+        prev = (us, nu, sig, xs) of the previous plan or None (cold start). With prev, the
+        first iteration linearizes about the previous plan shifted by time_shift_s [s].
+        Inputs are not validated (see `validate`).
         """
+        us = self.initial_inputs(layout, x_ref, prev, time_shift_s)
+        xs = np.empty((self.N + 1, 12))
+        if prev is not None:
+            ddp.shift_states(prev[3], max(float(time_shift_s), 0.0) / self.config.dt, xs)
         info = np.empty(4)
         cfg = self.config
-        ddp.solve_kernel(
-            x0,
-            us,
-            layout.nu,
-            layout.Rho,
-            layout.PxR,
-            layout.umax,
-            cfg.mass,
-            self._I_W,
-            self._I_inv,
-            GRAVITY_W,
-            cfg.dt,
-            x_ref,
-            self._wx,
-            self._wxN,
-            cfg.w_lambda,
-            int(iterations),
-            cfg.tol_cost,
-            cfg.tol_grad,
-            reg,
-            xs,
-            info,
-        )
-        return info
+        ddp.solve_kernel(x0, us, layout.nu, layout.Rho, layout.PxR, layout.umax, cfg.mass,
+                         self._I_W, self._I_inv, GRAVITY_W, cfg.dt, x_ref, self._wx, self._wxN,
+                         cfg.w_lambda, int(iterations), cfg.tol_cost, cfg.tol_grad, reg, xs,
+                         info, prev is not None)
+        return xs, us, info
+
+    def next_state(self, x0, layout: HorizonLayout, lambda0, period: float) -> np.ndarray:
+        """State (12,) after `period` [s] from x0 under the first knot's inputs (Euler, eq. 3):
+        the target of the next control tick (x[1] when period equals the knot period)."""
+        out = np.empty(12)
+        ddp.step_into(x0, int(layout.nu[0]), layout.Rho[0], layout.PxR[0], lambda0,
+                      self.config.mass, self._I_W, self._I_inv, GRAVITY_W, float(period), out)
+        return out
 
     def validate(self, x0: np.ndarray, x_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Contiguous float copies of x0 (12,) and x_ref (N+1, 12); ConfigError if not finite."""
         x0 = np.ascontiguousarray(x0, dtype=float)
         x_ref = np.ascontiguousarray(x_ref, dtype=float)
         if x0.shape != (12,) or not np.all(np.isfinite(x0)):
             raise ConfigError(f"x0 must be a finite (12,) state, got {x0}")
         if x_ref.shape != (self.N + 1, 12) or not np.all(np.isfinite(x_ref)):
             raise ConfigError(f"x_ref must be a finite ({self.N + 1}, 12) array")
-        if abs(x0[4]) > 1.4:
-            raise ConfigError(f"base pitch {x0[4]} rad is too close to the rpy singularity")
+        if abs(x0[4]) > _MAX_PITCH:
+            raise ConfigError(f"base pitch {x0[4]} rad outside [-{_MAX_PITCH}, {_MAX_PITCH}]"
+                              " (rpy singularity)")
         return x0, x_ref
 
     def solve(
@@ -354,59 +299,36 @@ class CentroidalMpc:
         iterations: int | None = None,
     ) -> MpcSolution:
         """Plan over the horizon (eq. 4) from x0 (12,), contacts per knot l = 0..N-1 and x_ref
-        (N+1, 12). iterations: None = config.iterations_per_call when warm-started, else
-        config.max_iterations (solve to convergence)."""
+        (N+1, 12); warm_start is the previous solution, time_shift_s [s] the time since it.
+        iterations: None = config.iterations_per_call when warm-started, else
+        config.max_iterations (solve to convergence). On a non-finite result the warm start
+        is returned with failures + 1 (SolverError if there is none)."""
         x0, x_ref = self.validate(x0, x_ref)
         layout = self.pack(contacts_per_knot)
-        us = self.initial_inputs(layout, x_ref, warm_start, time_shift_s)
+        cold = warm_start is None
         if iterations is None:
-            cold = warm_start is None
             iterations = self.config.max_iterations if cold else self.config.iterations_per_call
-        if warm_start is None:
-            reg = np.array([self.config.regularization_init, 1.0])
+        if cold:
+            prev, reg, failures = None, np.array([self.config.regularization_init, 1.0]), 0
         else:
-            reg = warm_start.reg.copy()
-        xs = np.empty((self.N + 1, 12))
+            w = warm_start
+            prev, reg, failures = (w.us, w.nu, w.sig, w.xs), w.reg.copy(), w.failures
         t0 = time.perf_counter()
-        info = self.solve_padded(x0, layout, x_ref, us, reg, iterations, xs)
+        xs, us, info = self.plan(x0, layout, x_ref, prev, reg, time_shift_s, iterations)
         elapsed = time.perf_counter() - t0
-        failures = 0 if warm_start is None else warm_start.failures
         if not (np.isfinite(info[0]) and np.all(np.isfinite(xs)) and np.all(np.isfinite(us))):
-            return self._failed(warm_start, failures + 1, elapsed)
+            if cold:
+                raise SolverError("centroidal DDP produced non-finite values on a cold start")
+            return replace(warm_start, iterations=0, solve_time_s=elapsed, converged=False,
+                           failures=failures + 1)
         lambdas = [us[l, : layout.nu[l]].copy() for l in range(self.N)]
-        return MpcSolution(
-            xs,
-            lambdas,
-            float(info[0]),
-            int(info[1]),
-            elapsed,
-            bool(info[2]),
-            failures,
-            us,
-            layout.nu,
-            layout.sig,
-            reg,
-        )
-
-    def _failed(self, warm: MpcSolution | None, failures: int, elapsed: float) -> MpcSolution:
-        if warm is None:
-            raise ddp_failure()
-        return MpcSolution(
-            warm.xs,
-            warm.lambdas,
-            warm.cost,
-            0,
-            elapsed,
-            False,
-            failures,
-            warm.us,
-            warm.nu,
-            warm.sig,
-            warm.reg,
-        )
+        return MpcSolution(xs, lambdas, float(info[0]), int(info[1]), elapsed, bool(info[2]),
+                           failures, us, layout.nu, layout.sig, reg)
 
 
-def ddp_failure():
-    from mcc_drake.errors import SolverError
+class _WarmUpView(CentroidalMpc):
+    """The same solver on a 2-knot horizon (compiles the kernels with the real types)."""
 
-    return SolverError("centroidal DDP produced non-finite values on a cold start")
+    def __init__(self, mpc: CentroidalMpc) -> None:  # noqa: D107 - shares the constants
+        self.__dict__.update(mpc.__dict__)
+        self.N = 2

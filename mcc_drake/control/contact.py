@@ -67,6 +67,8 @@ class ContactConstraint:
     # Per-input stacks (n, 3) of the vertex and the world ridge, filled in __post_init__.
     points_per_input: np.ndarray = field(init=False, repr=False)
     ridges_per_input: np.ndarray = field(init=False, repr=False)
+    # Per-input p x rho (n, 3) [m]: the moment about the W origin of a unit ridge force.
+    moments_per_input: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         V = np.array(self.vertices_W, dtype=float)
@@ -103,6 +105,9 @@ class ContactConstraint:
         Rho.flags.writeable = False
         object.__setattr__(self, "points_per_input", P)
         object.__setattr__(self, "ridges_per_input", Rho)
+        PxR = np.cross(P, Rho)
+        PxR.flags.writeable = False
+        object.__setattr__(self, "moments_per_input", PxR)
 
     @classmethod
     def rectangle(

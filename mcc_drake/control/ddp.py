@@ -26,13 +26,9 @@ from numba import njit
 
 # fastmath without 'nnan'/'ninf': non-finite values must stay detectable (failure handling).
 _FAST = {"nsz", "arcp", "contract", "reassoc"}
-# Box QP (Tassa 2014, Alg. 3) settings.
-_QP_MAX_ITER = 50
+# Box QP active-set settings (iteration cap, gradient tolerance for releasing a bound).
+_QP_MAX_ITER = 200
 _QP_MIN_GRAD = 1e-12
-_QP_MIN_REL_IMPROVE = 1e-10
-_QP_STEP_DEC = 0.6
-_QP_MIN_STEP = 1e-20
-_QP_ARMIJO = 0.1
 # Regularization schedule (Tassa 2012).
 MU_MIN = 1e-8
 MU_MAX = 1e10
@@ -249,17 +245,6 @@ def _qp_value_grad(n, r, S, Bs, g, x, grad):
 
 
 @njit(cache=True, fastmath=_FAST, error_model="numpy")
-def _qp_value(n, r, S, Bs, g, x):
-    y = np.zeros(6)
-    value = 0.0
-    for i in range(n):
-        value += x[i] * (g[i] + 0.5 * r * x[i])
-        for a in range(6):
-            y[a] += Bs[a, i] * x[i]
-    return value + 0.5 * (y @ (S @ y))
-
-
-@njit(cache=True, fastmath=_FAST, error_model="numpy")
 def _solve_free(n, r, S, Bs, free, T, piv, rhs, out):
     """out_F = H_FF^-1 rhs_F = (rhs - Bs_F^T T^-1 S Bs_F rhs) / r (Woodbury); out_C = 0."""
     y = np.zeros(6)
@@ -296,64 +281,58 @@ def _update_free(n, x, grad, lo, hi, free):
 
 @njit(cache=True, fastmath=_FAST, error_model="numpy")
 def box_qp(n, r, S, Bs, g, lo, hi, x, free, T, piv, C):
-    """Projected-Newton box QP (Tassa 2014): min 0.5 x^T H x + g^T x, lo <= x <= hi.
+    """Box QP min 0.5 x^T H x + g^T x s.t. lo <= x <= hi, H = r I + Bs^T S Bs (r > 0).
 
-    H = r I + Bs^T S Bs. x (n_max,) holds the initial guess and receives the solution; on
-    return free, T (LU), piv and C describe the free set at the solution. Returns False if a
-    factorization failed.
+    The box QP of Tassa 2014 (control-limited DDP), solved exactly by a primal active-set
+    method (projected Newton along the projection arc stalls when many bounds become active
+    at once, e.g. on a cold start): Newton step on the free set with the clamped variables
+    held, ratio test against the bounds, release of the clamped variable whose gradient
+    points inward the most. Every step costs O(n) through the 6x6 matrix T = r I + S C_F.
+    x (n_max,) holds the initial guess and receives the solution; free, T (LU), piv and C
+    describe the final free set. Returns False if a factorization failed.
     """
     grad = np.empty(n)
-    search = np.empty(n)
+    step = np.empty(n)
     rhs = np.empty(n)
     xc = np.empty(n)
     for i in range(n):
         x[i] = min(max(x[i], lo[i]), hi[i])
-        free[i] = True
-    value = _qp_value_grad(n, r, S, Bs, g, x, grad)
-    if not _factor_free(n, r, S, Bs, free, T, piv, C):
-        return False
+    _qp_value_grad(n, r, S, Bs, g, x, grad)
+    _update_free(n, x, grad, lo, hi, free)
     for _ in range(_QP_MAX_ITER):
-        changed, nfree = _update_free(n, x, grad, lo, hi, free)
-        if nfree == 0:
-            break
-        if changed and not _factor_free(n, r, S, Bs, free, T, piv, C):
+        if not _factor_free(n, r, S, Bs, free, T, piv, C):
             return False
-        gnorm = 0.0
-        for i in range(n):
-            if free[i]:
-                gnorm += grad[i] * grad[i]
-        if gnorm < _QP_MIN_GRAD * _QP_MIN_GRAD:
-            break
-        # Newton step on the free set with the clamped components held (grad_clamped).
+        # Minimizer over the free set with the clamped variables held: x_F + step_F.
         for i in range(n):
             xc[i] = 0.0 if free[i] else x[i]
         _qp_value_grad(n, r, S, Bs, g, xc, rhs)
-        _solve_free(n, r, S, Bs, free, T, piv, rhs, search)
-        sdotg = 0.0
+        _solve_free(n, r, S, Bs, free, T, piv, rhs, step)
+        t, blocking, size = 1.0, -1, 0.0
         for i in range(n):
-            search[i] = -search[i] - x[i] if free[i] else 0.0
-            sdotg += search[i] * grad[i]
-        if sdotg >= 0.0:
-            break
-        step = 1.0
-        while True:
-            for i in range(n):
-                xc[i] = min(max(x[i] + step * search[i], lo[i]), hi[i])
-            value_c = _qp_value(n, r, S, Bs, g, xc)
-            if (value_c - value) / (step * sdotg) > _QP_ARMIJO:
-                break
-            step *= _QP_STEP_DEC
-            if step < _QP_MIN_STEP:
-                break
-        if step < _QP_MIN_STEP:
-            break
-        improvement = value - value_c
+            if not free[i]:
+                step[i] = 0.0
+                continue
+            step[i] = -step[i] - x[i]
+            size = max(size, abs(step[i]))
+            if step[i] < 0.0 and x[i] + t * step[i] < lo[i]:
+                t, blocking = (lo[i] - x[i]) / step[i], i
+            elif step[i] > 0.0 and x[i] + t * step[i] > hi[i]:
+                t, blocking = (hi[i] - x[i]) / step[i], i
         for i in range(n):
-            x[i] = xc[i]
-        value = _qp_value_grad(n, r, S, Bs, g, x, grad)
-        if improvement < _QP_MIN_REL_IMPROVE * abs(value):
+            x[i] = min(max(x[i] + t * step[i], lo[i]), hi[i])
+        if blocking >= 0:
+            free[blocking] = False
+            continue
+        _qp_value_grad(n, r, S, Bs, g, x, grad)
+        worst, release = _QP_MIN_GRAD * (1.0 + size), -1
+        for i in range(n):
+            if not free[i]:
+                inward = -grad[i] if x[i] <= lo[i] else grad[i]
+                if inward > worst:
+                    worst, release = inward, i
+        if release < 0:
             break
-    _, _ = _update_free(n, x, grad, lo, hi, free)
+        free[release] = True
     return _factor_free(n, r, S, Bs, free, T, piv, C)
 
 
@@ -526,31 +505,14 @@ def _decrease_mu(reg):
 
 
 @njit(cache=True, error_model="numpy")
-def solve_kernel(
-    x0,
-    us,
-    nu,
-    Rho,
-    PxR,
-    umax,
-    mass,
-    I_W,
-    I_inv,
-    grav,
-    dt,
-    x_ref,
-    wx,
-    wxN,
-    w_lambda,
-    max_iter,
-    tol_cost,
-    tol_grad,
-    reg,
-    xs,
-    out,
-):
+def solve_kernel(x0, us, nu, Rho, PxR, umax, mass, I_W, I_inv, grav, dt, x_ref, wx, wxN,
+                 w_lambda, max_iter, tol_cost, tol_grad, reg, xs, out, use_nominal):
     """Run up to max_iter DDP iterations in place on us (N, n_max) and xs (N+1, 12).
 
+    use_nominal: xs holds on entry a nominal trajectory (the previous plan shifted in time)
+    to linearize the first iteration about, instead of the open-loop rollout of us from x0.
+    The rollout of a warm start from a perturbed x0 over a 2 s horizon diverges (CoM errors
+    drive the base rotation), while the first forward pass runs closed loop with the gains.
     reg = [mu, delta] is the regularization state (kept across calls). out receives
     [cost, iterations, converged, status].
     """
@@ -561,87 +523,56 @@ def solve_kernel(
     Bs = np.zeros((N, 6, n_max))
     xs_new = np.empty_like(xs)
     us_new = np.empty_like(us)
+    xs_open = np.empty_like(xs)
     dV = np.zeros(2)
-    cost = rollout_cost(
-        x0, us, nu, Rho, PxR, mass, I_W, I_inv, grav, dt, x_ref, wx, wxN, w_lambda, xs
-    )
-    status = STATUS_OK if np.isfinite(cost) else STATUS_NOT_FINITE
+    args = (mass, I_W, I_inv, grav, dt, x_ref, wx, wxN, w_lambda)
+    cost = rollout_cost(x0, us, nu, Rho, PxR, *args, xs_open)
+    if not use_nominal:
+        xs[:, :] = xs_open
+    status = STATUS_OK if np.isfinite(cost) or use_nominal else STATUS_NOT_FINITE
     converged = False
     it = 0
     while it < max_iter and status != STATUS_NOT_FINITE:
         it += 1
-        gnorm = backward_pass(
-            xs,
-            us,
-            nu,
-            Rho,
-            PxR,
-            umax,
-            mass,
-            I_W,
-            I_inv,
-            dt,
-            x_ref,
-            wx,
-            wxN,
-            w_lambda,
-            reg[0],
-            k,
-            free,
-            Z,
-            Bs,
-            dV,
-        )
+        gnorm = backward_pass(xs, us, nu, Rho, PxR, umax, mass, I_W, I_inv, dt, x_ref, wx, wxN,
+                              w_lambda, reg[0], k, free, Z, Bs, dV)
         if gnorm < 0.0 or not np.isfinite(dV[0] + dV[1]):
-            _increase_mu(reg)
             status = STATUS_BACKWARD_FAILED
+            if use_nominal:
+                use_nominal = False
+                xs[:, :] = xs_open
+                continue
+            _increase_mu(reg)
             if reg[0] > MU_MAX:
                 break
             continue
-        if gnorm < tol_grad:
-            converged = True
-            status = STATUS_OK
-            break
-        if dV[0] + dV[1] >= 0.0:
-            # No descent direction left within the bounds: a stationary point.
+        if not use_nominal and (gnorm < tol_grad or dV[0] + dV[1] >= 0.0):
+            # Stationary: no descent direction left within the bounds.
             converged = True
             status = STATUS_OK
             break
         accepted = False
         new_cost = cost
         for alpha in ALPHAS:
-            new_cost = forward_pass(
-                x0,
-                xs,
-                us,
-                nu,
-                Rho,
-                PxR,
-                umax,
-                k,
-                free,
-                Z,
-                Bs,
-                alpha,
-                mass,
-                I_W,
-                I_inv,
-                grav,
-                dt,
-                x_ref,
-                wx,
-                wxN,
-                w_lambda,
-                xs_new,
-                us_new,
-            )
+            new_cost = forward_pass(x0, xs, us, nu, Rho, PxR, umax, k, free, Z, Bs, alpha, mass,
+                                    I_W, I_inv, grav, dt, x_ref, wx, wxN, w_lambda, xs_new,
+                                    us_new)
+            if not np.isfinite(new_cost):
+                continue
             expected = -alpha * (dV[0] + alpha * dV[1])
-            if np.isfinite(new_cost) and expected > 0.0 and (cost - new_cost) / expected > _Z_MIN:
-                accepted = True
+            if use_nominal:
+                accepted = new_cost < cost or not np.isfinite(cost)
+            else:
+                accepted = expected > 0.0 and (cost - new_cost) / expected > _Z_MIN
+            if accepted:
                 break
         if not accepted:
-            _increase_mu(reg)
             status = STATUS_LINE_SEARCH_FAILED
+            if use_nominal:
+                use_nominal = False
+                xs[:, :] = xs_open
+                continue
+            _increase_mu(reg)
             if reg[0] > MU_MAX:
                 break
             continue
@@ -651,13 +582,29 @@ def solve_kernel(
         us[:, :] = us_new
         dcost = cost - new_cost
         cost = new_cost
-        if dcost < tol_cost * abs(cost):
+        if not use_nominal and dcost < tol_cost * abs(cost):
             converged = True
             break
+        use_nominal = False
+    if use_nominal:
+        xs[:, :] = xs_open
     out[0] = cost
     out[1] = it
     out[2] = 1.0 if converged else 0.0
     out[3] = status
+
+
+@njit(cache=True, error_model="numpy")
+def shift_states(prev_xs, shift_knots, xs):
+    """xs (N+1, 12) = previous states linearly interpolated at knot times l + shift_knots."""
+    Np = prev_xs.shape[0]
+    j0 = int(np.floor(shift_knots))
+    s = shift_knots - j0
+    for l in range(xs.shape[0]):
+        j = min(l + j0, Np - 1)
+        j1 = min(j + 1, Np - 1)
+        for m in range(12):
+            xs[l, m] = (1.0 - s) * prev_xs[j, m] + s * prev_xs[j1, m]
 
 
 @njit(cache=True, error_model="numpy")
@@ -710,3 +657,28 @@ def shift_warm_start(
             us[l, :] = prev_us[j1, :]
         else:
             gravity_share_into(nu[l], Rho[l], umax[l], weight, us[l])
+
+
+@njit(cache=True, fastmath=_FAST, error_model="numpy")
+def project_wrench_kernel(Rho, PxR, umax, c, w, regularization, lam):
+    """lambda (n,) in [0, umax] minimizing ||G(c) lambda - w||^2 + regularization |lambda|^2.
+
+    G(c) = [p x rho - c x rho; rho] (6, n) (eq. 1, moment about c first). The problem is the
+    box QP above with H = 2 regularization I + G^T (2 I) G. Returns False on failure.
+    """
+    n = Rho.shape[0]
+    G = np.empty((6, n))
+    for i in range(n):
+        rx, ry, rz = Rho[i, 0], Rho[i, 1], Rho[i, 2]
+        G[0, i] = PxR[i, 0] - (c[1] * rz - c[2] * ry)
+        G[1, i] = PxR[i, 1] - (c[2] * rx - c[0] * rz)
+        G[2, i] = PxR[i, 2] - (c[0] * ry - c[1] * rx)
+        G[3, i], G[4, i], G[5, i] = rx, ry, rz
+    g = -2.0 * (G.T @ w)
+    S = 2.0 * np.eye(6)
+    lo = np.zeros(n)
+    free = np.zeros(n, dtype=np.bool_)
+    T, C = np.empty((6, 6)), np.empty((6, 6))
+    piv = np.empty(6, dtype=np.int64)
+    lam[:] = 0.0
+    return box_qp(n, 2.0 * regularization, S, G, g, lo, umax, lam, free, T, piv, C)

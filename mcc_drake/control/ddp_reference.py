@@ -11,42 +11,35 @@ import numpy as np
 from mcc_drake.control import centroidal_model as cm
 
 
-def box_qp_dense(H, g, lo, hi, x0, max_iter=50):
-    """Projected-Newton box QP: min 0.5 x^T H x + g^T x, lo <= x <= hi. Returns x, free."""
+def box_qp_dense(H, g, lo, hi, x0, max_iter=200):
+    """Primal active-set box QP: min 0.5 x^T H x + g^T x, lo <= x <= hi. Returns x, free."""
     x = np.clip(x0, lo, hi)
-
-    def value(z):
-        return 0.5 * z @ H @ z + g @ z
-
-    v = value(x)
-    free = np.ones(len(x), dtype=bool)
-    for _ in range(max_iter):
-        grad = g + H @ x
-        free = ~(((x <= lo) & (grad > 0)) | ((x >= hi) & (grad < 0)))
-        if not free.any() or np.linalg.norm(grad[free]) < 1e-12:
-            break
-        x_clamped = np.where(free, 0.0, x)
-        grad_c = g + H @ x_clamped
-        search = np.zeros_like(x)
-        search[free] = -np.linalg.solve(H[np.ix_(free, free)], grad_c[free]) - x[free]
-        sdotg = search @ grad
-        if sdotg >= 0:
-            break
-        step = 1.0
-        while step >= 1e-20:
-            xc = np.clip(x + step * search, lo, hi)
-            vc = value(xc)
-            if (vc - v) / (step * sdotg) > 0.1:
-                break
-            step *= 0.6
-        if step < 1e-20:
-            break
-        improvement = v - vc
-        x, v = xc, vc
-        if improvement < 1e-10 * abs(v):
-            break
+    if x.size == 0:
+        return x, np.zeros(0, dtype=bool)
     grad = g + H @ x
     free = ~(((x <= lo) & (grad > 0)) | ((x >= hi) & (grad < 0)))
+    for _ in range(max_iter):
+        step = np.zeros_like(x)
+        if free.any():
+            x_held = np.where(free, 0.0, x)
+            rhs = (g + H @ x_held)[free]
+            step[free] = -np.linalg.solve(H[np.ix_(free, free)], rhs) - x[free]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_bound = np.where(step < 0, (lo - x) / step, np.where(step > 0, (hi - x) / step, 1.0))
+        t_bound = np.where(free, t_bound, np.inf)
+        blocking = int(np.argmin(t_bound))
+        t = min(1.0, t_bound[blocking])
+        x = np.clip(x + t * step, lo, hi)
+        if t < 1.0:
+            free[blocking] = False
+            continue
+        grad = g + H @ x
+        inward = np.where(x <= lo, -grad, grad)
+        inward[free] = -np.inf
+        release = int(np.argmax(inward))
+        if inward[release] <= 1e-12 * (1.0 + np.abs(step).max()):
+            break
+        free[release] = True
     return x, free
 
 
