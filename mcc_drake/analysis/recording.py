@@ -144,7 +144,7 @@ class MeshcatRecorder:
         self.meshcat.SetProperty(base, "visible", False)
         if t > 0.0:
             self.meshcat.SetProperty(base, "visible", False, 0.0)
-            self.meshcat.SetProperty(base, "visible", False, max(t - self.frame_period, 0.0))
+            self.meshcat.SetProperty(base, "visible", False, self._last_time or 0.0)
         self.meshcat.SetProperty(base, "visible", True, t)
         self._arrows.add(limb)
         self._arrow_visible[limb] = True
@@ -215,7 +215,7 @@ class MeshcatRecorder:
         for i in changed:
             path = f"tactile/{sheet}/c{i}/<object>"
             if previous is not None:  # hold the old colour until the previous frame
-                self._key_color(path, previous[i], t - self.frame_period)
+                self._key_color(path, previous[i], self._last_time)
             self._key_color(path, level[i], t)
         self._cell_level[sheet] = level
 
