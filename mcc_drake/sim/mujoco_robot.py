@@ -1,0 +1,282 @@
+"""MujocoRobot: the JVRC1 simulated in MuJoCo behind the robot-side ports of docs/INTERFACES.md.
+
+Every controller period (default 5 ms, a periodic unrestricted update) the system applies the
+latest `joint_position_command` to the position servos (tau = kp (q_cmd - q) - kd qdot with
+jvrc1.SERVO_GAINS), steps MuJoCo period / time_step times (default 5 x 1 ms) with the
+scheduled disturbances, runs one mj_forward at the final state and stores every measurement.
+
+State lives in the Context, never in self:
+- discrete group `mujoco_state`: MuJoCo's full integration state (mjSTATE_INTEGRATION: time,
+  qpos, qvel, act, warm start, ctrl, applied forces, ...);
+- discrete group `measurements`: every numeric output, computed once per period at the end of
+  the update (sensors and tactile sheets are not evaluated at each 1 ms step: the real sheets
+  publish at 10-30 Hz and the controller reads once per period);
+- abstract state: the ground-truth contact summary (wrench per limb or body, touching bodies).
+The MjData on self is a scratch workspace, fully overwritten from the Context (mj_setState)
+at the start of each update, so two Contexts of one system never interfere.
+
+Timing: the update at t_k advances the physics from t_k to t_k + period, so after it the
+outputs describe the robot one period ahead of the Drake clock (as a discrete
+MultibodyPlant does); the physics time is element 0 of `mujoco_state`.
+
+Noise is reproducible: the generator of the period starting at t_k is seeded with
+(seed, round(t_k / period)), so a Context replays identically whatever else ran before.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from mcc_drake.errors import ConfigError
+from mcc_drake.sim.disturbance import ExternalForce, MujocoDisturbances
+from mcc_drake.sim.mujoco_robot_index import RobotIndex, measure_contacts
+from mcc_drake.sim.mujoco_tactile import MujocoTactile, TactileSimConfig, contact_snapshot
+
+_STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+@dataclass
+class MujocoRobotConfig:
+    """Stepping and sensor imperfections of the simulated robot."""
+
+    # Controller period [s]: one update applies one command, > 0, a multiple of time_step.
+    control_period: float = 0.005
+    # MuJoCo physics step [s], > 0 (overrides the model's option.timestep).
+    time_step: float = 0.001
+    # Seed of every random draw (sensor noise, gyro bias, tactile noise).
+    seed: int = 0
+    # Standard deviation of the joint encoder noise [rad], >= 0.
+    joint_position_noise_std: float = 0.0
+    # Standard deviation of the joint velocity noise [rad/s], >= 0.
+    joint_velocity_noise_std: float = 0.0
+    # Standard deviation of the gyro white noise [rad/s], >= 0.
+    gyro_noise_std: float = 0.0
+    # Constant gyro bias [rad/s] (3,) in the IMU frame, added to a random one ...
+    gyro_bias: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    # ... drawn once from the seed with this standard deviation per axis [rad/s], >= 0.
+    gyro_bias_std: float = 0.0
+    # Standard deviation of the accelerometer white noise [m/s^2], >= 0.
+    accel_noise_std: float = 0.0
+    # The simulated tactile sheets (ray cast, pressure model, sensor model).
+    tactile: TactileSimConfig = field(default_factory=TactileSimConfig)
+    # Timed external forces (pushes) on any body of the model.
+    disturbances: list[ExternalForce] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if not self.time_step > 0.0:
+            raise ConfigError(f"MujocoRobotConfig.time_step = {self.time_step}: must be > 0 [s]")
+        ratio = self.control_period / self.time_step
+        if not (self.control_period > 0.0 and ratio >= 1.0 and abs(ratio - round(ratio)) < 1e-6):
+            raise ConfigError(
+                f"MujocoRobotConfig.control_period = {self.control_period}: must be a positive "
+                f"multiple of time_step = {self.time_step} [s]"
+            )
+        for name in (
+            "joint_position_noise_std",
+            "joint_velocity_noise_std",
+            "gyro_noise_std",
+            "gyro_bias_std",
+            "accel_noise_std",
+        ):
+            if not getattr(self, name) >= 0.0:
+                raise ConfigError(f"MujocoRobotConfig.{name} = {getattr(self, name)}: must be >= 0")
+        if np.asarray(self.gyro_bias).shape != (3,):
+            raise ConfigError(f"MujocoRobotConfig.gyro_bias = {self.gyro_bias}: must be 3 numbers")
+
+    @property
+    def substeps(self) -> int:
+        return round(self.control_period / self.time_step)
+
+
+def _build_model(scene: str, scene_params, robot_options) -> mujoco.MjModel:
+    """The robot in a scene, from the project's MuJoCo model builder."""
+    from mcc_drake.models import mujoco_model
+
+    return mujoco_model.build_model(scene, scene_params=scene_params, robot_options=robot_options)
+
+
+class MujocoRobot(LeafSystem):
+    """JVRC1 in MuJoCo with position servos, IMU, foot F/T sensors and tactile sheets.
+
+    Input: `joint_position_command` (32,) [rad], JOINT_NAMES order (unconnected: hold the
+    initial posture). Outputs: see docs/INTERFACES.md "Robot-side ports" and `output_layout`.
+    """
+
+    def __init__(
+        self,
+        scene: str = "flat",
+        *,
+        scene_params=None,
+        robot_options=None,
+        config: MujocoRobotConfig | None = None,
+        model: mujoco.MjModel | None = None,
+        sheets: Mapping | None = None,
+        initial_qpos: np.ndarray | None = None,
+    ):
+        """scene, scene_params, robot_options go to the model builder unless `model` (an
+        MjModel of the robot in a scene) is given. sheets: name -> TactileSheet (default
+        TACTILE_SHEETS). initial_qpos: MuJoCo qpos (default jvrc1.initial_configuration())."""
+        super().__init__()
+        self.config = config or MujocoRobotConfig()
+        if model is None:
+            model = _build_model(scene, scene_params, robot_options)
+        self._model = copy.copy(model)  # owned: time_step is set on it
+        self._model.opt.timestep = self.config.time_step
+        self._data = mujoco.MjData(self._model)  # scratch, see the module docstring
+        self._index = RobotIndex(self._model)
+        if sheets is None:
+            from mcc_drake.models.tactile_layout import TACTILE_SHEETS
+
+            sheets = TACTILE_SHEETS
+        self._tactile = MujocoTactile(
+            self._model, sheets, robot_bodies=self._index.robot_bodies, config=self.config.tactile
+        )
+        self._disturbances = MujocoDisturbances(self._model, self.config.disturbances)
+        bias_rng = np.random.default_rng([self.config.seed, 0x6B1A5])
+        self._gyro_bias = np.asarray(self.config.gyro_bias, float) + bias_rng.normal(
+            0.0, self.config.gyro_bias_std, 3
+        )
+        self._layout = self._make_layout()
+        self._declare_ports_and_state(initial_qpos)
+
+    # ---------------------------------------------------------------------------------------
+    @property
+    def mj_model(self) -> mujoco.MjModel:
+        """The MjModel (read-only use: changing it changes every Context's physics)."""
+        return self._model
+
+    @property
+    def output_layout(self) -> dict[str, slice]:
+        """Numeric output name -> slice of the `measurements` state vector."""
+        return dict(self._layout)
+
+    def _make_layout(self) -> dict[str, slice]:
+        sizes = {
+            "joint_positions": 32,
+            "joint_velocities": 32,
+            "imu": 10,
+            "foot_wrenches": 12,
+            "true_base_pose": 7,
+            "true_base_velocity": 6,
+            "true_com": 3,
+        }
+        sizes |= {f"tactile_{n}": self._tactile.num_cells[n] for n in self._tactile.sheet_names}
+        layout, start = {}, 0
+        for name, size in sizes.items():
+            layout[name] = slice(start, start + size)
+            start += size
+        return layout
+
+    def _declare_ports_and_state(self, initial_qpos) -> None:
+        m, d = self._model, self._data
+        mujoco.mj_resetData(m, d)
+        d.qpos[:] = self._index.initial_qpos(m) if initial_qpos is None else initial_qpos
+        self._q_hold = d.qpos[self._index.qpos_adr].copy()
+        measurements, contacts = self._measure(t_tick=0)
+        self._mj_state_index = self.DeclareDiscreteState(self._get_state())
+        self._measurements_index = self.DeclareDiscreteState(measurements)
+        self._contacts_index = self.DeclareAbstractState(AbstractValue.Make(contacts))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self.config.control_period, 0.0, self._update)
+        self.joint_position_command_port = self.DeclareVectorInputPort("joint_position_command", 32)
+        ticket = {self.discrete_state_ticket(self._measurements_index)}
+        self.output_ports = {}
+        for name, rows in self._layout.items():
+            self.output_ports[name] = self.DeclareVectorOutputPort(
+                name,
+                rows.stop - rows.start,
+                lambda context, out, rows=rows: out.SetFromVector(
+                    context.get_discrete_state(self._measurements_index).value()[rows]
+                ),
+                prerequisites_of_calc=ticket,
+            )
+        abstract_ticket = {self.abstract_state_ticket(self._contacts_index)}
+        for key in ("true_contact_wrenches", "true_contact_bodies", "true_tactile_forces"):
+            self.output_ports[key] = self.DeclareAbstractOutputPort(
+                key,
+                lambda key=key: AbstractValue.Make(contacts[key]),
+                lambda context, out, key=key: out.set_value(
+                    context.get_abstract_state(self._contacts_index).get_value()[key]
+                ),
+                prerequisites_of_calc=abstract_ticket,
+            )
+
+    def _load_state(self, context) -> None:
+        """Overwrite the scratch MjData with the Context's MuJoCo state."""
+        mj_state = context.get_discrete_state(self._mj_state_index).value()
+        mujoco.mj_setState(self._model, self._data, mj_state, _STATE_SPEC)
+
+    def _get_state(self) -> np.ndarray:
+        state = np.empty(mujoco.mj_stateSize(self._model, _STATE_SPEC))
+        mujoco.mj_getState(self._model, self._data, state, _STATE_SPEC)
+        return state
+
+    # ---------------------------------------------------------------------------------------
+    def set_mujoco_state(self, context, qpos: np.ndarray, qvel: np.ndarray | None = None) -> None:
+        """Place the robot (MuJoCo qpos (nq,), qvel (nv,)) in `context` and refresh outputs."""
+        d = self._data
+        self._load_state(context)
+        d.qpos[:] = qpos
+        d.qvel[:] = 0.0 if qvel is None else qvel
+        measurements, contacts = self._measure(t_tick=round(d.time / self.config.control_period))
+        context.SetDiscreteState(self._mj_state_index, self._get_state())
+        context.SetDiscreteState(self._measurements_index, measurements)
+        context.SetAbstractState(self._contacts_index, contacts)
+
+    def _update(self, context, state) -> None:
+        m, d, cfg = self._model, self._data, self.config
+        self._load_state(context)
+        if self.joint_position_command_port.HasValue(context):
+            q_cmd = self.joint_position_command_port.Eval(context)
+        else:
+            q_cmd = self._q_hold
+        t_tick = round(d.time / cfg.control_period)
+        self._index.set_servo_targets(d, np.asarray(q_cmd))
+        for _ in range(cfg.substeps):
+            self._index.apply_servo_torques(d)
+            self._disturbances.apply(d)
+            mujoco.mj_step(m, d)
+        measurements, contacts = self._measure(t_tick + 1)
+        state.get_mutable_discrete_state(self._mj_state_index).set_value(self._get_state())
+        state.get_mutable_discrete_state(self._measurements_index).set_value(measurements)
+        state.get_mutable_abstract_state(self._contacts_index).set_value(contacts)
+
+    def _measure(self, t_tick: int) -> tuple[np.ndarray, dict]:
+        """Every output at the scratch MjData's state (runs one mj_forward)."""
+        m, d, cfg = self._model, self._data, self.config
+        mujoco.mj_forward(m, d)
+        rng = np.random.default_rng([cfg.seed, t_tick])
+        snapshot = contact_snapshot(m, d)
+        idx = self._index
+        out = np.empty(self._layout[next(reversed(self._layout))].stop)
+        L = self._layout
+        out[L["joint_positions"]] = d.qpos[idx.qpos_adr] + rng.normal(
+            0.0, cfg.joint_position_noise_std, 32
+        )
+        out[L["joint_velocities"]] = d.qvel[idx.dof_adr] + rng.normal(
+            0.0, cfg.joint_velocity_noise_std, 32
+        )
+        imu = idx.imu(d)
+        imu[4:7] += self._gyro_bias + rng.normal(0.0, cfg.gyro_noise_std, 3)
+        imu[7:10] += rng.normal(0.0, cfg.accel_noise_std, 3)
+        out[L["imu"]] = imu
+        truth = measure_contacts(idx, d, snapshot)
+        out[L["foot_wrenches"]] = truth.foot_wrenches
+        out[L["true_base_pose"]] = idx.base_pose(d)
+        out[L["true_base_velocity"]] = idx.base_velocity(d)
+        out[L["true_com"]] = d.subtree_com[idx.base_body]
+        forces = self._tactile.cell_forces(m, d, snapshot)
+        for name, raw in self._tactile.raw_intensities(forces, rng).items():
+            out[L[f"tactile_{name}"]] = raw
+        contacts = {
+            "true_contact_wrenches": truth.wrenches,
+            "true_contact_bodies": truth.bodies,
+            "true_tactile_forces": forces,
+        }
+        return out, contacts
