@@ -23,7 +23,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow"
 
 # Everything, the slow closed-loop tests included (what CI runs).
-test-all: $(STAMP)
+test-all: $(STAMP) chromium
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
