@@ -275,6 +275,18 @@ class CentroidalMpc:
                       self.config.mass, self._I_W, self._I_inv, GRAVITY_W, float(period), out)
         return out
 
+    def first_knot_wrench(self, layout: HorizonLayout, lambda0: np.ndarray,
+                          c: np.ndarray) -> np.ndarray:
+        """Resultant wrench (6,) [moment about c [N m]; force [N]] in W of the first knot's
+        inputs lambda0 (eq. 1)."""
+        n = int(layout.nu[0])
+        lam = lambda0[:n]
+        f = layout.Rho[0, :n].T @ lam
+        moment = layout.PxR[0, :n].T @ lam
+        moment -= np.array([c[1] * f[2] - c[2] * f[1], c[2] * f[0] - c[0] * f[2],
+                            c[0] * f[1] - c[1] * f[0]])
+        return np.concatenate([moment, f])
+
     def validate(self, x0: np.ndarray, x_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Contiguous float copies of x0 (12,) and x_ref (N+1, 12); ConfigError if not finite."""
         x0 = np.ascontiguousarray(x0, dtype=float)

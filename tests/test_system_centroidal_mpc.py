@@ -1,0 +1,143 @@
+"""CentroidalMpcSystem: FixValue the inputs, run its update, compare with the pure planner."""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from mcc_drake.control.centroidal_mpc import CentroidalMpc, CentroidalMpcConfig
+from mcc_drake.control.contact import ContactConstraint, resultant_wrench_matrix
+from mcc_drake.control.preview_control import PreviewPlanner
+from mcc_drake.control.so3 import rpy_to_matrix
+from mcc_drake.systems.centroidal_mpc import CentroidalMpcSystem
+
+N = 10
+
+
+@dataclass
+class StandInPlan:
+    """The fields of motion.ContactPlan that the MPC reads."""
+
+    horizon_contacts: list
+    x_ref: np.ndarray
+    t: float = 0.0
+    contacts: list = field(default_factory=list)
+
+
+def _feet():
+    feet = []
+    for name, y in (("left_foot", 0.1), ("right_foot", -0.1)):
+        X = np.eye(4)
+        X[:3, 3] = [0.0, y, 0.0]
+        feet.append(ContactConstraint.rectangle(name, X, 0.1, 0.04, 0.5))
+    return feet
+
+
+def _elbow():
+    X = np.eye(4)
+    X[:3, :3] = rpy_to_matrix([-np.pi / 4, 0.0, 0.0])
+    X[:3, 3] = [0.1, -0.65, 1.0]
+    return ContactConstraint.rectangle("right_elbow", X, 0.05, 0.03, 0.5)
+
+
+def _plan(with_elbow: bool) -> StandInPlan:
+    contacts = _feet() + ([_elbow()] if with_elbow else [])
+    x_ref = np.zeros((N + 1, 12))
+    x_ref[:, 1], x_ref[:, 2] = (-0.08 if with_elbow else 0.0), 0.8
+    return StandInPlan([contacts] * N, x_ref)
+
+
+def _context(system, plan, x_est):
+    context = system.CreateDefaultContext()
+    system.contact_plan_input.FixValue(context, plan)
+    system.estimated_state_input.FixValue(context, x_est)
+    return context
+
+
+def _tick(system, context):
+    context.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(context))
+
+
+@pytest.mark.parametrize("with_elbow", [False, True])
+def test_first_tick_matches_pure_planner(with_elbow):
+    config = CentroidalMpcConfig(horizon_steps=N)
+    system = CentroidalMpcSystem(config)
+    plan = _plan(with_elbow)
+    x_est = plan.x_ref[0].copy()
+    x_est[1] = -0.02
+    context = _context(system, plan, x_est)
+    _tick(system, context)
+    mpc = CentroidalMpc(config)
+    sol = mpc.solve(x_est, plan.horizon_contacts, plan.x_ref)
+    layout = mpc.pack(plan.horizon_contacts)
+    x_next = mpc.next_state(x_est, layout, sol.us[0], 0.005)
+    x_d = system.desired_state_output.Eval(context)
+    np.testing.assert_allclose(x_d, x_next, atol=1e-9)
+    lam = system.mpc_lambda_output.Eval(context)
+    np.testing.assert_allclose(lam, sol.lambdas[0], atol=1e-8)
+    G = resultant_wrench_matrix(plan.horizon_contacts[0], x_d[:3])
+    np.testing.assert_allclose(system.mpc_wrench_output.Eval(context), G @ lam, atol=1e-8)
+    info = system.mpc_info_output.Eval(context)
+    np.testing.assert_allclose(info[0], sol.cost, rtol=1e-9)
+    assert info[1] == sol.iterations and info[4] == 0
+    if with_elbow:
+        assert lam[32:].sum() > 1.0  # the elbow carries load with the CoM toward the wall
+
+
+def test_warm_ticks_follow_the_pure_receding_horizon():
+    config = CentroidalMpcConfig(horizon_steps=N)
+    system = CentroidalMpcSystem(config)
+    plan = _plan(True)
+    x_est = plan.x_ref[0].copy()
+    context = _context(system, plan, x_est)
+    mpc = CentroidalMpc(config)
+    layout = mpc.pack(plan.horizon_contacts)
+    sol = mpc.solve(x_est, plan.horizon_contacts, plan.x_ref)
+    x = mpc.next_state(x_est, layout, sol.us[0], 0.005)
+    _tick(system, context)
+    for k in range(1, 4):
+        context.SetTime(0.005 * k)
+        _tick(system, context)
+        sol = mpc.solve(x, plan.horizon_contacts, plan.x_ref, sol, time_shift_s=0.005)
+        x = mpc.next_state(x, layout, sol.us[0], 0.005)
+        np.testing.assert_allclose(system.desired_state_output.Eval(context), x, atol=1e-9)
+    assert system.mpc_info_output.Eval(context)[1] == 1
+
+
+def test_simulator_runs_and_outputs_are_finite():
+    system = CentroidalMpcSystem(CentroidalMpcConfig(horizon_steps=N))
+    plan = _plan(True)
+    context = _context(system, plan, plan.x_ref[0])
+    simulator = Simulator(system, context)
+    simulator.AdvanceTo(0.05)
+    x_d = system.desired_state_output.Eval(context)
+    assert np.all(np.isfinite(x_d)) and abs(x_d[2] - 0.8) < 0.01
+    assert system.mpc_info_output.Eval(context)[4] == 0
+
+
+def test_nan_estimate_holds_and_counts_failure():
+    system = CentroidalMpcSystem(CentroidalMpcConfig(horizon_steps=N))
+    plan = _plan(False)
+    context = _context(system, plan, np.full(12, np.nan))
+    _tick(system, context)
+    assert np.all(np.isfinite(system.desired_state_output.Eval(context)))
+    np.testing.assert_allclose(system.mpc_wrench_output.Eval(context)[5], 62.4 * 9.81)
+    assert system.mpc_info_output.Eval(context)[4] == 1
+
+
+def test_preview_planner_system():
+    config = CentroidalMpcConfig(horizon_steps=N, planner="preview")
+    system = CentroidalMpcSystem(config)
+    plan = _plan(True)
+    x_est = plan.x_ref[0].copy()
+    context = _context(system, plan, x_est)
+    _tick(system, context)
+    planner = PreviewPlanner(config.preview, mass=config.mass,
+                             inertia=np.diag(config.inertia_diag), knot_dt=config.dt,
+                             num_knots=N + 1)
+    _, out = planner.step(planner.initial_state(x_est), plan.x_ref, plan.horizon_contacts[0])
+    np.testing.assert_allclose(system.desired_state_output.Eval(context), out.x_next, atol=1e-12)
+    np.testing.assert_allclose(system.mpc_wrench_output.Eval(context), out.w_projected,
+                               atol=1e-9)
+    assert np.all(system.mpc_lambda_output.Eval(context) >= 0)
