@@ -49,8 +49,7 @@ def _warm_tick(mpc: CentroidalMpc):
     def tick():
         sol = state["sol"]
         x = mpc.next_state(sol.xs[0], layout, sol.us[0], CONTROL_PERIOD)
-        state["sol"] = mpc.solve(x, contacts, x_ref, sol, time_shift_s=CONTROL_PERIOD,
-                                 iterations=1)
+        state["sol"] = mpc.solve(x, contacts, x_ref, sol, time_shift_s=CONTROL_PERIOD, iterations=1)
 
     return tick
 

@@ -44,7 +44,7 @@ def _cost_and_gradient(mpc, x0, knots, x_ref, z):
     cfg, model = mpc.config, mpc.config.model()
     layouts = [stack_inputs(k) for k in knots]
     sizes = np.cumsum([0] + [p.shape[0] for p, _ in layouts])
-    lams = [z[sizes[l]:sizes[l + 1]] for l in range(len(knots))]
+    lams = [z[sizes[l] : sizes[l + 1]] for l in range(len(knots))]
     xs = cm.rollout(model, x0, layouts, lams)
     wx, wxN = mpc._wx, mpc._wxN
     cost = cm.horizon_cost(xs, lams, x_ref, wx, wxN, cfg.w_lambda)
@@ -52,7 +52,7 @@ def _cost_and_gradient(mpc, x0, knots, x_ref, z):
     grad = np.zeros_like(z)
     for l in range(len(knots) - 1, -1, -1):
         A, B = cm.step_derivatives(model, xs[l], *layouts[l], lams[l])
-        grad[sizes[l]:sizes[l + 1]] = 2 * cfg.w_lambda * lams[l] + B.T @ p
+        grad[sizes[l] : sizes[l + 1]] = 2 * cfg.w_lambda * lams[l] + B.T @ p
         p = 2 * wx * (xs[l] - x_ref[l]) + A.T @ p
     return cost, grad
 
@@ -65,13 +65,24 @@ def test_converged_ddp_matches_bounded_quasi_newton(small):
     sol = small.solve(x0, knots, x_ref)
     assert sol.converged
     z_ddp = np.concatenate(sol.lambdas)
+
     def fun(z):
         return _cost_and_gradient(small, x0, knots, x_ref, z)
 
-    z0 = np.concatenate([small.initial_inputs(small.pack(knots), x_ref)[l, :n]
-                         for l, n in enumerate(small.pack(knots).nu)])
-    res = minimize(fun, z0, jac=True, method="L-BFGS-B", bounds=[(0, None)] * len(z0),
-                   options=dict(maxiter=20000, ftol=1e-16, gtol=1e-12))
+    z0 = np.concatenate(
+        [
+            small.initial_inputs(small.pack(knots), x_ref)[l, :n]
+            for l, n in enumerate(small.pack(knots).nu)
+        ]
+    )
+    res = minimize(
+        fun,
+        z0,
+        jac=True,
+        method="L-BFGS-B",
+        bounds=[(0, None)] * len(z0),
+        options=dict(maxiter=20000, ftol=1e-16, gtol=1e-12),
+    )
     print(f"DDP {sol.cost:.10g} ({sol.iterations} it), L-BFGS-B {res.fun:.10g} ({res.nit} it)")
     assert sol.cost <= res.fun * (1 + 1e-6)
     np.testing.assert_allclose(sol.cost, res.fun, rtol=1e-4)
@@ -160,9 +171,16 @@ def test_grasp_upper_bound_is_respected(small):
 
 @pytest.mark.parametrize(
     "kwargs",
-    [dict(planner="qp"), dict(mass=-1.0), dict(inertia_diag=[1.0, 0.0, 1.0]),
-     dict(weight_c=[1.0, np.nan, 1.0]), dict(horizon_steps=0), dict(dt=0.0),
-     dict(w_lambda=0.0), dict(iterations_per_call=0)],
+    [
+        dict(planner="qp"),
+        dict(mass=-1.0),
+        dict(inertia_diag=[1.0, 0.0, 1.0]),
+        dict(weight_c=[1.0, np.nan, 1.0]),
+        dict(horizon_steps=0),
+        dict(dt=0.0),
+        dict(w_lambda=0.0),
+        dict(iterations_per_call=0),
+    ],
 )
 def test_bad_config_raises(kwargs):
     with pytest.raises(ConfigError):

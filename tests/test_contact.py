@@ -69,8 +69,9 @@ def test_derivatives_wrt_point_match_finite_differences():
     for j in range(3):
         e = np.zeros(3)
         e[j] = eps
-        dG_fd = (resultant_wrench_matrix(contacts, c + e)
-                 - resultant_wrench_matrix(contacts, c - e)) / (2 * eps)
+        dG_fd = (
+            resultant_wrench_matrix(contacts, c + e) - resultant_wrench_matrix(contacts, c - e)
+        ) / (2 * eps)
         np.testing.assert_allclose(dG[j], dG_fd, atol=1e-8)
         np.testing.assert_allclose(J[:, j], dG_fd @ lam, atol=1e-6)
 

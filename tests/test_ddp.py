@@ -38,14 +38,20 @@ def test_step_derivatives_match_finite_differences():
         x, lam = _random_state(rng), rng.uniform(0, 20, P.shape[0])
         A, B = cm.step_derivatives(MODEL, x, P, Rho, lam)
         eps = 1e-6
-        A_fd = np.column_stack([
-            (cm.step(MODEL, x + e, P, Rho, lam) - cm.step(MODEL, x - e, P, Rho, lam)) / (2 * eps)
-            for e in eps * np.eye(12)
-        ])
-        B_fd = np.column_stack([
-            (cm.step(MODEL, x, P, Rho, lam + e) - cm.step(MODEL, x, P, Rho, lam - e)) / (2 * eps)
-            for e in eps * np.eye(P.shape[0])
-        ])
+        A_fd = np.column_stack(
+            [
+                (cm.step(MODEL, x + e, P, Rho, lam) - cm.step(MODEL, x - e, P, Rho, lam))
+                / (2 * eps)
+                for e in eps * np.eye(12)
+            ]
+        )
+        B_fd = np.column_stack(
+            [
+                (cm.step(MODEL, x, P, Rho, lam + e) - cm.step(MODEL, x, P, Rho, lam - e))
+                / (2 * eps)
+                for e in eps * np.eye(P.shape[0])
+            ]
+        )
         np.testing.assert_allclose(A, A_fd, atol=1e-7)
         np.testing.assert_allclose(B, B_fd, atol=1e-7)
         assert np.all(B[:6] == 0.0)
@@ -61,8 +67,9 @@ def test_numba_step_and_linearization_match_numpy():
     for _ in range(3):
         x, lam = _random_state(rng), rng.uniform(0, 20, n)
         out = np.empty(12)
-        ddp.step_into(x, n, Rho, PxR, lam, MODEL.mass, I_W, np.linalg.inv(I_W), cm.GRAVITY_W,
-                      MODEL.dt, out)
+        ddp.step_into(
+            x, n, Rho, PxR, lam, MODEL.mass, I_W, np.linalg.inv(I_W), cm.GRAVITY_W, MODEL.dt, out
+        )
         np.testing.assert_allclose(out, cm.step(MODEL, x, P, Rho, lam), atol=1e-12)
         A, Bs = np.empty((12, 12)), np.empty((6, n))
         ddp._linearize(x, n, Rho, PxR, lam, MODEL.mass, I_W, np.linalg.inv(I_W), MODEL.dt, A, Bs)
@@ -86,12 +93,18 @@ def test_box_qp_is_optimal(r):
     T, C, piv = np.empty((6, 6)), np.empty((6, 6)), np.empty(6, np.int64)
     assert ddp.box_qp(n, r, S, Bs, g, lo, hi, x, free, T, piv, C)
     H = r * np.eye(n) + Bs.T @ S @ Bs
+
     def f(z):
         return 0.5 * z @ H @ z + g @ z
 
-    res = minimize(f, np.zeros(n), jac=lambda z: H @ z + g, method="L-BFGS-B",
-                   bounds=list(zip(lo, hi, strict=True)),
-                   options=dict(ftol=1e-15, gtol=1e-12, maxiter=5000))
+    res = minimize(
+        f,
+        np.zeros(n),
+        jac=lambda z: H @ z + g,
+        method="L-BFGS-B",
+        bounds=list(zip(lo, hi, strict=True)),
+        options=dict(ftol=1e-15, gtol=1e-12, maxiter=5000),
+    )
     assert f(x) <= res.fun + 1e-9 * abs(res.fun)
     if r == 1.0:  # well conditioned: the quasi-Newton solution is accurate
         np.testing.assert_allclose(x, res.x, atol=1e-5)
@@ -121,18 +134,50 @@ def test_backward_and_forward_pass_match_dense_reference(mu):
     xs = np.empty((9, 12))
     wx, wxN, wl = mpc._wx, mpc._wxN, cfg.w_lambda
     args = (layout.nu, layout.Rho, layout.PxR)
-    ddp.rollout_cost(x0, us, *args, MODEL.mass, mpc._I_W, mpc._I_inv, cm.GRAVITY_W, MODEL.dt,
-                     x_ref, wx, wxN, wl, xs)
+    ddp.rollout_cost(
+        x0,
+        us,
+        *args,
+        MODEL.mass,
+        mpc._I_W,
+        mpc._I_inv,
+        cm.GRAVITY_W,
+        MODEL.dt,
+        x_ref,
+        wx,
+        wxN,
+        wl,
+        xs,
+    )
     N, n_max = us.shape
     k, free = np.zeros((N, n_max)), np.zeros((N, n_max), np.bool_)
     Z, Bs, dV = np.zeros((N, 6, 12)), np.zeros((N, 6, n_max)), np.zeros(2)
-    ddp.backward_pass(xs, us, *args, layout.umax, MODEL.mass, mpc._I_W, mpc._I_inv, MODEL.dt,
-                      x_ref, wx, wxN, wl, mu, k, free, Z, Bs, dV)
+    ddp.backward_pass(
+        xs,
+        us,
+        *args,
+        layout.umax,
+        MODEL.mass,
+        mpc._I_W,
+        mpc._I_inv,
+        MODEL.dt,
+        x_ref,
+        wx,
+        wxN,
+        wl,
+        mu,
+        k,
+        free,
+        Z,
+        Bs,
+        dV,
+    )
     layouts = [stack_inputs(kn) for kn in knots]
     lambdas = [us[l, : layout.nu[l]].copy() for l in range(N)]
     umaxs = [upper_bounds(kn) for kn in knots]
-    ks, Ks, dV_ref = ddp_reference.backward_pass_dense(MODEL, xs, lambdas, layouts, umaxs, x_ref,
-                                                       wx, wxN, wl, mu)
+    ks, Ks, dV_ref = ddp_reference.backward_pass_dense(
+        MODEL, xs, lambdas, layouts, umaxs, x_ref, wx, wxN, wl, mu
+    )
     np.testing.assert_allclose(dV, dV_ref, rtol=1e-8)
     for l in range(N):
         n = layout.nu[l]
@@ -141,11 +186,33 @@ def test_backward_and_forward_pass_match_dense_reference(mu):
         np.testing.assert_allclose(K, Ks[l], atol=1e-7 * (1 + np.abs(Ks[l]).sum()))
     xs_new, us_new = np.empty_like(xs), np.empty_like(us)
     x0_pert = x0 + 0.01
-    cost = ddp.forward_pass(x0_pert, xs, us, *args, layout.umax, k, free, Z, Bs, 0.5, MODEL.mass,
-                            mpc._I_W, mpc._I_inv, cm.GRAVITY_W, MODEL.dt, x_ref, wx, wxN, wl,
-                            xs_new, us_new)
-    xs_ref, lam_ref = ddp_reference.forward_pass_dense(MODEL, x0_pert, xs, lambdas, layouts,
-                                                       umaxs, ks, Ks, 0.5)
+    cost = ddp.forward_pass(
+        x0_pert,
+        xs,
+        us,
+        *args,
+        layout.umax,
+        k,
+        free,
+        Z,
+        Bs,
+        0.5,
+        MODEL.mass,
+        mpc._I_W,
+        mpc._I_inv,
+        cm.GRAVITY_W,
+        MODEL.dt,
+        x_ref,
+        wx,
+        wxN,
+        wl,
+        xs_new,
+        us_new,
+    )
+    xs_ref, lam_ref = ddp_reference.forward_pass_dense(
+        MODEL, x0_pert, xs, lambdas, layouts, umaxs, ks, Ks, 0.5
+    )
     np.testing.assert_allclose(xs_new, xs_ref, atol=1e-9)
-    np.testing.assert_allclose(cost, cm.horizon_cost(xs_ref, lam_ref, x_ref, wx, wxN, wl),
-                               rtol=1e-10)
+    np.testing.assert_allclose(
+        cost, cm.horizon_cost(xs_ref, lam_ref, x_ref, wx, wxN, wl), rtol=1e-10
+    )

@@ -133,11 +133,14 @@ def test_preview_planner_system():
     x_est = plan.x_ref[0].copy()
     context = _context(system, plan, x_est)
     _tick(system, context)
-    planner = PreviewPlanner(config.preview, mass=config.mass,
-                             inertia=np.diag(config.inertia_diag), knot_dt=config.dt,
-                             num_knots=N + 1)
+    planner = PreviewPlanner(
+        config.preview,
+        mass=config.mass,
+        inertia=np.diag(config.inertia_diag),
+        knot_dt=config.dt,
+        num_knots=N + 1,
+    )
     _, out = planner.step(planner.initial_state(x_est), plan.x_ref, plan.horizon_contacts[0])
     np.testing.assert_allclose(system.desired_state_output.Eval(context), out.x_next, atol=1e-12)
-    np.testing.assert_allclose(system.mpc_wrench_output.Eval(context), out.w_projected,
-                               atol=1e-9)
+    np.testing.assert_allclose(system.mpc_wrench_output.Eval(context), out.w_projected, atol=1e-9)
     assert np.all(system.mpc_lambda_output.Eval(context) >= 0)

@@ -211,8 +211,7 @@ class CentroidalMpc:
         x0 = np.zeros(12)
         x_ref = np.zeros((mpc.N + 1, 12))
         xs, us, _ = mpc.plan(x0, layout, x_ref, None, np.array([1e-6, 1.0]), 0.0, 2)
-        mpc.plan(x0, layout, x_ref, (us, layout.nu, layout.sig, xs), np.array([1e-6, 1.0]),
-                 0.01, 1)
+        mpc.plan(x0, layout, x_ref, (us, layout.nu, layout.sig, xs), np.array([1e-6, 1.0]), 0.01, 1)
         self.next_state(x0, layout, us[0], 0.005)
 
     def pack(self, contacts_per_knot: Sequence[Sequence[ContactConstraint]]) -> HorizonLayout:
@@ -223,8 +222,9 @@ class CentroidalMpc:
             )
         return pack_horizon(contacts_per_knot, self.n_max)
 
-    def initial_inputs(self, layout: HorizonLayout, x_ref: np.ndarray, prev=None,
-                       time_shift_s: float = 0.0) -> np.ndarray:
+    def initial_inputs(
+        self, layout: HorizonLayout, x_ref: np.ndarray, prev=None, time_shift_s: float = 0.0
+    ) -> np.ndarray:
         """Warm start (N, n_max): the previous inputs prev = (us, nu, sig, ...) shifted by
         time_shift_s [s]; knots whose contact set changed (or all, without prev) get the
         static-balance inputs about x_ref's CoM (`static_balance_inputs`)."""
@@ -233,21 +233,38 @@ class CentroidalMpc:
             prev = (us, np.zeros(0, np.int64), np.zeros(0))
         shift = max(float(time_shift_s), 0.0) / self.config.dt
         reinit = np.zeros(self.N, dtype=np.bool_)
-        ddp.shift_warm_start(prev[0], prev[1], prev[2], layout.nu, layout.sig, layout.Rho,
-                             layout.umax, shift, self._weight, us, reinit)
+        ddp.shift_warm_start(
+            prev[0],
+            prev[1],
+            prev[2],
+            layout.nu,
+            layout.sig,
+            layout.Rho,
+            layout.umax,
+            shift,
+            self._weight,
+            us,
+            reinit,
+        )
         done: dict[float, int] = {}
         for l in np.flatnonzero(reinit):
             n = int(layout.nu[l])
             if layout.sig[l] in done:
                 us[l] = us[done[layout.sig[l]]]
             elif n > 0:
-                us[l, :n] = static_balance_inputs(layout.Rho[l, :n], layout.PxR[l, :n],
-                                                  layout.umax[l, :n], x_ref[l, :3], self._weight)
+                us[l, :n] = static_balance_inputs(
+                    layout.Rho[l, :n],
+                    layout.PxR[l, :n],
+                    layout.umax[l, :n],
+                    x_ref[l, :3],
+                    self._weight,
+                )
             done[layout.sig[l]] = l
         return us
 
-    def plan(self, x0, layout: HorizonLayout, x_ref, prev, reg, time_shift_s: float,
-             iterations: int):
+    def plan(
+        self, x0, layout: HorizonLayout, x_ref, prev, reg, time_shift_s: float, iterations: int
+    ):
         """One MPC call on padded data: returns xs (N+1, 12), us (N, n_max), info (4,) =
         [cost, iterations, converged, status]; reg (2,) is updated in place.
 
@@ -261,30 +278,63 @@ class CentroidalMpc:
             ddp.shift_states(prev[3], max(float(time_shift_s), 0.0) / self.config.dt, xs)
         info = np.empty(4)
         cfg = self.config
-        ddp.solve_kernel(x0, us, layout.nu, layout.Rho, layout.PxR, layout.umax, cfg.mass,
-                         self._I_W, self._I_inv, GRAVITY_W, cfg.dt, x_ref, self._wx, self._wxN,
-                         cfg.w_lambda, int(iterations), cfg.tol_cost, cfg.tol_grad, reg, xs,
-                         info, prev is not None)
+        ddp.solve_kernel(
+            x0,
+            us,
+            layout.nu,
+            layout.Rho,
+            layout.PxR,
+            layout.umax,
+            cfg.mass,
+            self._I_W,
+            self._I_inv,
+            GRAVITY_W,
+            cfg.dt,
+            x_ref,
+            self._wx,
+            self._wxN,
+            cfg.w_lambda,
+            int(iterations),
+            cfg.tol_cost,
+            cfg.tol_grad,
+            reg,
+            xs,
+            info,
+            prev is not None,
+        )
         return xs, us, info
 
     def next_state(self, x0, layout: HorizonLayout, lambda0, period: float) -> np.ndarray:
         """State (12,) after `period` [s] from x0 under the first knot's inputs (Euler, eq. 3):
         the target of the next control tick (x[1] when period equals the knot period)."""
         out = np.empty(12)
-        ddp.step_into(x0, int(layout.nu[0]), layout.Rho[0], layout.PxR[0], lambda0,
-                      self.config.mass, self._I_W, self._I_inv, GRAVITY_W, float(period), out)
+        ddp.step_into(
+            x0,
+            int(layout.nu[0]),
+            layout.Rho[0],
+            layout.PxR[0],
+            lambda0,
+            self.config.mass,
+            self._I_W,
+            self._I_inv,
+            GRAVITY_W,
+            float(period),
+            out,
+        )
         return out
 
-    def first_knot_wrench(self, layout: HorizonLayout, lambda0: np.ndarray,
-                          c: np.ndarray) -> np.ndarray:
+    def first_knot_wrench(
+        self, layout: HorizonLayout, lambda0: np.ndarray, c: np.ndarray
+    ) -> np.ndarray:
         """Resultant wrench (6,) [moment about c [N m]; force [N]] in W of the first knot's
         inputs lambda0 (eq. 1)."""
         n = int(layout.nu[0])
         lam = lambda0[:n]
         f = layout.Rho[0, :n].T @ lam
         moment = layout.PxR[0, :n].T @ lam
-        moment -= np.array([c[1] * f[2] - c[2] * f[1], c[2] * f[0] - c[0] * f[2],
-                            c[0] * f[1] - c[1] * f[0]])
+        moment -= np.array(
+            [c[1] * f[2] - c[2] * f[1], c[2] * f[0] - c[0] * f[2], c[0] * f[1] - c[1] * f[0]]
+        )
         return np.concatenate([moment, f])
 
     def validate(self, x0: np.ndarray, x_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -296,8 +346,9 @@ class CentroidalMpc:
         if x_ref.shape != (self.N + 1, 12) or not np.all(np.isfinite(x_ref)):
             raise ConfigError(f"x_ref must be a finite ({self.N + 1}, 12) array")
         if abs(x0[4]) > _MAX_PITCH:
-            raise ConfigError(f"base pitch {x0[4]} rad outside [-{_MAX_PITCH}, {_MAX_PITCH}]"
-                              " (rpy singularity)")
+            raise ConfigError(
+                f"base pitch {x0[4]} rad outside [-{_MAX_PITCH}, {_MAX_PITCH}] (rpy singularity)"
+            )
         return x0, x_ref
 
     def solve(
@@ -331,11 +382,27 @@ class CentroidalMpc:
         if not (np.isfinite(info[0]) and np.all(np.isfinite(xs)) and np.all(np.isfinite(us))):
             if cold:
                 raise SolverError("centroidal DDP produced non-finite values on a cold start")
-            return replace(warm_start, iterations=0, solve_time_s=elapsed, converged=False,
-                           failures=failures + 1)
+            return replace(
+                warm_start,
+                iterations=0,
+                solve_time_s=elapsed,
+                converged=False,
+                failures=failures + 1,
+            )
         lambdas = [us[l, : layout.nu[l]].copy() for l in range(self.N)]
-        return MpcSolution(xs, lambdas, float(info[0]), int(info[1]), elapsed, bool(info[2]),
-                           failures, us, layout.nu, layout.sig, reg)
+        return MpcSolution(
+            xs,
+            lambdas,
+            float(info[0]),
+            int(info[1]),
+            elapsed,
+            bool(info[2]),
+            failures,
+            us,
+            layout.nu,
+            layout.sig,
+            reg,
+        )
 
 
 class _WarmUpView(CentroidalMpc):

@@ -122,8 +122,12 @@ class ContactConstraint:
         """Rectangle of half sizes (half_x, half_y) [m] centred at the origin of C (4 vertices)."""
         X_WC = np.asarray(X_WC, dtype=float)
         corners_C = np.array(
-            [[half_x, half_y, 0.0], [-half_x, half_y, 0.0], [-half_x, -half_y, 0.0],
-             [half_x, -half_y, 0.0]]
+            [
+                [half_x, half_y, 0.0],
+                [-half_x, half_y, 0.0],
+                [-half_x, -half_y, 0.0],
+                [half_x, -half_y, 0.0],
+            ]
         )
         vertices_W = corners_C @ X_WC[:3, :3].T + X_WC[:3, 3]
         return cls(name, vertices_W, X_WC[:3, :3], mu, num_ridges)
@@ -150,8 +154,9 @@ class ContactConstraint:
         R_WC = np.asarray(R_WC, dtype=float)
         x_W = R_WC[:, 0]
         vertices_W = np.vstack([p_W + half_width * x_W, p_W - half_width * x_W])
-        return cls(name, vertices_W, R_WC, mu, num_ridges, max_ridge_force,
-                   _grasp_ridges_C(mu, num_ridges))
+        return cls(
+            name, vertices_W, R_WC, mu, num_ridges, max_ridge_force, _grasp_ridges_C(mu, num_ridges)
+        )
 
     @property
     def num_vertices(self) -> int:

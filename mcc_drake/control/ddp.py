@@ -505,8 +505,30 @@ def _decrease_mu(reg):
 
 
 @njit(cache=True, error_model="numpy")
-def solve_kernel(x0, us, nu, Rho, PxR, umax, mass, I_W, I_inv, grav, dt, x_ref, wx, wxN,
-                 w_lambda, max_iter, tol_cost, tol_grad, reg, xs, out, use_nominal):
+def solve_kernel(
+    x0,
+    us,
+    nu,
+    Rho,
+    PxR,
+    umax,
+    mass,
+    I_W,
+    I_inv,
+    grav,
+    dt,
+    x_ref,
+    wx,
+    wxN,
+    w_lambda,
+    max_iter,
+    tol_cost,
+    tol_grad,
+    reg,
+    xs,
+    out,
+    use_nominal,
+):
     """Run up to max_iter DDP iterations in place on us (N, n_max) and xs (N+1, 12).
 
     use_nominal: xs holds on entry a nominal trajectory (the previous plan shifted in time)
@@ -534,8 +556,28 @@ def solve_kernel(x0, us, nu, Rho, PxR, umax, mass, I_W, I_inv, grav, dt, x_ref, 
     it = 0
     while it < max_iter and status != STATUS_NOT_FINITE:
         it += 1
-        gnorm = backward_pass(xs, us, nu, Rho, PxR, umax, mass, I_W, I_inv, dt, x_ref, wx, wxN,
-                              w_lambda, reg[0], k, free, Z, Bs, dV)
+        gnorm = backward_pass(
+            xs,
+            us,
+            nu,
+            Rho,
+            PxR,
+            umax,
+            mass,
+            I_W,
+            I_inv,
+            dt,
+            x_ref,
+            wx,
+            wxN,
+            w_lambda,
+            reg[0],
+            k,
+            free,
+            Z,
+            Bs,
+            dV,
+        )
         if gnorm < 0.0 or not np.isfinite(dV[0] + dV[1]):
             status = STATUS_BACKWARD_FAILED
             if use_nominal:
@@ -554,9 +596,31 @@ def solve_kernel(x0, us, nu, Rho, PxR, umax, mass, I_W, I_inv, grav, dt, x_ref, 
         accepted = False
         new_cost = cost
         for alpha in ALPHAS:
-            new_cost = forward_pass(x0, xs, us, nu, Rho, PxR, umax, k, free, Z, Bs, alpha, mass,
-                                    I_W, I_inv, grav, dt, x_ref, wx, wxN, w_lambda, xs_new,
-                                    us_new)
+            new_cost = forward_pass(
+                x0,
+                xs,
+                us,
+                nu,
+                Rho,
+                PxR,
+                umax,
+                k,
+                free,
+                Z,
+                Bs,
+                alpha,
+                mass,
+                I_W,
+                I_inv,
+                grav,
+                dt,
+                x_ref,
+                wx,
+                wxN,
+                w_lambda,
+                xs_new,
+                us_new,
+            )
             if not np.isfinite(new_cost):
                 continue
             expected = -alpha * (dV[0] + alpha * dV[1])

@@ -48,8 +48,14 @@ class PreviewControlConfig:
     projection_regularization: float = 1e-6
 
     def __post_init__(self) -> None:
-        for name in ["horizon", "dt", "weight_linear", "weight_angular", "weight_jerk_linear",
-                     "weight_jerk_angular"]:
+        for name in [
+            "horizon",
+            "dt",
+            "weight_linear",
+            "weight_angular",
+            "weight_jerk_linear",
+            "weight_jerk_angular",
+        ]:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ConfigError(f"preview.{name} must be in (0, inf), got {value}")
@@ -86,8 +92,9 @@ def preview_gains(T: float, Q: float, R: float, num_preview: int):
 def interpolation_matrix(sample_times: np.ndarray, knot_times: np.ndarray) -> np.ndarray:
     """W (n_s, n_k) with W @ y_knots = linear interpolation at sample_times (held at the ends)."""
     eye = np.eye(len(knot_times))
-    return np.column_stack([np.interp(sample_times, knot_times, eye[k])
-                            for k in range(len(knot_times))])
+    return np.column_stack(
+        [np.interp(sample_times, knot_times, eye[k]) for k in range(len(knot_times))]
+    )
 
 
 class PreviewPlanner:
@@ -97,18 +104,26 @@ class PreviewPlanner:
     The reference x_ref (N+1, 12) is sampled on knots of period knot_dt [s].
     """
 
-    def __init__(self, config: PreviewControlConfig, *, mass: float,
-                 inertia: np.ndarray | None = None, knot_dt: float = 0.05,
-                 num_knots: int = 41) -> None:
+    def __init__(
+        self,
+        config: PreviewControlConfig,
+        *,
+        mass: float,
+        inertia: np.ndarray | None = None,
+        knot_dt: float = 0.05,
+        num_knots: int = 41,
+    ) -> None:
         self.config = config
         self.mass = float(mass)
         self.inertia = np.diag([10.0, 10.0, 3.0]) if inertia is None else np.asarray(inertia)
         self.num_preview = int(round(config.horizon / config.dt))
         self.A, self.b = jerk_model(config.dt)
-        K_lin, f_lin = preview_gains(config.dt, config.weight_linear, config.weight_jerk_linear,
-                                     self.num_preview)
-        K_ang, f_ang = preview_gains(config.dt, config.weight_angular,
-                                     config.weight_jerk_angular, self.num_preview)
+        K_lin, f_lin = preview_gains(
+            config.dt, config.weight_linear, config.weight_jerk_linear, self.num_preview
+        )
+        K_ang, f_ang = preview_gains(
+            config.dt, config.weight_angular, config.weight_jerk_angular, self.num_preview
+        )
         self.K = np.array([K_lin] * 3 + [K_ang] * 3)  # (6, 3)
         times = config.dt * np.arange(1, self.num_preview + 1)
         W = interpolation_matrix(times, knot_dt * np.arange(num_knots))
@@ -131,8 +146,9 @@ class PreviewPlanner:
         s_next = s @ self.A.T + np.outer(u, self.b)
         x_next = self.centroidal_state(s_next)
         w_plan = self.planned_wrench(s_next)
-        lambda_, w_proj = project_wrench(contacts, x_next[0:3], w_plan,
-                                         self.config.projection_regularization)
+        lambda_, w_proj = project_wrench(
+            contacts, x_next[0:3], w_plan, self.config.projection_regularization
+        )
         return s_next, PreviewOutput(x_next, w_plan, w_proj, lambda_)
 
     def centroidal_state(self, s: np.ndarray) -> np.ndarray:
@@ -170,8 +186,12 @@ def omega_from_rates(alpha: np.ndarray, alpha_dot: np.ndarray) -> np.ndarray:
     return E @ alpha_dot
 
 
-def project_wrench(contacts: Sequence[ContactConstraint], c: np.ndarray, w: np.ndarray,
-                   regularization: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+def project_wrench(
+    contacts: Sequence[ContactConstraint],
+    c: np.ndarray,
+    w: np.ndarray,
+    regularization: float = 1e-6,
+) -> tuple[np.ndarray, np.ndarray]:
     """lambda >= 0 minimizing ||G(c) lambda - w||^2 + regularization ||lambda||^2 (a
     non-negative least squares, solved exactly by the DDP's box QP) and G(c) lambda (6,)."""
     if not contacts:
@@ -181,8 +201,9 @@ def project_wrench(contacts: Sequence[ContactConstraint], c: np.ndarray, w: np.n
     umax = np.concatenate([np.full(k.num_inputs, k.max_ridge_force) for k in contacts])
     c = np.ascontiguousarray(c, dtype=float)
     lambda_ = np.zeros(Rho.shape[0])
-    if not ddp.project_wrench_kernel(Rho, PxR, umax, c, np.ascontiguousarray(w, dtype=float),
-                                     max(regularization, 1e-12), lambda_):
+    if not ddp.project_wrench_kernel(
+        Rho, PxR, umax, c, np.ascontiguousarray(w, dtype=float), max(regularization, 1e-12), lambda_
+    ):
         raise SolverError("wrench projection failed (singular contact matrix)")
     f = Rho.T @ lambda_
     moment = PxR.T @ lambda_ - _cross(c, f)
@@ -191,5 +212,6 @@ def project_wrench(contacts: Sequence[ContactConstraint], c: np.ndarray, w: np.n
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b for 3-vectors (np.cross is slow on tiny arrays)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )

@@ -46,8 +46,13 @@ class CentroidalMpcSystem(LeafSystem):
     outputs, and meta data. A failed tick keeps the last good plan and counts the failure.
     """
 
-    def __init__(self, config: CentroidalMpcConfig | None = None, *, period: float = 0.005,
-                 feedback: bool = False) -> None:
+    def __init__(
+        self,
+        config: CentroidalMpcConfig | None = None,
+        *,
+        period: float = 0.005,
+        feedback: bool = False,
+    ) -> None:
         super().__init__()
         if not (np.isfinite(period) and period > 0.0):
             raise ConfigError(f"CentroidalMpcSystem period must be > 0 [s], got {period}")
@@ -57,13 +62,17 @@ class CentroidalMpcSystem(LeafSystem):
         self._mpc = CentroidalMpc(self.config)
         self._preview = None
         if self.config.planner == "preview":
-            self._preview = PreviewPlanner(self.config.preview, mass=self.config.mass,
-                                           inertia=np.diag(self.config.inertia_diag),
-                                           knot_dt=self.config.dt,
-                                           num_knots=self._mpc.N + 1)
+            self._preview = PreviewPlanner(
+                self.config.preview,
+                mass=self.config.mass,
+                inertia=np.diag(self.config.inertia_diag),
+                knot_dt=self.config.dt,
+                num_knots=self._mpc.N + 1,
+            )
         N, n_max = self._mpc.N, self._mpc.n_max
         self.contact_plan_input = self.DeclareAbstractInputPort(
-            "contact_plan", AbstractValue.Make(object()))
+            "contact_plan", AbstractValue.Make(object())
+        )
         self.estimated_state_input = self.DeclareVectorInputPort("estimated_centroidal_state", 12)
         self._us = self.DeclareDiscreteState(N * n_max)
         self._xs = self.DeclareDiscreteState((N + 1) * 12)
@@ -76,16 +85,26 @@ class CentroidalMpcSystem(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
         out_ticket = {self.discrete_state_ticket(self._out)}
         self.desired_state_output = self.DeclareVectorOutputPort(
-            "desired_centroidal_state", 12, self._calc_desired_state,
-            prerequisites_of_calc=out_ticket)
+            "desired_centroidal_state",
+            12,
+            self._calc_desired_state,
+            prerequisites_of_calc=out_ticket,
+        )
         self.mpc_wrench_output = self.DeclareVectorOutputPort(
-            "mpc_wrench", 6, self._calc_wrench, prerequisites_of_calc=out_ticket)
+            "mpc_wrench", 6, self._calc_wrench, prerequisites_of_calc=out_ticket
+        )
         self.mpc_lambda_output = self.DeclareAbstractOutputPort(
-            "mpc_lambda", lambda: AbstractValue.Make(np.zeros(0)), self._calc_lambda,
-            prerequisites_of_calc=out_ticket)
+            "mpc_lambda",
+            lambda: AbstractValue.Make(np.zeros(0)),
+            self._calc_lambda,
+            prerequisites_of_calc=out_ticket,
+        )
         self.mpc_info_output = self.DeclareVectorOutputPort(
-            "mpc_info", INFO_SIZE, self._calc_info,
-            prerequisites_of_calc={self.discrete_state_ticket(self._meta)})
+            "mpc_info",
+            INFO_SIZE,
+            self._calc_info,
+            prerequisites_of_calc={self.discrete_state_ticket(self._meta)},
+        )
 
     # ----- update -----
     def _update(self, context, discrete_state) -> EventStatus:
@@ -116,18 +135,25 @@ class CentroidalMpcSystem(LeafSystem):
         return np.array(self.estimated_state_input.Eval(context), dtype=float)
 
     def _update_ddp(self, context, discrete_state, plan, meta, t) -> bool:
-        mpc, N, n_max = self._mpc, self._mpc.N, self._mpc.n_max
+        mpc, n_max = self._mpc, self._mpc.n_max
         layout = mpc.pack(plan.horizon_contacts)
         warm = meta[_INIT] > 0.0
-        x0 = (self._initial_state(context) if not warm or self._feedback
-              else context.get_discrete_state(self._out).get_value()[:12].copy())
+        x0 = (
+            self._initial_state(context)
+            if not warm or self._feedback
+            else context.get_discrete_state(self._out).get_value()[:12].copy()
+        )
         x0, x_ref = mpc.validate(x0, plan.x_ref)
         prev = self._previous_plan(context) if warm else None
-        reg = meta[_MU:_DELTA + 1].copy() if warm else np.array(
-            [self.config.regularization_init, 1.0])
+        reg = (
+            meta[_MU : _DELTA + 1].copy()
+            if warm
+            else np.array([self.config.regularization_init, 1.0])
+        )
         iterations = self.config.iterations_per_call if warm else self.config.max_iterations
-        xs, us, info = mpc.plan(x0, layout, x_ref, prev, reg, t - meta[_T] if warm else 0.0,
-                                iterations)
+        xs, us, info = mpc.plan(
+            x0, layout, x_ref, prev, reg, t - meta[_T] if warm else 0.0, iterations
+        )
         if not (np.all(np.isfinite(info)) and np.all(np.isfinite(xs)) and np.all(np.isfinite(us))):
             return False
         x_next = mpc.next_state(x0, layout, us[0], self._period)
@@ -135,9 +161,10 @@ class CentroidalMpcSystem(LeafSystem):
         discrete_state.get_mutable_vector(self._us).SetFromVector(us.reshape(-1))
         discrete_state.get_mutable_vector(self._xs).SetFromVector(xs.reshape(-1))
         discrete_state.get_mutable_vector(self._layout).SetFromVector(
-            np.concatenate([layout.nu, layout.sig]))
+            np.concatenate([layout.nu, layout.sig])
+        )
         self._write_out(discrete_state, x_next, wrench, us[0, : layout.nu[0]], n_max)
-        meta[_INIT], meta[_MU:_DELTA + 1] = 1.0, reg
+        meta[_INIT], meta[_MU : _DELTA + 1] = 1.0, reg
         meta[_COST], meta[_ITER], meta[_CONV], meta[_STATUS] = info[0], info[1], info[2], info[3]
         return True
 
@@ -159,15 +186,14 @@ class CentroidalMpcSystem(LeafSystem):
         if not (np.all(np.isfinite(s_next)) and np.all(np.isfinite(out.w_projected))):
             return False
         discrete_state.get_mutable_vector(self._s_preview).SetFromVector(s_next.reshape(-1))
-        self._write_out(discrete_state, out.x_next, out.w_projected, out.lambda_,
-                        self._mpc.n_max)
+        self._write_out(discrete_state, out.x_next, out.w_projected, out.lambda_, self._mpc.n_max)
         meta[_INIT], meta[_COST], meta[_ITER], meta[_CONV], meta[_STATUS] = 1.0, 0, 0, 1, 0
         return True
 
     def _write_out(self, discrete_state, x_next, wrench, lambda0, n_max) -> None:
         out = np.zeros(19 + n_max)
         n = min(len(lambda0), n_max)
-        out[:12], out[12:18], out[18], out[19:19 + n] = x_next, wrench, n, lambda0[:n]
+        out[:12], out[12:18], out[18], out[19 : 19 + n] = x_next, wrench, n, lambda0[:n]
         discrete_state.get_mutable_vector(self._out).SetFromVector(out)
 
     def _write_hold(self, context, discrete_state) -> None:
@@ -185,9 +211,10 @@ class CentroidalMpcSystem(LeafSystem):
 
     def _calc_lambda(self, context, output) -> None:
         out = context.get_discrete_state(self._out).get_value()
-        output.set_value(np.array(out[19:19 + int(out[18])]))
+        output.set_value(np.array(out[19 : 19 + int(out[18])]))
 
     def _calc_info(self, context, output) -> None:
         meta = context.get_discrete_state(self._meta).get_value()
-        output.SetFromVector([meta[_COST], meta[_ITER], meta[_TIME], meta[_CONV], meta[_FAIL],
-                              meta[_STATUS]])
+        output.SetFromVector(
+            [meta[_COST], meta[_ITER], meta[_TIME], meta[_CONV], meta[_FAIL], meta[_STATUS]]
+        )
