@@ -68,8 +68,9 @@ def test_ekf_static_with_bias_converges_in_roll_pitch_and_observable_bias():
     rng = np.random.default_rng(0)
     R_true = rpy_to_matrix(np.array([0.1, -0.05, 0.3]))
     bias = np.array([0.01, -0.02, 0.005])
-    ekf = ImuOrientationEkf()
-    ekf.reset(rpy_to_matrix(np.array([0.0, 0.0, 0.3])))  # tilt 0.11 rad wrong, yaw right
+    # Start 0.11 rad off in tilt (yaw right), with an initial uncertainty that says so.
+    ekf = ImuOrientationEkf(ImuEkfConfig(initial_orientation_std=0.1))
+    ekf.reset(rpy_to_matrix(np.array([0.0, 0.0, 0.3])))
     R = simulate_imu(ekf, R_true, lambda t: np.zeros(3), bias, 4000, rng)
     assert tilt_error(R, ekf.R_WI) < 5e-3
     # Only the bias part orthogonal to the vertical is observable while standing still.
