@@ -121,3 +121,41 @@ def test_nan_sensor_data_holds_the_last_estimate_and_is_flagged(estimator):
 def test_config_rejects_a_bad_period():
     with pytest.raises(ValueError, match="period"):
         StateEstimatorConfig(period=0.0)
+
+
+def test_matches_mujoco_ground_truth_standing():
+    """IMU and kinematic conventions end to end: the robot holds its initial posture in MuJoCo
+    (gyro bias 0.01 rad/s); the estimate matches the simulator's true base and CoM."""
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
+
+    from mcc_drake.conventions import quat_wxyz_to_matrix
+    from mcc_drake.sim.mujoco_robot import MujocoRobot, MujocoRobotConfig
+
+    builder = DiagramBuilder()
+    config = MujocoRobotConfig(gyro_bias=[0.01, -0.01, 0.005])
+    robot = builder.AddSystem(MujocoRobot("flat", config=config))
+    estimator = builder.AddSystem(StateEstimator())
+    p_WB0 = jvrc1.initial_configuration()[:3]  # the feet planned where MuJoCo starts them
+    _, joints, _, plan, _ = truth(estimator, p_WB0, np.zeros(3))
+    command = builder.AddSystem(ConstantVectorSource(joints))
+    builder.Connect(command.get_output_port(), robot.GetInputPort("joint_position_command"))
+    for name in ("joint_positions", "joint_velocities", "imu"):
+        builder.Connect(robot.GetOutputPort(name), estimator.GetInputPort(name))
+    plan_source = builder.AddSystem(ConstantValueSource(AbstractValue.Make(plan)))
+    builder.Connect(plan_source.get_output_port(), estimator.contact_plan_input)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(3.0)
+    root = simulator.get_context()
+    robot_context = robot.GetMyContextFromRoot(root)
+    context = estimator.GetMyContextFromRoot(root)
+    x = estimator.estimated_centroidal_state_output.Eval(context)
+    true_com = robot.GetOutputPort("true_com").Eval(robot_context)
+    true_pose = robot.GetOutputPort("true_base_pose").Eval(robot_context)
+    R_true = quat_wxyz_to_matrix(true_pose[3:])
+    R_est = rpy_to_matrix(x[3:6])
+    tilt = np.arccos(np.clip((R_true.T @ [0, 0, 1]) @ (R_est.T @ [0, 0, 1]), -1.0, 1.0))
+    assert tilt < 5e-3
+    np.testing.assert_allclose(x[:3], true_com, atol=5e-3)
+    np.testing.assert_allclose(x[6:9], 0.0, atol=0.02)
