@@ -105,3 +105,64 @@ def test_unknown_limb_is_rejected(ik):
     ik.compliance_poses_input.FixValue(context, AbstractValue.Make({"tail": np.eye(4)}))
     with pytest.raises(ConfigError, match="tail"):
         Simulator(ik, context).AdvanceTo(0.01)
+
+
+def test_moves_the_mujoco_robot_com_with_the_feet_held():
+    """Closed loop with the estimator on MuJoCo: a 4 cm CoM shift over 1 s is carried out by
+    the robot (true CoM), which stays upright."""
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantValueSource, TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from mcc_drake.sim.mujoco_robot import MujocoRobot
+    from mcc_drake.systems.state_estimator import StateEstimator
+
+    builder = DiagramBuilder()
+    robot = builder.AddSystem(MujocoRobot("flat"))
+    estimator = builder.AddSystem(StateEstimator())
+    ik = builder.AddSystem(WholeBodyIK())
+    kin = ik.kinematics()
+    kin.update(jvrc1.initial_configuration())
+    feet = {f: kin.limb_pose(f).copy() for f in ("left_foot", "right_foot")}
+    x0 = np.zeros(12)
+    x0[:3] = kin.com()
+    x1 = x0.copy()
+    x1[:3] += [0.0, 0.04, 0.0]
+    x_d = PiecewisePolynomial.FirstOrderHold([0.5, 1.5], np.column_stack([x0, x1]))
+    source = builder.AddSystem(TrajectorySource(x_d))
+    builder.Connect(source.get_output_port(), ik.desired_centroidal_state_input)
+    targets = {f: LimbTarget(X) for f, X in feet.items()}
+    corners = np.array([[0.1, 0.04, 0], [-0.1, 0.04, 0], [-0.1, -0.04, 0], [0.1, -0.04, 0]])
+
+    @dataclass
+    class Constraint:
+        vertices_W: np.ndarray
+
+    @dataclass
+    class Contact:
+        limb: str
+        constraint: Constraint
+        weight: float
+        X_WC: np.ndarray
+
+    contacts = [
+        Contact(f, Constraint(corners @ X[:3, :3].T + X[:3, 3]), 1.0, X) for f, X in feet.items()
+    ]
+    plan = Plan(targets)
+    plan.contacts = contacts
+    plan_source = builder.AddSystem(ConstantValueSource(AbstractValue.Make(plan)))
+    poses_source = builder.AddSystem(ConstantValueSource(AbstractValue.Make(feet)))
+    builder.Connect(plan_source.get_output_port(), ik.contact_plan_input)
+    builder.Connect(plan_source.get_output_port(), estimator.contact_plan_input)
+    builder.Connect(poses_source.get_output_port(), ik.compliance_poses_input)
+    builder.Connect(estimator.estimated_configuration_output, ik.estimated_configuration_input)
+    builder.Connect(ik.joint_position_command_output, robot.GetInputPort("joint_position_command"))
+    for name in ("joint_positions", "joint_velocities", "imu"):
+        builder.Connect(robot.GetOutputPort(name), estimator.GetInputPort(name))
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(2.5)
+    robot_context = robot.GetMyContextFromRoot(simulator.get_context())
+    true_com = robot.GetOutputPort("true_com").Eval(robot_context)
+    np.testing.assert_allclose(true_com[:2], x1[:2], atol=0.01)
+    true_pose = robot.GetOutputPort("true_base_pose").Eval(robot_context)
+    assert true_pose[3] > np.cos(0.05 / 2)  # base tilt under 0.05 rad
