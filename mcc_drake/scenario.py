@@ -15,13 +15,16 @@ import yaml
 from pydrake.common.yaml import yaml_load_typed
 
 from mcc_drake.analysis.metrics import FallCriteria
+from mcc_drake.control.centroidal_mpc import CentroidalMpcConfig
+from mcc_drake.control.distribution import WrenchDistributorConfig
+from mcc_drake.control.ik import WholeBodyIkConfig
+from mcc_drake.control.stabilizer import StabilizerConfig
 from mcc_drake.errors import ConfigError
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 MOTION_DIR = Path(__file__).resolve().parent / "models" / "motions"
 
 REGION_UPDATE_MODES = ("off", "start", "continuous")
-PLANNERS = ("ddp", "preview")
 BACKENDS = ("mujoco", "drake")
 
 
@@ -65,24 +68,26 @@ class SimOptions:
 
 @dataclass
 class ControllerOptions:
-    """Controller-side options (the paper's ablations are the first two)."""
+    """Controller-side options: the paper's two ablation switches, then one config per stage
+    (each validated by its own dataclass; see the stage's module for fields and units)."""
 
     # Use the tactile sheets' measured wrenches in damping control ("tactile feedback").
     tactile_feedback: bool = True
     # When the contact region estimated from the sheets replaces the planned polygon:
-    # "off", "start" (once, at region_update_time) or "continuous" (with hysteresis).
+    # "off", "start" (once per contact phase, from region_update_time on) or "continuous".
     region_update: str = "start"
-    # Controller time at which the region estimate is taken in "start" mode [s].
+    # Controller time from which the region estimate is taken [s].
     region_update_time: float = 2.0
-    # Controller period [s].
+    # Controller period [s] (every stage runs at it).
     control_period: float = 0.005
-    # Centroidal planner: "ddp" (MPC, eq. 2-4) or "preview" (preview control).
-    planner: str = "ddp"
-    # MPC horizon knots N and knot period [s] (Table I: 40, 0.05).
-    horizon_steps: int = 40
-    horizon_dt: float = 0.05
-    # DDP iterations per control tick (the reference runs one).
-    ddp_iterations: int = 1
+    # Centroidal MPC / preview control (eq. 2-4), control/centroidal_mpc.py.
+    mpc: CentroidalMpcConfig = field(default_factory=CentroidalMpcConfig)
+    # Centroidal stabilizer gains (eq. 5-6), control/stabilizer.py.
+    stabilizer: StabilizerConfig = field(default_factory=StabilizerConfig)
+    # Wrench distribution QP (eq. 7), control/distribution.py.
+    distribution: WrenchDistributorConfig = field(default_factory=WrenchDistributorConfig)
+    # Whole-body IK weights and gains, control/ik.py.
+    ik: WholeBodyIkConfig = field(default_factory=WholeBodyIkConfig)
 
 
 @dataclass
@@ -140,15 +145,11 @@ def validate(s: Scenario) -> Scenario:
     c = s.controller
     need(c.region_update in REGION_UPDATE_MODES, "controller.region_update",
          f"one of {REGION_UPDATE_MODES}", c.region_update)
-    need(c.planner in PLANNERS, "controller.planner", f"one of {PLANNERS}", c.planner)
     need(0 < c.control_period <= 0.05, "controller.control_period", "in (0, 0.05] s",
          c.control_period)
     ratio = c.control_period / s.sim.timestep
     need(abs(ratio - round(ratio)) < 1e-9, "controller.control_period",
          "a multiple of sim.timestep", c.control_period)
-    need(c.horizon_steps >= 2, "controller.horizon_steps", ">= 2", c.horizon_steps)
-    need(c.horizon_dt > 0, "controller.horizon_dt", "> 0 s", c.horizon_dt)
-    need(c.ddp_iterations >= 1, "controller.ddp_iterations", ">= 1", c.ddp_iterations)
     for i, p in enumerate(s.pushes):
         need(p.duration > 0, f"pushes[{i}].duration", "> 0 s", p.duration)
         need(len(p.force) == 3, f"pushes[{i}].force", "3 values [N]", p.force)
@@ -271,4 +272,24 @@ def scenario_from_dict(data: dict, *, source: str = "<dict>") -> Scenario:
         scenario = yaml_load_typed(schema=Scenario, data=yaml.safe_dump(data))
     except (RuntimeError, ValueError, TypeError) as e:
         raise ConfigError(f"{source}: {e}") from None
+    _revalidate(scenario, "", source)
     return validate(scenario)
+
+
+def _revalidate(obj: object, key: str, source: str) -> None:
+    """Run every nested dataclass's own __post_init__ validation on the loaded values
+    (yaml_load_typed assigns fields after construction, so it never runs them)."""
+    if not dataclasses.is_dataclass(obj):
+        return
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        items = value if isinstance(value, list) else [value]
+        for i, item in enumerate(items):
+            sub = f"{key}.{f.name}" if key else f.name
+            _revalidate(item, sub if not isinstance(value, list) else f"{sub}[{i}]", source)
+    post_init = getattr(obj, "__post_init__", None)
+    if post_init is not None:
+        try:
+            post_init()
+        except ConfigError as e:
+            raise ConfigError(f"{source}: {key or 'scenario'}: {e}") from None

@@ -9,7 +9,7 @@ def test_defaults_and_nested_values_load():
                             "controller": {"tactile_feedback": False},
                             "scene_params": {"block_height_error": 0.01}})
     assert s.controller.tactile_feedback is False
-    assert s.controller.horizon_steps == 40
+    assert s.controller.mpc.horizon_steps == 40
     assert s.scene_params["block_height_error"] == 0.01
 
 
@@ -17,7 +17,8 @@ def test_defaults_and_nested_values_load():
     ({"durationx": 1.0}, "durationx"),
     ({"duration": "abc"}, "duration"),
     ({"duration": -1.0}, "duration"),
-    ({"controller": {"planner": "foo"}}, "controller.planner"),
+    ({"controller": {"mpc": {"planner": "foo"}}}, "planner"),
+    ({"controller": {"mpc": {"horizon_steps": "x"}}}, "controller.mpc.horizon_steps"),
     ({"controller": {"tactile_feedback": 3}}, "controller.tactile_feedback"),
     ({"pushes": [{"force": [1.0, 2.0]}]}, "pushes[0].force"),
     ({"sim": {"backend": "bullet"}}, "sim.backend"),

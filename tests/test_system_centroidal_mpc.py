@@ -44,7 +44,9 @@ def _elbow():
 def _plan(with_elbow: bool) -> StandInPlan:
     contacts = _feet() + ([_elbow()] if with_elbow else [])
     x_ref = np.zeros((N + 1, 12))
-    x_ref[:, 1], x_ref[:, 2] = (-0.08 if with_elbow else 0.0), 0.8
+    # With the elbow, the reference CoM lies outside the feet (y < -0.14): only the wall
+    # contact can hold it there.
+    x_ref[:, 1], x_ref[:, 2] = (-0.2 if with_elbow else 0.0), 0.8
     return StandInPlan([contacts] * N, x_ref)
 
 
@@ -81,8 +83,8 @@ def test_first_tick_matches_pure_planner(with_elbow):
     info = system.mpc_info_output.Eval(context)
     np.testing.assert_allclose(info[0], sol.cost, rtol=1e-9)
     assert info[1] == sol.iterations and info[4] == 0
-    if with_elbow:
-        assert lam[32:].sum() > 1.0  # the elbow carries load with the CoM toward the wall
+    if with_elbow:  # the elbow carries load once the plan brings the CoM toward the wall
+        assert sol.lambdas[-1][32:].sum() > 1.0
 
 
 def test_warm_ticks_follow_the_pure_receding_horizon():

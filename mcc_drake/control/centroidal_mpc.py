@@ -7,8 +7,6 @@ mcc_drake.control.ddp (numba); this module packs the horizon into padded arrays,
 solution is returned and the failure counted.
 """
 
-from __future__ import annotations
-
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -53,10 +51,14 @@ class CentroidalMpcConfig:
     # [s] knot period (Table I).
     dt: float = 0.05
     # State weights (eq. 4) on c [1/m^2], alpha [1/rad^2], v [s^2/m^2], omega [s^2/rad^2].
-    weight_c: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0])
-    weight_alpha: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0])
-    weight_v: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0])
-    weight_omega: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0])
+    # The paper writes unit weights; with w_lambda = 5e-6 they make the CoM lag a step of the
+    # reference by seconds. The defaults follow the reference implementation's figures:
+    # position 10, linear momentum 1e-6 (= m^2 1e-6 ~ 0.004 on v), angular momentum 1e-3
+    # (~ 0.1 on omega with I ~ 10 kg m^2); orientation like position.
+    weight_c: list[float] = field(default_factory=lambda: [10.0, 10.0, 10.0])
+    weight_alpha: list[float] = field(default_factory=lambda: [10.0, 10.0, 10.0])
+    weight_v: list[float] = field(default_factory=lambda: [0.004, 0.004, 0.004])
+    weight_omega: list[float] = field(default_factory=lambda: [0.1, 0.1, 0.1])
     # Multiplier of the state weights at the terminal knot N.
     terminal_weight_scale: float = 1.0
     # [1/N^2] input weight w_lambda (Table I).

@@ -33,8 +33,6 @@ Two solvers give the same optimum:
   OSQP is kept as an option (a failed OSQP solve falls back like any failure).
 """
 
-from __future__ import annotations
-
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field

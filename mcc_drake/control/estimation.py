@@ -20,8 +20,6 @@
 See https://scaron.info/robotics/floating-base-estimation.html.
 """
 
-from __future__ import annotations
-
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,11 +42,11 @@ class ImuEkfConfig:
     # Gyro bias random walk [rad/s^2/sqrt(Hz)].
     gyro_bias_random_walk: float = 1e-4
     # Accelerometer noise, including the robot's own accelerations [m/s^2].
-    accel_noise: float = 0.5
+    accel_noise: float = 1.0
     # Skip the gravity update when | |a| - g | exceeds this [m/s^2] (the robot is accelerating).
     accel_magnitude_gate: float = 3.0
     # Initial orientation standard deviation (roll, pitch and yaw) [rad].
-    initial_orientation_std: float = 0.05
+    initial_orientation_std: float = 0.005
     # Initial gyro-bias standard deviation [rad/s].
     initial_bias_std: float = 0.02
 
@@ -70,7 +68,8 @@ def tilt_from_accel(accel_I: np.ndarray, yaw: float = 0.0) -> np.ndarray:
     """R_WI whose gravity direction matches the specific force accel_I (3,), with this yaw."""
     a = np.asarray(accel_I, float)
     norm = float(np.linalg.norm(a))
-    if norm < 1e-6:
+    if abs(norm - GRAVITY) > 0.2 * GRAVITY:
+        # Not a gravity reading (the robot is accelerating): start level, let the EKF converge.
         return exp_so3(np.array([0.0, 0.0, yaw]))
     z_I = a / norm  # world z axis in the IMU frame
     roll = np.arctan2(z_I[1], z_I[2])

@@ -19,8 +19,6 @@ primal active-set method on the normal equations (`solve_box_qp`): a generic sol
 MathematicalProgram costs ~10x the 0.3 ms budget for 38 variables.
 """
 
-from __future__ import annotations
-
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -52,6 +50,10 @@ class WholeBodyIkConfig:
     # Posture task toward the initial joint angles (per joint, rad/s).
     posture_weight: float = 1.0
     posture_gain: float = 0.05
+    # The posture weight of the waist, neck and arm joints is scaled by this, >= 1: the legs
+    # and the floating base, not a bending torso, should move the CoM (the reference keeps the
+    # torso upright with its own orientation task).
+    upper_body_posture_scale: float = 100.0
     # Tikhonov regularization of v.
     damping: float = 1e-6
     # Joint limits are tightened by this margin [rad].
@@ -74,6 +76,7 @@ class WholeBodyIkConfig:
             "swing_rotation_weight",
             "swing_position_weight",
             "posture_weight",
+            "upper_body_posture_scale",
             "damping",
         ]
         for name in positive:
@@ -194,6 +197,9 @@ class WholeBodyIk:
         self._q_min = kin.joint_lower + c.joint_limit_margin
         self._q_max = kin.joint_upper - c.joint_limit_margin
         self._qdot_max = c.velocity_limit_scale * kin.joint_velocity_limit
+        # Legs are the first 12 joints of JOINT_NAMES; the rest is the upper body.
+        self._posture_w = np.full(len(self.q_posture), c.posture_weight)
+        self._posture_w[12:] *= c.upper_body_posture_scale
 
     def clamp_to_limits(self, q: np.ndarray) -> np.ndarray:
         """q with its joint part clipped into the URDF limits (tightened by the margin)."""
@@ -214,8 +220,8 @@ class WholeBodyIk:
         iv = kin.joint_v_index
         joints = q[kin.joint_q_index]
         H[np.diag_indices(nv)] += c.damping
-        H[iv, iv] += c.posture_weight
-        g[iv] += c.posture_weight * c.posture_gain / dt * (self.q_posture - joints)
+        H[iv, iv] += self._posture_w
+        g[iv] += self._posture_w * c.posture_gain / dt * (self.q_posture - joints)
         lower, upper = self._bounds(joints)
         v, active = solve_box_qp(H, g, lower, upper, c.max_iterations)
         q_next = self.clamp_to_limits(pin.integrate(kin.model, q, v * dt))

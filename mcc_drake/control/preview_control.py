@@ -15,8 +15,6 @@ projected onto the contact constraints by non-negative least squares on G(c) (eq
 the stabilizer), so that lambda >= 0 and the wrench is one the contacts can exert.
 """
 
-from __future__ import annotations
-
 from collections.abc import Sequence
 from dataclasses import dataclass
 

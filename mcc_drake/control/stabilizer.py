@@ -17,8 +17,6 @@ singularity, and log(R^d R^a^T) is the world-frame rotation vector taking R^a to
 matches the world-frame moment it drives.
 """
 
-from __future__ import annotations
-
 from dataclasses import dataclass, field
 
 import numpy as np

@@ -9,6 +9,7 @@ connects to MujocoRobot, DrakeRobot or the hardware interface:
   `mpc_info`, `ik_info`, `estimator_status`.
 """
 
+import dataclasses
 from dataclasses import dataclass
 
 from pydrake.systems.framework import Diagram, DiagramBuilder
@@ -74,7 +75,7 @@ def MakeControllerDiagram(
     builder = DiagramBuilder()
 
     sequence = builder.AddNamedSystem("contact_sequence", ContactSequence(
-        motion, horizon=options.horizon_steps, horizon_dt=options.horizon_dt, period=period,
+        motion, horizon=options.mpc.horizon_steps, horizon_dt=options.mpc.dt, period=period,
         start_time=scenario.controller_start))
     region = builder.AddNamedSystem("contact_region_update", ContactRegionUpdate(
         tactile_limbs, RegionUpdateConfig(mode=_REGION_MODES[options.region_update],
@@ -84,15 +85,17 @@ def MakeControllerDiagram(
     plan = region.contact_plan_output
 
     estimator = builder.AddNamedSystem("state_estimator", StateEstimator())
-    mpc = builder.AddNamedSystem("centroidal_mpc", CentroidalMpcSystem.from_options(options))
-    stabilizer = builder.AddNamedSystem("centroidal_stabilizer",
-                                        CentroidalStabilizerSystem(period=period))
-    distributor = builder.AddNamedSystem("wrench_distributor",
-                                         WrenchDistributorSystem(period=period))
+    mpc = builder.AddNamedSystem("centroidal_mpc",
+                                 CentroidalMpcSystem(options.mpc, period=period))
+    stabilizer = builder.AddNamedSystem("centroidal_stabilizer", CentroidalStabilizerSystem(
+        options.stabilizer, period=period))
+    distributor = builder.AddNamedSystem("wrench_distributor", WrenchDistributorSystem(
+        options.distribution, period=period))
     damping = builder.AddNamedSystem("damping_controller", DampingController(
         contact_limbs, DampingConfig(period=period,
                                      tactile_feedback=options.tactile_feedback)))
-    ik = builder.AddNamedSystem("whole_body_ik", WholeBodyIK())
+    ik = builder.AddNamedSystem("whole_body_ik", WholeBodyIK(
+        dataclasses.replace(options.ik, period=period)))
     feet = builder.AddNamedSystem("foot_wrench_converter", FootWrenchConverter())
 
     for port in (estimator.contact_plan_input, mpc.contact_plan_input,

@@ -66,6 +66,8 @@ class MujocoRobotConfig:
     accel_noise_std: float = 0.0
     # The simulated tactile sheets (ray cast, pressure model, sensor model).
     tactile: TactileSimConfig = field(default_factory=TactileSimConfig)
+    # Time the robot settles in its initial posture before t = 0 [s], >= 0.
+    settle_time: float = 0.5
     # Timed external forces (pushes) on any body of the model.
     disturbances: list[ExternalForce] = field(default_factory=list)
 
@@ -84,6 +86,7 @@ class MujocoRobotConfig:
             "gyro_noise_std",
             "gyro_bias_std",
             "accel_noise_std",
+            "settle_time",
         ):
             if not getattr(self, name) >= 0.0:
                 raise ConfigError(f"MujocoRobotConfig.{name} = {getattr(self, name)}: must be >= 0")
@@ -179,6 +182,10 @@ class MujocoRobot(LeafSystem):
         mujoco.mj_resetData(m, d)
         d.qpos[:] = self._index.initial_qpos(m) if initial_qpos is None else initial_qpos
         self._q_hold = d.qpos[self._index.qpos_adr].copy()
+        # The servos hold the initial posture from the first instant (mj_resetData zeroes
+        # ctrl, which would pull every joint to 0 rad in the first measurement).
+        self._index.set_servo_targets(d, self._q_hold)
+        self._settle()
         measurements, contacts = self._measure(t_tick=0)
         self._mj_state_index = self.DeclareDiscreteState(self._get_state())
         self._measurements_index = self.DeclareDiscreteState(measurements)
@@ -211,6 +218,15 @@ class MujocoRobot(LeafSystem):
         """Overwrite the scratch MjData with the Context's MuJoCo state."""
         mj_state = context.get_discrete_state(self._mj_state_index).value()
         mujoco.mj_setState(self._model, self._data, mj_state, _STATE_SPEC)
+
+    def _settle(self) -> None:
+        """Let the robot come to rest in its initial posture for config.settle_time, then
+        restart the clock at 0: a run starts from a physical equilibrium (as a real robot
+        that already stands), not from the transient of a model placed at zero penetration."""
+        m, d = self._model, self._data
+        for _ in range(round(self.config.settle_time / self.config.time_step)):
+            mujoco.mj_step(m, d)
+        d.time = 0.0
 
     def _get_state(self) -> np.ndarray:
         state = np.empty(mujoco.mj_stateSize(self._model, _STATE_SPEC))

@@ -1,7 +1,5 @@
 """StateEstimator: IMU orientation EKF + anchor-point placement of the kinematic model (III-D)."""
 
-from __future__ import annotations
-
 from dataclasses import dataclass, field
 
 import numpy as np
