@@ -5,7 +5,7 @@ import pytest
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 
-from mcc_drake.control.estimation import GRAVITY
+from mcc_drake.control.estimation import GRAVITY, ImuEkfConfig
 from mcc_drake.control.so3 import rpy_to_matrix
 from mcc_drake.models import jvrc1
 from mcc_drake.systems.state_estimator import StateEstimator, StateEstimatorConfig
@@ -135,7 +135,9 @@ def test_matches_mujoco_ground_truth_standing():
     builder = DiagramBuilder()
     config = MujocoRobotConfig(gyro_bias=[0.01, -0.01, 0.005])
     robot = builder.AddSystem(MujocoRobot("flat", config=config))
-    estimator = builder.AddSystem(StateEstimator())
+    # The robot stands still with no controller: a 1 s standing calibration learns the bias.
+    estimator = builder.AddSystem(StateEstimator(
+        StateEstimatorConfig(ekf=ImuEkfConfig(static_time=1.0))))
     p_WB0 = jvrc1.initial_configuration()[:3]  # the feet planned where MuJoCo starts them
     _, joints, _, plan, _ = truth(estimator, p_WB0, np.zeros(3))
     command = builder.AddSystem(ConstantVectorSource(joints))

@@ -40,22 +40,34 @@ class ImuEkfConfig:
     # Gyro white-noise density [rad/s/sqrt(Hz)].
     gyro_noise_density: float = 0.002
     # Gyro bias random walk [rad/s^2/sqrt(Hz)].
-    gyro_bias_random_walk: float = 1e-4
-    # Accelerometer noise, including the robot's own accelerations [m/s^2].
-    accel_noise: float = 1.0
+    gyro_bias_random_walk: float = 1e-5
+    # Accelerometer noise, including the robot's own accelerations [m/s^2]. A humanoid's
+    # pelvis accelerates by 1-2 m/s^2 when it shifts its weight: trusting the accelerometer
+    # more tilts the estimate the wrong way in every weight shift (seen in closed loop).
+    accel_noise: float = 3.0
     # Skip the gravity update when | |a| - g | exceeds this [m/s^2] (the robot is accelerating).
     accel_magnitude_gate: float = 3.0
+    # While the robot is known to stand still with no controller acting (the first
+    # static_time seconds, e.g. a standing calibration before the controller is enabled),
+    # the accelerometer is trusted with this noise [m/s^2] so that tilt and gyro bias
+    # converge fast. 0 disables it: with a controller reacting to the estimate, a trusted
+    # accelerometer turns every small sway into a tilt error that the controller amplifies.
+    static_accel_noise: float = 0.1
+    static_time: float = 0.0
     # Initial orientation standard deviation (roll, pitch and yaw) [rad].
     initial_orientation_std: float = 0.005
     # Initial gyro-bias standard deviation [rad/s].
-    initial_bias_std: float = 0.02
+    initial_bias_std: float = 0.01
 
     def __post_init__(self) -> None:
+        if not (np.isfinite(self.static_time) and self.static_time >= 0.0):
+            raise ConfigError(f"ImuEkfConfig.static_time = {self.static_time!r}: must be >= 0")
         for name in (
             "gyro_noise_density",
             "gyro_bias_random_walk",
             "accel_noise",
             "accel_magnitude_gate",
+            "static_accel_noise",
             "initial_orientation_std",
             "initial_bias_std",
         ):
@@ -128,9 +140,10 @@ class ImuOrientationEkf:
         Q = np.diag([c.gyro_noise_density**2 * dt] * 3 + [c.gyro_bias_random_walk**2 * dt] * 3)
         self.P = F @ self.P @ F.T + Q
 
-    def update(self, accel_I: np.ndarray) -> bool:
+    def update(self, accel_I: np.ndarray, accel_noise: float | None = None) -> bool:
         """Gravity-direction update with the specific force accel_I (3,) [m/s^2], IMU frame.
 
+        accel_noise [m/s^2] overrides config.accel_noise (e.g. while the robot stands still).
         Returns False (no update) when the magnitude is too far from g to be gravity."""
         a = np.asarray(accel_I, float)
         norm = float(np.linalg.norm(a))
@@ -141,7 +154,7 @@ class ImuOrientationEkf:
         # R^T e_z with R = R_hat exp(d_theta) is z_pred + [z_pred]x d_theta to first order.
         H = np.zeros((3, 6))
         H[:, :3] = skew(z_pred)
-        sigma = self.config.accel_noise / GRAVITY
+        sigma = (self.config.accel_noise if accel_noise is None else accel_noise) / GRAVITY
         S = H @ self.P @ H.T + sigma**2 * np.eye(3)
         K = np.linalg.solve(S, H @ self.P).T
         dx = K @ (z_meas - z_pred)

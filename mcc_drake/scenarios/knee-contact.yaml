@@ -6,8 +6,9 @@ motion: knee_contact.yaml
 scene: knee-contact
 scene_params:
   block_height: 0.35
-duration: 10.0
-balance_phase_start: 7.0
+duration: 11.0
+controller_start: 1.0
+balance_phase_start: 8.0
 controller:
   tactile_feedback: true
   region_update: start

@@ -1,5 +1,7 @@
 """ContactSequence: the motion file played over time -> the contact plan (METHOD.md §9)."""
 
+import dataclasses
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, EventStatus, LeafSystem, State
@@ -27,7 +29,7 @@ class ContactSequence(LeafSystem):
     Output `contact_plan` (abstract ContactPlan): plan_at(motion, t - start_time, horizon,
     horizon_dt, state); it depends on time and the state only, so it adds no feed-through.
     The motion clock starts at `start_time` [s] (e.g. after the settle time of a scenario);
-    before it the plan of motion time 0 is held.
+    before it the plan of motion time 0 is held, with a static horizon.
     """
 
     def __init__(
@@ -84,6 +86,14 @@ class ContactSequence(LeafSystem):
             self._horizon_dt,
             self.sequence_state(context),
         )
+        if context.get_time() < self._start_time:
+            # Before the start the robot stands still: the horizon shows no motion either
+            # (the estimator calibrates on a static robot, the MPC does not anticipate).
+            plan = dataclasses.replace(
+                plan,
+                horizon_contacts=[plan.horizon_contacts[0]] * len(plan.horizon_contacts),
+                x_ref=np.repeat(plan.x_ref[:1], len(plan.x_ref), axis=0),
+            )
         output.set_value(plan)
 
     def _detect_touch_down(self, context: Context, state: State) -> EventStatus:

@@ -175,7 +175,8 @@ class StateEstimator(LeafSystem):
         if x_state[self._i_init] > 0.5:
             self._ekf.load_vector(x_state[: self._i_q])
             self._ekf.predict(imu[4:7], self._config.period)
-            self._ekf.update(imu[7:10])
+            static = context.get_time() < self._config.ekf.static_time
+            self._ekf.update(imu[7:10], self._config.ekf.static_accel_noise if static else None)
         else:
             self._ekf.reset(tilt_from_accel(imu[7:10]))
             x_state[self._i_init] = 1.0
