@@ -18,13 +18,15 @@
 name: knee_contact
 description: Stand on the right foot with the left knee on a 0.35 m block.
 duration: 12.0
+# Contacts are made and broken over 0.3 s: the left foot is unloaded before it lifts.
+ramp_duration: 0.3
 scene:
   knee_block_top_center: &knee_top [0.25, 0.096, 0.35]  # [m] top-face centre in W
   knee_block_size: [0.10, 0.10, 0.35]                    # [m] x, y, z
 com:
   targets:
     - {time: 0.0, position: [-0.014, 0.0, 0.88]}
-    - {time: 1.0, position: [0.02, -0.08, 0.86]}   # over the right sole (y in [-0.136, -0.056])
+    - {time: 1.0, position: [0.0, -0.096, 0.86]}   # over the right sole centre (y in [-0.136, -0.056])
     - {time: 5.2, position: [0.10, -0.02, 0.84]}   # above the foot + knee support
 limbs:
   right_foot:
@@ -41,8 +43,10 @@ limbs:
     # Knee-pad frame after the CoM shift over the right foot (FK of the IK solution).
     initial_pose: {position: [0.118, 0.056, 0.369], rpy: [2.7532, 1.2255, 2.7314]}
     commands:
+      # Starts once the left foot is fully unloaded (remove at 3.0 + 0.3 s ramp): two limb
+      # tasks on one leg must not pull against each other while the foot still carries load.
       - action: add
-        start: 3.1
+        start: 3.35
         end: 5.0
         # rpy (0, pi, 0): frame x along the shin towards the ankle (backwards), z down.
         contact: {position: *knee_top, rpy: [0.0, 3.14159265, 0.0], tactile: true}
