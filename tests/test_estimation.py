@@ -1,6 +1,10 @@
 from dataclasses import dataclass
 
 import numpy as np
+
+# The filter math is tested with an IMU noise model that trusts the accelerometer (a bench
+# IMU); the defaults trust it less because a humanoid's pelvis accelerates (see ImuEkfConfig).
+LAB_IMU = dict(accel_noise=0.5, initial_bias_std=0.02, gyro_bias_random_walk=1e-4)
 import pinocchio as pin
 import pytest
 
@@ -69,7 +73,7 @@ def test_ekf_static_with_bias_converges_in_roll_pitch_and_observable_bias():
     R_true = rpy_to_matrix(np.array([0.1, -0.05, 0.3]))
     bias = np.array([0.01, -0.02, 0.005])
     # Start 0.11 rad off in tilt (yaw right), with an initial uncertainty that says so.
-    ekf = ImuOrientationEkf(ImuEkfConfig(initial_orientation_std=0.1))
+    ekf = ImuOrientationEkf(ImuEkfConfig(initial_orientation_std=0.1, **LAB_IMU))
     ekf.reset(rpy_to_matrix(np.array([0.0, 0.0, 0.3])))
     R = simulate_imu(ekf, R_true, lambda t: np.zeros(3), bias, 4000, rng)
     assert tilt_error(R, ekf.R_WI) < 5e-3
@@ -86,7 +90,7 @@ def test_ekf_tracks_a_moving_imu():
     def omega(t):
         return np.array([0.4 * np.sin(2.0 * t), 0.3 * np.cos(1.3 * t), 0.2])
 
-    ekf = ImuOrientationEkf()
+    ekf = ImuOrientationEkf(ImuEkfConfig(**LAB_IMU))
     R0 = np.eye(3)
     errors = []
     R = R0
