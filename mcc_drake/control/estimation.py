@@ -44,7 +44,7 @@ class ImuEkfConfig:
     # Accelerometer noise, including the robot's own accelerations [m/s^2]. A humanoid's
     # pelvis accelerates by 1-2 m/s^2 when it shifts its weight: trusting the accelerometer
     # more tilts the estimate the wrong way in every weight shift (seen in closed loop).
-    accel_noise: float = 10.0
+    accel_noise: float = 30.0
     # Skip the gravity update when | |a| - g | exceeds this [m/s^2] (the robot is accelerating).
     accel_magnitude_gate: float = 3.0
     # While the robot is known to stand still with no controller acting (the first

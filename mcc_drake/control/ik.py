@@ -49,7 +49,9 @@ class WholeBodyIkConfig:
     swing_gain: float = 0.5
     # Posture task toward the initial joint angles (per joint, rad/s).
     posture_weight: float = 1.0
-    posture_gain: float = 0.05
+    # Small: the posture task only regularizes. A stiff one (0.05 per tick = 10/s) pulls a
+    # lifted leg back toward standing and the knee's swing never reaches its block.
+    posture_gain: float = 0.005
     # The posture weight of the waist, neck and arm joints is scaled by this, >= 1: the legs
     # and the floating base, not a bending torso, should move the CoM (the reference keeps the
     # torso upright with its own orientation task).
@@ -105,11 +107,14 @@ class WholeBodyIkConfig:
 @dataclass
 class LimbTask:
     """Target of one limb's contact frame: X_WC (4,4), V_WC (6,) [omega; v] feed-forward
-    [rad/s, m/s] in world axes, and whether the limb is in contact (selects the weights)."""
+    [rad/s, m/s] in world axes, whether the limb is in contact (selects the weights), and
+    whether its position is tracked (False: orientation only, e.g. a lifted foot whose leg
+    is placed by its knee)."""
 
     X_WC: np.ndarray
     V_WC: np.ndarray | None = None
     in_contact: bool = True
+    track_position: bool = True
 
 
 @dataclass
@@ -263,6 +268,8 @@ class WholeBodyIk:
             # Pinocchio's frame Jacobian rows are [v; omega]: swap the Drake-ordered target.
             A[r : r + 6] = kin.frame_jacobian_pinocchio_order(limb)
             b[r : r + 3], b[r + 3 : r + 6] = target[3:], target[:3]
+            if not task.track_position:
+                w_pos = 0.0
             sqrt_w[r : r + 3], sqrt_w[r + 3 : r + 6] = np.sqrt(w_pos), np.sqrt(w_rot)
             r += 6
         A *= sqrt_w[:, None]

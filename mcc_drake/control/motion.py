@@ -117,6 +117,10 @@ class LimbCommand:
     withdraw_offset: float = 0.03
     # remove only: free pose to move to after lift-off (instead of the withdraw offset).
     pose: PoseSpec | None = None
+    # remove only: after lift-off only the limb's orientation is tracked, e.g. a foot lifted
+    # so that its knee can be placed: two position targets on one leg would pull against
+    # each other during the knee's swing.
+    orientation_only: bool = False
 
 
 @dataclass
@@ -367,6 +371,8 @@ class LimbTarget:
     # (6,) [omega_dot; a] in W [rad/s^2, m/s^2].
     A_WL: np.ndarray
     in_contact: bool
+    # False: only the orientation of the limb is a target (LimbCommand.orientation_only).
+    track_position: bool = True
 
 
 @dataclass
@@ -409,6 +415,13 @@ class _Swing:
     X_target: np.ndarray
 
 
+@dataclass(frozen=True, eq=False)
+class _OrientationOnly:
+    """A timeline piece whose position is not tracked (see LimbCommand.orientation_only)."""
+
+    piece: object
+
+
 class _LimbTimeline:
     """Piecewise limb target: pieces[i] (a held LimbTarget or a trajectory) from breaks[i]."""
 
@@ -418,12 +431,20 @@ class _LimbTimeline:
         # (4, 4) pose at t = 0, None if unknown.
         self.initial: np.ndarray | None = None
 
-    def append(self, t: float, piece: LimbTarget | LimbTrajectory) -> None:
+    def append(self, t: float, piece: LimbTarget | LimbTrajectory,
+               orientation_only: bool = False) -> None:
         self.breaks.append(t)
+        if orientation_only:
+            piece = _OrientationOnly(piece)
         self.pieces.append(piece)
 
     def target(self, t: float) -> LimbTarget | None:
         piece = self.pieces[bisect.bisect_right(self.breaks, t) - 1]
+        if isinstance(piece, _OrientationOnly):
+            inner = piece.piece
+            target = (LimbTarget(*inner.evaluate(t), in_contact=False)
+                      if isinstance(inner, LimbTrajectory) else inner)
+            return dataclasses.replace(target, track_position=False)
         if isinstance(piece, LimbTrajectory):
             return LimbTarget(*piece.evaluate(t), in_contact=False)
         return piece
@@ -431,6 +452,8 @@ class _LimbTimeline:
     def planned_position(self, t: float) -> np.ndarray:
         """Where the limb is going at time t [m]: its held pose or its swing's end."""
         piece = self.pieces[bisect.bisect_right(self.breaks, t) - 1]
+        if isinstance(piece, _OrientationOnly):
+            piece = piece.piece
         if isinstance(piece, LimbTrajectory):
             return piece.pose(piece.t_end)[:3, 3]
         if piece is None:
@@ -513,10 +536,10 @@ class _Timeline:
             if not cmd.end > lift + 1e-9:
                 raise _FieldError(f"{key}.end", f"no time left to withdraw after the {self.ramp}"
                                   " s unloading ramp")  # fmt: skip
-            line.append(lift, make_straight(lift, cmd.end, X, X1))
-            line.append(cmd.end, _hold(X1, False))
+            line.append(lift, make_straight(lift, cmd.end, X, X1), cmd.orientation_only)
+            line.append(cmd.end, _hold(X1, False), cmd.orientation_only)
         else:
-            line.append(lift, _hold(X1, False))
+            line.append(lift, _hold(X1, False), cmd.orientation_only)
         return X1
 
     def _add_swing(self, line, limb, i, cmd: LimbCommand, X, from_contact, touchdowns):

@@ -13,3 +13,13 @@ controller:
   tactile_feedback: true
   region_update: start
   region_update_time: 2.0
+  # JVRC1 is light (62 kg, CoM 0.86 m): with Table I's P_L = 750 the ZMP feedback gain
+  # P_L h / (m g) is 1.05, barely above the neutral 1, and the CoM creeps for seconds.
+  # 1500 (gain 2.1) with D_L = 300 settles it; see README "Tuning".
+  stabilizer:
+    position_gain: [1500.0, 1500.0, 10000.0]
+    velocity_gain: [300.0, 300.0, 150.0]
+  # Position weight 100: with w_lambda = 5e-6 the force penalty otherwise holds the CoM
+  # between the feet (at 60 % of a shift over one foot with weight 10).
+  mpc:
+    weight_c: [100.0, 100.0, 100.0]

@@ -254,17 +254,25 @@ class MujocoRobot(LeafSystem):
             q_cmd = self._q_hold
         t_tick = round(d.time / cfg.control_period)
         self._index.set_servo_targets(d, np.asarray(q_cmd))
-        for _ in range(cfg.substeps):
+        # A real IMU samples at >= 1 kHz and reports the mean rate and specific force of the
+        # period (delta angle / delta velocity); a single sample at the period's end aliases
+        # the servo's high-frequency vibration into a drifting orientation estimate.
+        imu_sum = np.zeros(6)
+        for i in range(cfg.substeps):
             self._index.apply_servo_torques(d)
             self._disturbances.apply(d)
-            mujoco.mj_step(m, d)
-        measurements, contacts = self._measure(t_tick + 1)
+            mujoco.mj_step(m, d)  # its sensors describe the state at the start of the step
+            if i > 0:
+                imu_sum += self._index.imu(d)[4:10]
+        measurements, contacts = self._measure(t_tick + 1, imu_sum, cfg.substeps - 1)
         state.get_mutable_discrete_state(self._mj_state_index).set_value(self._get_state())
         state.get_mutable_discrete_state(self._measurements_index).set_value(measurements)
         state.get_mutable_abstract_state(self._contacts_index).set_value(contacts)
 
-    def _measure(self, t_tick: int) -> tuple[np.ndarray, dict]:
-        """Every output at the scratch MjData's state (runs one mj_forward)."""
+    def _measure(self, t_tick: int, imu_sum: np.ndarray | None = None,
+                 imu_samples: int = 0) -> tuple[np.ndarray, dict]:
+        """Every output at the scratch MjData's state (runs one mj_forward). imu_sum: the sum
+        of `imu_samples` earlier gyro+accelerometer samples of this period, averaged in."""
         m, d, cfg = self._model, self._data, self.config
         mujoco.mj_forward(m, d)
         rng = np.random.default_rng([cfg.seed, t_tick])
@@ -279,6 +287,8 @@ class MujocoRobot(LeafSystem):
             0.0, cfg.joint_velocity_noise_std, 32
         )
         imu = idx.imu(d)
+        if imu_samples > 0:
+            imu[4:10] = (imu[4:10] + imu_sum) / (imu_samples + 1)
         imu[4:7] += self._gyro_bias + rng.normal(0.0, cfg.gyro_noise_std, 3)
         imu[7:10] += rng.normal(0.0, cfg.accel_noise_std, 3)
         out[L["imu"]] = imu

@@ -28,17 +28,19 @@ def _finite(a) -> bool:
 
 
 def limb_tasks(compliance_poses, contact_plan, known_limbs) -> dict[str, LimbTask] | None:
-    """Contact limbs at their compliance poses; other planned limbs at their plan targets
-    (swing limbs with their velocity feed-forward). None if a target is non-finite."""
+    """Every planned limb at its compliance pose (or its plan target when the damping stage
+    gives none), weighted as a contact or a swing limb by the plan, swing limbs with their
+    velocity feed-forward. Limbs without a plan target are left free. None if a target is
+    non-finite."""
     tasks: dict[str, LimbTask] = {}
-    for limb, X_WL in (compliance_poses or {}).items():
-        tasks[limb] = LimbTask(np.asarray(X_WL, float), None, True)
+    poses = compliance_poses or {}
     targets = getattr(contact_plan, "limb_targets", None) or {}
     for limb, target in targets.items():
-        if limb in tasks:
-            continue
-        V_WL = None if bool(target.in_contact) else np.asarray(target.V_WL, float)
-        tasks[limb] = LimbTask(np.asarray(target.X_WL, float), V_WL, bool(target.in_contact))
+        in_contact = bool(target.in_contact)
+        X_WL = poses.get(limb, target.X_WL)
+        V_WL = None if in_contact else np.asarray(target.V_WL, float)
+        tasks[limb] = LimbTask(np.asarray(X_WL, float), V_WL, in_contact,
+                               bool(getattr(target, "track_position", True)))
     for limb, task in tasks.items():
         if limb not in known_limbs:
             raise ConfigError(f"WholeBodyIK: unknown limb {limb!r}; known: {sorted(known_limbs)}")

@@ -34,19 +34,23 @@ limbs:
   left_foot:
     initial_contact: {position: [0.0, 0.096, 0.0], rpy: [3.14159265, 0.0, 0.0]}
     commands:
-      # Unload, then carry the foot to where it hangs with the knee on the block.
+      # Unload, then turn the foot to how it hangs with the knee on the block (it ends about
+      # (-0.145, 0.096, 0.355)); only its orientation is tracked: the knee's swing places
+      # the leg.
       - action: remove
         start: 3.0
         end: 5.0
         pose: {position: [-0.145, 0.096, 0.355], rpy: [3.14159265, 1.342, 0.0]}
+        orientation_only: true
   left_knee:
-    # Knee-pad frame after the CoM shift over the right foot (FK of the IK solution).
-    initial_pose: {position: [0.118, 0.056, 0.369], rpy: [2.7532, 1.2255, 2.7314]}
+    # Knee-pad frame when its swing starts (CoM over the right foot, left foot unloaded),
+    # read from a closed-loop run: a swing that starts away from the limb yanks the leg.
+    initial_pose: {position: [0.137, 0.046, 0.354], rpy: [2.8, 1.14, 2.77]}
     commands:
       # Starts once the left foot is fully unloaded (remove at 3.0 + 0.3 s ramp): two limb
       # tasks on one leg must not pull against each other while the foot still carries load.
       - action: add
-        start: 3.35
+        start: 3.3
         end: 5.0
         # rpy (0, pi, 0): frame x along the shin towards the ankle (backwards), z down.
         contact: {position: *knee_top, rpy: [0.0, 3.14159265, 0.0], tactile: true}
