@@ -35,6 +35,9 @@ def limb_tasks(compliance_poses, contact_plan, known_limbs) -> dict[str, LimbTas
     tasks: dict[str, LimbTask] = {}
     poses = compliance_poses or {}
     targets = getattr(contact_plan, "limb_targets", None) or {}
+    for limb in poses:
+        if limb not in known_limbs:
+            raise ConfigError(f"WholeBodyIK: unknown limb {limb!r}; known: {sorted(known_limbs)}")
     for limb, target in targets.items():
         in_contact = bool(target.in_contact)
         X_WL = poses.get(limb, target.X_WL)
