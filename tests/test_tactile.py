@@ -205,10 +205,15 @@ def test_region_rule_once_replaces_only_at_start_when_different():
     # Latched: later estimates do not change it.
     state, poly = T.region_update(state, _region(_square(0.05)), planned, 3.0, cfg)
     np.testing.assert_allclose(poly, small.corners_C)
-    # Similar polygon or too few cells: keep the plan.
-    for est in (_region(_square(0.049)), _region(_square(0.02), n=1)):
-        s, poly = T.region_update(T.RegionUpdateState(), est, planned, 2.0, cfg)
-        assert poly is planned and s.decided
+    # Similar polygon: keep the plan, decided for good.
+    s, poly = T.region_update(T.RegionUpdateState(), _region(_square(0.049)), planned, 2.0, cfg)
+    assert poly is planned and s.decided
+    # Too few cells (a contact still being made): keep the plan, but decide later.
+    s, poly = T.region_update(T.RegionUpdateState(), _region(_square(0.02), n=1), planned, 2.0,
+                              cfg)
+    assert poly is planned and not s.decided
+    s, poly = T.region_update(s, small, planned, 2.1, cfg)
+    np.testing.assert_allclose(poly, small.corners_C)
 
 
 def test_region_rule_continuous_has_hysteresis_and_off_never_replaces():

@@ -481,7 +481,9 @@ def region_update(
         differs = log_ratio > tol_a or dist > tol_d
     replacing = bool(enough and differs)
     corners = region.corners_C.copy() if replacing else None
-    new = RegionUpdateState(replacing, config.mode == "once", corners)
+    # "once" decides at the first tick with enough loaded cells: a contact that is still
+    # being established (one cell touching) must not latch "keep the planned polygon".
+    new = RegionUpdateState(replacing, config.mode == "once" and enough, corners)
     return new, corners if replacing else planned_C
 
 
