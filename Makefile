@@ -16,7 +16,7 @@ setup: $(STAMP)
 
 # The main job: the knee-contact scenario in MuJoCo (see README).
 demo: $(STAMP)
-	$(BIN)/mcc-drake models check
+	$(BIN)/mcc-drake run knee-contact
 
 # Fast suite (no slow closed-loop runs).
 test: $(STAMP)

@@ -57,6 +57,7 @@ def prepare_out_dir(out_dir: str | Path) -> Path:
 
 def _write_json_atomic(path: Path, data: dict) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json.tmp")
+    os.chmod(tmp, 0o644)  # mkstemp makes it private; results are for sharing
     with os.fdopen(fd, "w") as f:
         json.dump(data, f, indent=2, default=_json_default)
     os.replace(tmp, path)
@@ -82,6 +83,7 @@ class _Recorder:
         self.rows: dict[str, list] = {}
         self._ports = {name: diagram.GetOutputPort(name) for name in (
             "true_base_pose", "true_com", "joint_positions", "foot_wrenches",
+            "true_contact_wrenches",
             "joint_position_command", "controller_desired_centroidal_state",
             "controller_estimated_centroidal_state", "controller_desired_contact_wrenches",
             "controller_regions_used", "controller_contact_plan", "true_contact_bodies")}
@@ -236,6 +238,8 @@ def run_scenario(
     allowed_links = {jvrc1.LIMB_FRAMES[limb][0] for limb in limbs}
     recorder = _Recorder(diagram, context, limbs)
     recording = _make_recording(scenario) if (record_html and path is not None) else None
+    recording_next = [0.0]
+    arrow_maker = _ContactArrows()
     period = scenario.controller.control_period
     steps = int(round(scenario.duration / period))
     pushes = scenario.push_times()
@@ -256,8 +260,11 @@ def run_scenario(
         R_WB = conventions.quat_wxyz_to_matrix(pose[3:])
         touching = set(recorder.eval("true_contact_bodies"))
         reason = fall_reason(scenario.fall, R_WB, pose[:3], touching, allowed_links)
-        if recording is not None:
-            recording.maybe_add_frame(t, recorder.rows["q"][-1], _tactile_of(recorder))
+        if recording is not None and t >= recording_next[0] - 1e-9:
+            q_now = recorder.rows["q"][-1]
+            arrows = arrow_maker(q_now, recorder.eval("true_contact_wrenches"))
+            if recording.maybe_add_frame(t, q_now, _tactile_of(recorder), arrows):
+                recording_next[0] = t + recording.frame_period
         if bar is not None and k % 20 == 0:
             elapsed = time.perf_counter() - wall1
             bar.set_postfix_str(f"t={t:5.2f}s rtf={t / max(elapsed, 1e-9):.2f}")
@@ -292,6 +299,24 @@ def run_scenario(
     if path is not None:
         _write_outputs(path, scenario, log, summary, recording, plots)
     return RunResult(summary, log, path)
+
+
+class _ContactArrows:
+    """Contact forces for the recording: limb -> (p_W at the limb's contact frame, f_W)."""
+
+    def __init__(self) -> None:
+        self._model, self._data = jvrc1.load_pinocchio()
+        self._frames = {limb: (self._model.getFrameId(link), pin.SE3(np.asarray(X_LC)))
+                        for limb, (link, X_LC) in jvrc1.LIMB_FRAMES.items()}
+
+    def __call__(self, q_pin: np.ndarray, wrenches_W: dict) -> dict:
+        pin.framesForwardKinematics(self._model, self._data, q_pin)
+        out = {}
+        for limb, w in wrenches_W.items():
+            if limb in self._frames:
+                fid, X_LC = self._frames[limb]
+                out[limb] = ((self._data.oMf[fid] * X_LC).translation.copy(), np.asarray(w)[3:])
+        return out
 
 
 def _tactile_of(recorder: _Recorder) -> dict[str, np.ndarray]:

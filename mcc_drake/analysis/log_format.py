@@ -120,6 +120,7 @@ def save_log(path: str | Path, log: dict) -> Path:
     arrays = {k: np.asarray(v) for k, v in log.items()}
     arrays["limbs"] = np.asarray([str(x) for x in np.asarray(log["limbs"]).ravel()], dtype=str)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    os.chmod(tmp, 0o644)  # mkstemp makes it private; results are for sharing
     try:
         with os.fdopen(fd, "wb") as f:
             np.savez_compressed(f, **arrays)

@@ -1,0 +1,65 @@
+"""Closed-loop runs of the knee-contact scenario in MuJoCo (paper Fig. 5 B, 7).
+
+Physical claims checked by simulation: the robot completes the nominal motion with and
+without tactile feedback, its knee carries load with the CoP inside the contact region, and
+it withstands a 50 N, 1 s front push with tactile feedback.
+"""
+
+import numpy as np
+import pytest
+
+from mcc_drake.analysis.metrics import polygon_margin
+from mcc_drake.run import run_scenario
+from mcc_drake.scenario import load_scenario
+
+pytestmark = pytest.mark.slow
+
+KNEE_DOWN = 6.0  # [s] touch-down of the left knee (motion time 5.0 + controller start 1.0)
+
+
+def _run(*overrides):
+    return run_scenario(load_scenario("knee-contact", list(overrides)), None,
+                        record_html=False, plots=False)
+
+
+def _knee_cop_margins(log, t_from):
+    """CoP margins [m] in the knee's contact region used by the controller, from t_from."""
+    t, active = log["t"], log["active_left_knee"]
+    cop, region = log["cop_left_knee"], log["region_left_knee"]
+    return np.array([polygon_margin(cop[k], region[k])
+                     for k in np.flatnonzero(active & (t >= t_from))
+                     if np.all(np.isfinite(cop[k]))])
+
+
+def _assert_balanced_on_foot_and_knee(result):
+    s, log = result.summary, result.log
+    assert not s["fell"], s["fall_reason"]
+    assert s["completed"]
+    end = log["t"] >= log["t"][-1] - 1.0
+    knee_force = -log["wrench_measured_left_knee"][end, 5]
+    foot_force = -log["wrench_measured_right_foot"][end, 5]
+    # Standing on the right foot and the left knee: both carry a real share of the weight,
+    # the left foot is off the ground.
+    assert knee_force.min() > 50.0 and foot_force.min() > 150.0
+    assert abs(np.mean(knee_force + foot_force) - 62.4 * 9.81) < 60.0
+    assert not log["active_left_foot"][end].any()
+    assert np.all(np.abs(log["base_rpy"][end, :2]) < 0.1)
+
+
+def test_knee_contact_with_tactile_feedback_balances_with_cop_in_region():
+    result = _run()
+    _assert_balanced_on_foot_and_knee(result)
+    margins = _knee_cop_margins(result.log, KNEE_DOWN + 1.0)
+    assert margins.size > 500
+    assert margins.min() > -0.002  # inside the region (2 mm of cell-grid slack)
+
+
+def test_knee_contact_without_tactile_feedback_completes():
+    _assert_balanced_on_foot_and_knee(_run("controller.tactile_feedback=false"))
+
+
+def test_50N_front_push_is_withstood_with_tactile_feedback():
+    result = _run('pushes=[{"force": [50.0, 0.0, 0.0]}]')
+    _assert_balanced_on_foot_and_knee(result)
+    push = result.log["push_force_W"][:, 0]
+    assert np.count_nonzero(push == 50.0) >= 199  # the 1 s push really acted
