@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mcc_drake.control.so3 import cross
 from mcc_drake.errors import ConfigError
 
 _ORTHONORMAL_TOL = 1e-6
@@ -105,7 +106,7 @@ class ContactConstraint:
         Rho.flags.writeable = False
         object.__setattr__(self, "points_per_input", P)
         object.__setattr__(self, "ridges_per_input", Rho)
-        PxR = np.cross(P, Rho)
+        PxR = cross(P, Rho)
         PxR.flags.writeable = False
         object.__setattr__(self, "moments_per_input", PxR)
 
@@ -199,7 +200,7 @@ def resultant_wrench_matrix(contacts: Sequence[ContactConstraint], p_W: np.ndarr
     Moment about p_W [N m] first, then force [N]; columns in stacked-input order.
     """
     P, Rho = stack_inputs(contacts)
-    return np.vstack([np.cross(P - np.asarray(p_W, dtype=float), Rho).T, Rho.T])
+    return np.vstack([cross(P - np.asarray(p_W, dtype=float), Rho).T, Rho.T])
 
 
 def resultant_wrench_matrix_derivative(contacts: Sequence[ContactConstraint]) -> np.ndarray:
@@ -210,7 +211,7 @@ def resultant_wrench_matrix_derivative(contacts: Sequence[ContactConstraint]) ->
     _, Rho = stack_inputs(contacts)
     dG = np.zeros((3, 6, Rho.shape[0]))
     for j in range(3):
-        dG[j, :3, :] = -np.cross(np.eye(3)[j], Rho).T
+        dG[j, :3, :] = -cross(np.eye(3)[j], Rho).T
     return dG
 
 
@@ -247,4 +248,4 @@ def wrench_about(w: np.ndarray, p_from: np.ndarray, p_to: np.ndarray) -> np.ndar
     """
     w = np.asarray(w, dtype=float)
     d = np.asarray(p_from, dtype=float) - np.asarray(p_to, dtype=float)
-    return np.concatenate([w[:3] + np.cross(d, w[3:]), w[3:]])
+    return np.concatenate([w[:3] + cross(d, w[3:]), w[3:]])

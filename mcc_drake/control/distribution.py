@@ -43,6 +43,7 @@ from mcc_drake.control.contact import (
     ContactConstraint,
     resultant_wrench_matrix,
 )
+from mcc_drake.control.so3 import cross
 from mcc_drake.errors import ConfigError, SensorError
 
 SOLVERS = ("active_set", "osqp")
@@ -376,6 +377,6 @@ def wrench_in_contact_frame(w_W: np.ndarray, c: np.ndarray, X_WC: np.ndarray) ->
     X_WC = np.asarray(X_WC, dtype=float)
     R_WC, p_WCo = X_WC[:3, :3], X_WC[:3, 3]
     w = np.asarray(w_W, dtype=float)
-    m_Co_W = w[:3] + np.cross(np.asarray(c, dtype=float) - p_WCo, w[3:])
+    m_Co_W = w[:3] + cross(np.asarray(c, dtype=float) - p_WCo, w[3:])
     return np.concatenate([R_WC.T @ m_Co_W, R_WC.T @ w[3:]])
 

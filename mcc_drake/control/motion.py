@@ -43,7 +43,7 @@ import yaml
 from scipy.optimize import nnls
 
 from mcc_drake.control.contact import ContactConstraint
-from mcc_drake.control.so3 import rpy_to_matrix
+from mcc_drake.control.so3 import cross, rpy_to_matrix
 from mcc_drake.control.swing import LimbTrajectory, SwingParams, make_straight, make_swing, pose
 from mcc_drake.errors import ConfigError
 
@@ -599,7 +599,7 @@ def _planned_forces(phases: list[ContactPhase], centers: np.ndarray, c: np.ndarr
         return np.zeros(0)
     n = np.array([p.constraint.R_WC[:, 2] for p in phases])
     A = np.vstack(
-        [np.cross(centers - c, n).T, n.T, np.sqrt(_FORCE_REGULARIZATION) * np.eye(len(n))]
+        [cross(centers - c, n).T, n.T, np.sqrt(_FORCE_REGULARIZATION) * np.eye(len(n))]
     )
     b = np.concatenate([np.zeros(3), [0.0, 0.0, 1.0], np.zeros(len(n))])
     return nnls(A, b)[0]

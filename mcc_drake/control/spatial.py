@@ -2,6 +2,8 @@
 
 import numpy as np
 
+from mcc_drake.control.so3 import cross
+
 
 def transform_wrench(X_AB: np.ndarray, w_B: np.ndarray) -> np.ndarray:
     """A wrench (6,) expressed in B about B's origin, re-expressed in A about A's origin.
@@ -10,7 +12,7 @@ def transform_wrench(X_AB: np.ndarray, w_B: np.ndarray) -> np.ndarray:
     """
     R_AB, p_AB = X_AB[:3, :3], X_AB[:3, 3]
     f_A = R_AB @ w_B[3:]
-    return np.concatenate([R_AB @ w_B[:3] + np.cross(p_AB, f_A), f_A])
+    return np.concatenate([R_AB @ w_B[:3] + cross(p_AB, f_A), f_A])
 
 
 def inverse(X_AB: np.ndarray) -> np.ndarray:

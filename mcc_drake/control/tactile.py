@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mcc_drake.control.so3 import cross
 from mcc_drake.errors import ConfigError, SensorError
 
 # Rotation by pi about x: maps the limb contact frame (z out of the skin) to the
@@ -305,13 +306,13 @@ def tactile_wrench(forces: np.ndarray, p_C: np.ndarray, n_C: np.ndarray) -> np.n
     normals; each cell pushes along -n_C.
     """
     f_C = -forces[:, None] * n_C
-    return np.concatenate([np.cross(p_C, f_C).sum(axis=0), f_C.sum(axis=0)])
+    return np.concatenate([cross(p_C, f_C).sum(axis=0), f_C.sum(axis=0)])
 
 
 def wrench_matrix(p_C: np.ndarray, n_C: np.ndarray) -> np.ndarray:
     """(6, n) matrix A with A @ forces == tactile_wrench(forces, p_C, n_C) (constant per sheet,
     so the per-tick eq. 11 is one small matrix product)."""
-    return np.vstack([-np.cross(p_C, n_C).T, -n_C.T])
+    return np.vstack([-cross(p_C, n_C).T, -n_C.T])
 
 
 @dataclass

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mcc_drake.control.so3 import cross
 from mcc_drake.errors import ConfigError
 
 # Tolerance on the window bounds [s], so that t = k * dt lands on the right side of a bound
@@ -84,7 +85,7 @@ def active_wrenches(
         R_WB, _ = body_pose(push.body)
         f_W = np.asarray(push.force_W, dtype=float)
         p_BoP_W = R_WB @ np.asarray(push.point_B, dtype=float)
-        F_Bo_W = np.concatenate([np.cross(p_BoP_W, f_W), f_W])
+        F_Bo_W = np.concatenate([cross(p_BoP_W, f_W), f_W])
         wrenches[push.body] = wrenches.get(push.body, np.zeros(6)) + F_Bo_W
     return wrenches
 
@@ -134,4 +135,4 @@ class MujocoDisturbances:
             f_W = F_Bo_W[3:]
             p_BcmBo_W = data.xpos[body_id] - data.xipos[body_id]
             data.xfrc_applied[body_id, :3] = f_W
-            data.xfrc_applied[body_id, 3:] = F_Bo_W[:3] + np.cross(p_BcmBo_W, f_W)
+            data.xfrc_applied[body_id, 3:] = F_Bo_W[:3] + cross(p_BcmBo_W, f_W)

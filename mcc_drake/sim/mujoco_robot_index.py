@@ -13,6 +13,7 @@ import mujoco
 import numpy as np
 
 from mcc_drake import conventions
+from mcc_drake.control.so3 import cross
 from mcc_drake.errors import ModelError
 from mcc_drake.models import jvrc1
 from mcc_drake.sim.mujoco_tactile import ContactSnapshot, robot_body_mask
@@ -185,7 +186,7 @@ class ContactTruth:
 
 def _shift(F_P_W: np.ndarray, p_P: np.ndarray, p_Q: np.ndarray) -> np.ndarray:
     """Wrenches (k,6) [M about P; f] re-expressed about Q (3,): M_Q = M_P + (p_P - p_Q) x f."""
-    return np.hstack([F_P_W[:, :3] + np.cross(p_P - p_Q, F_P_W[:, 3:]), F_P_W[:, 3:]])
+    return np.hstack([F_P_W[:, :3] + cross(p_P - p_Q, F_P_W[:, 3:]), F_P_W[:, 3:]])
 
 
 def measure_contacts(index: RobotIndex, data, contacts: ContactSnapshot) -> ContactTruth:

@@ -35,6 +35,7 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
+from mcc_drake.control.so3 import cross
 from mcc_drake.control.tactile import (
     TactileCalibration,
     TactileSensorModel,
@@ -216,9 +217,9 @@ def affine_pressure(u: np.ndarray, cop_u: np.ndarray, total: float) -> np.ndarra
 def _plane_basis(n: np.ndarray) -> np.ndarray:
     """(2,3) two unit vectors orthogonal to the unit vector n and to each other."""
     a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = np.cross(n, a)
+    e1 = cross(n, a)
     e1 /= np.linalg.norm(e1)
-    return np.stack([e1, np.cross(n, e1)])
+    return np.stack([e1, cross(n, e1)])
 
 
 class MujocoTactile:
