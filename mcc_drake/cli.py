@@ -28,7 +28,8 @@ def _parse_push(text: str) -> list[str]:
     try:
         force = [float(v) for v in force_text.split(",")]
     except ValueError:
-        raise ConfigError(f"--push {text!r}: forces must be numbers (FX,FY,FZ[@T:DURATION])")
+        raise ConfigError(
+            f"--push {text!r}: forces must be numbers (FX,FY,FZ[@T:DURATION])") from None
     if len(force) != 3:
         raise ConfigError(f"--push {text!r}: expected 3 force components FX,FY,FZ [N]")
     push = {"body": "PELVIS_S", "force": force}
@@ -36,7 +37,7 @@ def _parse_push(text: str) -> list[str]:
         try:
             start, duration = (float(v) for v in when.split(":"))
         except ValueError:
-            raise ConfigError(f"--push {text!r}: expected @T:DURATION with numbers [s]")
+            raise ConfigError(f"--push {text!r}: expected @T:DURATION with numbers [s]") from None
         push.update(start=start, duration=duration)
     return [f"pushes=[{json.dumps(push)}]"]
 

@@ -1,10 +1,6 @@
 from dataclasses import dataclass
 
 import numpy as np
-
-# The filter math is tested with an IMU noise model that trusts the accelerometer (a bench
-# IMU); the defaults trust it less because a humanoid's pelvis accelerates (see ImuEkfConfig).
-LAB_IMU = dict(accel_noise=0.5, initial_bias_std=0.02, gyro_bias_random_walk=1e-4)
 import pinocchio as pin
 import pytest
 
@@ -22,6 +18,10 @@ from mcc_drake.control.kinematics import RobotKinematics
 from mcc_drake.control.so3 import exp_so3, log_so3, matrix_to_rpy, rpy_to_matrix
 from mcc_drake.errors import ConfigError
 from mcc_drake.models import jvrc1
+
+# The filter math is tested with an IMU noise model that trusts the accelerometer (a bench
+# IMU); the defaults trust it less because a humanoid's pelvis accelerates (see ImuEkfConfig).
+LAB_IMU = dict(accel_noise=0.5, initial_bias_std=0.02, gyro_bias_random_walk=1e-4)
 
 DT = 0.005
 E_Z = np.array([0.0, 0.0, 1.0])

@@ -187,7 +187,8 @@ def test_posture_task_returns_to_the_initial_posture(kin, q0):
     ik = WholeBodyIk(kin, kin.joints(q0))
     q = q0.copy()
     q[kin.joint_q_index[20]] += 0.3  # right shoulder yaw
-    q, _ = run(ik, q, IkTargets(com_W=None, R_WB=None), 1500)  # 7.5 s: the posture task is a soft regularizer (1/s)
+    # 7.5 s: the posture task is a soft regularizer (1/s).
+    q, _ = run(ik, q, IkTargets(com_W=None, R_WB=None), 1500)
     assert abs(kin.joints(q)[20] - kin.joints(q0)[20]) < 1e-2
 
 
