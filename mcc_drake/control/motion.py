@@ -349,6 +349,11 @@ class SequenceState:
 
     touchdowns: tuple[TouchDown, ...] = ()
 
+    def __deepcopy__(self, memo) -> "SequenceState":
+        # Frozen and made of tuples of frozen records: a copy is the object itself. Drake
+        # clones abstract state (copy.deepcopy) twice per period for the unrestricted update.
+        return self
+
 
 @dataclass
 class PlannedContact:

@@ -66,14 +66,15 @@ class TactileCalibration:
 def calibrate(raw: np.ndarray, cal: TactileCalibration) -> np.ndarray:
     """Cell forces [N] (n,) from raw intensities (n,) via f_tau; NaN/inf raw give NaN."""
     raw = np.asarray(raw, dtype=float)
+    # minimum(maximum()) is np.clip's arithmetic without its per-call dispatch overhead.
     with np.errstate(invalid="ignore"):
-        f = np.clip(cal.gain * (raw - cal.offset), 0.0, cal.saturation_force)
+        f = np.minimum(np.maximum(cal.gain * (raw - cal.offset), 0.0), cal.saturation_force)
     return np.where(np.isfinite(raw), f, np.nan)
 
 
 def inverse_calibrate(forces: np.ndarray, cal: TactileCalibration) -> np.ndarray:
     """Raw intensities (n,) that `calibrate` maps back to `forces` [N] (clipped to [0, sat])."""
-    f = np.clip(np.asarray(forces, dtype=float), 0.0, cal.saturation_force)
+    f = np.minimum(np.maximum(np.asarray(forces, dtype=float), 0.0), cal.saturation_force)
     return cal.offset + f / cal.gain
 
 
@@ -123,10 +124,13 @@ def simulate_raw_intensities(
         raw = raw + rng.normal(0.0, model.noise_std, size=raw.shape)
     if model.quantization > 0.0:
         raw = np.round(raw / model.quantization) * model.quantization
-    raw = np.clip(raw, 0.0, model.raw_max)
-    raw[list(model.dead_cells)] = cal.offset
-    raw[list(model.stuck_cells)] = model.stuck_value
-    raw[list(model.nan_cells)] = np.nan
+    raw = np.minimum(np.maximum(raw, 0.0), model.raw_max)
+    if model.dead_cells:
+        raw[list(model.dead_cells)] = cal.offset
+    if model.stuck_cells:
+        raw[list(model.stuck_cells)] = model.stuck_value
+    if model.nan_cells:
+        raw[list(model.nan_cells)] = np.nan
     return raw
 
 

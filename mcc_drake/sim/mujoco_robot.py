@@ -263,7 +263,7 @@ class MujocoRobot(LeafSystem):
             self._disturbances.apply(d)
             mujoco.mj_step(m, d)  # its sensors describe the state at the start of the step
             if i > 0:
-                imu_sum += self._index.imu(d)[4:10]
+                imu_sum += self._index.imu_rates(d)
         measurements, contacts = self._measure(t_tick + 1, imu_sum, cfg.substeps - 1)
         state.get_mutable_discrete_state(self._mj_state_index).set_value(self._get_state())
         state.get_mutable_discrete_state(self._measurements_index).set_value(measurements)

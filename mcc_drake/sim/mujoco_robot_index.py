@@ -132,6 +132,11 @@ class RobotIndex:
             [quat_WI, data.sensordata[self._gyro_adr], data.sensordata[self._accel_adr]]
         )
 
+    def imu_rates(self, data) -> np.ndarray:
+        """(6,) [gyro [rad/s], specific force [m/s^2]] in I: imu(data)[4:10] without the
+        orientation (the per-step samples of a period need only these)."""
+        return np.concatenate([data.sensordata[self._gyro_adr], data.sensordata[self._accel_adr]])
+
     # ---- ground truth ---------------------------------------------------------------------
     def base_pose(self, data) -> np.ndarray:
         """(7,) [p_WB, quat_WB wxyz]."""

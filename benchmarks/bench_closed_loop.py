@@ -1,0 +1,51 @@
+"""The knee-contact closed loop on MuJoCo without visualization: real-time factor and memory.
+
+`closed_loop_rtf_mujoco`: median over RUNS runs of the summary's real_time_factor (simulated
+time / wall time of the stepping loop, build excluded) of
+`run_scenario(load_scenario("knee-contact"), None, record_html=False, plots=False)`.
+`closed_loop_peak_rss_mb`: the largest peak RSS of those runs, each in its own subprocess
+(resource.getrusage(RUSAGE_CHILDREN).ru_maxrss, KiB on Linux, / 1024).
+"""
+
+from __future__ import annotations
+
+import json
+import resource
+import subprocess
+import sys
+
+import numpy as np
+
+RUNS = 3
+
+_CHILD = """
+import json
+from mcc_drake.run import run_scenario
+from mcc_drake.scenario import load_scenario
+result = run_scenario(load_scenario("knee-contact"), None, record_html=False, plots=False)
+print(json.dumps({"rtf": result.summary["real_time_factor"], "fell": result.summary["fell"]}))
+"""
+
+
+def _one_run() -> tuple[float, float]:
+    """(real-time factor, peak RSS [MB]) of one run in a fresh interpreter."""
+    done = subprocess.run([sys.executable, "-c", _CHILD], capture_output=True, text=True,
+                          check=True)
+    # The largest child so far: the runs are alike, so this is this run's peak or a sibling's.
+    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    if out["fell"]:
+        raise RuntimeError("the knee-contact closed loop fell: its timing is not representative")
+    return float(out["rtf"]), peak / 1024.0
+
+
+def run() -> dict[str, dict]:
+    rtfs, rss = [], []
+    for _ in range(RUNS):
+        rtf, peak_mb = _one_run()
+        rtfs.append(rtf)
+        rss.append(peak_mb)
+    return {
+        "closed_loop_rtf_mujoco": {"value": float(np.median(rtfs))},
+        "closed_loop_peak_rss_mb": {"value": float(max(rss))},
+    }
