@@ -54,6 +54,8 @@ def _print_summary(summary: dict, out_dir) -> None:
               f"to {p['end_s']:.2f} s")
     for key, value in summary["margins"].items():
         print(f"  {key}: {value}")
+    if "hardware" in summary:
+        print(f"  hardware link: {summary['hardware']}")
     if out_dir is not None:
         print(f"  output: {out_dir}")
 
@@ -72,10 +74,38 @@ def _cmd_run(args: argparse.Namespace) -> int:
         overrides += _parse_push(push)
     scenario = load_scenario(args.scenario, overrides)
     out_dir = prepare_out_dir(args.out or f"runs/{scenario.name}")
-    result = run_scenario(scenario, out_dir, progress=not args.quiet,
-                          record_html=not args.no_html)
+    if args.hardware:
+        from mcc_drake.hardware.transport import parse_udp_address
+        from mcc_drake.run import run_hardware
+
+        parse_udp_address(args.hardware)  # a bad address fails before anything starts
+        result = run_hardware(scenario, args.hardware, out_dir, progress=not args.quiet,
+                              record_html=not args.no_html)
+    else:
+        result = run_scenario(scenario, out_dir, progress=not args.quiet,
+                              record_html=not args.no_html)
     _print_summary(result.summary, out_dir)
     return 1 if result.summary["fell"] else 0
+
+
+def _cmd_robot_emulator(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from mcc_drake.diagrams.simulation import mujoco_robot_config
+    from mcc_drake.hardware.emulator import EmulatorConfig, RobotEmulator
+    from mcc_drake.sim.mujoco_robot import MujocoRobot
+
+    scenario = load_scenario(args.scenario, list(args.set or []))
+    config = EmulatorConfig(host=args.host, port=args.port, allow_from=args.allow_from,
+                            state_rate=args.state_rate, hold_timeout=args.hold_timeout,
+                            damp_timeout=args.damp_timeout, max_step=args.max_step,
+                            duration=args.duration if args.duration else float("inf"))
+    robot_config = dataclasses.replace(mujoco_robot_config(scenario),
+                                       control_period=1.0 / config.state_rate)
+    robot = MujocoRobot(scenario.scene, scene_params=dict(scenario.scene_params),
+                        config=robot_config)
+    RobotEmulator(robot, config).run()
+    return 0
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
@@ -110,10 +140,31 @@ def build_parser() -> argparse.ArgumentParser:
                      help="push the base [N] (default: at the final balancing phase, 1 s)")
     run.add_argument("--set", action="append", metavar="KEY=VALUE",
                      help="override a scenario value, e.g. controller.planner=preview")
+    run.add_argument("--hardware", default=None, metavar="udp://HOST:PORT",
+                     help="run in real time against a robot (or `mcc-drake robot-emulator`)")
     run.add_argument("--out", default=None, help="output folder (default runs/SCENARIO)")
     run.add_argument("--no-html", action="store_true", help="skip the Meshcat recording")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)
+
+    emu = sub.add_parser("robot-emulator",
+                         help="emulate the robot (MuJoCo in real time) on a UDP port")
+    emu.add_argument("--scenario", default="knee-contact", help="scene and sensor options")
+    emu.add_argument("--host", default="127.0.0.1", help="address to listen on")
+    emu.add_argument("--port", type=int, default=15000, help="UDP port (default 15000)")
+    emu.add_argument("--allow-from", default="127.0.0.1",
+                     help="accept commands only from this host")
+    emu.add_argument("--state-rate", type=float, default=200.0, help="state rate [Hz]")
+    emu.add_argument("--hold-timeout", type=float, default=0.05,
+                     help="no command for this long: hold [s]")
+    emu.add_argument("--damp-timeout", type=float, default=1.0,
+                     help="no command for this long: damp [s]")
+    emu.add_argument("--max-step", type=float, default=0.1,
+                     help="largest accepted target change per command [rad]")
+    emu.add_argument("--duration", type=float, default=None, help="stop after [s] wall time")
+    emu.add_argument("--set", action="append", metavar="KEY=VALUE",
+                     help="override a scenario value (sim.* noise, scene_params, pushes)")
+    emu.set_defaults(func=_cmd_robot_emulator)
 
     lst = sub.add_parser("list", help="list the scenarios")
     lst.set_defaults(func=_cmd_list)

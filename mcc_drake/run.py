@@ -81,12 +81,18 @@ class _Recorder:
         self.context = context
         self.limbs = limbs
         self.rows: dict[str, list] = {}
+        # Hardware has no true_* ports: the base comes from the estimator (hardware=True).
+        self.hardware = not diagram.HasOutputPort("true_base_pose")
         self._ports = {name: diagram.GetOutputPort(name) for name in (
             "true_base_pose", "true_com", "joint_positions", "foot_wrenches",
             "true_contact_wrenches",
             "joint_position_command", "controller_desired_centroidal_state",
             "controller_estimated_centroidal_state", "controller_desired_contact_wrenches",
-            "controller_regions_used", "controller_contact_plan", "true_contact_bodies")}
+            "controller_regions_used", "controller_contact_plan", "true_contact_bodies",
+            "hardware_status", "debug_base_pose") if diagram.HasOutputPort(name)}
+        estimator = diagram.controller.parts.estimator
+        self._estimated_q = (estimator.GetOutputPort("estimated_configuration"),
+                             estimator.GetMyContextFromRoot(context))
         self._measured = {
             limb: diagram.GetOutputPort(f"controller_measured_wrench_{limb}")
             for limb in limbs if diagram.HasOutputPort(f"controller_measured_wrench_{limb}")}
@@ -100,16 +106,38 @@ class _Recorder:
     def eval(self, name: str):
         return self._ports[name].Eval(self.context)
 
+    def estimated_base(self) -> tuple[np.ndarray, np.ndarray]:
+        """(p_WB (3,), R_WB (3, 3)) of the state estimator."""
+        port, ctx = self._estimated_q
+        q = port.Eval(ctx)
+        return q[:3], conventions.quat_xyzw_to_matrix(q[3:7])
+
+    def _sample_base(self) -> None:
+        """q, base pose and CoM: ground truth in simulation; on hardware the estimated base
+        for q, and truth only where the robot reports a debug base pose (NaN otherwise)."""
+        if not self.hardware:
+            pose = self.eval("true_base_pose")
+            q_base = np.concatenate([pose[:3], conventions.wxyz_to_xyzw(pose[3:])])
+            com = self.eval("true_com")
+        else:
+            q_base = self._estimated_q[0].Eval(self._estimated_q[1])[:7]
+            pose = self.eval("debug_base_pose")
+            com = np.full(3, np.nan)
+            p_est, R_est = self.estimated_base()
+            self._add("base_position_estimated", p_est)
+            self._add("base_rpy_estimated", matrix_to_rpy(R_est))
+            self._add("hardware_status", self.eval("hardware_status"))
+        self._add("q", np.concatenate([q_base, self.eval("joint_positions")]))
+        self._add("base_position", pose[:3])
+        rpy = (matrix_to_rpy(conventions.quat_wxyz_to_matrix(pose[3:]))
+               if np.all(np.isfinite(pose)) else np.full(3, np.nan))
+        self._add("base_rpy", rpy)
+        self._add("com_true", com)
+
     def sample(self, push_W: np.ndarray) -> None:
         ctx = self.context
-        pose = self.eval("true_base_pose")
-        q_pin = np.concatenate([pose[:3], conventions.wxyz_to_xyzw(pose[3:]),
-                                self.eval("joint_positions")])
         self._add("t", ctx.get_time())
-        self._add("q", q_pin)
-        self._add("base_position", pose[:3])
-        self._add("base_rpy", matrix_to_rpy(conventions.quat_wxyz_to_matrix(pose[3:])))
-        self._add("com_true", self.eval("true_com"))
+        self._sample_base()
         self._add("com_desired", self.eval("controller_desired_centroidal_state")[:3])
         self._add("com_estimated", self.eval("controller_estimated_centroidal_state")[:3])
         self._add("joint_command", self.eval("joint_position_command"))
@@ -283,7 +311,7 @@ def run_scenario(
         "backend": scenario.sim.backend,
         "options": asdict(scenario.controller),
         "scene": scenario.scene,
-        "scene_params": dict(scenario.scene_params),
+        "scene_params": scenario.scene_parameters(),
         "pushes": [{"force_N": list(p.force), "start_s": t0, "end_s": t1, "body": p.body}
                    for p, (t0, t1) in zip(scenario.pushes, pushes, strict=True)],
         "fell": fell,
@@ -295,6 +323,107 @@ def run_scenario(
         "build_s": build_s,
         "real_time_factor": sim_time / max(sim_wall, 1e-9),
         "margins": _margins(log, diagram.controller.parts.tactile_limbs),
+    }
+    if path is not None:
+        _write_outputs(path, scenario, log, summary, recording, plots)
+    return RunResult(summary, log, path)
+
+
+def run_hardware(
+    scenario: Scenario,
+    address: str,
+    out_dir: str | Path | None = None,
+    *,
+    record_html: bool = True,
+    progress: bool = False,
+    plots: bool = True,
+    interface_config=None,
+) -> RunResult:
+    """Run `scenario`'s controller against the robot at `address` (udp://HOST:PORT) in real
+    time and (if out_dir) write the same output folder as `run_scenario`.
+
+    There is no ground truth: fall detection uses the estimated base (tilt, height; the
+    unplanned-contact check needs truth and is skipped); `base_position`, `base_rpy` are the
+    robot's debug base pose when it reports one (the emulator does) and NaN otherwise,
+    `com_true` is NaN. Extra log keys: `base_position_estimated`, `base_rpy_estimated`,
+    `hardware_status` (hardware/interface.py STATUS_FIELDS). The summary adds `hardware`:
+    link counters, round trip and loop timing. At the end HOLD (DAMP after a fall) is sent.
+    """
+    from mcc_drake.diagrams.hardware import MakeHardwareDiagram
+    from mcc_drake.hardware.interface import STATUS_INDEX
+    from mcc_drake.hardware.protocol import Mode
+
+    path = prepare_out_dir(out_dir) if out_dir is not None else None
+    wall0 = time.perf_counter()
+    diagram = MakeHardwareDiagram(scenario, address=address, interface_config=interface_config)
+    build_s = time.perf_counter() - wall0
+    simulator = Simulator(diagram)
+    simulator.set_target_realtime_rate(1.0)
+    context = simulator.get_mutable_context()
+    limbs = diagram.controller.parts.contact_limbs
+    recorder = _Recorder(diagram, context, limbs)
+    recording = _make_recording(scenario) if (record_html and path is not None) else None
+    period = scenario.controller.control_period
+    steps = int(round(scenario.duration / period))
+    fell, fall_time, reason, late = False, None, None, 0
+    bar = _progress_bar(steps, progress)
+    interface = diagram.robot
+    try:
+        simulator.Initialize()  # waits for the robot's first state (connect_timeout)
+        wall1 = time.perf_counter()
+        for k in range(steps + 1):
+            t = k * period
+            if k > 0:
+                simulator.AdvanceTo(t)
+            late += int(time.perf_counter() - wall1 > t + period)
+            recorder.sample(np.zeros(3))
+            p_WB, R_WB = recorder.estimated_base()
+            reason = fall_reason(scenario.fall, R_WB, p_WB, set(), set())
+            if recording is not None:
+                recording.maybe_add_frame(t, recorder.rows["q"][-1], _tactile_of(recorder), {})
+            if bar is not None and k % 20 == 0:
+                bar.update(20)
+            if reason is not None:
+                fell, fall_time = True, t
+                break
+        sim_wall = time.perf_counter() - wall1
+    finally:
+        interface.send_final(context, Mode.DAMP if fell else Mode.HOLD)
+        interface.close()
+        if bar is not None:
+            bar.close()
+    log = recorder.arrays()
+    _feet_quantities(log)
+    sim_time = float(log["t"][-1])
+    status = log["hardware_status"]
+    rtt = status[:, STATUS_INDEX["round_trip_s"]]
+    rtt = rtt[np.isfinite(rtt)]
+    final = {name: float(status[-1, i]) for name, i in STATUS_INDEX.items()}
+    summary = {
+        "scenario": scenario.name,
+        "backend": "hardware",
+        "hardware_address": address,
+        "options": asdict(scenario.controller),
+        "scene": scenario.scene,
+        "scene_params": dict(scenario.scene_params),
+        "pushes": [],
+        "fell": fell,
+        "fall_time_s": fall_time,
+        "fall_reason": reason,
+        "fall_detection": "estimated base (tilt, height); no ground truth",
+        "completed": (not fell) and sim_time >= scenario.duration - 1e-9,
+        "simulated_s": sim_time,
+        "wall_s": sim_wall,
+        "build_s": build_s,
+        "real_time_factor": sim_time / max(sim_wall, 1e-9),
+        "margins": _margins(log, diagram.controller.parts.tactile_limbs),
+        "hardware": final | {
+            "ticks": len(log["t"]),
+            "missed_deadline_fraction": late / max(len(log["t"]), 1),
+            "stale_ticks": int(np.sum(status[:, STATUS_INDEX["stale"]] > 0)),
+            "round_trip_median_ms": float(np.median(rtt) * 1e3) if rtt.size else None,
+            "round_trip_p99_ms": float(np.percentile(rtt, 99) * 1e3) if rtt.size else None,
+        },
     }
     if path is not None:
         _write_outputs(path, scenario, log, summary, recording, plots)
@@ -326,7 +455,7 @@ def _tactile_of(recorder: _Recorder) -> dict[str, np.ndarray]:
 def _make_recording(scenario: Scenario):
     from mcc_drake.analysis.recording import MeshcatRecorder
 
-    return MeshcatRecorder(scenario.scene, dict(scenario.scene_params))
+    return MeshcatRecorder(scenario.scene, scenario.scene_parameters())
 
 
 def _progress_bar(steps: int, enabled: bool):

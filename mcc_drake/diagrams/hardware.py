@@ -1,0 +1,51 @@
+"""MakeHardwareDiagram: the controller diagram connected to a robot over the network.
+
+The interface (mcc_drake/hardware/interface.py) has the robot-side ports of MujocoRobot (no
+ground truth), so the closed loop is built by the same `ConnectRobotAndController`. Run it
+paced at real time:
+
+    diagram = MakeHardwareDiagram(scenario, address="udp://127.0.0.1:15000")
+    simulator = Simulator(diagram)
+    simulator.set_target_realtime_rate(1.0)
+    simulator.AdvanceTo(scenario.duration)
+"""
+
+import dataclasses
+
+from pydrake.systems.framework import DiagramBuilder
+
+from mcc_drake.diagrams.controller import ControllerDiagram, MakeControllerDiagram
+from mcc_drake.diagrams.simulation import ClosedLoopDiagram, ConnectRobotAndController
+from mcc_drake.hardware.interface import HardwareInterfaceConfig, RobotHardwareInterface
+from mcc_drake.scenario import Scenario
+
+
+def MakeHardwareDiagram(
+    scenario: Scenario,
+    *,
+    address: str,
+    local_port: int = 0,
+    interface_config: HardwareInterfaceConfig | None = None,
+    controller: ControllerDiagram | None = None,
+    meshcat=None,
+) -> ClosedLoopDiagram:
+    """Controller + RobotHardwareInterface talking to the robot at `address`
+    (udp://HOST:PORT); the interface binds 127.0.0.1:local_port (0: any free port) unless
+    interface_config says otherwise. Exports the interface's `hardware_status` and
+    `debug_base_pose` besides the usual ports. `diagram.robot` is the interface (close it
+    with `diagram.robot.close()` when done)."""
+    config = interface_config or HardwareInterfaceConfig(local_port=local_port)
+    config = dataclasses.replace(config, robot_address=address,
+                                 control_period=scenario.controller.control_period)
+    builder = DiagramBuilder()
+    interface = builder.AddNamedSystem("robot_hardware_interface",
+                                       RobotHardwareInterface(config))
+    controller = builder.AddNamedSystem(
+        "controller", controller or MakeControllerDiagram(scenario, meshcat=meshcat))
+    ConnectRobotAndController(builder, interface, controller)
+    diagram = ClosedLoopDiagram()
+    builder.BuildInto(diagram)
+    diagram.set_name(f"hardware_{scenario.name}")
+    diagram.robot = interface
+    diagram.controller = controller
+    return diagram
