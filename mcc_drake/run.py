@@ -251,14 +251,15 @@ def run_scenario(
     plots: bool = True,
 ) -> RunResult:
     """Simulate `scenario` in closed loop and (if out_dir) write the output folder."""
-    from mcc_drake.diagrams.simulation import MakeMujocoSimDiagram
+    from mcc_drake.diagrams.simulation import MakeDrakeSimDiagram, MakeMujocoSimDiagram
 
-    if scenario.sim.backend != "mujoco":
+    builders = {"mujoco": MakeMujocoSimDiagram, "drake": MakeDrakeSimDiagram}
+    if scenario.sim.backend not in builders:
         raise ConfigError(f"sim.backend={scenario.sim.backend!r} is not available in this build"
-                          " (available: mujoco)")
+                          f" (available: {', '.join(builders)})")
     path = prepare_out_dir(out_dir) if out_dir is not None else None
     wall0 = time.perf_counter()
-    diagram = MakeMujocoSimDiagram(scenario)
+    diagram = builders[scenario.sim.backend](scenario)
     build_s = time.perf_counter() - wall0
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()

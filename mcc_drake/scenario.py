@@ -45,6 +45,46 @@ class Push:
 
 
 @dataclass
+class DrakeContactOptions:
+    """Hydroelastic contact of the Drake backend (sim.backend = "drake"), sim/drake_robot.py.
+
+    The robot's tactile-sheet links and feet get a compliant hydroelastic "skin": Drake's
+    pressure field of a compliant primitive rises linearly from 0 at the surface to the
+    hydroelastic modulus at the geometry's medial axis (depth h = smallest half extent of a
+    box, radius of a capsule or sphere). The modulus is set to skin_modulus * h /
+    skin_thickness, so that near the surface p = skin_modulus * (penetration / skin_thickness),
+    the pressure of a soft skin layer of that thickness. The environment is rigid hydroelastic.
+    """
+
+    # Elastic modulus of the soft skin [Pa] (pressure per unit compression strain), > 0.
+    skin_modulus: float = 1.0e6
+    # Thickness of the soft skin [m] (the e-skin is ~5 mm), in (0, 0.05].
+    skin_thickness: float = 0.005
+    # Hunt-Crossley dissipation of the skin [s/m], >= 0.
+    dissipation: float = 5.0
+    # Robot-environment friction coefficient; 0 keeps the scene's coefficients (the same
+    # values as the MuJoCo backend), > 0 overrides every robot-environment pair, < 2.
+    friction: float = 0.0
+    # Skin on every robot collision geometry (true) or on the sheet links and feet only
+    # (false: the other links keep the URDF's compliant properties).
+    skin_everywhere: bool = False
+
+    def __post_init__(self) -> None:
+        if not self.skin_modulus > 0.0:
+            raise ConfigError(f"DrakeContactOptions.skin_modulus = {self.skin_modulus}: "
+                              "must be > 0 [Pa]")
+        if not 0.0 < self.skin_thickness <= 0.05:
+            raise ConfigError(f"DrakeContactOptions.skin_thickness = {self.skin_thickness}: "
+                              "allowed range (0, 0.05] m")
+        if not self.dissipation >= 0.0:
+            raise ConfigError(f"DrakeContactOptions.dissipation = {self.dissipation}: "
+                              "must be >= 0 [s/m]")
+        if not 0.0 <= self.friction < 2.0:
+            raise ConfigError(f"DrakeContactOptions.friction = {self.friction}: "
+                              "allowed range [0, 2) (0: the scene's values)")
+
+
+@dataclass
 class SimOptions:
     """Physics-side options."""
 
@@ -64,6 +104,8 @@ class SimOptions:
     dead_cells: list[str] = field(default_factory=list)
     # Random seed of every simulated sensor noise.
     seed: int = 0
+    # Drake backend only: hydroelastic skin and friction (see DrakeContactOptions).
+    drake: DrakeContactOptions = field(default_factory=DrakeContactOptions)
 
 
 @dataclass
@@ -104,6 +146,8 @@ class Scenario:
     scene: str = "flat"
     # Scene parameters overriding the scene's defaults (names as in models/scenes.py) [SI].
     scene_params: dict[str, float] = field(default_factory=dict)
+    # Vector-valued scene parameters (e.g. board_size, hinge_xy of the sitting scene) [SI].
+    scene_vectors: dict[str, list[float]] = field(default_factory=dict)
     # Simulated duration [s], > 0.
     duration: float = 10.0
     # Start of the final balancing phase [s] (a push without a time happens here).
@@ -115,6 +159,10 @@ class Scenario:
     fall: FallCriteria = field(default_factory=FallCriteria)
     # Timed external forces.
     pushes: list[Push] = field(default_factory=list)
+
+    def scene_parameters(self) -> dict:
+        """scene_params and scene_vectors merged: the keyword arguments of the scene."""
+        return {**self.scene_params, **{k: list(v) for k, v in self.scene_vectors.items()}}
 
     def motion_path(self) -> Path:
         p = Path(self.motion)

@@ -4,13 +4,17 @@ Every robot-side system (MujocoRobot, DrakeRobot, the hardware interface) has th
 docs/INTERFACES.md, so `ConnectRobotAndController` wires any of them by port name.
 """
 
+import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
+from mcc_drake.control.motion import load_motion
 from mcc_drake.diagrams.controller import ControllerDiagram, MakeControllerDiagram
 from mcc_drake.errors import ConfigError
+from mcc_drake.models import mujoco_model
 from mcc_drake.scenario import Scenario
 from mcc_drake.sim.disturbance import ExternalForce
 from mcc_drake.sim.mujoco_robot import MujocoRobot, MujocoRobotConfig
+from mcc_drake.sim.mujoco_robot_index import RobotIndex
 from mcc_drake.sim.mujoco_tactile import TactileSimConfig
 
 
@@ -71,15 +75,63 @@ def ConnectRobotAndController(builder: DiagramBuilder, robot, controller) -> Non
                          "joint_position_command")
 
 
+def mujoco_robot_for(scenario: Scenario, q_initial: np.ndarray | None = None) -> MujocoRobot:
+    """MujocoRobot in the scenario's scene, starting (and settling) at the Pinocchio
+    configuration q_initial (None: jvrc1.initial_configuration(), standing)."""
+    model = mujoco_model.build_model(scenario.scene, scene_params=scenario.scene_parameters())
+    qpos = None if q_initial is None else RobotIndex(model).initial_qpos(model, q_initial)
+    return MujocoRobot(model=model, config=mujoco_robot_config(scenario), initial_qpos=qpos)
+
+
 def MakeMujocoSimDiagram(
     scenario: Scenario, *, meshcat=None, controller: ControllerDiagram | None = None
 ) -> ClosedLoopDiagram:
     """The scenario's closed loop on MuJoCo: MujocoRobot (1 ms physics, servos, sensors,
-    simulated tactile sheets, the scenario's pushes) + MakeControllerDiagram."""
+    simulated tactile sheets, the scenario's pushes) + MakeControllerDiagram. Robot and
+    controller start from the motion file's initial configuration."""
     builder = DiagramBuilder()
-    robot = builder.AddNamedSystem("mujoco_robot", MujocoRobot(
+    motion = load_motion(scenario.motion_path()) if scenario.motion else None
+    q_initial = motion.initial_configuration() if motion is not None else None
+    robot = builder.AddNamedSystem("mujoco_robot", mujoco_robot_for(scenario, q_initial))
+    controller = builder.AddNamedSystem(
+        "controller", controller or MakeControllerDiagram(scenario, meshcat=meshcat,
+                                                          motion=motion))
+    ConnectRobotAndController(builder, robot, controller)
+    diagram = ClosedLoopDiagram()
+    builder.BuildInto(diagram)
+    diagram.set_name(f"closed_loop_{scenario.name}")
+    diagram.robot = robot
+    diagram.controller = controller
+    return diagram
+
+
+def drake_robot_config(scenario: Scenario):
+    """DrakeRobot settings from the scenario's sim options: the same sensor model as
+    `mujoco_robot_config` (noise, calibration, dead cells, pushes), plus sim.drake."""
+    from mcc_drake.sim.drake_robot import DrakeRobotConfig
+    from mcc_drake.sim.drake_tactile import DrakeTactileConfig
+
+    mj = mujoco_robot_config(scenario)
+    tactile = DrakeTactileConfig(calibration=mj.tactile.calibration, sensor=mj.tactile.sensor)
+    return DrakeRobotConfig(
+        control_period=mj.control_period, time_step=mj.time_step, seed=mj.seed,
+        gyro_noise_std=mj.gyro_noise_std, gyro_bias=list(mj.gyro_bias),
+        accel_noise_std=mj.accel_noise_std, tactile=tactile, contact=scenario.sim.drake,
+        settle_time=mj.settle_time, disturbances=mj.disturbances)
+
+
+def MakeDrakeSimDiagram(
+    scenario: Scenario, *, meshcat=None, controller: ControllerDiagram | None = None
+) -> ClosedLoopDiagram:
+    """The scenario's closed loop on Drake: DrakeRobot (MultibodyPlant, 1 ms SAP, hydroelastic
+    skin, pressure-field tactile sheets, the scenario's pushes; Drake's MeshcatVisualizer and
+    ContactVisualizer when `meshcat` is given) + MakeControllerDiagram."""
+    from mcc_drake.sim.drake_robot import DrakeRobot
+
+    builder = DiagramBuilder()
+    robot = builder.AddNamedSystem("drake_robot", DrakeRobot(
         scenario.scene, scene_params=dict(scenario.scene_params),
-        config=mujoco_robot_config(scenario)))
+        config=drake_robot_config(scenario), meshcat=meshcat))
     controller = builder.AddNamedSystem(
         "controller", controller or MakeControllerDiagram(scenario, meshcat=meshcat))
     ConnectRobotAndController(builder, robot, controller)

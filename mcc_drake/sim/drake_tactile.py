@@ -1,0 +1,231 @@
+"""Distributed tactile sheets from Drake's hydroelastic pressure field (METHOD.md §7).
+
+A hydroelastic contact gives a contact surface (polygons, `contact_surface_representation =
+"polygon"`) with a pressure field e_MN that is linear on each face. A sheet's cell forces are
+the integral of that pressure over the part of the surface that lies on the cell:
+
+1. Every face of every contact surface between the sheet's link and the environment is fanned
+   into triangles from its centroid and each triangle split into m^2 sub-triangles (m chosen
+   so that a sub-triangle is smaller than a third of the cell pitch); a sub-triangle carries
+   p(centroid) * area, exact for the linear field.
+2. Each sample goes to the nearest cell in the sheet plane, but only if it lies on the sheet:
+   within the cell's circumradius pitch / sqrt(3) in the plane and within `depth_tolerance`
+   of the sheet along its normal (the field extrapolates outside a face, so samples are taken
+   inside faces only, never by evaluating the field at a cell position).
+   A cell reports the normal component: sample force * |n_face . n_cell|.
+3. `match_solver_force` (default on): each surface's samples are scaled so that the whole
+   surface integrates to the normal force the contact solver applied (`F_Ac_W` of the
+   contact, projected on the area-weighted face normal). At rest the two agree to well under
+   1 % (tests/test_drake_tactile.py); during impacts SAP's implicit force differs from the
+   pressure of the start-of-step surface, and the sheet should report what the solver did.
+
+So a sheet that covers its link's contact surface sums to that link's hydroelastic normal
+force. Raw intensities use the same sensor model as the MuJoCo path
+(`mcc_drake.control.tactile.simulate_raw_intensities`).
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from mcc_drake.control.tactile import (
+    TactileCalibration,
+    TactileSensorModel,
+    simulate_raw_intensities,
+)
+from mcc_drake.errors import ConfigError, ModelError
+from mcc_drake.sim.mujoco_tactile import SheetLayout
+
+
+@dataclass
+class DrakeTactileConfig:
+    """Settings of the pressure-field sheets and their sensor model."""
+
+    # Samples farther than this from the sheet plane along its normal are not on it [m], > 0.
+    depth_tolerance: float = 0.01
+    # Scale each contact surface to the solver's normal force (see the module docstring).
+    match_solver_force: bool = True
+    # Intensity-to-force map f_tau (shared with the MuJoCo path).
+    calibration: TactileCalibration = field(default_factory=TactileCalibration)
+    # Noise, quantization, saturation, faulty cells (shared with the MuJoCo path).
+    sensor: TactileSensorModel = field(default_factory=lambda: TactileSensorModel(noise_std=2.0))
+
+    def __post_init__(self) -> None:
+        if not self.depth_tolerance > 0.0:
+            raise ConfigError(
+                f"DrakeTactileConfig.depth_tolerance = {self.depth_tolerance}: must be > 0 [m]"
+            )
+
+
+@dataclass
+class SurfaceSamples:
+    """A contact surface as area samples: points p_W (k,3), outward-of-N face normals n_W
+    (k,3), normal force per sample f (k,) [N] = pressure * area (>= 0)."""
+
+    p_W: np.ndarray
+    n_W: np.ndarray
+    f: np.ndarray
+
+
+@functools.lru_cache(maxsize=64)
+def _subdivision(m: int) -> np.ndarray:
+    """(m^2, 2) coordinates (s, t) of the centroids of the m x m sub-triangles of a triangle
+    a + s (b - a) + t (c - a): m(m+1)/2 upward and m(m-1)/2 downward ones, equal areas."""
+    i, j = np.meshgrid(np.arange(m), np.arange(m), indexing="ij")
+    up = i + j <= m - 1
+    down = i + j <= m - 2
+    st = np.vstack([np.column_stack([i[up] + 1 / 3, j[up] + 1 / 3]),
+                    np.column_stack([i[down] + 2 / 3, j[down] + 2 / 3])])
+    return st / m
+
+
+def _faces(surface):
+    """(mesh, field, list of vertex-index lists) of a polygon or triangle ContactSurface."""
+    if surface.is_triangle():
+        mesh = surface.tri_mesh_W()
+        faces = [[mesh.element(f).vertex(i) for i in range(3)]
+                 for f in range(mesh.num_elements())]
+        return mesh, surface.tri_e_MN(), faces
+    mesh = surface.poly_mesh_W()
+    data = mesh.face_data()
+    faces, k = [], 0
+    while k < len(data):
+        n = data[k]
+        faces.append(data[k + 1 : k + 1 + n])
+        k += n + 1
+    return mesh, surface.poly_e_MN(), faces
+
+
+def surface_samples(surface, spacing: float) -> SurfaceSamples:
+    """Area samples of a polygon or triangle ContactSurface, no coarser than `spacing` [m].
+
+    Each face is fanned from its centroid c into triangles (c, v_i, v_i+1) (faces are convex)
+    and each triangle split into m x m sub-triangles; p = p(c) + grad_f . (x - c) on face f."""
+    mesh, field_, faces = _faces(surface)
+    if not faces:
+        return SurfaceSamples(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0))
+    V = np.array([mesh.vertex(v) for v in range(mesh.num_vertices())])
+    a_idx = np.concatenate([f for f in faces])
+    b_idx = np.concatenate([np.roll(f, -1) for f in faces])
+    face_of = np.repeat(np.arange(len(faces)), [len(f) for f in faces])
+    c_f = np.array([mesh.element_centroid(f) if not surface.is_triangle()
+                    else V[faces[f]].mean(axis=0) for f in range(len(faces))])
+    p_f = np.array([field_.EvaluateCartesian(f, c_f[f]) for f in range(len(faces))])
+    g_f = np.array([field_.EvaluateGradient(f) for f in range(len(faces))])
+    n_f = np.array([mesh.face_normal(f) for f in range(len(faces))])
+    C, A, B = c_f[face_of], V[a_idx], V[b_idx]
+    edge = np.max([np.linalg.norm(A - B, axis=1), np.linalg.norm(A - C, axis=1),
+                   np.linalg.norm(B - C, axis=1)], axis=0)
+    m_t = np.maximum(1, np.ceil(edge / spacing).astype(int))
+    area_t = 0.5 * np.linalg.norm(np.cross(A - C, B - C), axis=1) / m_t**2
+    points, normals, forces = [], [], []
+    for m in np.unique(m_t):
+        t = np.flatnonzero(m_t == m)
+        st = _subdivision(int(m))  # (s, 2)
+        cents = (C[t, None, :] + st[None, :, :1] * (A - C)[t, None, :]
+                 + st[None, :, 1:] * (B - C)[t, None, :])  # (T, s, 3)
+        f = face_of[t]
+        p = p_f[f, None] + np.einsum("tsj,tj->ts", cents - C[t, None, :], g_f[f])
+        points.append(cents.reshape(-1, 3))
+        forces.append((np.maximum(p, 0.0) * area_t[t, None]).ravel())
+        normals.append(np.repeat(n_f[f], len(st), axis=0))
+    return SurfaceSamples(np.vstack(points), np.vstack(normals), np.concatenate(forces))
+
+
+def distribute_to_cells(samples: SurfaceSamples, p_W: np.ndarray, n_W: np.ndarray,
+                        pitch: float, depth_tolerance: float, tree=None) -> np.ndarray:
+    """Cell forces (n,) [N] of one sheet (cells at p_W (n,3), outward normals n_W (n,3)):
+    each sample to its nearest cell, if it lies on that cell (in-plane distance <= pitch /
+    sqrt(3), depth along the cell normal <= depth_tolerance). tree: a scipy cKDTree of p_W
+    (optional, for speed)."""
+    out = np.zeros(len(p_W))
+    if samples.f.size == 0:
+        return out
+    tree = tree or cKDTree(p_W)
+    _, nearest = tree.query(samples.p_W)
+    d = samples.p_W - p_W[nearest]
+    n = n_W[nearest]
+    along = np.einsum("kj,kj->k", d, n)
+    in_plane = np.linalg.norm(d - along[:, None] * n, axis=1)
+    on = (in_plane <= pitch / np.sqrt(3.0)) & (np.abs(along) <= depth_tolerance)
+    cos = np.abs(np.einsum("kj,kj->k", samples.n_W, n))
+    np.add.at(out, nearest[on], (samples.f * cos)[on])
+    return out
+
+
+class DrakeTactile:
+    """Cell forces and raw intensities of every sheet, from a plant's ContactResults.
+
+    Stateless across calls: everything comes from the given contact results and body poses.
+    """
+
+    def __init__(self, plant, sheets: Mapping[str, SheetLayout], *, robot_bodies: set,
+                 config: DrakeTactileConfig | None = None):
+        """plant: the finalized MultibodyPlant; robot_bodies: BodyIndex set of the robot
+        (every other body is environment); sheets: name -> TactileSheet (with `pitch`)."""
+        self.config = config or DrakeTactileConfig()
+        self._robot = set(robot_bodies)
+        self._sheets = []
+        for name, sheet in sheets.items():
+            if not plant.HasBodyNamed(sheet.link):
+                raise ModelError(f"tactile sheet '{name}': link '{sheet.link}' not in the plant")
+            body = plant.GetBodyByName(sheet.link).index()
+            p_L = np.asarray(sheet.cell_positions_L(), float)
+            n_L = np.asarray(sheet.cell_normals_L(), float)
+            self._sheets.append((name, body, p_L, n_L, float(sheet.pitch)))
+        self.sheet_names = tuple(s[0] for s in self._sheets)
+        self._trees = {s[0]: cKDTree(s[2]) for s in self._sheets}
+        self.num_cells = {s[0]: len(s[2]) for s in self._sheets}
+        self._sheet_bodies = {s[1] for s in self._sheets}
+
+    def cell_forces(self, contact_results, body_of_geometry, X_WB_of) -> dict[str, np.ndarray]:
+        """Sheet name -> true normal cell forces [N] (n_cells,) >= 0.
+
+        body_of_geometry(GeometryId) -> BodyIndex; X_WB_of(BodyIndex) -> RigidTransform."""
+        by_body: dict = {}
+        for i in range(contact_results.num_hydroelastic_contacts()):
+            info = contact_results.hydroelastic_contact_info(i)
+            s = info.contact_surface()
+            bM, bN = body_of_geometry(s.id_M()), body_of_geometry(s.id_N())
+            for b, other in ((bM, bN), (bN, bM)):
+                if b in self._sheet_bodies and other not in self._robot:
+                    by_body.setdefault(b, []).append(info)
+        out = {}
+        for name, body, p_L, n_L, pitch in self._sheets:
+            forces = np.zeros(len(p_L))
+            if body in by_body:
+                X_WB = X_WB_of(body)
+                R, p = X_WB.rotation().matrix(), X_WB.translation()
+                for info in by_body[body]:
+                    samples = self.samples_of(info, pitch)
+                    # into the link frame, where the cells' k-d tree was built once
+                    samples.p_W = (samples.p_W - p) @ R
+                    samples.n_W = samples.n_W @ R
+                    forces += distribute_to_cells(samples, p_L, n_L, pitch,
+                                                  self.config.depth_tolerance, self._trees[name])
+            out[name] = forces
+        return out
+
+    def samples_of(self, info, pitch: float) -> SurfaceSamples:
+        """Samples of one hydroelastic contact, scaled to the solver force if configured."""
+        samples = surface_samples(info.contact_surface(), pitch / 3.0)
+        if self.config.match_solver_force and samples.f.sum() > 0.0:
+            n_mean = samples.n_W.T @ samples.f
+            n_mean /= np.linalg.norm(n_mean)
+            solver = abs(float(info.F_Ac_W().translational() @ n_mean))
+            pressure = float((samples.n_W @ n_mean) @ samples.f)
+            samples.f = samples.f * (solver / pressure)
+        return samples
+
+    def raw_intensities(self, forces: Mapping[str, np.ndarray],
+                        rng: np.random.Generator) -> dict[str, np.ndarray]:
+        """Sheet name -> raw intensities (the sensor model of control/tactile.py)."""
+        cfg = self.config
+        return {name: simulate_raw_intensities(forces[name], cfg.calibration, cfg.sensor, rng)
+                for name in self.sheet_names}
