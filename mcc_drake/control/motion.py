@@ -169,6 +169,20 @@ class TouchDownSpec:
 
 
 @dataclass
+class InitialConfigurationSpec:
+    """The robot configuration the motion starts from (simulated robot and controller alike),
+    when it is not the standing posture of jvrc1.initial_configuration(), e.g. seated."""
+
+    # [m] pelvis (base) position in W; None = the standing posture's (valid when the leg
+    # joints keep their standing values).
+    base_position: list[float] | None = None
+    # [rad] pelvis roll, pitch, yaw in W; None = the standing posture's (level).
+    base_rpy: list[float] | None = None
+    # [rad] joint angles by name (JOINT_NAMES); the others keep INITIAL_JOINT_POSITIONS.
+    joints: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
 class MotionSpec:
     """A whole motion file."""
 
@@ -183,6 +197,8 @@ class MotionSpec:
     scene: dict[str, list[float]] = field(default_factory=dict)
     com: ComSpec = field(default_factory=ComSpec, metadata=_REQUIRED)
     limbs: dict[str, LimbSpec] = field(default_factory=dict, metadata=_REQUIRED)
+    # Start configuration; None = jvrc1.initial_configuration() (standing).
+    initial_configuration: InitialConfigurationSpec | None = None
 
 
 # ------------------------------------------------------------------------ strict conversion
@@ -276,6 +292,28 @@ def _make_constraint(limb: str, spec: ContactSpec, X_WL: np.ndarray, key: str):
         return ContactConstraint.grasp(limb, X_WL[:3, 3], R_WC, mu=mu)
     vertices_W = _vertices_L(limb, spec, key) @ X_WL[:3, :3].T + X_WL[:3, 3]
     return ContactConstraint(limb, vertices_W, R_WC, mu)
+
+
+def _initial_q(spec: InitialConfigurationSpec) -> np.ndarray:
+    """Pinocchio q (39,) [p_WB, quat_WB xyzw, joints] of an initial_configuration section."""
+    from mcc_drake import conventions
+    from mcc_drake.models import jvrc1
+
+    key = "initial_configuration"
+    q = jvrc1.initial_configuration()
+    unknown = sorted(set(spec.joints) - set(jvrc1.JOINT_NAMES))
+    if unknown:
+        raise _FieldError(f"{key}.joints", f"unknown joint(s) {unknown}")
+    for name, angle in spec.joints.items():
+        if not np.isfinite(angle):
+            raise _FieldError(f"{key}.joints.{name}", "must be finite")
+        q[7 + jvrc1.JOINT_NAMES.index(name)] = angle
+    if spec.base_position is not None:
+        q[:3] = _vec(spec.base_position, 3, f"{key}.base_position")
+    if spec.base_rpy is not None:
+        R = rpy_to_matrix(_vec(spec.base_rpy, 3, f"{key}.base_rpy"))
+        q[3:7] = conventions.matrix_to_quat_xyzw(R)
+    return q
 
 
 def _check_times(spec: MotionSpec) -> None:
@@ -624,11 +662,20 @@ class Motion:
         self.source = source
         self._initial_poses = dict(initial_poses or {})
         self.nominal = self._build({})
+        try:
+            self._q_initial = (None if spec.initial_configuration is None
+                               else _initial_q(spec.initial_configuration))
+        except _FieldError as e:
+            raise ConfigError(f"{source}: {e.key}: {e.problem}") from None
         self._timelines: dict[tuple[TouchDown, ...], _Timeline] = {(): self.nominal}
 
     @property
     def limbs(self) -> tuple[str, ...]:
         return tuple(self.spec.limbs)
+
+    def initial_configuration(self) -> np.ndarray | None:
+        """Pinocchio q (39,) the motion starts from, or None for jvrc1.initial_configuration()."""
+        return None if self._q_initial is None else self._q_initial.copy()
 
     def _build(self, touchdowns: Mapping[tuple[str, int], TouchDown]) -> _Timeline:
         try:

@@ -84,7 +84,9 @@ def MakeControllerDiagram(
     builder.Connect(sequence.contact_plan_output, region.contact_plan_input)
     plan = region.contact_plan_output
 
-    estimator = builder.AddNamedSystem("state_estimator", StateEstimator())
+    # The motion's start configuration (None: standing); the simulated robot starts there too.
+    q_initial = motion.initial_configuration()
+    estimator = builder.AddNamedSystem("state_estimator", StateEstimator(q_initial=q_initial))
     mpc = builder.AddNamedSystem("centroidal_mpc",
                                  CentroidalMpcSystem(options.mpc, period=period))
     stabilizer = builder.AddNamedSystem("centroidal_stabilizer", CentroidalStabilizerSystem(
@@ -95,7 +97,7 @@ def MakeControllerDiagram(
         contact_limbs, DampingConfig(period=period,
                                      tactile_feedback=options.tactile_feedback)))
     ik = builder.AddNamedSystem("whole_body_ik", WholeBodyIK(
-        dataclasses.replace(options.ik, period=period)))
+        dataclasses.replace(options.ik, period=period), q_initial=q_initial))
     feet = builder.AddNamedSystem("foot_wrench_converter", FootWrenchConverter())
 
     for port in (estimator.contact_plan_input, mpc.contact_plan_input,

@@ -148,10 +148,12 @@ class RobotIndex:
         qpos = data.qpos[self.base_qpos]
         return conventions.mujoco_to_drake_v(qpos, data.qvel[self.base_dof])
 
-    def initial_qpos(self, model) -> np.ndarray:
-        """MuJoCo qpos (nq,): model defaults with the robot at jvrc1.initial_configuration()."""
+    def initial_qpos(self, model, q_pin: np.ndarray | None = None) -> np.ndarray:
+        """MuJoCo qpos (nq,): model defaults (scene joints included) with the robot at the
+        Pinocchio configuration q_pin (default jvrc1.initial_configuration())."""
         qpos = model.qpos0.copy()
-        q_mj = conventions.pin_to_mujoco_q(jvrc1.initial_configuration())
+        q_pin = jvrc1.initial_configuration() if q_pin is None else q_pin
+        q_mj = conventions.pin_to_mujoco_q(q_pin)
         qpos[self.base_qpos] = q_mj[:7]
         qpos[self.qpos_adr] = q_mj[7:]
         return qpos

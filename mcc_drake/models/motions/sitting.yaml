@@ -29,6 +29,12 @@ scene:
   seated_joint_positions: [-1.6708, 0.0, 0.0, 1.5708, 0.0, 0.0, -1.6708, 0.0, 0.0, 1.5708, 0.0,
     0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, -0.1, -0.25, 0.0, -0.5, 0.0, 0.0, 0.0, -0.1, 0.25, 0.0,
     -0.5, 0.0, 0.0, 0.0]                      # [rad]
+# The simulated robot and the controller both start here (the seated_* values above).
+initial_configuration:
+  base_position: [-0.46, 0.0, 0.485]
+  base_rpy: [0.0, 0.1, 0.0]
+  joints: {R_HIP_P: -1.6708, R_KNEE: 1.5708, R_ANKLE_P: 0.0, L_HIP_P: -1.6708, L_KNEE: 1.5708,
+           L_ANKLE_P: 0.0, WAIST_P: 1.0}
 com:
   targets:
     - {time: 0.0, position: [-0.278, 0.0, 0.544], rpy: [0.0, 0.1, 0.0]}
