@@ -7,7 +7,9 @@ the integral of that pressure over the part of the surface that lies on the cell
 1. Every face of every contact surface between the sheet's link and the environment is fanned
    into triangles from its centroid and each triangle split into m^2 sub-triangles (m chosen
    so that a sub-triangle is smaller than a third of the cell pitch); a sub-triangle carries
-   p(centroid) * area, exact for the linear field.
+   pressure * area with the face's pressure at its centroid (Drake's SAP quadrature: one
+   force p(c_f) A_f at each face centroid c_f; so the cells reproduce the force AND the centre
+   of pressure the solver applied) or, optionally, the linear field evaluated in the face.
 2. Each sample goes to the nearest cell in the sheet plane, but only if it lies on the sheet:
    within the cell's circumradius pitch / sqrt(3) in the plane and within `depth_tolerance`
    of the sheet along its normal (the field extrapolates outside a face, so samples are taken
@@ -51,6 +53,10 @@ class DrakeTactileConfig:
     depth_tolerance: float = 0.01
     # Scale each contact surface to the solver's normal force (see the module docstring).
     match_solver_force: bool = True
+    # Pressure inside a face: "centroid" (uniform p(centroid), the solver's quadrature: the
+    # cells reproduce the solver's force and centre of pressure) or "linear" (the exact
+    # integral of the linear pressure field). See `surface_samples`.
+    pressure_within_face: str = "centroid"
     # Intensity-to-force map f_tau (shared with the MuJoCo path).
     calibration: TactileCalibration = field(default_factory=TactileCalibration)
     # Noise, quantization, saturation, faulty cells (shared with the MuJoCo path).
@@ -61,6 +67,9 @@ class DrakeTactileConfig:
             raise ConfigError(
                 f"DrakeTactileConfig.depth_tolerance = {self.depth_tolerance}: must be > 0 [m]"
             )
+        if self.pressure_within_face not in ("centroid", "linear"):
+            raise ConfigError(f"DrakeTactileConfig.pressure_within_face = "
+                              f"{self.pressure_within_face!r}: must be 'centroid' or 'linear'")
 
 
 @dataclass
@@ -102,11 +111,15 @@ def _faces(surface):
     return mesh, surface.poly_e_MN(), faces
 
 
-def surface_samples(surface, spacing: float) -> SurfaceSamples:
+def surface_samples(surface, spacing: float, within_face: str = "centroid") -> SurfaceSamples:
     """Area samples of a polygon or triangle ContactSurface, no coarser than `spacing` [m].
 
     Each face is fanned from its centroid c into triangles (c, v_i, v_i+1) (faces are convex)
-    and each triangle split into m x m sub-triangles; p = p(c) + grad_f . (x - c) on face f."""
+    and each triangle split into m x m sub-triangles. within_face "centroid": p = p(c) on the
+    whole face (the quadrature of Drake's discrete solvers, one force p(c) A at c per face, so
+    the samples carry the solver's normal force AND moment); "linear": p = p(c) + grad_f .
+    (x - c) (the exact integral of the pressure field; on coarse faces with a steep field its
+    centre of pressure differs from the solver's by millimetres)."""
     mesh, field_, faces = _faces(surface)
     if not faces:
         return SurfaceSamples(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0))
@@ -117,7 +130,8 @@ def surface_samples(surface, spacing: float) -> SurfaceSamples:
     c_f = np.array([mesh.element_centroid(f) if not surface.is_triangle()
                     else V[faces[f]].mean(axis=0) for f in range(len(faces))])
     p_f = np.array([field_.EvaluateCartesian(f, c_f[f]) for f in range(len(faces))])
-    g_f = np.array([field_.EvaluateGradient(f) for f in range(len(faces))])
+    g_f = (np.array([field_.EvaluateGradient(f) for f in range(len(faces))])
+           if within_face == "linear" else None)
     n_f = np.array([mesh.face_normal(f) for f in range(len(faces))])
     C, A, B = c_f[face_of], V[a_idx], V[b_idx]
     edge = np.max([np.linalg.norm(A - B, axis=1), np.linalg.norm(A - C, axis=1),
@@ -131,7 +145,9 @@ def surface_samples(surface, spacing: float) -> SurfaceSamples:
         cents = (C[t, None, :] + st[None, :, :1] * (A - C)[t, None, :]
                  + st[None, :, 1:] * (B - C)[t, None, :])  # (T, s, 3)
         f = face_of[t]
-        p = p_f[f, None] + np.einsum("tsj,tj->ts", cents - C[t, None, :], g_f[f])
+        p = np.repeat(p_f[f, None], len(st), axis=1)
+        if within_face == "linear":
+            p = p + np.einsum("tsj,tj->ts", cents - C[t, None, :], g_f[f])
         points.append(cents.reshape(-1, 3))
         forces.append((np.maximum(p, 0.0) * area_t[t, None]).ravel())
         normals.append(np.repeat(n_f[f], len(st), axis=0))
@@ -214,7 +230,8 @@ class DrakeTactile:
 
     def samples_of(self, info, pitch: float) -> SurfaceSamples:
         """Samples of one hydroelastic contact, scaled to the solver force if configured."""
-        samples = surface_samples(info.contact_surface(), pitch / 3.0)
+        samples = surface_samples(info.contact_surface(), pitch / 3.0,
+                                  self.config.pressure_within_face)
         if self.config.match_solver_force and samples.f.sum() > 0.0:
             n_mean = samples.n_W.T @ samples.f
             n_mean /= np.linalg.norm(n_mean)
