@@ -1,0 +1,109 @@
+"""DrakeRobot (sim/drake_robot.py): the robot-side ports of MujocoRobot, and what they read.
+
+Claims: the same port names, sizes, kinds and order as MujocoRobot; after settling both
+engines agree on the standing robot (pose, CoM, joint angles, IMU, foot forces = weight);
+servos hold the posture with the command unconnected; a push moves the base; noise is
+reproducible per control tick.
+"""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import PortDataType
+
+from mcc_drake.errors import ConfigError
+from mcc_drake.models import jvrc1
+from mcc_drake.sim.disturbance import ExternalForce
+from mcc_drake.sim.drake_robot import DrakeRobot, DrakeRobotConfig
+from mcc_drake.sim.mujoco_robot import MujocoRobot
+
+WEIGHT = jvrc1.TOTAL_MASS * 9.81
+
+
+@pytest.fixture(scope="module")
+def drake_robot():
+    return DrakeRobot("flat")
+
+
+@pytest.fixture(scope="module")
+def mujoco_robot():
+    return MujocoRobot("flat")
+
+
+def _ports(system, kind):
+    n = system.num_input_ports() if kind == "input" else system.num_output_ports()
+    get = system.get_input_port if kind == "input" else system.get_output_port
+    return [(get(i).get_name(), get(i).get_data_type(),
+             get(i).size() if get(i).get_data_type() == PortDataType.kVectorValued else None)
+            for i in range(n)]
+
+
+def test_ports_have_the_names_sizes_kinds_and_order_of_mujoco_robot(drake_robot, mujoco_robot):
+    assert _ports(drake_robot, "input") == _ports(mujoco_robot, "input")
+    assert _ports(drake_robot, "output") == _ports(mujoco_robot, "output")
+
+
+def test_standing_robot_reads_the_same_on_both_engines(drake_robot, mujoco_robot):
+    cd, cm = drake_robot.CreateDefaultContext(), mujoco_robot.CreateDefaultContext()
+
+    def both(name):
+        return drake_robot.GetOutputPort(name).Eval(cd), mujoco_robot.GetOutputPort(name).Eval(cm)
+
+    for name, tol in (("joint_positions", 0.01), ("true_base_pose", 0.005), ("true_com", 0.005)):
+        d, m = both(name)
+        np.testing.assert_allclose(d, m, atol=tol, err_msg=name)
+    d, m = both("imu")
+    np.testing.assert_allclose(d[:4], m[:4], atol=0.005)
+    np.testing.assert_allclose(d[4:], [0, 0, 0, 0, 0, 9.81], atol=0.05)
+    d, _ = both("foot_wrenches")
+    assert abs(d[5] + d[11] - WEIGHT) < 0.02 * WEIGHT  # env on the feet, sensor frame z up
+    assert abs(d[5] - d[11]) < 0.05 * WEIGHT
+    assert drake_robot.GetOutputPort("true_contact_bodies").Eval(cd) == (
+        "L_ANKLE_P_S", "R_ANKLE_P_S")
+    wrenches = drake_robot.GetOutputPort("true_contact_wrenches").Eval(cd)
+    assert set(wrenches) == {"left_foot", "right_foot"}
+    # about the sole centre: the moment of a flat foot's pressure is small
+    for w in wrenches.values():
+        assert np.abs(w[:2]).max() < 10.0 and w[5] > 0.4 * WEIGHT
+    forces = drake_robot.GetOutputPort("true_tactile_forces").Eval(cd)
+    assert all(np.all(f == 0.0) for f in forces.values())
+
+
+def test_servos_hold_the_posture_with_the_command_unconnected(drake_robot):
+    simulator = Simulator(drake_robot)
+    simulator.AdvanceTo(0.5)
+    context = simulator.get_context()
+    q = drake_robot.GetOutputPort("joint_positions").Eval(context)
+    np.testing.assert_allclose(q, jvrc1.initial_joint_vector(), atol=0.01)
+    pose = drake_robot.GetOutputPort("true_base_pose").Eval(context)
+    assert abs(pose[2] - drake_robot.GetOutputPort("true_base_pose").Eval(
+        drake_robot.CreateDefaultContext())[2]) < 0.002
+
+
+def test_a_push_moves_the_base_forward():
+    push = ExternalForce(body="PELVIS_S", start=0.0, duration=0.2, force_W=[150.0, 0.0, 0.0])
+    robot = DrakeRobot("flat", config=DrakeRobotConfig(disturbances=[push], settle_time=0.3))
+    simulator = Simulator(robot)
+    x0 = robot.GetOutputPort("true_com").Eval(simulator.get_context())[0]
+    simulator.AdvanceTo(0.2)
+    context = simulator.get_context()
+    assert robot.GetOutputPort("true_base_velocity").Eval(context)[3] > 0.02
+    assert robot.GetOutputPort("true_com").Eval(context)[0] > x0 + 0.002
+
+
+def test_noise_is_reproducible_per_tick_and_the_gyro_bias_is_applied():
+    cfg = DrakeRobotConfig(gyro_noise_std=0.01, gyro_bias=[0.1, 0.0, 0.0], settle_time=0.0,
+                           joint_position_noise_std=0.001)
+    robot = DrakeRobot("flat", config=cfg)
+    a, b = robot.CreateDefaultContext(), robot.CreateDefaultContext()
+    for name in ("imu", "joint_positions"):
+        np.testing.assert_array_equal(robot.GetOutputPort(name).Eval(a),
+                                      robot.GetOutputPort(name).Eval(b))
+    assert abs(robot.GetOutputPort("imu").Eval(a)[4] - 0.1) < 0.05
+
+
+def test_bad_config_is_rejected():
+    with pytest.raises(ConfigError, match="control_period"):
+        DrakeRobotConfig(control_period=0.0025)
+    with pytest.raises(ConfigError, match="gyro_noise_std"):
+        DrakeRobotConfig(gyro_noise_std=-1.0)
