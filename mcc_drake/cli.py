@@ -99,12 +99,30 @@ def _cmd_robot_emulator(args: argparse.Namespace) -> int:
     config = EmulatorConfig(host=args.host, port=args.port, allow_from=args.allow_from,
                             state_rate=args.state_rate, hold_timeout=args.hold_timeout,
                             damp_timeout=args.damp_timeout, max_step=args.max_step,
-                            duration=args.duration if args.duration else float("inf"))
+                            duration=args.duration if args.duration else float("inf"),
+                            lockstep=args.lockstep)
     robot_config = dataclasses.replace(mujoco_robot_config(scenario),
                                        control_period=1.0 / config.state_rate)
     robot = MujocoRobot(scenario.scene, scene_params=dict(scenario.scene_params),
                         config=robot_config)
     RobotEmulator(robot, config).run()
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from mcc_drake.analysis.compare import PAPER_VARIANTS, REGION_ONLY, compare
+
+    load_scenario(args.scenario, list(args.set or []))  # bad names and values fail first
+    variants = PAPER_VARIANTS + ((REGION_ONLY,) if args.all else ())
+    out_dir = args.out or f"runs/compare-{args.scenario}"
+    rows = compare(args.scenario, out_dir, list(args.set or []), variants,
+                   progress=None if args.quiet else print)
+    for row in rows:
+        status = (f"FELL at {row['fall_time_s']:.2f} s ({row['fall_reason']})" if row["fell"]
+                  else f"balanced {row['simulated_s']:.1f} s")
+        print(f"{row['variant']:26s} {status}; max pitch change "
+              f"{row['max_pitch_change_deg']:.1f} deg")
+    print(f"  output: {out_dir} (compare.csv, compare.md, compare_overlay.png)")
     return 0
 
 
@@ -162,9 +180,22 @@ def build_parser() -> argparse.ArgumentParser:
     emu.add_argument("--max-step", type=float, default=0.1,
                      help="largest accepted target change per command [rad]")
     emu.add_argument("--duration", type=float, default=None, help="stop after [s] wall time")
+    emu.add_argument("--lockstep", action="store_true",
+                     help="test mode: one tick per command while commanded (not real time)")
     emu.add_argument("--set", action="append", metavar="KEY=VALUE",
                      help="override a scenario value (sim.* noise, scene_params, pushes)")
     emu.set_defaults(func=_cmd_robot_emulator)
+
+    cmp_ = sub.add_parser("compare", help="run the tactile / region-update ablation of a "
+                          "scenario and write a table and an overlay plot")
+    cmp_.add_argument("scenario", help="scenario name (see `mcc-drake list`) or YAML file")
+    cmp_.add_argument("--set", action="append", metavar="KEY=VALUE",
+                      help="override a scenario value in every variant")
+    cmp_.add_argument("--all", action="store_true",
+                      help="add the fourth combination (region update without tactile feedback)")
+    cmp_.add_argument("--out", default=None, help="output folder (default runs/compare-SCENARIO)")
+    cmp_.add_argument("--quiet", action="store_true", help="no progress lines")
+    cmp_.set_defaults(func=_cmd_compare)
 
     lst = sub.add_parser("list", help="list the scenarios")
     lst.set_defaults(func=_cmd_list)

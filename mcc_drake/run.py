@@ -371,12 +371,14 @@ def run_hardware(
     interface = diagram.robot
     try:
         simulator.Initialize()  # waits for the robot's first state (connect_timeout)
-        wall1 = time.perf_counter()
+        wall1 = wall_prev = time.perf_counter()
         for k in range(steps + 1):
             t = k * period
             if k > 0:
                 simulator.AdvanceTo(t)
-            late += int(time.perf_counter() - wall1 > t + period)
+            now = time.perf_counter()  # a tick that took over a period (+1 ms) missed it
+            late += int(k > 0 and now - wall_prev > period + 1e-3)
+            wall_prev = now
             recorder.sample(np.zeros(3))
             p_WB, R_WB = recorder.estimated_base()
             reason = fall_reason(scenario.fall, R_WB, p_WB, set(), set())

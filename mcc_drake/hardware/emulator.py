@@ -56,6 +56,10 @@ class EmulatorConfig:
     duration: float = math.inf
     # Send the simulator's base pose in the state's debug field.
     publish_debug_pose: bool = True
+    # Test mode, not real time: while commands arrive, advance one tick per command and
+    # publish at once (the robot keeps pace with a controller slower than real time, e.g. on
+    # a loaded CI machine); when commands stop for hold_timeout, step in real time again.
+    lockstep: bool = False
 
     def __post_init__(self) -> None:
         for name in ("state_rate", "hold_timeout", "max_step", "duration"):
@@ -227,11 +231,36 @@ class RobotEmulator:
     def step(self, now: float) -> None:
         """One robot tick at wall time `now`: commands, timeouts, physics."""
         self._handle_commands(now)
+        self._advance(now)
+
+    def _advance(self, now: float) -> None:
         target = self.controller.tick(now, self._measured("joint_positions"),
                                       self._measured("joint_velocities"))
         self._command_input.GetMutableData().set_value(target)
         self._sim.AdvanceTo(self._context.get_time() + self.period)
         self.stats["ticks"] += 1
+
+    def _report(self, reported: int) -> int:
+        """Print the mode changes after the first `reported` ones; returns the new count."""
+        for t, mode, reason in self.controller.events[reported:]:
+            base = self._measured("true_base_pose")
+            self._event(event="mode", t=round(t, 4), mode=mode, reason=reason,
+                        base_height=round(float(base[2]), 4))
+        return len(self.controller.events)
+
+    def _lockstep_tick(self, now: float) -> str:
+        """Lockstep mode: "tick" (a new command: one tick, published at once), "wait"
+        (commanded, nothing new yet) or "realtime" (no controller, or commands stopped)."""
+        seq = self.controller.last_seq
+        self._handle_commands(now)
+        if self.controller.last_seq != seq:
+            self._advance(now)
+            self.transport.send(protocol.encode_state(self.layout, self._state(now)))
+            return "tick"
+        if now - self.controller.last_command_time <= self.config.hold_timeout:
+            time.sleep(0.0002)
+            return "wait"
+        return "realtime"
 
     def run(self) -> dict:
         """The real-time loop until config.duration or KeyboardInterrupt; returns stats."""
@@ -245,12 +274,15 @@ class RobotEmulator:
         try:
             while time.monotonic() - t0 < cfg.duration:
                 start = time.monotonic()
+                if cfg.lockstep:
+                    kind = self._lockstep_tick(start - t0)
+                    if kind == "tick":
+                        deadline = time.monotonic()
+                        reported = self._report(reported)
+                    if kind != "realtime":
+                        continue
                 self.step(start - t0)
-                for t, mode, reason in self.controller.events[reported:]:
-                    base = self._measured("true_base_pose")
-                    self._event(event="mode", t=round(t, 4), mode=mode, reason=reason,
-                                base_height=round(float(base[2]), 4))
-                reported = len(self.controller.events)
+                reported = self._report(reported)
                 self.stats["tick_compute_max_s"] = max(self.stats["tick_compute_max_s"],
                                                        time.monotonic() - start)
                 deadline += period

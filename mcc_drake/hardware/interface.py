@@ -84,6 +84,9 @@ class HardwareInterfaceConfig:
     damp_timeout: float = 1.0
     # Time to wait for the first state before the run starts [s], > 0.
     connect_timeout: float = 10.0
+    # At each receive, wait up to this long for the state acknowledging the last command
+    # [s], >= 0 (0: never wait). For a robot in lockstep (the emulator's test mode).
+    sync_timeout: float = 0.0
     # Largest change of a joint target between two commands [rad], > 0.
     max_step: float = 0.05
     # Targets are clipped to the joint limits shrunk by this margin [rad], >= 0.
@@ -97,11 +100,12 @@ class HardwareInterfaceConfig:
             "stale_timeout": self.stale_timeout > 0,
             "damp_timeout": self.damp_timeout > self.stale_timeout,
             "connect_timeout": self.connect_timeout > 0,
+            "sync_timeout": self.sync_timeout >= 0,
             "max_step": self.max_step > 0,
             "joint_limit_margin": self.joint_limit_margin >= 0,
         }
         ranges = {"send_delay": "in (0, control_period)", "damp_timeout": "> stale_timeout",
-                  "joint_limit_margin": ">= 0"}
+                  "joint_limit_margin": ">= 0", "sync_timeout": ">= 0"}
         for name, ok in checks.items():
             if not ok:
                 raise ConfigError(f"HardwareInterfaceConfig.{name} = {getattr(self, name)}: "
@@ -260,6 +264,11 @@ class RobotHardwareInterface(LeafSystem):
     def _receive(self, context, state) -> None:
         link = self._mutable_copy(context)
         self._accept_packets(link)
+        deadline = time.monotonic() + self.config.sync_timeout
+        while (link.state is not None and link.state.last_command_seq != link.command_seq
+               and time.monotonic() < deadline):
+            time.sleep(0.0001)
+            self._accept_packets(link)
         state.get_mutable_abstract_state(self._link_index).set_value(link)
 
     def _connect(self, context, state) -> None:

@@ -1,0 +1,200 @@
+"""The robot emulator: its low-level command logic (limits, step, timeouts, damping latch,
+gains), and (slow) the two-process loop: the controller balances the emulated robot over UDP
+for 3 s real time, then commands stopping make the robot hold, then damp."""
+
+import json
+import math
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from mcc_drake.analysis.log_format import load_log
+from mcc_drake.hardware.emulator import EmulatorConfig, LowLevelController
+from mcc_drake.hardware.protocol import JointCommand, Mode
+from mcc_drake.models import jvrc1
+
+Q0 = jvrc1.initial_joint_vector()
+LIMITS = jvrc1.joint_limits()
+LOWER = np.array([LIMITS[n][0] for n in jvrc1.JOINT_NAMES])
+UPPER = np.array([LIMITS[n][1] for n in jvrc1.JOINT_NAMES])
+KP = np.full(32, 100.0)
+KD = np.full(32, 2.0)
+
+
+def _llc(**kw) -> LowLevelController:
+    return LowLevelController(LOWER, UPPER, Q0.copy(), KP, KD, **kw)
+
+
+def _cmd(seq, q, mode=Mode.RUN, **kw) -> JointCommand:
+    return JointCommand(seq=seq, state_seq=0, t_controller=0.0, mode=mode, q_target=q, **kw)
+
+
+def test_run_within_limits_and_step_is_applied():
+    c = _llc(max_step=0.1)
+    q = Q0 + 0.05
+    assert c.on_command(_cmd(1, q), 0.0, Q0)
+    assert c.mode == Mode.RUN
+    np.testing.assert_array_equal(c.tick(0.001, Q0, np.zeros(32)), q)
+
+
+@pytest.mark.parametrize("edit, reason", [
+    (lambda q: q.__setitem__(3, UPPER[3] + 0.01) or q, "joint limit"),
+    (lambda q: q.__setitem__(0, q[0] + 0.2) or q, "step"),
+])
+def test_unsafe_commands_are_rejected_and_the_robot_holds(edit, reason):
+    c = _llc(max_step=0.1)
+    assert c.on_command(_cmd(1, Q0 + 0.01), 0.0, Q0)
+    assert not c.on_command(_cmd(2, edit(Q0 + 0.01)), 0.005, Q0)
+    assert c.mode == Mode.HOLD and c.rejected == 1 and c.reject_reasons == {reason: 1}
+    np.testing.assert_array_equal(c.tick(0.006, Q0, np.zeros(32)), Q0 + 0.01)
+    assert c.on_command(_cmd(3, Q0 + 0.02), 0.01, Q0)  # a valid command resumes
+    assert c.mode == Mode.RUN
+
+
+def test_silence_holds_then_damps_and_damping_latches():
+    c = _llc(hold_timeout=0.05, damp_timeout=1.0)
+    c.tick(10.0, Q0, np.zeros(32))
+    assert c.mode == Mode.HOLD  # no controller yet: stand, never damp
+    c.on_command(_cmd(1, Q0), 10.0, Q0)
+    c.tick(10.04, Q0, np.zeros(32))
+    assert c.mode == Mode.RUN
+    c.tick(10.06, Q0, np.zeros(32))
+    assert c.mode == Mode.HOLD
+    q_sag = Q0 - 0.2
+    np.testing.assert_array_equal(c.tick(10.5, q_sag, np.zeros(32)), Q0)  # holds the target
+    np.testing.assert_array_equal(c.tick(11.01, q_sag, np.ones(32)), q_sag)  # no stiffness
+    assert c.mode == Mode.DAMP
+    assert [m for _, m, _ in c.events] == ["RUN", "HOLD", "DAMP"]
+    assert not c.on_command(_cmd(2, q_sag), 11.02, q_sag)  # RUN refused while damping
+    assert c.on_command(_cmd(3, q_sag, Mode.HOLD), 11.03, q_sag)  # HOLD re-arms ...
+    np.testing.assert_array_equal(c.tick(11.04, q_sag, np.zeros(32)), q_sag)  # ... in place
+    assert c.on_command(_cmd(4, q_sag + 0.05), 11.05, q_sag)
+    assert c.mode == Mode.RUN
+
+
+def test_duplicates_are_ignored_and_gains_are_emulated():
+    c = _llc()
+    assert c.on_command(_cmd(5, Q0), 0.0, Q0)
+    assert not c.on_command(_cmd(5, Q0 + 0.05), 0.001, Q0)
+    assert not c.on_command(_cmd(4, Q0 + 0.05), 0.002, Q0)
+    assert c.rejected == 0
+    kp_c, kd_c = np.full(32, 50.0), np.full(32, 5.0)
+    q_c = Q0 + 0.05
+    assert c.on_command(_cmd(6, q_c, kp=kp_c, kd=kd_c), 0.003, Q0)
+    q, qd = Q0 + 0.01, np.full(32, 0.3)
+    q_t = c.tick(0.004, q, qd)
+    np.testing.assert_allclose(KP * (q_t - q) - KD * qd, kp_c * (q_c - q) - kd_c * qd)
+
+
+def test_config_is_validated():
+    with pytest.raises(Exception, match="damp_timeout"):
+        EmulatorConfig(hold_timeout=1.0, damp_timeout=0.5)
+
+
+# ---- two processes ---------------------------------------------------------------------
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class _Emulator:
+    def __init__(self, port: int, *extra: str):
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "mcc_drake.cli", "robot-emulator", "--scenario",
+             "knee-contact", "--port", str(port), "--duration", "120", *extra],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self.events: list[dict] = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self):
+        for line in self.proc.stdout:
+            if line.startswith("{"):
+                self.events.append(json.loads(line))
+
+    def wait_for(self, event: str, timeout: float, since: int = 0, **match) -> dict:
+        """The first `event` with these fields among events[since:]."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            for e in self.events[since:]:
+                if e["event"] == event and all(e.get(k) == v for k, v in match.items()):
+                    return e
+            if self.proc.poll() is not None:
+                break
+            time.sleep(0.02)
+        raise AssertionError(f"no {event} {match} from the emulator: {self.events} "
+                             f"{self.proc.stderr.read() if self.proc.poll() is not None else ''}")
+
+    def stop(self) -> dict:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+        try:
+            self.proc.wait(10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+        self._reader.join(2)
+        return next((e for e in self.events if e["event"] == "stopped"), {})
+
+
+@pytest.mark.slow
+def test_controller_balances_the_emulated_robot_then_silence_holds_and_damps(tmp_path):
+    from pydrake.systems.analysis import Simulator
+
+    from mcc_drake.hardware.interface import HardwareInterfaceConfig, RobotHardwareInterface
+    from mcc_drake.run import run_hardware
+    from mcc_drake.scenario import load_scenario
+
+    port = _free_port()
+    emulator = _Emulator(port, "--lockstep")
+    try:
+        ready = emulator.wait_for("ready", 60)
+        assert ready["state_bytes"] == 1460 and ready["command_bytes"] == 804
+        # Lockstep keeps the physics in step with a controller slower than real time (a
+        # loaded 2-core CI machine); the link, the protocol and the processes are the real ones.
+        result = run_hardware(
+            load_scenario("knee-contact", ["duration=3.0"]), f"udp://127.0.0.1:{port}",
+            tmp_path / "hw", record_html=False,
+            interface_config=HardwareInterfaceConfig(sync_timeout=0.05))
+        out = result.out_dir
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["backend"] == "hardware" and summary["completed"]
+        hw = summary["hardware"]
+        assert hw["packets_rejected"] == 0 and hw["robot_commands_rejected"] == 0
+        assert hw["states_received"] > 300
+        log = load_log(out / "log.npz")
+        # The emulator's true base pose (debug field): upright at standing height throughout.
+        assert np.all(np.isfinite(log["base_position"]))
+        assert log["base_position"][:, 2].min() > 0.75
+        assert np.abs(log["base_rpy"][:, :2]).max() < math.radians(10)
+        assert np.all(np.isnan(log["com_true"]))
+        emulator.wait_for("mode", 5, mode="HOLD", reason="HOLD commanded")
+
+        # A controller that stops without a word: the robot holds, then damps.
+        since = len(emulator.events)
+        interface = RobotHardwareInterface(HardwareInterfaceConfig(
+            robot_address=f"udp://127.0.0.1:{port}"))
+        context = interface.CreateDefaultContext()
+        interface.joint_position_command_port.FixValue(context, Q0)
+        simulator = Simulator(interface, context)
+        simulator.set_target_realtime_rate(1.0)
+        simulator.Initialize()
+        simulator.AdvanceTo(0.3)
+        interface.close()
+        t_stop = time.monotonic()
+        emulator.wait_for("mode", 3, since, mode="DAMP")
+        modes = [e for e in emulator.events[since:] if e["event"] == "mode"]
+        assert [e["mode"] for e in modes[-3:]] == ["RUN", "HOLD", "DAMP"]
+        hold, damp = modes[-2], modes[-1]
+        assert hold["reason"].startswith("no command for")
+        assert 0.9 < damp["t"] - hold["t"] < 1.1
+        assert time.monotonic() - t_stop < 2.5
+    finally:
+        stats = emulator.stop()
+    assert stats.get("rejected") == 0, stats

@@ -1,0 +1,192 @@
+"""RobotHardwareInterface against a fake robot thread on loopback: the newest state on the
+ports, commands sent and made safe, malformed / old / foreign packets counted and dropped,
+stale state -> HOLD then DAMP, and a clear error when no robot answers."""
+
+import threading
+import time
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from mcc_drake.errors import ProtocolError
+from mcc_drake.hardware import protocol
+from mcc_drake.hardware.interface import (
+    STATUS_INDEX,
+    HardwareInterfaceConfig,
+    RobotHardwareInterface,
+)
+from mcc_drake.hardware.protocol import Mode, ProtocolLayout, RobotState
+from mcc_drake.hardware.transport import UdpTransport
+from mcc_drake.models import jvrc1
+
+LAYOUT = ProtocolLayout.default()
+Q0 = jvrc1.initial_joint_vector()
+
+
+class FakeRobot(threading.Thread):
+    """Publishes a state every 5 ms to whoever commands it; records the commands."""
+
+    def __init__(self):
+        super().__init__(daemon=True)
+        self.transport = UdpTransport()
+        self.commands: list[protocol.JointCommand] = []
+        self.publishing = threading.Event()
+        self.publishing.set()
+        self.stop = threading.Event()
+        self.extra: list[bytes] = []  # raw datagrams to send once (garbage, duplicates)
+        self.seq = 0
+        self.q = Q0 + 0.01
+
+    @property
+    def address(self) -> str:
+        return f"udp://127.0.0.1:{self.transport.local_address[1]}"
+
+    def state(self) -> bytes:
+        self.seq += 1
+        last = self.commands[-1].seq if self.commands else 0
+        s = RobotState(seq=self.seq, t_robot=0.005 * self.seq, joint_positions=self.q,
+                       joint_velocities=np.zeros(32), imu=np.r_[1, 0, 0, 0, 0, 0, 0, 0, 0, 9.81],
+                       foot_wrenches=np.r_[0, 0, 0, 0, 0, 300.0, 0, 0, 0, 0, 0, 300.0],
+                       tactile={n: np.full(c, 0.5) for n, c in LAYOUT.sheet_cells.items()},
+                       robot_mode=Mode.RUN, last_command_seq=last, command_age=0.001)
+        return protocol.encode_state(LAYOUT, s)
+
+    def run(self):
+        while not self.stop.is_set():
+            for data, source in self.transport.receive_from():
+                self.commands.append(protocol.decode_command(LAYOUT, data))
+                self.transport.set_peer(source)
+            while self.extra:
+                self.transport.send(self.extra.pop(0))
+            if self.publishing.is_set():
+                self.transport.send(self.state())
+            time.sleep(0.005)
+        self.transport.close()
+
+
+@pytest.fixture
+def robot():
+    r = FakeRobot()
+    r.start()
+    yield r
+    r.stop.set()
+    r.join(1.0)
+
+
+def _loop(address, **config):
+    interface = RobotHardwareInterface(HardwareInterfaceConfig(robot_address=address,
+                                                               **config))
+    context = interface.CreateDefaultContext()
+    command = interface.joint_position_command_port.FixValue(context, Q0)
+    simulator = Simulator(interface, context)
+    simulator.set_target_realtime_rate(1.0)
+    return interface, context, command, simulator
+
+
+def _status(interface, context):
+    s = interface.GetOutputPort("hardware_status").Eval(context)
+    return {name: s[i] for name, i in STATUS_INDEX.items()}
+
+
+def test_newest_state_on_the_ports_and_commands_sent(robot):
+    interface, context, _, simulator = _loop(robot.address)
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(0.3)
+        np.testing.assert_allclose(interface.GetOutputPort("joint_positions").Eval(context),
+                                   robot.q)
+        assert interface.GetOutputPort("foot_wrenches").Eval(context)[5] == 300.0
+        assert interface.GetOutputPort("tactile_left_knee").Eval(context).shape == (36,)
+        assert np.all(np.isnan(interface.GetOutputPort("debug_base_pose").Eval(context)))
+        st = _status(interface, context)
+        assert st["stale"] == 0 and st["mode_sent"] == Mode.RUN
+        assert st["states_received"] >= 30 and st["packets_rejected"] == 0
+        assert 0.0 <= st["round_trip_s"] < 0.02
+        run = [c for c in robot.commands if c.mode == Mode.RUN]
+        assert len(run) >= 40
+        np.testing.assert_allclose(run[-1].q_target, Q0)
+        assert run[-1].state_seq > 0
+        seqs = [c.seq for c in robot.commands]
+        assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+    finally:
+        interface.close()
+
+
+def test_bad_packets_are_counted_and_dropped(robot):
+    interface, context, _, simulator = _loop(robot.address)
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(0.1)
+        older, good = robot.state(), robot.state()
+        # Two malformed, then a duplicate and an older (reordered) packet.
+        robot.extra += [b"garbage", good[:-1] + bytes([good[-1] ^ 1]), good, good, older]
+        with UdpTransport(peer=interface.transport.local_address) as intruder:
+            intruder.send(robot.state())
+        simulator.AdvanceTo(0.3)
+        st = _status(interface, context)
+        assert st["packets_rejected"] == 2
+        assert st["packets_out_of_order"] >= 2
+        assert st["packets_wrong_source"] == 1
+        assert st["stale"] == 0
+    finally:
+        interface.close()
+
+
+def test_unsafe_commands_are_made_safe(robot):
+    interface, context, command, simulator = _loop(robot.address, max_step=0.05)
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(0.05)
+        bad = Q0.copy()
+        bad[0], bad[3], bad[4] = np.nan, 10.0, Q0[4] + 0.3  # NaN, beyond limit, big step
+        command.GetMutableData().set_value(bad)
+        simulator.AdvanceTo(0.4)
+        sent = [c.q_target for c in robot.commands if c.mode == Mode.RUN]
+        lower, upper = interface._q_lower, interface._q_upper
+        for q, q_next in zip(sent, sent[1:], strict=False):
+            assert np.all(np.isfinite(q_next))
+            assert np.all((q_next >= lower) & (q_next <= upper))
+            assert np.max(np.abs(q_next - q)) <= 0.05 + 1e-12
+        assert sent[-1][4] == pytest.approx(Q0[4] + 0.3)  # reached, rate limited
+        assert sent[-1][3] == pytest.approx(upper[3])
+        assert _status(interface, context)["commands_sanitized"] > 0
+    finally:
+        interface.close()
+
+
+def test_stale_state_holds_then_damps_then_resumes(robot):
+    interface, context, _, simulator = _loop(robot.address, stale_timeout=0.03,
+                                             damp_timeout=0.2)
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(0.1)
+        robot.publishing.clear()
+        t_stop = time.monotonic()
+        simulator.AdvanceTo(0.5)
+        modes = [(c.mode, c.t_controller - t_stop) for c in robot.commands]
+        hold = next(t for m, t in modes if t > 0 and m == Mode.HOLD)
+        damp = next(t for m, t in modes if t > 0 and m == Mode.DAMP)
+        assert 0.02 < hold < 0.06 and 0.18 < damp < 0.25
+        st = _status(interface, context)
+        assert st["stale"] == 1 and st["mode_sent"] == Mode.DAMP and st["stale_events"] == 1
+        robot.publishing.set()
+        simulator.AdvanceTo(0.7)
+        assert robot.commands[-1].mode == Mode.RUN
+        # Motion resumes from the measured posture, rate limited towards the command.
+        first_run = next(c for c in robot.commands if c.mode == Mode.RUN
+                         and c.t_controller - t_stop > 0.3)
+        assert np.max(np.abs(first_run.q_target - robot.q)) <= 0.05 + 1e-9
+    finally:
+        interface.close()
+
+
+def test_no_robot_is_a_clear_error():
+    with UdpTransport() as silent:
+        address = f"udp://127.0.0.1:{silent.local_address[1]}"
+        interface, _, _, simulator = _loop(address, connect_timeout=0.2)
+        try:
+            with pytest.raises(ProtocolError, match="no valid state from the robot at"):
+                simulator.Initialize()
+        finally:
+            interface.close()

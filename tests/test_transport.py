@@ -1,0 +1,73 @@
+"""UDP transport on loopback: delivery, latest-wins draining, source filtering, no blocking."""
+
+import time
+
+import pytest
+
+from mcc_drake.errors import ConfigError
+from mcc_drake.hardware.transport import UdpTransport, parse_udp_address
+
+
+def _wait(transport, n=1, timeout=1.0):
+    got, deadline = [], time.monotonic() + timeout
+    while len(got) < n and time.monotonic() < deadline:
+        got += transport.receive_all()
+        time.sleep(0.001)
+    return got
+
+
+def test_parse_udp_address():
+    assert parse_udp_address("udp://127.0.0.1:15000") == ("127.0.0.1", 15000)
+    assert parse_udp_address("localhost:9") == ("localhost", 9)
+    for bad in ("tcp://1.2.3.4:5", "udp://127.0.0.1", "udp://127.0.0.1:0", "udp://:80",
+                "udp://h:99999"):
+        with pytest.raises(ConfigError, match="hardware address"):
+            parse_udp_address(bad)
+
+
+def test_round_trip_and_drain_in_order():
+    with UdpTransport() as a, UdpTransport() as b:
+        a.set_peer(b.local_address)
+        b.set_peer(a.local_address)
+        assert a.local_address[0] == "127.0.0.1"  # loopback by default
+        for i in range(5):
+            assert a.send(bytes([i]) * 10)
+        got = _wait(b, 5)
+        assert got == [bytes([i]) * 10 for i in range(5)]
+        assert b.stats.received == 5 and a.stats.sent == 5
+        assert b.receive_all() == []  # never blocks when empty
+
+
+def test_packets_from_another_source_are_ignored():
+    with UdpTransport() as robot, UdpTransport() as intruder, UdpTransport(
+            accept_from=("127.0.0.1", 1)) as probe:
+        with UdpTransport(peer=robot.local_address, accept_from=robot.local_address) as ctrl:
+            robot.set_peer(ctrl.local_address)
+            intruder.set_peer(ctrl.local_address)
+            intruder.send(b"evil")
+            robot.send(b"good")
+            intruder.send(b"evil2")
+            time.sleep(0.05)
+            assert ctrl.receive_all() == [b"good"]
+            assert ctrl.stats.wrong_source == 2
+        assert not probe.accepts(robot.local_address)
+        assert UdpTransport.accepts(probe, ("127.0.0.1", 1))
+
+
+def test_send_without_peer_or_listener_does_not_raise():
+    with UdpTransport() as a:
+        assert not a.send(b"x")  # no peer
+        with UdpTransport() as gone:
+            port = gone.local_address
+        a.set_peer(port)
+        for _ in range(3):
+            a.send(b"x")  # port unreachable: counted, never raised
+            time.sleep(0.01)
+            a.receive_all()
+        assert a.stats.sent + a.stats.send_errors >= 3
+
+
+def test_bind_failure_is_a_config_error():
+    with UdpTransport() as a:
+        with pytest.raises(ConfigError, match="cannot bind"):
+            UdpTransport(a.local_address)
