@@ -32,6 +32,7 @@ class RobotReadout(LeafSystem):
         super().__init__()
         self._tactile, self._period, self._seed = tactile, period, seed
         self._q_std, self._v_std = joint_position_noise_std, joint_velocity_noise_std
+        self._initial = None
         self._init_index(plant, scene_graph, robot)
         self.state_input = self.DeclareVectorInputPort(
             "robot_state", plant.num_multibody_states(robot))
@@ -141,9 +142,28 @@ class RobotReadout(LeafSystem):
                 out.append((bA, -f_B, np.asarray(info.contact_point())))
         return out
 
+    def set_initial_contacts(self, summary: dict) -> None:
+        """The contact read-outs at t = 0 (the plant's sampled contact results are empty
+        before its first step): DrakeRobot stores those of the last settling step here."""
+        self._initial = {k: v for k, v in summary.items() if k != "raw"}
+
     def _calc_summary(self, context, out) -> None:
-        poses = self.body_poses_input.Eval(context)
         results = self.contact_results_input.Eval(context)
+        if (self._initial is not None and context.get_time() == 0.0
+                and results.num_hydroelastic_contacts() + results.num_point_pair_contacts() == 0):
+            summary = dict(self._initial)
+        else:
+            summary = self._contact_summary(context, results)
+        summary["raw"] = self._tactile.raw_intensities(summary["true_tactile_forces"],
+                                                       self._rng(context, 3))
+        out.set_value(summary)
+
+    def summary(self, context) -> dict:
+        """The contact read-outs of this system's `context` (foot_wrenches, true_*)."""
+        return self._summary.Eval(context)
+
+    def _contact_summary(self, context, results) -> dict:
+        poses = self.body_poses_input.Eval(context)
         contacts = self._wrenches_on_robot(results)
         wrenches, bodies = {}, set()
         for body, F_W, p_W in contacts:
@@ -163,11 +183,10 @@ class RobotReadout(LeafSystem):
             foot[6 * side + 3:6 * side + 6] = R.T @ F[3:]
         forces = self._tactile.cell_forces(results, self.body_of_geometry,
                                            lambda b: poses[b])
-        out.set_value({
+        return {
             "foot_wrenches": foot,
             "true_contact_wrenches": wrenches,
             "true_contact_bodies": tuple(sorted(bodies)),
             "true_tactile_forces": forces,
-            "raw": self._tactile.raw_intensities(forces, self._rng(context, 3)),
-        })
+        }
 

@@ -29,6 +29,12 @@ Timing, the same instants as MujocoRobot:
   update at t_k applies it to its 5 substeps.
 - IMU: mean gyro and specific force over the samples at t_k - 4 h .. t_k (MujocoRobot: the
   five states of the period ending at its measurement).
+- Contact read-outs (foot F/T, tactile, true contact wrenches) use the plant's sampled
+  contact results (`use_sampled_output_ports`): the forces of the last step of the period,
+  the one that ended at t_k, as MujocoRobot's end-of-period mj_forward. (A sample at t_k is
+  in phase with the command changes, so it is not the period mean: standing, the feet read
+  +1.5 % of the weight; the first step after a command change would read -2.3 %.) At t = 0
+  they are those of the last settling step.
 Before t = 0 the robot settles for `settle_time` with the servos holding the posture; the
 settled positions become the plant's default positions (velocities restart at zero).
 """
@@ -190,7 +196,7 @@ class DrakeRobot(Diagram):
         plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(
             time_step=cfg.time_step, contact_model="hydroelastic_with_fallback",
             discrete_contact_approximation="sap", contact_surface_representation="polygon",
-            use_sampled_output_ports=False), builder)
+            use_sampled_output_ports=True), builder)
         robot = add_jvrc1(plant, scene_graph)
         for name in jvrc1.JOINT_NAMES:
             plant.GetJointActuatorByName(name, robot).set_effort_limit(np.inf)
@@ -226,7 +232,7 @@ class DrakeRobot(Diagram):
                         imu.body_velocities_input)
         self.tactile = DrakeTactile(plant, sheets, robot_bodies=set(plant.GetBodyIndices(robot)),
                                     config=cfg.tactile)
-        readout = builder.AddNamedSystem("readout", RobotReadout(
+        self._readout = readout = builder.AddNamedSystem("readout", RobotReadout(
             plant, self.scene_graph, robot, self.tactile, period=cfg.control_period,
             seed=cfg.seed, joint_position_noise_std=cfg.joint_position_noise_std,
             joint_velocity_noise_std=cfg.joint_velocity_noise_std))
@@ -260,3 +266,5 @@ class DrakeRobot(Diagram):
         simulator.AdvanceTo(self.config.settle_time)
         plant_context = self.plant.GetMyContextFromRoot(context)
         self.plant.SetDefaultPositions(self.plant.GetPositions(plant_context))
+        self._readout.set_initial_contacts(
+            self._readout.summary(self._readout.GetMyContextFromRoot(context)))

@@ -1,0 +1,59 @@
+"""Closed loop of the controller on the Drake backend (DrakeRobot + MakeControllerDiagram).
+
+Physical claims: the unchanged controller keeps JVRC1 standing through the first 2 s of the
+knee scenario (settling, controller start, the start of the CoM shift to the right foot);
+the whole knee scenario completes on Drake with the robot on its right foot and left knee
+(slow).
+"""
+
+import numpy as np
+import pytest
+
+from mcc_drake.diagrams.simulation import MakeDrakeSimDiagram
+from mcc_drake.run import run_scenario
+from mcc_drake.scenario import load_scenario
+
+WEIGHT = 62.4 * 9.81
+
+
+def _run(*overrides):
+    scenario = load_scenario("knee-contact", ["sim.backend=drake", *overrides])
+    return run_scenario(scenario, None, record_html=False, plots=False)
+
+
+def test_drake_sim_diagram_has_the_closed_loop_ports():
+    diagram = MakeDrakeSimDiagram(load_scenario("knee-contact", ["sim.backend=drake"]))
+    for name in ("true_base_pose", "true_contact_wrenches", "joint_position_command",
+                 "controller_measured_wrench_left_knee", "controller_cell_forces_left_knee"):
+        assert diagram.HasOutputPort(name), name
+    assert diagram.robot.get_name() == "drake_robot"
+
+
+def test_two_seconds_of_the_knee_scenario_on_drake_do_not_fall():
+    result = _run("duration=2.0")
+    s, log = result.summary, result.log
+    assert not s["fell"], s["fall_reason"]
+    assert s["completed"] and s["backend"] == "drake"
+    assert np.all(np.abs(log["base_rpy"][:, :2]) < 0.05)
+    # the feet carry the robot on average (the weight shift accelerates the CoM vertically,
+    # on MuJoCo as well), and at 2 s the weight is moving onto the right foot
+    fz = log["foot_wrenches"][:, [5, 11]]
+    assert abs(fz.sum(axis=1).mean() - WEIGHT) < 0.03 * WEIGHT
+    assert fz.sum(axis=1).min() > 0.4 * WEIGHT
+    assert fz[-1, 1] > fz[-1, 0] + 100.0
+    assert np.max(np.abs(log["com_true"][:, :2] - log["com_desired"][:, :2])) < 0.03
+
+
+@pytest.mark.slow
+def test_knee_scenario_completes_on_drake_on_right_foot_and_left_knee():
+    result = _run()
+    s, log = result.summary, result.log
+    assert not s["fell"], s["fall_reason"]
+    assert s["completed"]
+    end = log["t"] >= log["t"][-1] - 1.0
+    knee_force = -log["wrench_measured_left_knee"][end, 5]
+    foot_force = -log["wrench_measured_right_foot"][end, 5]
+    assert knee_force.min() > 50.0 and foot_force.min() > 150.0
+    assert abs(np.mean(knee_force + foot_force) - WEIGHT) < 60.0
+    assert not log["active_left_foot"][end].any()
+    assert np.all(np.abs(log["base_rpy"][end, :2]) < 0.1)
