@@ -88,7 +88,8 @@ class _Recorder:
             "true_contact_wrenches",
             "joint_position_command", "controller_desired_centroidal_state",
             "controller_estimated_centroidal_state", "controller_desired_contact_wrenches",
-            "controller_regions_used", "controller_contact_plan", "true_contact_bodies",
+            "controller_regions_used", "controller_contact_plan",
+            "controller_planned_contact_plan", "true_contact_bodies",
             "hardware_status", "debug_base_pose") if diagram.HasOutputPort(name)}
         estimator = diagram.controller.parts.estimator
         self._estimated_q = (estimator.GetOutputPort("estimated_configuration"),
@@ -147,6 +148,8 @@ class _Recorder:
         desired = self.eval("controller_desired_contact_wrenches")
         weights = {c.limb: c for c in plan.contacts}
         regions = self.eval("controller_regions_used")
+        # The motion's own polygons, before the tactile region update rewrote the plan.
+        planned_by_limb = {c.limb: c for c in self.eval("controller_planned_contact_plan").contacts}
         for limb in self.limbs:
             contact = weights.get(limb)
             active = contact is not None and contact.weight > 0.0
@@ -157,7 +160,7 @@ class _Recorder:
             self._add(f"wrench_desired_{limb}", desired.get(limb, np.zeros(6)))
             cop = cop_from_wrench(np.asarray(w_meas)) if active else None
             self._add(f"cop_{limb}", cop if cop is not None else [np.nan, np.nan])
-            planned = _planned_region_C(contact)
+            planned = _planned_region_C(planned_by_limb.get(limb))
             self._add(f"region_planned_{limb}", planned)
             if limb in self._region_limbs:
                 i = self._region_limbs.index(limb)

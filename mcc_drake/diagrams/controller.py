@@ -6,7 +6,7 @@ connects to MujocoRobot, DrakeRobot or the hardware interface:
 - output `joint_position_command`, plus, for logging and plots, `contact_plan`,
   `desired_centroidal_state`, `estimated_centroidal_state`, `desired_contact_wrenches`,
   `measured_wrench_<limb>`, `cell_forces_<sheet>`, `regions_used`, `compliance_poses`,
-  `mpc_info`, `ik_info`, `estimator_status`.
+  `mpc_info`, `ik_info`, `estimator_status`, `planned_contact_plan` (before the region update).
 """
 
 import dataclasses
@@ -148,6 +148,7 @@ def MakeControllerDiagram(
     # Robot-side output and the signals a run logs.
     builder.ExportOutput(ik.GetOutputPort("joint_position_command"), "joint_position_command")
     builder.ExportOutput(plan, "contact_plan")
+    builder.ExportOutput(sequence.contact_plan_output, "planned_contact_plan")
     builder.ExportOutput(desired_state, "desired_centroidal_state")
     builder.ExportOutput(estimator.GetOutputPort("estimated_centroidal_state"),
                          "estimated_centroidal_state")
