@@ -27,8 +27,9 @@ Timing, the same instants as MujocoRobot:
 - CommandHold samples the command at t_k + period - time_step, so the plant steps t_k ..
   t_k + period - time_step all use the command the controller had at t_k, as MujocoRobot's
   update at t_k applies it to its 5 substeps.
-- IMU: mean gyro and specific force over the samples at t_k - 4 h .. t_k (MujocoRobot: the
-  five states of the period ending at its measurement).
+- IMU: mean gyro and specific force of the period [t_k - T, t_k] from the IMU frame's
+  rotation and velocity change over it (a delta-angle / delta-velocity IMU); MujocoRobot
+  averages the five 1 ms samples of that period (see PeriodMeanImu).
 - Contact read-outs (foot F/T, tactile, true contact wrenches) use the plant's sampled
   contact results (`use_sampled_output_ports`): the forces of the last step of the period,
   the one that ended at t_k, as MujocoRobot's end-of-period mj_forward. (A sample at t_k is
@@ -224,12 +225,10 @@ class DrakeRobot(Diagram):
         bias_rng = np.random.default_rng([cfg.seed, 0x6B1A5])
         gyro_bias = np.asarray(cfg.gyro_bias, float) + bias_rng.normal(0.0, cfg.gyro_bias_std, 3)
         imu = builder.AddNamedSystem("imu", PeriodMeanImu(
-            plant, time_step=cfg.time_step, period=cfg.control_period, samples=cfg.substeps,
-            seed=cfg.seed, gyro_bias=gyro_bias, gyro_noise_std=cfg.gyro_noise_std,
+            plant, robot, period=cfg.control_period, seed=cfg.seed, gyro_bias=gyro_bias,
+            gyro_noise_std=cfg.gyro_noise_std,
             accel_noise_std=cfg.accel_noise_std))
-        builder.Connect(plant.get_body_poses_output_port(), imu.body_poses_input)
-        builder.Connect(plant.get_body_spatial_velocities_output_port(),
-                        imu.body_velocities_input)
+        builder.Connect(plant.get_state_output_port(robot), imu.state_input)
         self.tactile = DrakeTactile(plant, sheets, robot_bodies=set(plant.GetBodyIndices(robot)),
                                     config=cfg.tactile)
         self._readout = readout = builder.AddNamedSystem("readout", RobotReadout(

@@ -16,7 +16,7 @@ from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from mcc_drake import conventions
-from mcc_drake.control.so3 import cross
+from mcc_drake.control.so3 import cross, exp_so3, log_so3
 from mcc_drake.errors import ConfigError
 from mcc_drake.models import jvrc1
 from mcc_drake.sim.disturbance import ExternalForce, active_wrenches
@@ -49,59 +49,82 @@ class CommandHold(LeafSystem):
 
 class PeriodMeanImu(LeafSystem):
     """`imu` (10,): [quat_WI wxyz, gyro (3) [rad/s] in I, specific force (3) [m/s^2] in I],
-    gyro and specific force averaged over the last `samples` physics steps (the current state
-    and the samples - 1 before it), as MujocoRobot's period-mean IMU.
+    the period means of a delta-angle / delta-velocity IMU, from the IMU frame's motion over
+    the last control period [t_k - T, t_k]:
 
-    Every time_step an update stores the sample of the state x(t); the specific force of a
-    sample is R_WI^T ((v_WI(t) - v_WI(t - h)) / h - g_W), a backward difference of the IMU
-    point's velocity, so the mean over a period is the mean acceleration of that period."""
+        gyro = log(R_WI(t_k - T)^T R_WI(t_k)) / T,
+        specific force = R_WI_mid^T ((v_WI(t_k) - v_WI(t_k - T)) / T - g_W),
 
-    def __init__(self, plant, *, time_step: float, period: float, samples: int, seed: int,
-                 gyro_bias: np.ndarray, gyro_noise_std: float, accel_noise_std: float):
+    R_WI_mid the rotation half way. MujocoRobot averages the five 1 ms samples of the states
+    t_k - 4 h .. t_k: the same means to first order (the window is centred 0.5 ms earlier).
+    One update per period stores the sample of x(t_k), so the IMU costs nothing at the
+    1 ms plant steps (a per-step Python update costs ~0.15 ms a step)."""
+
+    _SAMPLE = 8  # [t, quat_WI wxyz (4), v_WI (3)]
+
+    def __init__(self, plant, robot, *, period: float, seed: int, gyro_bias: np.ndarray,
+                 gyro_noise_std: float, accel_noise_std: float):
+        """plant, robot: the finalized plant and the robot's model instance (the IMU frame
+        is welded to the floating base, so its motion follows from the base state)."""
         super().__init__()
-        self._h, self._period, self._n, self._seed = time_step, period, samples, seed
+        self._period, self._seed = period, seed
         self._bias = np.asarray(gyro_bias, float)
         self._gyro_std, self._accel_std = gyro_noise_std, accel_noise_std
-        self._imu_body = plant.GetBodyByName(jvrc1.IMU_GYRO_FRAME).index()
         self._g_W = np.asarray(plant.gravity_field().gravity_vector())
-        self.body_poses_input = self.DeclareAbstractInputPort(
-            "body_poses", plant.get_body_poses_output_port().Allocate())
-        self.body_velocities_input = self.DeclareAbstractInputPort(
-            "body_spatial_velocities", plant.get_body_spatial_velocities_output_port().Allocate())
-        # [number of stored samples, samples - 1 stored samples (6 each), previous v_WI (3)]
-        self._state = self.DeclareDiscreteState(np.zeros(1 + 6 * (samples - 1) + 3))
-        self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._store)
-        self.imu_output = self.DeclareVectorOutputPort("imu", 10, self._calc_imu)
+        base = plant.GetBodyByName(jvrc1.BASE_LINK, robot)
+        imu = plant.GetBodyByName(jvrc1.IMU_GYRO_FRAME, robot)
+        X_BI = plant.CalcRelativeTransform(plant.CreateDefaultContext(), base.body_frame(),
+                                           imu.body_frame())
+        self._R_BI, self._p_BI = X_BI.rotation().matrix(), X_BI.translation()
+        self._nq = plant.num_positions(robot)
+        # Drake floating base: q = [quat wxyz, p_WB], v = [w_WB_W, v_WB_W], first in the
+        # robot's state.
+        self.state_input = self.DeclareVectorInputPort(
+            "robot_state", plant.num_multibody_states(robot))
+        # the two latest stored samples [older, newer], time -1 = none yet
+        empty = np.concatenate([[-1.0], [1.0, 0.0, 0.0, 0.0], np.zeros(3)])
+        self._state = self.DeclareDiscreteState(np.tile(empty, 2))
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._store)
+        self.imu_output = self.DeclareVectorOutputPort(
+            "imu", 10, self._calc_imu,
+            prerequisites_of_calc={self.state_input.ticket(),
+                                   self.discrete_state_ticket(self._state)})
 
-    def _sample(self, context, x) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        X_WI = self.body_poses_input.Eval(context)[self._imu_body]
-        V_WI = self.body_velocities_input.Eval(context)[self._imu_body]
-        R_WI = X_WI.rotation().matrix()
-        v_W = V_WI.translational()
-        a_W = (v_W - x[-3:]) / self._h if x[0] > 0 else np.zeros(3)
-        sample = np.concatenate([R_WI.T @ V_WI.rotational(), R_WI.T @ (a_W - self._g_W)])
-        return sample, v_W, R_WI
+    def _now(self, context) -> tuple[np.ndarray, np.ndarray]:
+        """(R_WI (3,3), v_WI (3,)) of the current plant state."""
+        xs = self.state_input.Eval(context)
+        R_WB = conventions.quat_wxyz_to_matrix(xs[:4])
+        w_W, v_WB = xs[self._nq:self._nq + 3], xs[self._nq + 3:self._nq + 6]
+        return R_WB @ self._R_BI, v_WB + cross(w_W, R_WB @ self._p_BI)
 
     def _store(self, context, state) -> None:
         x = context.get_discrete_state(self._state).value()
-        sample, v_W, _ = self._sample(context, x)
-        k = self._n - 1
-        buffer = x[1:1 + 6 * k].reshape(k, 6)
-        if k > 0:
-            buffer = np.vstack([buffer[1:], sample])
-        new = np.concatenate([[min(x[0] + 1, k if k > 0 else 1)], buffer.ravel(), v_W])
-        state.get_mutable_vector(self._state).SetFromVector(new)
+        R_WI, v_W = self._now(context)
+        sample = np.concatenate([[context.get_time()], conventions.matrix_to_quat_wxyz(R_WI),
+                                 v_W])
+        state.get_mutable_vector(self._state).SetFromVector(
+            np.concatenate([x[self._SAMPLE:], sample]))
 
     def _calc_imu(self, context, out) -> None:
         x = context.get_discrete_state(self._state).value()
-        sample, _, R_WI = self._sample(context, x)
-        k = int(min(x[0], self._n - 1))
-        stored = x[1:1 + 6 * (self._n - 1)].reshape(self._n - 1, 6)[self._n - 1 - k:]
-        mean = (stored.sum(axis=0) + sample) / (k + 1)
-        rng = np.random.default_rng([self._seed, round(context.get_time() / self._period), 2])
-        mean[:3] += self._bias + rng.normal(0.0, self._gyro_std, 3)
-        mean[3:] += rng.normal(0.0, self._accel_std, 3)
-        out.SetFromVector(np.concatenate([conventions.matrix_to_quat_wxyz(R_WI), mean]))
+        t = context.get_time()
+        R_WI, v_W = self._now(context)
+        newer, older = x[self._SAMPLE:], x[:self._SAMPLE]
+        ref = newer if newer[0] < t - 0.5 * self._period else older  # the sample before t
+        if 0.0 <= ref[0] < t:
+            dt = t - ref[0]
+            R_ref = conventions.quat_wxyz_to_matrix(ref[1:5])
+            delta = log_so3(R_ref.T @ R_WI)
+            R_mid = R_ref @ exp_so3(0.5 * delta)
+            gyro = delta / dt
+            specific = R_mid.T @ ((v_W - ref[5:8]) / dt - self._g_W)
+        else:  # no earlier sample (t = 0): at rest
+            gyro, specific = np.zeros(3), R_WI.T @ -self._g_W
+        rng = np.random.default_rng([self._seed, round(t / self._period), 2])
+        gyro = gyro + self._bias + rng.normal(0.0, self._gyro_std, 3)
+        specific = specific + rng.normal(0.0, self._accel_std, 3)
+        out.SetFromVector(np.concatenate([conventions.matrix_to_quat_wxyz(R_WI), gyro,
+                                          specific]))
 
 
 class PlantPushes(LeafSystem):
@@ -131,6 +154,10 @@ class PlantPushes(LeafSystem):
         if context.get_numeric_parameter(self._enabled).GetAtIndex(0) < 0.5:
             out.set_value([])
             return
+        t = context.get_time()
+        if not any(push.is_active(t) for push in self._forces):
+            out.set_value([])
+            return
         poses = self.body_poses_input.Eval(context)
 
         def body_pose(name):
@@ -138,7 +165,7 @@ class PlantPushes(LeafSystem):
             return X.rotation().matrix(), X.translation()
 
         result = []
-        for name, F_Bo_W in active_wrenches(self._forces, context.get_time(), body_pose).items():
+        for name, F_Bo_W in active_wrenches(self._forces, t, body_pose).items():
             force = ExternallyAppliedSpatialForce()
             force.body_index = self._bodies[name]
             force.p_BoBq_B = np.zeros(3)
