@@ -57,3 +57,30 @@ def test_knee_scenario_completes_on_drake_on_right_foot_and_left_knee():
     assert abs(np.mean(knee_force + foot_force) - WEIGHT) < 60.0
     assert not log["active_left_foot"][end].any()
     assert np.all(np.abs(log["base_rpy"][end, :2]) < 0.1)
+
+
+@pytest.mark.slow
+def test_knee_sheet_cells_sum_to_the_knee_link_normal_force_on_drake():
+    """With the knee on the block, the pressure-field sheet carries the knee link's whole
+    hydroelastic normal force (within 2 %) and the controller's measured wrench agrees."""
+    from pydrake.systems.analysis import Simulator
+
+    from mcc_drake.models import jvrc1
+
+    diagram = MakeDrakeSimDiagram(load_scenario("knee-contact", ["sim.backend=drake"]))
+    simulator = Simulator(diagram)
+    context = simulator.get_context()
+    plant = diagram.robot.plant
+    for t in (7.0, 8.0, 9.0):
+        simulator.AdvanceTo(t)
+        cells = diagram.GetOutputPort("true_tactile_forces").Eval(context)["left_knee"]
+        wrench = diagram.GetOutputPort("true_contact_wrenches").Eval(context)["left_knee"]
+        X_WL = plant.EvalBodyPoseInWorld(plant.GetMyContextFromRoot(context),
+                                         plant.GetBodyByName("L_KNEE_S"))
+        n_W = X_WL.rotation().matrix() @ jvrc1.LIMB_FRAMES["left_knee"][1][:3, 2]
+        f_normal = -wrench[3:] @ n_W
+        assert f_normal > 100.0
+        assert abs(cells.sum() - f_normal) < 0.02 * f_normal
+        assert np.count_nonzero(cells > 0.5) >= 9  # a distributed reading, not a few cells
+        measured = diagram.GetOutputPort("controller_measured_wrench_left_knee").Eval(context)
+        assert abs(-measured[5] - f_normal) < 0.03 * f_normal

@@ -110,7 +110,7 @@ def test_centre_of_pressure_of_the_cells_is_below_the_centre_of_mass(pressed_pad
 def test_cells_off_the_pad_read_zero_and_the_far_side_reads_nothing(pressed_pad):
     sheet = TactileSheet("pad", "pad", _sheet().X_LS, 13, 12, 0.016)  # wider than the pad
     f = _cells(pressed_pad, sheet)
-    outside = np.any(np.abs(sheet.cell_positions_L()[:, :2]) > 0.05 + 0.016 / np.sqrt(3), axis=1)
+    outside = np.any(np.abs(sheet.cell_positions_L()[:, :2]) > 0.05 + 0.016, axis=1)
     assert outside.any() and np.all(f[outside] == 0.0) and f.sum() > 150.0
     assert np.all(_cells(pressed_pad, _sheet(z_sign=+1.0)) == 0.0)
 
@@ -120,11 +120,14 @@ def test_a_sample_goes_to_its_nearest_cell_only_when_on_it():
     n = np.tile([0.0, 0.0, 1.0], (2, 1))
     samples = SurfaceSamples(np.array([[0.001, 0, 0], [0.012, 0, 0], [0.5, 0, 0], [0, 0, 0.5]]),
                              np.tile([0.0, 0.0, -1.0], (4, 1)), np.array([1.0, 2.0, 4.0, 8.0]))
-    np.testing.assert_allclose(distribute_to_cells(samples, p, n, 0.01, 0.01), [1.0, 2.0])
+    radius = 0.01 / np.sqrt(3.0)
+    np.testing.assert_allclose(distribute_to_cells(samples, p, n, radius, 0.01), [1.0, 2.0])
 
 
 def test_bad_config_is_rejected():
     with pytest.raises(ConfigError, match="depth_tolerance"):
         DrakeTactileConfig(depth_tolerance=0.0)
+    with pytest.raises(ConfigError, match="coverage_radius"):
+        DrakeTactileConfig(coverage_radius=0.5)
     with pytest.raises(ConfigError, match="pressure_within_face"):
         DrakeTactileConfig(pressure_within_face="cubic")

@@ -11,8 +11,11 @@ the integral of that pressure over the part of the surface that lies on the cell
    force p(c_f) A_f at each face centroid c_f; so the cells reproduce the force AND the centre
    of pressure the solver applied) or, optionally, the linear field evaluated in the face.
 2. Each sample goes to the nearest cell in the sheet plane, but only if it lies on the sheet:
-   within the cell's circumradius pitch / sqrt(3) in the plane and within `depth_tolerance`
-   of the sheet along its normal (the field extrapolates outside a face, so samples are taken
+   within `coverage_radius` pitches of that cell in the plane (inside the grid every point is
+   within pitch / sqrt(3) of a cell; the default rim of one pitch lets the outer cells cover
+   the border of the pad the sheet lies on: the knee sheet's grid spans +-4.4 cm of a 5 cm
+   half-width pad, and without the rim it would miss ~3 % of the knee's force) and within
+   `depth_tolerance` of the sheet along its normal (the field extrapolates outside a face, so samples are taken
    inside faces only, never by evaluating the field at a cell position).
    A cell reports the normal component: sample force * |n_face . n_cell|.
 3. `match_solver_force` (default on): each surface's samples are scaled so that the whole
@@ -51,6 +54,9 @@ class DrakeTactileConfig:
 
     # Samples farther than this from the sheet plane along its normal are not on it [m], > 0.
     depth_tolerance: float = 0.01
+    # A sample belongs to its nearest cell when this close in the sheet plane [pitches],
+    # >= 1 / sqrt(3) (the cell's own hexagon); 1.0 covers a rim of one pitch around the grid.
+    coverage_radius: float = 1.0
     # Scale each contact surface to the solver's normal force (see the module docstring).
     match_solver_force: bool = True
     # Pressure inside a face: "centroid" (uniform p(centroid), the solver's quadrature: the
@@ -67,6 +73,9 @@ class DrakeTactileConfig:
             raise ConfigError(
                 f"DrakeTactileConfig.depth_tolerance = {self.depth_tolerance}: must be > 0 [m]"
             )
+        if not self.coverage_radius >= 1.0 / np.sqrt(3.0) - 1e-12:
+            raise ConfigError(f"DrakeTactileConfig.coverage_radius = {self.coverage_radius}: "
+                              "must be >= 1/sqrt(3) [pitches]")
         if self.pressure_within_face not in ("centroid", "linear"):
             raise ConfigError(f"DrakeTactileConfig.pressure_within_face = "
                               f"{self.pressure_within_face!r}: must be 'centroid' or 'linear'")
@@ -155,10 +164,10 @@ def surface_samples(surface, spacing: float, within_face: str = "centroid") -> S
 
 
 def distribute_to_cells(samples: SurfaceSamples, p_W: np.ndarray, n_W: np.ndarray,
-                        pitch: float, depth_tolerance: float, tree=None) -> np.ndarray:
+                        radius: float, depth_tolerance: float, tree=None) -> np.ndarray:
     """Cell forces (n,) [N] of one sheet (cells at p_W (n,3), outward normals n_W (n,3)):
-    each sample to its nearest cell, if it lies on that cell (in-plane distance <= pitch /
-    sqrt(3), depth along the cell normal <= depth_tolerance). tree: a scipy cKDTree of p_W
+    each sample to its nearest cell, if it lies on that cell (in-plane distance <= radius
+    [m], depth along the cell normal <= depth_tolerance [m]). tree: a scipy cKDTree of p_W
     (optional, for speed)."""
     out = np.zeros(len(p_W))
     if samples.f.size == 0:
@@ -169,7 +178,7 @@ def distribute_to_cells(samples: SurfaceSamples, p_W: np.ndarray, n_W: np.ndarra
     n = n_W[nearest]
     along = np.einsum("kj,kj->k", d, n)
     in_plane = np.linalg.norm(d - along[:, None] * n, axis=1)
-    on = (in_plane <= pitch / np.sqrt(3.0)) & (np.abs(along) <= depth_tolerance)
+    on = (in_plane <= radius) & (np.abs(along) <= depth_tolerance)
     cos = np.abs(np.einsum("kj,kj->k", samples.n_W, n))
     np.add.at(out, nearest[on], (samples.f * cos)[on])
     return out
@@ -223,8 +232,9 @@ class DrakeTactile:
                     # into the link frame, where the cells' k-d tree was built once
                     samples.p_W = (samples.p_W - p) @ R
                     samples.n_W = samples.n_W @ R
-                    forces += distribute_to_cells(samples, p_L, n_L, pitch,
-                                                  self.config.depth_tolerance, self._trees[name])
+                    forces += distribute_to_cells(
+                        samples, p_L, n_L, self.config.coverage_radius * pitch,
+                        self.config.depth_tolerance, self._trees[name])
             out[name] = forces
         return out
 
