@@ -126,6 +126,58 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from mcc_drake.analysis.report import command_line, write_report
+    from mcc_drake.analysis.sweep import SweepSpec, Variant, execute, parse_compare, parse_grid
+
+    spec = SweepSpec(args.scenario, [parse_grid(g) for g in args.grid or []],
+                     parse_compare(args.compare) if args.compare else [Variant("default")],
+                     seeds=args.seeds, base_overrides=tuple(args.set or []))
+    out_dir = args.out or f"runs/sweep-{args.scenario}"
+    n = len(spec.runs())
+    spec.validate()  # every run's scenario loads: bad keys and values fail before anything runs
+    print(f"sweep {args.scenario}: {n} runs -> {out_dir}")
+    outcome = execute(spec, out_dir, scheduler=args.scheduler, workers=args.workers,
+                      progress=not args.quiet, retry_errors=args.retry_errors,
+                      command=command_line(), validate=False)
+    rep = write_report(out_dir)
+    print(f"  ran {outcome.ran}, already done {outcome.skipped}; "
+          + ", ".join(f"{k} {v}" for k, v in rep["counts"].items() if v))
+    for name, iv in rep["intervals"].items():
+        print(f"  {name}: robust {iv.text()}")
+    print(f"  output: {out_dir} (results.csv, success.png, summary.md, runs/)")
+    if outcome.interrupted:
+        print("  interrupted: run the same command again to finish the missing runs")
+        return 130
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from mcc_drake.analysis.report import write_report
+
+    rep = write_report(args.dir)
+    print(", ".join(f"{k} {v}" for k, v in rep["counts"].items() if v))
+    for name, iv in rep["intervals"].items():
+        print(f"  {name}: robust {iv.text()}")
+    print(f"  output: {args.dir} (results.csv, success.png, summary.md)")
+    return 0
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from mcc_drake.analysis.report import command_line, reproduce
+
+    out_dir = args.out or ("runs/reproduce-quick" if args.quick else "runs/reproduce")
+    try:
+        doc = reproduce(out_dir, quick=args.quick, doc_path=args.doc,
+                        scheduler=args.scheduler, workers=args.workers,
+                        progress=not args.quiet, command=command_line())
+    except KeyboardInterrupt:
+        print(f"  interrupted: finished runs are in {out_dir}; run the same command again")
+        return 130
+    print(f"  wrote {doc} (plots in {doc.parent / 'results'}); runs in {out_dir}")
+    return 0
+
+
 def _cmd_list(args: argparse.Namespace) -> int:
     for name in available_scenarios():
         print(f"{name:16s} {load_scenario(name).description}")
@@ -196,6 +248,42 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--out", default=None, help="output folder (default runs/compare-SCENARIO)")
     cmp_.add_argument("--quiet", action="store_true", help="no progress lines")
     cmp_.set_defaults(func=_cmd_compare)
+
+    swp = sub.add_parser("sweep", help="run a grid of a scenario's runs on dask (resumable)")
+    swp.add_argument("scenario", help="scenario name (see `mcc-drake list`) or YAML file")
+    swp.add_argument("--grid", action="append", metavar="KEY=START:STOP:STEP",
+                     help="grid axis (stop included; or KEY=V1,V2,...); KEY is a dotted "
+                     "scenario key or push_x (front/back push on the base [N])")
+    swp.add_argument("--compare", default=None, metavar="KEY=V1,V2",
+                     help="one variant per value, e.g. controller.tactile_feedback=true,false")
+    swp.add_argument("--seeds", type=int, default=1, help="noise seeds per point (sim.seed)")
+    swp.add_argument("--set", action="append", metavar="KEY=VALUE",
+                     help="override a scenario value in every run")
+    swp.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
+                     help="an existing dask scheduler (default: a local cluster)")
+    swp.add_argument("--workers", type=int, default=None,
+                     help="local cluster worker processes (default: one per core)")
+    swp.add_argument("--retry-errors", action="store_true",
+                     help="also re-run runs recorded as errors")
+    swp.add_argument("--out", default=None, help="output folder (default runs/sweep-SCENARIO)")
+    swp.add_argument("--quiet", action="store_true", help="no progress bar")
+    swp.set_defaults(func=_cmd_sweep)
+
+    rep = sub.add_parser("report", help="redraw a sweep folder's results.csv and plots")
+    rep.add_argument("dir", help="sweep output folder")
+    rep.set_defaults(func=_cmd_report)
+
+    rpr = sub.add_parser("reproduce", help="run the paper's comparisons, write docs/results.md")
+    rpr.add_argument("--quick", action="store_true", help="coarse grids (minutes on 2 cores)")
+    rpr.add_argument("--out", default=None,
+                     help="runs folder (default runs/reproduce[-quick]; resumable)")
+    rpr.add_argument("--doc", default="docs/results.md", help="results document to write")
+    rpr.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
+                     help="an existing dask scheduler (default: a local cluster)")
+    rpr.add_argument("--workers", type=int, default=None,
+                     help="local cluster worker processes (default: one per core)")
+    rpr.add_argument("--quiet", action="store_true", help="no progress bar")
+    rpr.set_defaults(func=_cmd_reproduce)
 
     lst = sub.add_parser("list", help="list the scenarios")
     lst.set_defaults(func=_cmd_list)

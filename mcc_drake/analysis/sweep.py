@@ -1,0 +1,448 @@
+"""Robustness sweeps: many independent closed-loop runs of one scenario on dask.distributed.
+
+A sweep is a scenario, grid axes (`key=start:stop:step`, stop included, or `key=v1,v2,...`),
+compared variants (each a list of scenario overrides) and a number of noise seeds. Every
+combination is one run, named by a stable hash of its scenario name and override strings
+(`run_id`). A run is one task on a dask cluster (a LocalCluster of one single-threaded worker
+process per core by default, or an existing scheduler): the task rebuilds the diagram from the
+scenario name and overrides (Drake objects do not pickle), simulates without visualization and
+returns its summary.
+
+Output folder (DIR):
+- `sweep.json`: the sweep's definition (scenario, axes, variants, seeds, run ids), the command
+  and the versions, written before anything runs.
+- `runs/<run_id>.json`: one record per finished run, written atomically (tempfile +
+  os.replace) as soon as the run finishes: `status` "ok" (completed without falling), "fell",
+  or "error" (the task raised or its worker died: `error` and `traceback` say why), the
+  parameters and the run's summary. A folder with a record is never run again, so a sweep
+  that is interrupted and started again with the same arguments runs only what is missing
+  (`retry_errors=True` also re-runs the errors).
+
+The special axis key `push_x` is a front (+) / back (-) push on the base [N] at the scenario's
+balance_phase_start for 1 s (the `pushes` override); any other dotted scenario key is set
+directly (`--set` syntax).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import itertools
+import json
+import logging
+import os
+import platform
+import tempfile
+import time
+import traceback
+import warnings
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from mcc_drake.errors import ConfigError
+
+PUSH_X = "push_x"
+SWEEP_FILE = "sweep.json"
+RUNS_DIR = "runs"
+
+#: Summary fields that depend on the machine's load, not on the simulation.
+TIMING_FIELDS = ("wall_s", "build_s", "real_time_factor")
+
+
+# --------------------------------------------------------------------------- definition
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One grid axis: a scenario key (or `push_x`) and its values in order."""
+
+    key: str
+    values: tuple
+
+    def overrides(self, value) -> list[str]:
+        return axis_overrides(self.key, value)
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One compared variant: a name and the overrides that make it (none: the scenario)."""
+
+    name: str
+    overrides: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a sweep: what to simulate and where it sits in the sweep."""
+
+    scenario: str
+    overrides: tuple[str, ...]
+    variant: str
+    point: tuple  # one value per axis, in axis order
+    seed: int
+
+    @property
+    def run_id(self) -> str:
+        return run_id(self.scenario, self.overrides)
+
+
+@dataclass
+class SweepSpec:
+    """A scenario, its grid axes, compared variants and seeds."""
+
+    scenario: str
+    axes: list[Axis] = field(default_factory=list)
+    variants: list[Variant] = field(default_factory=lambda: [Variant("default")])
+    seeds: int = 1
+    base_overrides: tuple[str, ...] = ()  # applied to every run, before the axes
+
+    def runs(self) -> list[RunSpec]:
+        """Every run, variant-major, then grid points (first axis slowest), then seeds."""
+        out = []
+        points = list(itertools.product(*[a.values for a in self.axes]))
+        for variant in self.variants:
+            for point in points:
+                for seed in range(self.seeds):
+                    ov = list(self.base_overrides) + list(variant.overrides)
+                    for axis, value in zip(self.axes, point, strict=True):
+                        ov += axis.overrides(value)
+                    if seed:
+                        ov.append(f"sim.seed={seed}")
+                    out.append(RunSpec(self.scenario, tuple(ov), variant.name, point, seed))
+        return out
+
+    def to_dict(self) -> dict:
+        return {
+            "scenario": self.scenario,
+            "axes": [{"key": a.key, "values": list(a.values)} for a in self.axes],
+            "variants": [{"name": v.name, "overrides": list(v.overrides)} for v in self.variants],
+            "seeds": self.seeds,
+            "base_overrides": list(self.base_overrides),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> SweepSpec:
+        return cls(scenario=d["scenario"],
+                   axes=[Axis(a["key"], tuple(a["values"])) for a in d["axes"]],
+                   variants=[Variant(v["name"], tuple(v["overrides"])) for v in d["variants"]],
+                   seeds=int(d["seeds"]), base_overrides=tuple(d.get("base_overrides", ())))
+
+    def validate(self) -> None:
+        """Load (not simulate) every run's scenario: a wrong key or value raises ConfigError
+        naming it before anything runs."""
+        if self.seeds < 1:
+            raise ConfigError(f"--seeds {self.seeds}: must be >= 1")
+        names = [v.name for v in self.variants]
+        if len(set(names)) != len(names):
+            raise ConfigError(f"compared variants have repeated names: {names}")
+        checked = set()
+        for spec in self.runs():
+            if spec.overrides in checked:
+                continue
+            checked.add(spec.overrides)
+            try:
+                validate_overrides(spec.scenario, spec.overrides)
+            except ConfigError as e:
+                raise ConfigError(f"sweep of {spec.scenario} ({spec.variant}, "
+                                  f"{' '.join(spec.overrides)}): {e}") from None
+
+
+def _number(text: str, what: str) -> int | float:
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError:
+        value = None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"--grid {what}: {text!r} is not a number")
+    return value
+
+
+def parse_grid(text: str) -> Axis:
+    """`key=start:stop:step` (stop included) or `key=v1,v2,...` -> Axis. ConfigError when
+    malformed (no '=', not numbers, step <= 0, stop < start, more than 10000 values)."""
+    key, sep, rhs = text.partition("=")
+    key = key.strip()
+    if not sep or not key or not rhs.strip():
+        raise ConfigError(f"--grid {text!r}: expected key=start:stop:step or key=v1,v2,...")
+    rhs = rhs.strip()
+    if ":" in rhs:
+        parts = rhs.split(":")
+        if len(parts) != 3:
+            raise ConfigError(f"--grid {text!r}: expected key=start:stop:step")
+        start, stop, step = (_number(p.strip(), text) for p in parts)
+        if not step > 0:
+            raise ConfigError(f"--grid {text!r}: step must be > 0")
+        if stop < start:
+            raise ConfigError(f"--grid {text!r}: stop {stop} is below start {start}")
+        n = int((stop - start) / step + 1e-9) + 1
+        if n > 10000:
+            raise ConfigError(f"--grid {text!r}: {n} values (at most 10000)")
+        integral = all(isinstance(v, int) for v in (start, stop, step))
+        values = tuple(start + i * step if integral else round(start + i * step, 10)
+                       for i in range(n))
+    else:
+        values = tuple(_number(p.strip(), text) for p in rhs.split(","))
+        if len(set(values)) != len(values):
+            raise ConfigError(f"--grid {text!r}: repeated values")
+    return Axis(key, values)
+
+
+def parse_compare(text: str) -> list[Variant]:
+    """`key=v1,v2,...` -> one Variant per value (YAML values), named `key=v`."""
+    key, sep, rhs = text.partition("=")
+    key = key.strip()
+    values = [v.strip() for v in rhs.split(",")] if sep else []
+    if not key or not values or any(not v for v in values):
+        raise ConfigError(f"--compare {text!r}: expected key=v1,v2,...")
+    if len(set(values)) != len(values):
+        raise ConfigError(f"--compare {text!r}: repeated values")
+    return [Variant(f"{key}={v}", (f"{key}={v}",)) for v in values]
+
+
+def _fmt_value(value) -> str:
+    if isinstance(value, float):
+        return repr(float(round(value, 10)))
+    return json.dumps(value)
+
+
+def axis_overrides(key: str, value) -> list[str]:
+    """Scenario overrides that set one axis value."""
+    if key == PUSH_X:
+        return [f'pushes=[{{"force": [{_fmt_value(float(value))}, 0.0, 0.0]}}]']
+    return [f"{key}={_fmt_value(value)}"]
+
+
+def run_id(scenario: str, overrides: Iterable[str]) -> str:
+    """Stable name of a run: sha256 of the scenario name and the override strings."""
+    text = json.dumps({"scenario": scenario, "overrides": list(overrides)})
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def validate_overrides(scenario: str, overrides: Iterable[str]):
+    """Load the scenario with the overrides and build its scene description (catches unknown
+    scene parameters too); ConfigError on any problem."""
+    from mcc_drake.models.scenes import make_scene
+    from mcc_drake.scenario import load_scenario
+
+    s = load_scenario(scenario, list(overrides))
+    make_scene(s.scene, s.scene_parameters())
+    return s
+
+
+# --------------------------------------------------------------------------- running
+
+
+def simulate(scenario: str, overrides: list[str]) -> dict:
+    """The default runner: one closed-loop run without visualization -> its summary."""
+    from mcc_drake.run import run_scenario
+    from mcc_drake.scenario import load_scenario
+
+    return run_scenario(load_scenario(scenario, overrides), None, record_html=False,
+                        plots=False).summary
+
+
+def execute_run(runner: Callable[[str, list[str]], dict], scenario: str,
+                overrides: list[str]) -> dict:
+    """The task: run and classify; an exception becomes an error record (never raises)."""
+    t0 = time.perf_counter()
+    try:
+        summary = runner(scenario, list(overrides))
+    except Exception as e:  # noqa: BLE001 - every failure is recorded, not lost
+        return {"status": "error", "error": f"{type(e).__name__}: {e}",
+                "traceback": traceback.format_exc(), "summary": None,
+                "task_s": time.perf_counter() - t0, "host": platform.node(), "pid": os.getpid()}
+    status = "fell" if summary.get("fell") else ("ok" if summary.get("completed") else "stopped")
+    return {"status": status, "error": None, "traceback": None, "summary": summary,
+            "task_s": time.perf_counter() - t0, "host": platform.node(), "pid": os.getpid()}
+
+
+def write_json_atomic(path: Path, data: dict) -> None:
+    """Write JSON to a temporary file in the same folder, then os.replace it into place."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(data, f, indent=2, default=_json_default)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def _json_default(o):
+    import numpy as np
+
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(type(o))
+
+
+def load_record(out_dir: Path, rid: str) -> dict | None:
+    """A run's record, or None when missing or unreadable (then it runs again)."""
+    path = Path(out_dir) / RUNS_DIR / f"{rid}.json"
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+def versions() -> dict:
+    import sys
+
+    out = {"python": sys.version.split()[0], "platform": platform.platform()}
+    for name in ("mcc_drake", "drake", "mujoco", "pin", "numpy", "dask", "distributed"):
+        try:
+            from importlib.metadata import version
+
+            out[name] = version(name)
+        except Exception:  # noqa: BLE001
+            out[name] = "?"
+    try:
+        import subprocess
+
+        root = Path(__file__).resolve().parents[2]
+        out["git_commit"] = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True,
+            text=True, timeout=5).stdout.strip() or "?"
+    except Exception:  # noqa: BLE001
+        out["git_commit"] = "?"
+    return out
+
+
+@contextlib.contextmanager
+def dask_client(scheduler: str | None = None, workers: int | None = None):
+    """A dask.distributed Client: to `scheduler` if given, else to a new LocalCluster of
+    `workers` (default: one per core) single-threaded worker processes (no dashboard, no
+    memory limit: a run's peak is known and a nanny restart would lose it)."""
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        if workers:
+            raise ConfigError("--workers applies to the local cluster only, not with --scheduler")
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError) as e:
+            raise ConfigError(f"--scheduler {scheduler}: cannot connect: {e}") from None
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    n = workers or os.cpu_count() or 1
+    if n < 1:
+        raise ConfigError(f"--workers {workers}: must be >= 1")
+    with warnings.catch_warnings():  # the HTTP server moves off a busy 8787: harmless
+        warnings.filterwarnings("ignore", message="Port .* is already in use")
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=None, memory_limit=0,
+                               silence_logs=logging.ERROR)
+    client = Client(cluster)
+    try:
+        yield client
+    finally:
+        client.close()
+        cluster.close()
+
+
+@dataclass
+class SweepOutcome:
+    """What execute() did: every run's record (missing ones absent) and counts."""
+
+    records: dict[str, dict]
+    ran: int
+    skipped: int
+    interrupted: bool = False
+
+
+def execute(spec: SweepSpec, out_dir: str | Path, *, client=None,
+            runner: Callable[[str, list[str]], dict] = simulate, scheduler: str | None = None,
+            workers: int | None = None, progress: bool = True, retry_errors: bool = False,
+            command: str | None = None, validate: bool = True) -> SweepOutcome:
+    """Run every run of `spec` that has no record in out_dir yet, each as a dask task, writing
+    its record as it completes. `client`: an existing dask Client (else one is made from
+    scheduler/workers). Ctrl-C stops submitting and returns (interrupted=True) with every
+    finished run written."""
+    out_dir = Path(out_dir)
+    if validate:
+        spec.validate()
+    runs = spec.runs()
+    ids = [r.run_id for r in runs]
+    if len(set(ids)) != len(ids):
+        raise ConfigError("two runs of the sweep have the same overrides (repeated values?)")
+    try:
+        (out_dir / RUNS_DIR).mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ConfigError(f"output folder {out_dir} is not writable: {e}") from None
+    write_json_atomic(out_dir / SWEEP_FILE, {**spec.to_dict(), "run_ids": ids,
+                                             "command": command, "versions": versions()})
+    records: dict[str, dict] = {}
+    todo: list[RunSpec] = []
+    for r in runs:
+        rec = load_record(out_dir, r.run_id)
+        if rec is not None and not (retry_errors and rec.get("status") == "error"):
+            records[r.run_id] = rec
+        else:
+            todo.append(r)
+    outcome = SweepOutcome(records, ran=0, skipped=len(runs) - len(todo))
+    if not todo:
+        return outcome
+    with contextlib.ExitStack() as stack:
+        if client is None:
+            client = stack.enter_context(dask_client(scheduler, workers))
+        _run_tasks(client, spec, todo, out_dir, runner, outcome, progress, len(runs))
+    return outcome
+
+
+def _record(r: RunSpec, spec: SweepSpec, result: dict) -> dict:
+    return {"run_id": r.run_id, "scenario": r.scenario, "overrides": list(r.overrides),
+            "variant": r.variant, "params": dict(zip([a.key for a in spec.axes], r.point,
+                                                     strict=True)),
+            "seed": r.seed, **result, "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S")}
+
+
+def _run_tasks(client, spec, todo, out_dir, runner, outcome, progress, total) -> None:
+    from distributed import as_completed
+    from tqdm import tqdm
+
+    by_key = {}
+    futures = []
+    for r in todo:
+        fut = client.submit(execute_run, runner, r.scenario, list(r.overrides), pure=False,
+                            key=f"mcc-run-{r.run_id}-{time.time_ns()}")
+        by_key[fut.key] = r
+        futures.append(fut)
+    bar = tqdm(total=total, initial=outcome.skipped, unit="run", disable=not progress,
+               desc=spec.scenario, dynamic_ncols=True)
+    try:
+        for fut in as_completed(futures):
+            r = by_key[fut.key]
+            try:
+                result = fut.result()
+            except Exception as e:  # noqa: BLE001 - a killed worker, an unpicklable result
+                result = {"status": "error", "error": f"{type(e).__name__}: {e}",
+                          "traceback": "".join(traceback.format_exception(e)),
+                          "summary": None}
+            rec = _record(r, spec, result)
+            write_json_atomic(out_dir / RUNS_DIR / f"{r.run_id}.json", rec)
+            outcome.records[r.run_id] = rec
+            outcome.ran += 1
+            bar.update(1)
+            if result["status"] == "error":
+                bar.write(f"run {r.run_id} ({r.variant}, {rec['params']}): "
+                          f"{result['error']}")
+    except KeyboardInterrupt:
+        outcome.interrupted = True
+        client.cancel(futures)
+    finally:
+        bar.close()

@@ -1,0 +1,282 @@
+"""Sweeps (analysis/sweep.py) and their reports (analysis/report.py): grid syntax and
+validation, stable run ids, atomic records, resuming, crashed and killed runs recorded as
+errors, report regeneration, and one real 2-run sweep on a 1-worker process cluster equal to
+the same runs done serially."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import threading
+
+import cloudpickle
+import pytest
+
+from mcc_drake.analysis import report, sweep
+from mcc_drake.analysis.sweep import PUSH_X, Axis, SweepSpec, Variant, execute, parse_grid
+from mcc_drake.cli import main
+from mcc_drake.errors import ConfigError
+
+# Runners defined here travel to worker processes by value.
+cloudpickle.register_pickle_by_value(sys.modules[__name__])
+
+CALLS: list[tuple[str, tuple[str, ...]]] = []
+_LOCK = threading.Lock()
+
+
+def _push(overrides) -> float:
+    for o in overrides:
+        if o.startswith("pushes="):
+            return json.loads(o.split("=", 1)[1])[0]["force"][0]
+    return 0.0
+
+
+def fake_runner(scenario: str, overrides: list[str]) -> dict:
+    """Falls for |push| > 100 N (> 60 N without tactile feedback); no simulation."""
+    with _LOCK:
+        CALLS.append((scenario, tuple(overrides)))
+    limit = 60.0 if "controller.tactile_feedback=false" in overrides else 100.0
+    fell = abs(_push(overrides)) > limit
+    return {"scenario": scenario, "fell": fell, "fall_time_s": 8.5 if fell else None,
+            "fall_reason": "base tilt" if fell else None, "completed": not fell,
+            "simulated_s": 8.5 if fell else 11.0, "wall_s": 0.0}
+
+
+def crashing_runner(scenario: str, overrides: list[str]) -> dict:
+    if _push(overrides) == 40.0:
+        raise RuntimeError("solver blew up at 40 N")
+    return fake_runner(scenario, overrides)
+
+
+def dying_runner(scenario: str, overrides: list[str]) -> dict:
+    os._exit(3)  # the worker process dies without a word
+
+
+@pytest.fixture(scope="module")
+def thread_client():
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        yield client
+
+
+def _spec(grid="push_x=-120:120:40", variants=None) -> SweepSpec:
+    return SweepSpec("knee-contact", [parse_grid(grid)],
+                     variants or [Variant("with", ("controller.tactile_feedback=true",)),
+                                  Variant("without", ("controller.tactile_feedback=false",))])
+
+
+# --------------------------------------------------------------------------- grid
+
+
+def test_grid_expansion():
+    assert parse_grid("push_x=-20:20:10").values == (-20, -10, 0, 10, 20)
+    assert parse_grid("scene_params.wall_height_error=-0.02:0.04:0.02").values == (
+        -0.02, 0.0, 0.02, 0.04)
+    assert parse_grid("a=0:0.3:0.1").values == (0.0, 0.1, 0.2, 0.3)
+    assert parse_grid("push_x=-50,0,70").values == (-50, 0, 70)
+    spec = SweepSpec("knee-contact", [parse_grid("push_x=0:10:10"),
+                                      parse_grid("scene_params.block_height_error=0,0.01")],
+                     sweep.parse_compare("controller.tactile_feedback=true,false"), seeds=2)
+    runs = spec.runs()
+    assert len(runs) == 2 * 2 * 2 * 2
+    assert runs[0].overrides == ("controller.tactile_feedback=true",
+                                 'pushes=[{"force": [0.0, 0.0, 0.0]}]',
+                                 "scene_params.block_height_error=0")
+    assert runs[1].overrides[-1] == "sim.seed=1"
+    spec.validate()  # every combination loads
+
+
+@pytest.mark.parametrize("grid, message", [
+    ("push_x=1:0:1", "below start"),
+    ("push_x=0:1:0", "step must be > 0"),
+    ("push_x=a:1:1", "not a number"),
+    ("push_x=0:1", "start:stop:step"),
+    ("push_x", "expected key="),
+    ("push_x=1,1", "repeated"),
+])
+def test_malformed_grid_is_a_config_error(grid, message):
+    with pytest.raises(ConfigError, match=message):
+        parse_grid(grid)
+
+
+def test_unknown_key_or_bad_value_fails_before_anything_runs(tmp_path, capsys):
+    CALLS.clear()
+    for grid, key in [("controller.nope=0:1:1", "nope"),
+                      ("scene_params.nope=0:1:1", "nope"),
+                      ("duration=-1:0:1", "duration")]:
+        with pytest.raises(ConfigError, match=key):
+            execute(SweepSpec("knee-contact", [parse_grid(grid)]), tmp_path / "x",
+                    runner=fake_runner)
+    assert CALLS == [] and not (tmp_path / "x").exists()
+    assert main(["sweep", "knee-contact", "--grid", "push_x=1:0:1", "--out",
+                 str(tmp_path / "y")]) == 2
+    assert "below start" in capsys.readouterr().err
+    assert main(["sweep", "knee-contact", "--grid", "bogus=0:1:1", "--out",
+                 str(tmp_path / "y")]) == 2
+    assert "bogus" in capsys.readouterr().err
+    assert not (tmp_path / "y").exists()
+
+
+def test_run_ids_are_stable_and_distinct():
+    ov = ("controller.tactile_feedback=false", 'pushes=[{"force": [50.0, 0.0, 0.0]}]')
+    assert sweep.run_id("knee-contact", ov) == sweep.run_id("knee-contact", list(ov))
+    rid = sweep.run_id("knee-contact", ov)
+    assert len(rid) == 16 and int(rid, 16) >= 0
+    assert sweep.run_id("knee-contact", ov[::-1]) != rid
+    assert sweep.run_id("sitting", ov) != rid
+    # the same value written two ways is the same run
+    assert Axis(PUSH_X, (50,)).overrides(50) == Axis(PUSH_X, (50.0,)).overrides(50.0)
+    ids = {r.run_id for r in _spec().runs()}
+    assert len(ids) == 14
+
+
+def test_run_id_is_the_same_in_another_interpreter():
+    import subprocess
+
+    code = ("from mcc_drake.analysis.sweep import run_id; "
+            "print(run_id('knee-contact', ['a=1', 'b=2']))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, env={**os.environ, "PYTHONHASHSEED": "123"})
+    assert out.stdout.strip() == sweep.run_id("knee-contact", ["a=1", "b=2"])
+
+
+def test_atomic_write_keeps_the_old_file_on_failure(tmp_path):
+    path = tmp_path / "runs" / "r.json"
+    sweep.write_json_atomic(path, {"a": 1})
+    assert json.loads(path.read_text()) == {"a": 1}
+    with pytest.raises(TypeError):
+        sweep.write_json_atomic(path, {"a": object()})
+    assert json.loads(path.read_text()) == {"a": 1}
+    assert [p.name for p in path.parent.iterdir()] == ["r.json"]  # no temporary left
+
+
+# --------------------------------------------------------------------------- running
+
+
+def test_resume_runs_only_the_missing(tmp_path, thread_client):
+    CALLS.clear()
+    spec = _spec()
+    out = execute(spec, tmp_path, client=thread_client, runner=fake_runner, progress=False)
+    assert out.ran == 14 and out.skipped == 0 and len(CALLS) == 14
+    files = sorted((tmp_path / "runs").glob("*.json"))
+    assert len(files) == 14
+    removed = {files[0].stem, files[5].stem}
+    for f in (files[0], files[5]):
+        f.unlink()
+    (tmp_path / "runs" / files[7].name).write_text("{truncated")  # a torn file runs again
+    removed.add(files[7].stem)
+    CALLS.clear()
+    out = execute(spec, tmp_path, client=thread_client, runner=fake_runner, progress=False)
+    assert out.ran == 3 and out.skipped == 11
+    assert {sweep.run_id(s, o) for s, o in CALLS} == removed
+    CALLS.clear()
+    out = execute(spec, tmp_path, client=thread_client, runner=fake_runner, progress=False)
+    assert out.ran == 0 and CALLS == []
+
+
+def test_a_crashing_run_is_recorded_as_an_error(tmp_path, thread_client):
+    spec = _spec("push_x=0,40,80", [Variant("with")])
+    out = execute(spec, tmp_path, client=thread_client, runner=crashing_runner,
+                  progress=False)
+    by_push = {rec["params"][PUSH_X]: rec for rec in out.records.values()}
+    assert by_push[40]["status"] == "error"
+    assert "solver blew up at 40 N" in by_push[40]["error"]
+    assert "RuntimeError" in by_push[40]["traceback"]
+    assert by_push[0]["status"] == "ok" and by_push[80]["status"] == "ok"
+    saved = json.loads((tmp_path / "runs" / f"{by_push[40]['run_id']}.json").read_text())
+    assert saved["status"] == "error"
+    # not re-run by default; re-run with retry_errors
+    assert execute(spec, tmp_path, client=thread_client, runner=fake_runner,
+                   progress=False).ran == 0
+    out = execute(spec, tmp_path, client=thread_client, runner=fake_runner, progress=False,
+                  retry_errors=True)
+    assert out.ran == 1
+    rep = report.write_report(tmp_path)
+    assert rep["counts"]["ok"] == 3
+
+
+def test_report_regenerates_csv_plots_and_intervals(tmp_path, thread_client):
+    execute(_spec(), tmp_path, client=thread_client, runner=fake_runner, progress=False)
+    for name in ("results.csv", "success.png", "summary.md"):
+        (tmp_path / name).unlink(missing_ok=True)
+    assert main(["report", str(tmp_path)]) == 0
+    rows = (tmp_path / "results.csv").read_text().splitlines()
+    assert len(rows) == 15 and rows[0].startswith("run_id,variant,push_x,seed,status")
+    assert (tmp_path / "success.png").stat().st_size > 1000
+    ivs = report.write_report(tmp_path)["intervals"]
+    assert (ivs["with"].lo, ivs["with"].hi) == (-80, 80)
+    assert (ivs["with"].fails_below, ivs["with"].fails_above) == (-120, 120)
+    assert (ivs["without"].lo, ivs["without"].hi) == (-40, 40)
+    assert "-80..80" in (tmp_path / "summary.md").read_text()
+    # a missing run file is reported as missing, not as a failure
+    next((tmp_path / "runs").glob("*.json")).unlink()
+    assert report.write_report(tmp_path)["counts"]["missing"] == 1
+
+
+def test_report_of_2d_and_no_grid(tmp_path, thread_client):
+    spec2 = SweepSpec("knee-contact", [parse_grid("push_x=-100:100:100"),
+                                       parse_grid("scene_params.block_height_error=0,0.01")])
+    execute(spec2, tmp_path / "2d", client=thread_client, runner=fake_runner, progress=False)
+    assert report.write_report(tmp_path / "2d")["counts"]["ok"] == 6
+    spec0 = SweepSpec("knee-contact", [], [Variant("a"), Variant("b", ("duration=5.0",))])
+    execute(spec0, tmp_path / "0d", client=thread_client, runner=fake_runner, progress=False)
+    assert report.write_report(tmp_path / "0d")["counts"]["ok"] == 2
+    assert "balanced" in (tmp_path / "0d" / "summary.md").read_text()
+    assert (tmp_path / "2d" / "success.png").exists()
+    assert (tmp_path / "0d" / "success.png").exists()
+
+
+def test_robust_interval():
+    iv = report.robust_interval([-2, -1, 0, 1, 2], [0, 1, 1, 1, 0])
+    assert (iv.lo, iv.hi, iv.fails_below, iv.fails_above) == (-1, 1, -2, 2)
+    iv = report.robust_interval([0, 1, 2], [1, 1, 1])
+    assert (iv.lo, iv.hi, iv.fails_below, iv.fails_above) == (0, 2, None, None)
+    assert report.robust_interval([-1, 0, 1], [1, 0, 1]).lo is None
+    # an isolated success beyond a failure is outside the interval
+    iv = report.robust_interval([0, 1, 2, 3], [1, 1, 0, 1])
+    assert (iv.hi, iv.fails_above) == (1, 2)
+
+
+def test_reproduce_writes_the_results_document(tmp_path, thread_client):
+    doc = report.reproduce(tmp_path / "runs", quick=True, doc_path=tmp_path / "docs" /
+                           "results.md", client=thread_client, runner=fake_runner,
+                           progress=False, command="mcc-drake reproduce --quick")
+    text = doc.read_text()
+    assert "-100..70 N" in text and "-90..40 N" in text  # the paper's
+    assert "-100..100 N" in text and "-60..60 N" in text  # the fake runner's
+    assert "mcc-drake reproduce --quick" in text
+    for name in ("knee-push", "sitting", "elbow-wall-height"):
+        assert (tmp_path / "docs" / "results" / f"{name}.png").exists()
+        assert f"results/{name}.png" in text
+
+
+@pytest.mark.filterwarnings("ignore:Port .* is already in use")
+def test_a_killed_worker_is_recorded_as_an_error(tmp_path):
+    import dask
+    from distributed import Client, LocalCluster
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}), \
+            LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                         dashboard_address=None) as cluster, Client(cluster) as client:
+        out = execute(SweepSpec("knee-contact", []), tmp_path, client=client,
+                      runner=dying_runner, progress=False)
+    (rec,) = out.records.values()
+    assert rec["status"] == "error" and "KilledWorker" in rec["error"]
+
+
+def test_real_sweep_on_a_process_cluster_equals_serial_runs(tmp_path):
+    """Two 0.5 s knee-contact runs on a 1-worker LocalCluster of processes."""
+    spec = SweepSpec("knee-contact", [parse_grid("push_x=0,60")],
+                     base_overrides=("duration=0.5",))
+    out = execute(spec, tmp_path, workers=1, progress=False)
+    assert out.ran == 2
+    for r in spec.runs():
+        rec = json.loads((tmp_path / "runs" / f"{r.run_id}.json").read_text())
+        assert rec["status"] == "ok", rec.get("error")
+        serial = sweep.simulate(r.scenario, list(r.overrides))
+        for key in sweep.TIMING_FIELDS:
+            rec["summary"].pop(key), serial.pop(key)
+        assert rec["summary"] == json.loads(json.dumps(serial, default=sweep._json_default))
