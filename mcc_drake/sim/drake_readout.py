@@ -50,12 +50,14 @@ class RobotReadout(LeafSystem):
         summary = {self._summary.ticket()}
         vec = self.DeclareVectorOutputPort
         self.outputs = {
-            "joint_positions": vec("joint_positions", 32, self._calc_q, prerequisites_of_calc=state),
+            "joint_positions": vec("joint_positions", 32, self._calc_q,
+                                   prerequisites_of_calc=state),
             "joint_velocities": vec("joint_velocities", 32, self._calc_v,
                                     prerequisites_of_calc=state),
             "foot_wrenches": vec("foot_wrenches", 12, lambda c, o: o.SetFromVector(
                 self._summary.Eval(c)["foot_wrenches"]), prerequisites_of_calc=summary),
-            "true_base_pose": vec("true_base_pose", 7, self._calc_pose, prerequisites_of_calc=state),
+            "true_base_pose": vec("true_base_pose", 7, self._calc_pose,
+                                  prerequisites_of_calc=state),
             "true_base_velocity": vec("true_base_velocity", 6, lambda c, o: o.SetFromVector(
                 self.state_input.Eval(c)[self._nq:self._nq + 6]), prerequisites_of_calc=state),
             "true_com": vec("true_com", 3, self._calc_com, prerequisites_of_calc=poses),

@@ -15,8 +15,8 @@ the integral of that pressure over the part of the surface that lies on the cell
    within pitch / sqrt(3) of a cell; the default rim of one pitch lets the outer cells cover
    the border of the pad the sheet lies on: the knee sheet's grid spans +-4.4 cm of a 5 cm
    half-width pad, and without the rim it would miss ~3 % of the knee's force) and within
-   `depth_tolerance` of the sheet along its normal (the field extrapolates outside a face, so samples are taken
-   inside faces only, never by evaluating the field at a cell position).
+   `depth_tolerance` of the sheet along its normal (the field extrapolates outside a face,
+   so samples are taken inside faces only, never by evaluating the field at a cell).
    A cell reports the normal component: sample force * |n_face . n_cell|.
 3. `match_solver_force` (default on): each surface's samples are scaled so that the whole
    surface integrates to the normal force the contact solver applied (`F_Ac_W` of the
@@ -34,7 +34,6 @@ from __future__ import annotations
 import functools
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-
 
 import numpy as np
 from scipy.spatial import cKDTree
