@@ -107,3 +107,13 @@ def test_bad_config_is_rejected():
         DrakeRobotConfig(control_period=0.0025)
     with pytest.raises(ConfigError, match="gyro_noise_std"):
         DrakeRobotConfig(gyro_noise_std=-1.0)
+
+
+def test_meshcat_gets_drakes_visualizer_and_contact_visualizer():
+    from pydrake.geometry import Meshcat
+
+    robot = DrakeRobot("flat", meshcat=Meshcat(), config=DrakeRobotConfig(settle_time=0.0))
+    names = {s.get_name() for s in robot.GetSystems()}
+    assert any("meshcat_visualizer" in n for n in names)
+    assert any("contact_visualizer" in n for n in names)
+    Simulator(robot).AdvanceTo(0.01)
