@@ -3,7 +3,9 @@ DURATION s, distinct pushes) on a LocalCluster of 1 and of 2 single-threaded wor
 
 `sweep_runs_per_minute_1_worker` / `_2_workers`: runs / wall time of `sweep.execute` (task
 submission, the runs, the atomic record writes) on an already started cluster whose workers
-have imported mcc_drake (cluster start-up excluded; the first run's numba cache load is not).
+have imported mcc_drake (cluster start-up excluded; the first run's numba cache load is not);
+the best of REPEATS interleaved measurements (another process on a core halves the 2-worker
+figure).
 `sweep_speedup_2_workers`: the ratio (target >= 1.7 on this 2-core machine).
 `sweep_overhead_fraction_1_worker`: 1 - (summed simulation wall time of the runs, build
 excluded) / sweep wall time with 1 worker: everything that is not stepping the simulation
@@ -21,6 +23,7 @@ from mcc_drake.analysis.sweep import PUSH_X, Axis, SweepSpec, dask_client, execu
 
 RUNS = 4
 DURATION = 2.0
+REPEATS = 2  # interleaved; the best of each: the machine is shared, load comes and goes
 
 
 def _warm() -> None:
@@ -47,8 +50,12 @@ def _sweep(workers: int) -> tuple[float, float, float]:
 
 
 def run() -> dict[str, dict]:
-    one, overhead, per_run = _sweep(1)
-    two, _, _ = _sweep(2)
+    ones, twos = [], []
+    for _ in range(REPEATS):
+        ones.append(_sweep(1))
+        twos.append(_sweep(2))
+    one, overhead, per_run = max(ones)
+    two = max(t[0] for t in twos)
     return {
         "sweep_runs_per_minute_1_worker": {"value": one},
         "sweep_runs_per_minute_2_workers": {"value": two},
