@@ -6,7 +6,7 @@ the integral of that pressure over the part of the surface that lies on the cell
 
 1. Every face of every contact surface between the sheet's link and the environment is fanned
    into triangles from its centroid and each triangle split into m^2 sub-triangles (m chosen
-   so that a sub-triangle is smaller than a third of the cell pitch); a sub-triangle carries
+   so that a sub-triangle is smaller than half the cell pitch); a sub-triangle carries
    pressure * area with the face's pressure at its centroid (Drake's SAP quadrature: one
    force p(c_f) A_f at each face centroid c_f; so the cells reproduce the force AND the centre
    of pressure the solver applied) or, optionally, the linear field evaluated in the face.
@@ -239,7 +239,7 @@ class DrakeTactile:
 
     def samples_of(self, info, pitch: float) -> SurfaceSamples:
         """Samples of one hydroelastic contact, scaled to the solver force if configured."""
-        samples = surface_samples(info.contact_surface(), pitch / 3.0,
+        samples = surface_samples(info.contact_surface(), pitch / 2.0,
                                   self.config.pressure_within_face)
         if self.config.match_solver_force and samples.f.sum() > 0.0:
             n_mean = samples.n_W.T @ samples.f
