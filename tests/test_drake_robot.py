@@ -117,3 +117,27 @@ def test_meshcat_gets_drakes_visualizer_and_contact_visualizer():
     assert any("meshcat_visualizer" in n for n in names)
     assert any("contact_visualizer" in n for n in names)
     Simulator(robot).AdvanceTo(0.01)
+
+
+def test_skin_modulus_and_friction_override_reach_the_geometries():
+    from mcc_drake.scenario import DrakeContactOptions
+
+    options = DrakeContactOptions(skin_modulus=2.0e6, skin_thickness=0.005, friction=0.8)
+    robot = DrakeRobot("flat", config=DrakeRobotConfig(contact=options, settle_time=0.0))
+    plant, inspector = robot.plant, robot.scene_graph.model_inspector()
+
+    def props(body_name, geometry_name):
+        for g in plant.GetCollisionGeometriesForBody(plant.GetBodyByName(body_name)):
+            if geometry_name in inspector.GetName(g):
+                return inspector.GetProximityProperties(g)
+        raise AssertionError(geometry_name)
+
+    knee_pad = props("L_KNEE_S", "knee_pad")  # half thickness 15 mm -> modulus E_s * 3
+    assert knee_pad.GetProperty("hydroelastic", "hydroelastic_modulus") == pytest.approx(6.0e6)
+    assert knee_pad.GetProperty("material", "coulomb_friction").static_friction() == 0.8
+    head = props("NECK_P_S", "head")  # not a skin link: the URDF's modulus
+    assert head.GetProperty("hydroelastic", "hydroelastic_modulus") == jvrc1.HYDROELASTIC_MODULUS
+    floor = next(g for g in plant.GetCollisionGeometriesForBody(plant.world_body())
+                 if inspector.GetName(g).endswith("floor"))
+    friction = inspector.GetProximityProperties(floor).GetProperty("material", "coulomb_friction")
+    assert friction.dynamic_friction() == 0.8
