@@ -280,3 +280,31 @@ def test_real_sweep_on_a_process_cluster_equals_serial_runs(tmp_path):
         for key in sweep.TIMING_FIELDS:
             rec["summary"].pop(key), serial.pop(key)
         assert rec["summary"] == json.loads(json.dumps(serial, default=sweep._json_default))
+
+
+def interrupting_runner(scenario: str, overrides: list[str]) -> dict:
+    """The third call presses Ctrl-C (SIGINT to this process) after 0.5 s."""
+    import signal
+    import time
+
+    with _LOCK:
+        CALLS.append((scenario, tuple(overrides)))
+        n = len(CALLS)
+    if n >= 3:
+        time.sleep(0.5)  # the first two results reach the client
+        if n == 3:
+            signal.raise_signal(signal.SIGINT)
+        time.sleep(1.5)
+    return fake_runner(scenario, overrides)
+
+
+def test_ctrl_c_keeps_the_finished_runs_and_the_rerun_does_the_rest(tmp_path, thread_client):
+    spec = SweepSpec("knee-contact", [parse_grid("push_x=0:50:10")])
+    CALLS.clear()
+    out = execute(spec, tmp_path, client=thread_client, runner=interrupting_runner,
+                  progress=False)
+    assert out.interrupted and 0 < out.ran < 6
+    assert len(list((tmp_path / "runs").glob("*.json"))) == out.ran
+    again = execute(spec, tmp_path, client=thread_client, runner=fake_runner, progress=False)
+    assert again.skipped == out.ran and again.ran == 6 - out.ran
+    assert len(list((tmp_path / "runs").glob("*.json"))) == 6

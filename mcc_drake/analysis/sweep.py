@@ -251,7 +251,8 @@ def execute_run(runner: Callable[[str, list[str]], dict], scenario: str,
     try:
         summary = runner(scenario, list(overrides))
     except Exception as e:  # noqa: BLE001 - every failure is recorded, not lost
-        return {"status": "error", "error": f"{type(e).__name__}: {e}",
+        return {"status": "error", "error_kind": "exception",
+                "error": f"{type(e).__name__}: {e}",
                 "traceback": traceback.format_exc(), "summary": None,
                 "task_s": time.perf_counter() - t0, "host": platform.node(), "pid": os.getpid()}
     status = "fell" if summary.get("fell") else ("ok" if summary.get("completed") else "stopped")
@@ -430,7 +431,8 @@ def _run_tasks(client, spec, todo, out_dir, runner, outcome, progress, total) ->
             try:
                 result = fut.result()
             except Exception as e:  # noqa: BLE001 - a killed worker, an unpicklable result
-                result = {"status": "error", "error": f"{type(e).__name__}: {e}",
+                result = {"status": "error", "error_kind": "lost",  # e.g. KilledWorker
+                          "error": f"{type(e).__name__}: {e}",
                           "traceback": "".join(traceback.format_exception(e)),
                           "summary": None}
             rec = _record(r, spec, result)
