@@ -184,6 +184,12 @@ def _cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_compare_backends(args: argparse.Namespace) -> int:
+    from mcc_drake.analysis import cross_check
+
+    return cross_check.main(args.rest)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mcc-drake",
@@ -248,6 +254,11 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--out", default=None, help="output folder (default runs/compare-SCENARIO)")
     cmp_.add_argument("--quiet", action="store_true", help="no progress lines")
     cmp_.set_defaults(func=_cmd_compare)
+
+    xb = sub.add_parser("compare-backends", add_help=False,
+                        help="run a scenario on MuJoCo and on Drake, print a side-by-side table")
+    xb.add_argument("rest", nargs=argparse.REMAINDER)
+    xb.set_defaults(func=_cmd_compare_backends)
 
     swp = sub.add_parser("sweep", help="run a grid of a scenario's runs on dask (resumable)")
     swp.add_argument("scenario", help="scenario name (see `mcc-drake list`) or YAML file")
