@@ -187,7 +187,8 @@ def _cmd_list(args: argparse.Namespace) -> int:
 def _cmd_compare_backends(args: argparse.Namespace) -> int:
     from mcc_drake.analysis import cross_check
 
-    return cross_check.main(args.rest)
+    argv = [args.scenario] + [f"--set={kv}" for kv in args.set]
+    return cross_check.main(argv + (["--out", args.out] if args.out else []))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -255,9 +256,11 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--quiet", action="store_true", help="no progress lines")
     cmp_.set_defaults(func=_cmd_compare)
 
-    xb = sub.add_parser("compare-backends", add_help=False,
+    xb = sub.add_parser("compare-backends",
                         help="run a scenario on MuJoCo and on Drake, print a side-by-side table")
-    xb.add_argument("rest", nargs=argparse.REMAINDER)
+    xb.add_argument("scenario", nargs="?", default="knee-contact")
+    xb.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    xb.add_argument("--out", default=None, help="write both runs and the table here")
     xb.set_defaults(func=_cmd_compare_backends)
 
     swp = sub.add_parser("sweep", help="run a grid of a scenario's runs on dask (resumable)")
