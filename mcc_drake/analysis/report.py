@@ -193,7 +193,7 @@ def plot(path: Path, spec: SweepSpec, rows: list[dict], title: str | None = None
         ax.set_xlabel(AXIS_LABELS.get(key, key))
         ax.set_ylabel("success rate over seeds")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="upper right")
+        ax.legend(fontsize=8, loc="center")
     elif len(spec.axes) == 2:
         a0, a1 = spec.axes
         fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.8), squeeze=False)
@@ -282,6 +282,9 @@ SITTING = (Variant("no tactile feedback", ("controller.tactile_feedback=false",
            Variant("tactile, region updated", ("controller.tactile_feedback=true",
                                                "controller.region_update='start'")))
 
+LABELS = {"knee-push": "(B) knee on a block, push [N]", "sitting": "(C) sitting",
+          "elbow-wall-height": "(A) elbow on a wall, height error [m]"}
+
 #: METHOD.md §10: what the paper reports, per sweep and variant.
 PAPER = {
     "knee-push": {"with tactile feedback": "-100..70 N",
@@ -297,7 +300,7 @@ PAPER = {
 def reproduce_sweeps(quick: bool) -> dict[str, tuple[str, SweepSpec]]:
     """name -> (what it reproduces, the sweep). Quick: coarse grids, one seed."""
     if quick:
-        push = tuple(range(-120, 121, 20))
+        push = tuple(range(-160, 161, 20))
         height = (-0.04, -0.02, 0.0, 0.02, 0.04)
         seeds_sit = 1
     else:
@@ -334,6 +337,7 @@ def reproduce(out_dir: str | Path, *, quick: bool, doc_path: str | Path, schedul
     for _, spec in sweeps.values():
         spec.validate()
     t0 = time.perf_counter()
+    ran = 0
     with contextlib.ExitStack() as stack:
         if client is None:
             client = stack.enter_context(dask_client(scheduler, workers))
@@ -341,6 +345,7 @@ def reproduce(out_dir: str | Path, *, quick: bool, doc_path: str | Path, schedul
         for name, (_, spec) in sweeps.items():
             out = execute(spec, out_dir / name, client=client, progress=progress,
                           command=command, validate=False, runner=runner or simulate)
+            ran += out.ran
             if out.interrupted:
                 raise KeyboardInterrupt
     elapsed = time.perf_counter() - t0
@@ -352,7 +357,7 @@ def reproduce(out_dir: str | Path, *, quick: bool, doc_path: str | Path, schedul
         reports[name] = write_report(out_dir / name)
         shutil.copyfile(out_dir / name / "success.png", fig_dir / f"{name}.png")
     doc_path.write_text(results_markdown(sweeps, reports, quick=quick, command=command,
-                                         elapsed_s=elapsed, n_workers=n_workers,
+                                         elapsed_s=elapsed, n_workers=n_workers, ran=ran,
                                          out_dir=out_dir, fig_rel=f"{fig_dir.name}"))
     return doc_path
 
@@ -365,9 +370,10 @@ def _measured(name: str, rep: dict, variant: str) -> str:
 
 
 def results_markdown(sweeps, reports, *, quick, command, elapsed_s, n_workers, out_dir,
-                     fig_rel) -> str:
+                     fig_rel, ran=None) -> str:
     v = versions()
     total = sum(len(r["rows"]) for r in reports.values())
+    busy = sum(r["wall_s"] or 0.0 for rep in reports.values() for r in rep["rows"])
     lines = [
         "# Results: the paper's comparisons, reproduced",
         "",
@@ -378,17 +384,19 @@ def results_markdown(sweeps, reports, *, quick, command, elapsed_s, n_workers, o
         "run succeeded; 'fails at' are the nearest tested values outside it, so the true limit "
         "lies between. The paper's values are from METHOD.md §10 (MuJoCo, JVRC1).",
         "",
-        f"Grid: {'quick (coarse, 1 seed)' if quick else 'full'}; {total} runs on "
-        f"{n_workers} dask worker(s) in {elapsed_s / 60:.1f} min (runs already on disk are "
-        "not re-run).",
+        f"Grid: {'quick (coarse, 1 seed)' if quick else 'full'}; {total} runs, whose "
+        f"simulations take {busy / 60:.1f} min of one core in total; "
+        + (f"this invocation ran {total if ran is None else ran} of them on {n_workers} dask "
+           f"worker(s) in {elapsed_s / 60:.1f} min (runs already on disk are not re-run)."
+           if ran != 0 else "all were already on disk (this invocation redrew the report)."),
         "",
         "| experiment | variant | measured here | paper |",
         "|---|---|---|---|",
     ]
-    for name, (what, spec) in sweeps.items():
+    for name, (_what, spec) in sweeps.items():
         rep = reports[name]
         for var in spec.variants:
-            lines.append(f"| {what.split(':')[0]} | {var.name} | {_measured(name, rep, var.name)}"
+            lines.append(f"| {LABELS[name]} | {var.name} | {_measured(name, rep, var.name)}"
                          f" | {PAPER[name].get(var.name, '')} |")
     lines.append("")
     for name, (what, spec) in sweeps.items():
