@@ -24,6 +24,12 @@ ROWS = {
     "mujoco_robot_tick": ("MujocoRobot: 5 x 1 ms steps + sensors + tactile", ""),
     "closed_loop_rtf_mujoco": ("closed loop knee scenario, real-time factor", ">= 1.5"),
     "closed_loop_peak_rss_mb": ("peak memory of a knee run [MB]", "<= 1500"),
+    "drake_robot_tick": ("DrakeRobot: 5 x 1 ms plant steps + read-outs", ""),
+    "closed_loop_rtf_drake": ("closed loop knee scenario on Drake, real-time factor", ">= 0.5"),
+    "sweep_runs_per_minute_1_worker": ("sweep throughput, 1 dask worker [runs/min]", ""),
+    "sweep_runs_per_minute_2_workers": ("sweep throughput, 2 dask workers [runs/min]", ""),
+    "sweep_speedup_2_workers": ("sweep speedup, 2 workers vs 1", ">= 1.7 on 2 cores"),
+    "sweep_per_run_overhead_s": ("sweep overhead per run [s]", "<= 10 % of a knee run"),
 }
 
 
