@@ -5,6 +5,9 @@ time / wall time of the stepping loop, build excluded) of
 `run_scenario(load_scenario("knee-contact"), None, record_html=False, plots=False)`.
 `closed_loop_peak_rss_mb`: the largest peak RSS of those runs, each in its own subprocess
 (resource.getrusage(RUSAGE_CHILDREN).ru_maxrss, KiB on Linux, / 1024).
+`closed_loop_rtf_mujoco_no_log`: the same closed loop simulated by one Simulator.AdvanceTo
+without the run's per-tick logging (which re-evaluates every logged signal after the step and
+costs about 1.5 ms per tick), i.e. the diagram alone.
 """
 
 from __future__ import annotations
@@ -26,6 +29,19 @@ result = run_scenario(load_scenario("knee-contact"), None, record_html=False, pl
 print(json.dumps({"rtf": result.summary["real_time_factor"], "fell": result.summary["fell"]}))
 """
 
+_CHILD_NO_LOG = """
+import json, time
+from pydrake.systems.analysis import Simulator
+from mcc_drake.diagrams.simulation import MakeMujocoSimDiagram
+from mcc_drake.scenario import load_scenario
+scenario = load_scenario("knee-contact")
+simulator = Simulator(MakeMujocoSimDiagram(scenario))
+simulator.Initialize()
+t0 = time.perf_counter()
+simulator.AdvanceTo(scenario.duration)
+print(json.dumps({"rtf": scenario.duration / (time.perf_counter() - t0)}))
+"""
+
 
 def _one_run() -> tuple[float, float]:
     """(real-time factor, peak RSS [MB]) of one run in a fresh interpreter."""
@@ -45,7 +61,13 @@ def run() -> dict[str, dict]:
         rtf, peak_mb = _one_run()
         rtfs.append(rtf)
         rss.append(peak_mb)
+    no_log = []
+    for _ in range(RUNS):
+        done = subprocess.run([sys.executable, "-c", _CHILD_NO_LOG], capture_output=True,
+                              text=True, check=True)
+        no_log.append(json.loads(done.stdout.strip().splitlines()[-1])["rtf"])
     return {
         "closed_loop_rtf_mujoco": {"value": float(np.median(rtfs))},
+        "closed_loop_rtf_mujoco_no_log": {"value": float(np.median(no_log))},
         "closed_loop_peak_rss_mb": {"value": float(max(rss))},
     }
