@@ -92,3 +92,22 @@ def test_dead_cell_index_out_of_range_is_rejected():
     cfg = TactileArrayConfig(faults=T.TactileFaultConfig(dead_cells=[99]))
     with pytest.raises(ConfigError, match="dead_cells"):
         TactileArray(TACTILE_SHEETS["right_elbow"], cfg)
+
+
+def test_calibrator_matches_the_array_on_healthy_cells_and_zeroes_nan():
+    from mcc_drake.models.tactile_layout import TACTILE_SHEETS
+    from mcc_drake.systems.tactile_array import TactileArray
+    from mcc_drake.systems.tactile_calibrator import TactileCalibrator
+
+    sheet = TACTILE_SHEETS["right_thigh"]
+    raw = np.linspace(50.0, 900.0, sheet.num_cells)
+    raw[3] = np.nan
+    cal, arr = TactileCalibrator(sheet), TactileArray(sheet)
+    c_ctx, a_ctx = cal.CreateDefaultContext(), arr.CreateDefaultContext()
+    cal.raw_input.FixValue(c_ctx, raw)
+    arr.GetInputPort("raw").FixValue(a_ctx, raw)
+    f_cal = cal.cell_forces_output.Eval(c_ctx)
+    f_arr = arr.cell_forces_output.Eval(a_ctx)
+    assert f_cal[3] == 0.0 and np.all(np.isfinite(f_cal))
+    np.testing.assert_allclose(np.delete(f_cal, 3), np.delete(f_arr, 3))
+    assert f_cal.max() > 10.0  # really calibrated, not zeros

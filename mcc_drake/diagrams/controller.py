@@ -29,6 +29,7 @@ from mcc_drake.systems.damping_controller import DampingController
 from mcc_drake.systems.foot_wrench_converter import FOOT_SENSORS, FootWrenchConverter
 from mcc_drake.systems.state_estimator import StateEstimator
 from mcc_drake.systems.tactile_array import TactileArray
+from mcc_drake.systems.tactile_calibrator import TactileCalibrator
 from mcc_drake.systems.whole_body_ik import WholeBodyIK
 from mcc_drake.systems.wrench_distributor import WrenchDistributorSystem
 
@@ -131,7 +132,9 @@ def MakeControllerDiagram(
                             damping.measured_wrench_inputs[limb])
         builder.ExportOutput(feet.measured_wrench_outputs[limb], f"measured_wrench_{limb}")
     for name, sheet in TACTILE_SHEETS.items():
-        array = builder.AddNamedSystem(f"tactile_array_{name}", TactileArray(sheet))
+        # Sheets no contact of the motion uses are only calibrated on demand (for the log).
+        stage = TactileArray(sheet) if name in tactile_limbs else TactileCalibrator(sheet)
+        array = builder.AddNamedSystem(f"tactile_array_{name}", stage)
         builder.ExportInput(array.GetInputPort("raw"), f"tactile_{name}")
         builder.ExportOutput(array.GetOutputPort("cell_forces"), f"cell_forces_{name}")
         if name not in tactile_limbs:
