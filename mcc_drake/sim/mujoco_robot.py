@@ -42,6 +42,15 @@ from mcc_drake.sim.mujoco_tactile import MujocoTactile, TactileSimConfig, contac
 _STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 
 
+class ContactSummary(dict):
+    """The ground-truth contact read-out of one period (abstract state). A new one is made at
+    every update and never mutated, so Drake's state copies may share it: deepcopy returns
+    the object itself (it costs ~50 us per tick otherwise)."""
+
+    def __deepcopy__(self, memo):
+        return self
+
+
 @dataclass
 class MujocoRobotConfig:
     """Stepping and sensor imperfections of the simulated robot."""
@@ -300,9 +309,9 @@ class MujocoRobot(LeafSystem):
         forces = self._tactile.cell_forces(m, d, snapshot)
         for name, raw in self._tactile.raw_intensities(forces, rng).items():
             out[L[f"tactile_{name}"]] = raw
-        contacts = {
-            "true_contact_wrenches": truth.wrenches,
-            "true_contact_bodies": truth.bodies,
-            "true_tactile_forces": forces,
-        }
+        contacts = ContactSummary(
+            true_contact_wrenches=truth.wrenches,
+            true_contact_bodies=truth.bodies,
+            true_tactile_forces=forces,
+        )
         return out, contacts

@@ -186,6 +186,17 @@ def ray_overlaps(
     return overlap
 
 
+def _pinv_2x2(S: np.ndarray) -> np.ndarray:
+    """Pseudo-inverse of a symmetric PSD 2x2 matrix: the closed-form inverse when it is well
+    conditioned (the usual case, ~20x cheaper than an SVD), np.linalg.pinv otherwise (cells on
+    one line)."""
+    a, b, d = S[0, 0], S[0, 1], S[1, 1]
+    det = a * d - b * b
+    if det > 1e-9 * (a + d) ** 2:
+        return np.array([[d, -b], [-b, a]]) / det
+    return np.linalg.pinv(S)
+
+
 def affine_pressure(u: np.ndarray, cop_u: np.ndarray, total: float) -> np.ndarray:
     """Cell forces (n,) >= 0 of a linear pressure over cells at plane coordinates u (n,2),
     summing to `total` [N] with centre of pressure `cop_u` (2,) (exact unless clipped).
@@ -199,8 +210,7 @@ def affine_pressure(u: np.ndarray, cop_u: np.ndarray, total: float) -> np.ndarra
     for _ in range(len(u)):
         ua = u[active]
         du = ua - ua.mean(axis=0)
-        S = du.T @ du
-        g = np.linalg.pinv(S) @ (total * (cop_u - ua.mean(axis=0)))
+        g = _pinv_2x2(du.T @ du) @ (total * (cop_u - ua.mean(axis=0)))
         p_a = total / len(ua) + du @ g
         if np.all(p_a >= 0.0) or active.sum() <= 1:
             p[:] = 0.0

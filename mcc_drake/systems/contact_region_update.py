@@ -33,21 +33,28 @@ def _find_contact(plan, limb: str):
     return None
 
 
-def replace_polygon(plan, polygons_W: dict[str, np.ndarray]):
+def replace_polygon(plan, polygons_W: dict[str, np.ndarray], memo: dict | None = None):
     """A copy of the contact plan whose constraints of the given limbs (now and along the
-    horizon) have the given world-frame vertices instead of the planned ones."""
+    horizon) have the given world-frame vertices instead of the planned ones.
+
+    memo: optional content-keyed cache of replaced constraints (a latched region gives the
+    same constraint every tick; rebuilding its friction pyramids each tick is wasted work)."""
     if not polygons_W:
         return plan
-    new_cache: dict[int, object] = {}
+    memo = {} if memo is None else memo
+    if len(memo) > 256:
+        memo.clear()
 
     def swap(constraint):
         V = polygons_W.get(constraint.name)
         if V is None:
             return constraint
-        key = id(constraint)
-        if key not in new_cache:
-            new_cache[key] = dataclasses.replace(constraint, vertices_W=V)
-        return new_cache[key]
+        ridges = None if constraint.ridges_C is None else np.asarray(constraint.ridges_C).tobytes()
+        key = (constraint.name, constraint.mu, constraint.num_ridges, constraint.max_ridge_force,
+               np.asarray(constraint.R_WC).tobytes(), ridges, np.asarray(V).tobytes())
+        if key not in memo:
+            memo[key] = dataclasses.replace(constraint, vertices_W=V)
+        return memo[key]
 
     contacts = [dataclasses.replace(c, constraint=swap(c.constraint)) for c in plan.contacts]
     horizon = [[swap(c) for c in knot] for knot in plan.horizon_contacts]
@@ -74,6 +81,9 @@ class ContactRegionUpdate(LeafSystem):
         super().__init__()
         self._limbs = tuple(limbs)
         self._config = config or RegionUpdateConfig()
+        # Content-keyed memo of replaced constraints: a pure function of its key, shared by
+        # every Context without leaking state between them.
+        self._memo: dict = {}
         self.contact_plan_input = self.DeclareAbstractInputPort(
             "contact_plan", AbstractValue.Make(object()))
         self.region_inputs = {
@@ -131,7 +141,7 @@ class ContactRegionUpdate(LeafSystem):
 
     def _calc_plan(self, context, output) -> None:
         plan = self.contact_plan_input.Eval(context)
-        output.set_value(replace_polygon(plan, self._replacements_W(context, plan)))
+        output.set_value(replace_polygon(plan, self._replacements_W(context, plan), self._memo))
 
     def _calc_regions(self, context, output: BasicVector) -> None:
         plan = self.contact_plan_input.Eval(context)
