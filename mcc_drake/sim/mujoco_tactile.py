@@ -205,21 +205,22 @@ def affine_pressure(u: np.ndarray, cop_u: np.ndarray, total: float) -> np.ndarra
     zero are dropped and the fit repeated on the rest (the CoP moves to the footprint edge
     when MuJoCo's lies outside the cells' hull).
     """
-    active = np.ones(len(u), dtype=bool)
-    p = np.zeros(len(u))
-    for _ in range(len(u)):
-        ua = u[active]
-        du = ua - ua.mean(axis=0)
-        g = _pinv_2x2(du.T @ du) @ (total * (cop_u - ua.mean(axis=0)))
-        p_a = total / len(ua) + du @ g
-        if np.all(p_a >= 0.0) or active.sum() <= 1:
-            p[:] = 0.0
-            p[active] = np.maximum(p_a, 0.0)
+    n = len(u)
+    idx = np.arange(n)  # indices of the cells still in the fit
+    p = np.zeros(n)
+    for _ in range(n):
+        ua = u[idx]
+        mean = ua.sum(axis=0) / len(idx)
+        du = ua - mean
+        g = _pinv_2x2(du.T @ du) @ (total * (cop_u - mean))
+        p_a = total / len(idx) + du @ g
+        if len(idx) <= 1 or p_a.min() >= 0.0:
+            p[idx] = np.maximum(p_a, 0.0)
             break
         keep = p_a > 0.0
         if not keep.any():
             keep[np.argmax(p_a)] = True
-        active[np.flatnonzero(active)[~keep]] = False
+        idx = idx[keep]
     s = p.sum()
     return p * (total / s) if s > 0.0 else p
 

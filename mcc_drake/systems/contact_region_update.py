@@ -45,15 +45,21 @@ def replace_polygon(plan, polygons_W: dict[str, np.ndarray], memo: dict | None =
     if len(memo) > 256:
         memo.clear()
 
+    seen: dict[int, object] = {}  # the horizon repeats the same constraint objects
+
     def swap(constraint):
         V = polygons_W.get(constraint.name)
         if V is None:
             return constraint
+        hit = seen.get(id(constraint))
+        if hit is not None:
+            return hit
         ridges = None if constraint.ridges_C is None else np.asarray(constraint.ridges_C).tobytes()
         key = (constraint.name, constraint.mu, constraint.num_ridges, constraint.max_ridge_force,
                np.asarray(constraint.R_WC).tobytes(), ridges, np.asarray(V).tobytes())
         if key not in memo:
             memo[key] = dataclasses.replace(constraint, vertices_W=V)
+        seen[id(constraint)] = memo[key]
         return memo[key]
 
     contacts = [dataclasses.replace(c, constraint=swap(c.constraint)) for c in plan.contacts]
