@@ -128,6 +128,8 @@ class ContactRegionUpdate(LeafSystem):
                 continue
             if contact.weight < 1.0 or contact.constraint.num_vertices != 4:
                 continue
+            if self._config.mode == "off" or (self._config.mode == "once" and block[1] > 0.5):
+                continue  # decided for this contact phase: no need to estimate the region
             region = self.region_inputs[limb].Eval(context)
             planned_C = vertices_to_frame(contact.constraint.vertices_W, contact.X_WC)
             state, _ = region_update(self._limb_state(x, i), region, planned_C, plan.t,
