@@ -5,9 +5,6 @@ and `recording.html` (a self-contained Meshcat replay). Files are written atomic
 summary last, so a folder with a summary.json is complete.
 """
 
-import json
-import os
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -17,6 +14,7 @@ import pinocchio as pin
 from pydrake.systems.analysis import Simulator
 
 from mcc_drake import conventions
+from mcc_drake.analysis.jsonio import write_json_atomic
 from mcc_drake.analysis.metrics import (
     cop_from_wrench,
     fall_reason,
@@ -53,24 +51,6 @@ def prepare_out_dir(out_dir: str | Path) -> Path:
     except OSError as e:
         raise ConfigError(f"output folder {path} is not writable: {e}") from None
     return path
-
-
-def _write_json_atomic(path: Path, data: dict) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json.tmp")
-    os.chmod(tmp, 0o644)  # mkstemp makes it private; results are for sharing
-    with os.fdopen(fd, "w") as f:
-        json.dump(data, f, indent=2, default=_json_default)
-    os.replace(tmp, path)
-
-
-def _json_default(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(type(o))
 
 
 class _Recorder:
@@ -486,4 +466,4 @@ def _write_outputs(path: Path, scenario: Scenario, log: dict, summary: dict, rec
         recording.save_html(path / "recording.html")
         files.append("recording.html")
     summary["files"] = files + ["summary.json"]
-    _write_json_atomic(path / "summary.json", summary)
+    write_json_atomic(path / "summary.json", summary)

@@ -14,6 +14,7 @@ import cloudpickle
 import pytest
 
 from mcc_drake.analysis import report, sweep
+from mcc_drake.analysis.jsonio import json_default
 from mcc_drake.analysis.sweep import PUSH_X, Axis, SweepSpec, Variant, execute, parse_grid
 from mcc_drake.cli import main
 from mcc_drake.errors import ConfigError
@@ -279,7 +280,7 @@ def test_real_sweep_on_a_process_cluster_equals_serial_runs(tmp_path):
         serial = sweep.simulate(r.scenario, list(r.overrides))
         for key in sweep.TIMING_FIELDS:
             rec["summary"].pop(key), serial.pop(key)
-        assert rec["summary"] == json.loads(json.dumps(serial, default=sweep._json_default))
+        assert rec["summary"] == json.loads(json.dumps(serial, default=json_default))
 
 
 def interrupting_runner(scenario: str, overrides: list[str]) -> dict:

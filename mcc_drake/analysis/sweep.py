@@ -32,7 +32,6 @@ import json
 import logging
 import os
 import platform
-import tempfile
 import time
 import traceback
 import warnings
@@ -42,6 +41,7 @@ from pathlib import Path
 
 import yaml
 
+from mcc_drake.analysis.jsonio import write_json_atomic
 from mcc_drake.errors import ConfigError
 
 PUSH_X = "push_x"
@@ -258,35 +258,6 @@ def execute_run(runner: Callable[[str, list[str]], dict], scenario: str,
     status = "fell" if summary.get("fell") else ("ok" if summary.get("completed") else "stopped")
     return {"status": status, "error": None, "traceback": None, "summary": summary,
             "task_s": time.perf_counter() - t0, "host": platform.node(), "pid": os.getpid()}
-
-
-def write_json_atomic(path: Path, data: dict) -> None:
-    """Write JSON to a temporary file in the same folder, then os.replace it into place."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=2, default=_json_default)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
-def _json_default(o):
-    import numpy as np
-
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(type(o))
 
 
 def load_record(out_dir: Path, rid: str) -> dict | None:
