@@ -167,11 +167,15 @@ class StateEstimator(LeafSystem):
 
     def _update(self, context, discrete_state) -> None:
         x_state = np.array(context.get_discrete_state(self._state).get_value())
-        _, _, imu, _, valid = self._read_inputs(context)
-        if not valid:
+        # The estimate the outputs show at this tick (from the EKF state before this step),
+        # usually already cached since downstream stages evaluated it; it also says whether
+        # the inputs were valid, so they are read and checked once per tick.
+        estimate, held = self._estimate_cache.Eval(context)
+        if held:
             x_state[self._i_count] += 1.0
             discrete_state.get_mutable_vector(self._state).set_value(x_state)
             return
+        imu = self.imu_input.Eval(context)
         if x_state[self._i_init] > 0.5:
             self._ekf.load_vector(x_state[: self._i_q])
             self._ekf.predict(imu[4:7], self._config.period)
@@ -181,13 +185,9 @@ class StateEstimator(LeafSystem):
             self._ekf.reset(tilt_from_accel(imu[7:10]))
             x_state[self._i_init] = 1.0
         x_state[: self._i_q] = self._ekf.to_vector()
-        # The last valid estimate (what the outputs showed at this tick, from the EKF state
-        # before this step): usually already cached since downstream stages evaluated it.
-        estimate, held = self._estimate_cache.Eval(context)
-        if not held:
-            x_state[self._i_q : self._i_v] = estimate.q
-            x_state[self._i_v : self._i_x] = estimate.v
-            x_state[self._i_x : self._i_count] = estimate.x
+        x_state[self._i_q : self._i_v] = estimate.q
+        x_state[self._i_v : self._i_x] = estimate.v
+        x_state[self._i_x : self._i_count] = estimate.x
         discrete_state.get_mutable_vector(self._state).set_value(x_state)
 
     # -- outputs ---------------------------------------------------------------------------
