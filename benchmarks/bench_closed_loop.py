@@ -1,13 +1,14 @@
 """The knee-contact closed loop on MuJoCo without visualization: real-time factor and memory.
 
-`closed_loop_rtf_mujoco`: median over RUNS runs of the summary's real_time_factor (simulated
-time / wall time of the stepping loop, build excluded) of
-`run_scenario(load_scenario("knee-contact"), None, record_html=False, plots=False)`.
+`closed_loop_rtf_mujoco`: the closed loop itself (MakeMujocoSimDiagram of knee-contact, all
+stages, no visualization) simulated by one Simulator.AdvanceTo over the whole scenario:
+median over RUNS runs, each in a fresh interpreter (build excluded).
+`closed_loop_rtf_mujoco_with_log`: median over RUNS runs of the summary's real_time_factor of
+`run_scenario(load_scenario("knee-contact"), None, record_html=False, plots=False)`, i.e.
+through `mcc-drake run`, whose per-tick logging re-evaluates every logged signal after each
+step (about 1.5 ms per tick).
 `closed_loop_peak_rss_mb`: the largest peak RSS of those runs, each in its own subprocess
 (resource.getrusage(RUSAGE_CHILDREN).ru_maxrss, KiB on Linux, / 1024).
-`closed_loop_rtf_mujoco_no_log`: the same closed loop simulated by one Simulator.AdvanceTo
-without the run's per-tick logging (which re-evaluates every logged signal after the step and
-costs about 1.5 ms per tick), i.e. the diagram alone.
 """
 
 from __future__ import annotations
@@ -67,7 +68,7 @@ def run() -> dict[str, dict]:
                               text=True, check=True)
         no_log.append(json.loads(done.stdout.strip().splitlines()[-1])["rtf"])
     return {
-        "closed_loop_rtf_mujoco": {"value": float(np.median(rtfs))},
-        "closed_loop_rtf_mujoco_no_log": {"value": float(np.median(no_log))},
+        "closed_loop_rtf_mujoco": {"value": float(np.median(no_log))},
+        "closed_loop_rtf_mujoco_with_log": {"value": float(np.median(rtfs))},
         "closed_loop_peak_rss_mb": {"value": float(max(rss))},
     }
