@@ -56,8 +56,14 @@ def dying_runner(scenario: str, overrides: list[str]) -> dict:
 
 @pytest.fixture(scope="module")
 def thread_client():
+    import gc
+
     from distributed import Client, LocalCluster
 
+    # The in-process cluster runs Python on its own threads, where the garbage collector may
+    # finalize Drake/MuJoCo objects left by earlier tests in this process; finalized off the
+    # main thread they can abort the interpreter. Collect them here, on the main thread.
+    gc.collect()
     with LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
                       dashboard_address=None) as cluster, Client(cluster) as client:
         yield client
