@@ -1,7 +1,7 @@
 """MakeHardwareDiagram: the controller diagram connected to a robot over the network.
 
 The interface (mcc_drake/hardware/interface.py) has the robot-side ports of MujocoRobot (no
-ground truth), so the closed loop is built by the same `ConnectRobotAndController`. Run it
+ground truth), so the closed loop is built by the same `BuildClosedLoop`. Run it
 paced at real time:
 
     diagram = MakeHardwareDiagram(scenario, address="udp://127.0.0.1:15000")
@@ -15,7 +15,7 @@ import dataclasses
 from pydrake.systems.framework import DiagramBuilder
 
 from mcc_drake.diagrams.controller import ControllerDiagram, MakeControllerDiagram
-from mcc_drake.diagrams.simulation import ClosedLoopDiagram, ConnectRobotAndController
+from mcc_drake.diagrams.simulation import BuildClosedLoop, ClosedLoopDiagram
 from mcc_drake.hardware.interface import HardwareInterfaceConfig, RobotHardwareInterface
 from mcc_drake.scenario import Scenario
 
@@ -42,10 +42,4 @@ def MakeHardwareDiagram(
                                        RobotHardwareInterface(config))
     controller = builder.AddNamedSystem(
         "controller", controller or MakeControllerDiagram(scenario, meshcat=meshcat))
-    ConnectRobotAndController(builder, interface, controller)
-    diagram = ClosedLoopDiagram()
-    builder.BuildInto(diagram)
-    diagram.set_name(f"hardware_{scenario.name}")
-    diagram.robot = interface
-    diagram.controller = controller
-    return diagram
+    return BuildClosedLoop(builder, interface, controller, f"hardware_{scenario.name}")

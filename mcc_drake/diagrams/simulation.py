@@ -75,6 +75,17 @@ def ConnectRobotAndController(builder: DiagramBuilder, robot, controller) -> Non
                          "joint_position_command")
 
 
+def BuildClosedLoop(builder: DiagramBuilder, robot, controller, name: str) -> ClosedLoopDiagram:
+    """Connect `robot` and `controller` (both already in `builder`) and build the diagram."""
+    ConnectRobotAndController(builder, robot, controller)
+    diagram = ClosedLoopDiagram()
+    builder.BuildInto(diagram)
+    diagram.set_name(name)
+    diagram.robot = robot
+    diagram.controller = controller
+    return diagram
+
+
 def mujoco_robot_for(scenario: Scenario, q_initial: np.ndarray | None = None) -> MujocoRobot:
     """MujocoRobot in the scenario's scene, starting (and settling) at the Pinocchio
     configuration q_initial (None: jvrc1.initial_configuration(), standing)."""
@@ -96,13 +107,7 @@ def MakeMujocoSimDiagram(
     controller = builder.AddNamedSystem(
         "controller", controller or MakeControllerDiagram(scenario, meshcat=meshcat,
                                                           motion=motion))
-    ConnectRobotAndController(builder, robot, controller)
-    diagram = ClosedLoopDiagram()
-    builder.BuildInto(diagram)
-    diagram.set_name(f"closed_loop_{scenario.name}")
-    diagram.robot = robot
-    diagram.controller = controller
-    return diagram
+    return BuildClosedLoop(builder, robot, controller, f"closed_loop_{scenario.name}")
 
 
 def drake_robot_config(scenario: Scenario):
@@ -130,14 +135,8 @@ def MakeDrakeSimDiagram(
 
     builder = DiagramBuilder()
     robot = builder.AddNamedSystem("drake_robot", DrakeRobot(
-        scenario.scene, scene_params=dict(scenario.scene_params),
+        scenario.scene, scene_params=scenario.scene_parameters(),
         config=drake_robot_config(scenario), meshcat=meshcat))
     controller = builder.AddNamedSystem(
         "controller", controller or MakeControllerDiagram(scenario, meshcat=meshcat))
-    ConnectRobotAndController(builder, robot, controller)
-    diagram = ClosedLoopDiagram()
-    builder.BuildInto(diagram)
-    diagram.set_name(f"closed_loop_{scenario.name}")
-    diagram.robot = robot
-    diagram.controller = controller
-    return diagram
+    return BuildClosedLoop(builder, robot, controller, f"closed_loop_{scenario.name}")
