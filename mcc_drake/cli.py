@@ -47,6 +47,8 @@ def _print_summary(summary: dict, out_dir) -> None:
     print(f"{summary['scenario']} on {summary['backend']}: {status}")
     if summary["fell"]:
         print(f"  fell at t = {summary['fall_time_s']:.3f} s: {summary['fall_reason']}")
+    if summary.get("stopped_reason"):
+        print(f"  {summary['stopped_reason']}")
     print(f"  simulated {summary['simulated_s']:.2f} s in {summary['wall_s']:.1f} s "
           f"(real-time factor {summary['real_time_factor']:.2f})")
     for p in summary["pushes"]:
@@ -55,7 +57,11 @@ def _print_summary(summary: dict, out_dir) -> None:
     for key, value in summary["margins"].items():
         print(f"  {key}: {value}")
     if "hardware" in summary:
-        print(f"  hardware link: {summary['hardware']}")
+        hw = summary["hardware"]
+        print(f"  hardware link: {hw['states_received']:.0f} states, "
+              f"{hw['commands_sent']:.0f} commands, round trip median "
+              f"{hw['round_trip_median_ms']} ms, {hw['stale_events']:.0f} stale events, "
+              f"rejected {hw['rejected_by_reason'] or 'none'}")
     if out_dir is not None:
         print(f"  output: {out_dir}")
 
@@ -85,7 +91,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         result = run_scenario(scenario, out_dir, progress=not args.quiet,
                               record_html=not args.no_html)
     _print_summary(result.summary, out_dir)
-    return 1 if result.summary["fell"] else 0
+    return 1 if result.summary["fell"] or result.summary.get("stopped_reason") else 0
 
 
 def _cmd_robot_emulator(args: argparse.Namespace) -> int:

@@ -80,6 +80,8 @@ class _Recorder:
         self._cells = {s: diagram.GetOutputPort(f"controller_cell_forces_{s}")
                        for s in TACTILE_SHEETS}
         self._region_limbs = diagram.controller.parts.tactile_limbs
+        # Ground truth of the latest sample that is not logged row by row (simulation only).
+        self.last: dict = {}
 
     def _add(self, key: str, value) -> None:
         self.rows.setdefault(key, []).append(np.array(value, dtype=float, copy=True))
@@ -100,6 +102,9 @@ class _Recorder:
             pose = self.eval("true_base_pose")
             q_base = np.concatenate([pose[:3], conventions.wxyz_to_xyzw(pose[3:])])
             com = self.eval("true_com")
+            self.last = {"true_base_pose": np.array(pose),
+                         "true_contact_bodies": tuple(self.eval("true_contact_bodies")),
+                         "true_contact_wrenches": dict(self.eval("true_contact_wrenches"))}
         else:
             q_base = self._estimated_q[0].Eval(self._estimated_q[1])[:7]
             pose = self.eval("debug_base_pose")
@@ -255,26 +260,33 @@ def run_scenario(
     period = scenario.controller.control_period
     steps = int(round(scenario.duration / period))
     pushes = scenario.push_times()
+
+    def push_at(t: float) -> np.ndarray:
+        push_W = np.zeros(3)
+        for p, (t0, t1) in zip(scenario.pushes, pushes, strict=True):
+            if t0 <= t < t1:
+                push_W += np.asarray(p.force)
+        return push_W
+
+    # The recorder samples inside the controller's update at each t_k (SampleClock): it logs
+    # what the controller saw and decided then, reusing the values the controller computes.
+    diagram.sample_clock.set_hook(lambda t: recorder.sample(push_at(t)))
     fell, fall_time, reason = False, None, None
     bar = _progress_bar(steps, progress)
     simulator.Initialize()
     wall1 = time.perf_counter()
     for k in range(steps + 1):
         t = k * period
-        if k > 0:
-            simulator.AdvanceTo(t)
-        push_W = np.zeros(3)
-        for p, (t0, t1) in zip(scenario.pushes, pushes, strict=True):
-            if t0 <= t < t1:
-                push_W += np.asarray(p.force)
-        recorder.sample(push_W)
-        pose = recorder.eval("true_base_pose")
+        # AdvanceTo(t_{k+1}) handles the updates at t_k, sample k among them; the last call
+        # stays at the end time and handles only its pending updates (the last sample).
+        simulator.AdvanceTo(min(k + 1, steps) * period)
+        pose = recorder.last["true_base_pose"]
         R_WB = conventions.quat_wxyz_to_matrix(pose[3:])
-        touching = set(recorder.eval("true_contact_bodies"))
+        touching = set(recorder.last["true_contact_bodies"])
         reason = fall_reason(scenario.fall, R_WB, pose[:3], touching, allowed_links)
         if recording is not None and t >= recording_next[0] - 1e-9:
             q_now = recorder.rows["q"][-1]
-            arrows = arrow_maker(q_now, recorder.eval("true_contact_wrenches"))
+            arrows = arrow_maker(q_now, recorder.last["true_contact_wrenches"])
             if recording.maybe_add_frame(t, q_now, _tactile_of(recorder), arrows):
                 recording_next[0] = t + recording.frame_period
         if bar is not None and k % 20 == 0:
@@ -284,6 +296,7 @@ def run_scenario(
         if reason is not None:
             fell, fall_time = True, t
             break
+    diagram.sample_clock.set_hook(None)
     sim_wall = time.perf_counter() - wall1
     if bar is not None:
         bar.close()
@@ -331,7 +344,10 @@ def run_hardware(
     robot's debug base pose when it reports one (the emulator does) and NaN otherwise,
     `com_true` is NaN. Extra log keys: `base_position_estimated`, `base_rpy_estimated`,
     `hardware_status` (hardware/interface.py STATUS_FIELDS). The summary adds `hardware`:
-    link counters, round trip and loop timing. At the end HOLD (DAMP after a fall) is sent.
+    link counters, rejected packets by reason, link events, round trip and loop timing. A
+    latched safety stop of the interface (hardware/link.py: stale state beyond damp_timeout,
+    a restarted robot, a robot damping on its own) ends the run: `stopped_reason` says why.
+    At the end HOLD (DAMP after a fall, the stop's mode after a safety stop) is sent.
     """
     from mcc_drake.diagrams.hardware import MakeHardwareDiagram
     from mcc_drake.hardware.interface import STATUS_INDEX
@@ -349,7 +365,7 @@ def run_hardware(
     recording = _make_recording(scenario) if (record_html and path is not None) else None
     period = scenario.controller.control_period
     steps = int(round(scenario.duration / period))
-    fell, fall_time, reason, late = False, None, None, 0
+    fell, fall_time, reason, late, stopped = False, None, None, 0, None
     bar = _progress_bar(steps, progress)
     interface = diagram.robot
     try:
@@ -372,9 +388,16 @@ def run_hardware(
             if reason is not None:
                 fell, fall_time = True, t
                 break
+            if recorder.rows["hardware_status"][-1][STATUS_INDEX["safety_stop"]]:
+                stopped = interface.link_report(context)["safety_stop"]
+                break
         sim_wall = time.perf_counter() - wall1
     finally:
-        interface.send_final(context, Mode.DAMP if fell else Mode.HOLD)
+        final_mode = Mode.DAMP if fell else Mode.HOLD
+        if stopped is not None:
+            final_mode = Mode[stopped["mode"]]
+        interface.send_final(context, final_mode)
+        link_report = interface.link_report(context)
         interface.close()
         if bar is not None:
             bar.close()
@@ -397,16 +420,18 @@ def run_hardware(
         "fall_time_s": fall_time,
         "fall_reason": reason,
         "fall_detection": "estimated base (tilt, height); no ground truth",
-        "completed": (not fell) and sim_time >= scenario.duration - 1e-9,
+        "completed": (not fell) and stopped is None and sim_time >= scenario.duration - 1e-9,
+        "stopped_reason": None if stopped is None else f"safety stop: {stopped['reason']}",
         "simulated_s": sim_time,
         "wall_s": sim_wall,
         "build_s": build_s,
         "real_time_factor": sim_time / max(sim_wall, 1e-9),
         "margins": _margins(log, diagram.controller.parts.tactile_limbs),
-        "hardware": final | {
+        "hardware": final | link_report | {
             "ticks": len(log["t"]),
             "missed_deadline_fraction": late / max(len(log["t"]), 1),
             "stale_ticks": int(np.sum(status[:, STATUS_INDEX["stale"]] > 0)),
+            "max_state_age_ms": float(np.max(status[:, STATUS_INDEX["state_age_s"]]) * 1e3),
             "round_trip_median_ms": float(np.median(rtt) * 1e3) if rtt.size else None,
             "round_trip_p99_ms": float(np.percentile(rtt, 99) * 1e3) if rtt.size else None,
         },

@@ -1,6 +1,7 @@
 """The robot emulator: its low-level command logic (limits, step, timeouts, damping latch,
-gains), and (slow) the two-process loop: the controller balances the emulated robot over UDP
-for 3 s real time, then commands stopping make the robot hold, then damp."""
+gains, controller sessions), the emulator process answering promptly between its ticks, and
+(slow) the two-process loop: the controller balances the emulated robot over UDP for 3 s real
+time, then commands stopping make the robot hold, then damp."""
 
 import json
 import math
@@ -31,8 +32,9 @@ def _llc(**kw) -> LowLevelController:
     return LowLevelController(LOWER, UPPER, Q0.copy(), KP, KD, **kw)
 
 
-def _cmd(seq, q, mode=Mode.RUN, **kw) -> JointCommand:
-    return JointCommand(seq=seq, state_seq=0, t_controller=0.0, mode=mode, q_target=q, **kw)
+def _cmd(seq, q, mode=Mode.RUN, session=1, **kw) -> JointCommand:
+    return JointCommand(seq=seq, state_seq=0, t_controller=0.0, mode=mode, q_target=q,
+                        session=session, **kw)
 
 
 def test_run_within_limits_and_step_is_applied():
@@ -90,6 +92,23 @@ def test_duplicates_are_ignored_and_gains_are_emulated():
     q, qd = Q0 + 0.01, np.full(32, 0.3)
     q_t = c.tick(0.004, q, qd)
     np.testing.assert_allclose(KP * (q_t - q) - KD * qd, kp_c * (q_c - q) - kd_c * qd)
+
+
+def test_one_controller_session_at_a_time():
+    c = _llc(hold_timeout=0.05)
+    assert c.on_command(_cmd(100, Q0, session=7), 0.0, Q0)
+    # A second controller while the first one commands: refused, counted.
+    assert not c.on_command(_cmd(1, Q0 + 0.01, session=8), 0.01, Q0)
+    assert c.reject_reasons == {"foreign session": 1} and c.session == 7
+    assert c.on_command(_cmd(101, Q0 + 0.01, session=7), 0.02, Q0)
+    # The first one goes silent: a restarted controller takes over with its own numbering.
+    c.tick(0.1, Q0, np.zeros(32))
+    assert c.mode == Mode.HOLD
+    assert c.on_command(_cmd(1, Q0, Mode.HOLD, session=9), 0.2, Q0)
+    assert c.on_command(_cmd(2, Q0 + 0.02, session=9), 0.205, Q0)
+    assert c.mode == Mode.RUN and c.session == 9 and c.sessions == 2
+    assert [s for _, s in c.session_events] == [7, 9]
+    assert not c.on_command(_cmd(101, Q0, session=7), 0.21, Q0)  # the old one is foreign now
 
 
 def test_config_is_validated():
@@ -155,7 +174,7 @@ def test_controller_balances_the_emulated_robot_then_silence_holds_and_damps(tmp
     emulator = _Emulator(port, "--lockstep")
     try:
         ready = emulator.wait_for("ready", 60)
-        assert ready["state_bytes"] == 1460 and ready["command_bytes"] == 804
+        assert ready["state_bytes"] == 1464 and ready["command_bytes"] == 812
         # Lockstep keeps the physics in step with a controller slower than real time (a
         # loaded 2-core CI machine); the link, the protocol and the processes are the real ones.
         result = run_hardware(

@@ -1,6 +1,8 @@
 """RobotHardwareInterface against a fake robot thread on loopback: the newest state on the
-ports, commands sent and made safe, malformed / old / foreign packets counted and dropped,
-stale state -> HOLD then DAMP, and a clear error when no robot answers."""
+ports, commands sent and made safe, malformed / old / foreign packets counted by reason and
+dropped, stale state -> HOLD (resuming when fresh) then a latched DAMP, late state judged by
+the robot's timestamps, a restarted robot stops the run, and a clear error when no robot
+answers."""
 
 import threading
 import time
@@ -37,6 +39,9 @@ class FakeRobot(threading.Thread):
         self.extra: list[bytes] = []  # raw datagrams to send once (garbage, duplicates)
         self.seq = 0
         self.q = Q0 + 0.01
+        self.session = protocol.new_session_id()
+        self.t0 = time.monotonic()
+        self.clock_lag = 0.0  # [s] subtracted from the robot clock (a late measurement)
 
     @property
     def address(self) -> str:
@@ -45,7 +50,8 @@ class FakeRobot(threading.Thread):
     def state(self) -> bytes:
         self.seq += 1
         last = self.commands[-1].seq if self.commands else 0
-        s = RobotState(seq=self.seq, t_robot=0.005 * self.seq, joint_positions=self.q,
+        s = RobotState(seq=self.seq, t_robot=time.monotonic() - self.t0 - self.clock_lag,
+                       joint_positions=self.q, session=self.session,
                        joint_velocities=np.zeros(32), imu=np.r_[1, 0, 0, 0, 0, 0, 0, 0, 0, 9.81],
                        foot_wrenches=np.r_[0, 0, 0, 0, 0, 300.0, 0, 0, 0, 0, 0, 300.0],
                        tactile={n: np.full(c, 0.5) for n, c in LAYOUT.sheet_cells.items()},
@@ -118,17 +124,25 @@ def test_bad_packets_are_counted_and_dropped(robot):
     try:
         simulator.Initialize()
         simulator.AdvanceTo(0.1)
+        robot.publishing.clear()  # no publication races the numbering of these packets
+        time.sleep(0.01)
         older, good = robot.state(), robot.state()
-        # Two malformed, then a duplicate and an older (reordered) packet.
-        robot.extra += [b"garbage", good[:-1] + bytes([good[-1] ^ 1]), good, good, older]
         with UdpTransport(peer=interface.transport.local_address) as intruder:
             intruder.send(robot.state())
+        # Two malformed, then a newer packet, its duplicate and an older (reordered) one.
+        robot.extra += [b"garbage", good[:-1] + bytes([good[-1] ^ 1]), good, good, older]
+        time.sleep(0.02)
+        robot.publishing.set()
         simulator.AdvanceTo(0.3)
         st = _status(interface, context)
         assert st["packets_rejected"] == 2
-        assert st["packets_out_of_order"] >= 2
+        assert st["packets_out_of_order"] == 2
         assert st["packets_wrong_source"] == 1
         assert st["stale"] == 0
+        report = interface.link_report(context)
+        assert report["rejected_by_reason"] == {"crc": 1, "duplicate": 1, "out_of_order": 1,
+                                                "truncated": 1, "wrong_source": 1}
+        assert report["rejected_total"] == 5
     finally:
         interface.close()
 
@@ -155,7 +169,38 @@ def test_unsafe_commands_are_made_safe(robot):
         interface.close()
 
 
-def test_stale_state_holds_then_damps_then_resumes(robot):
+def test_short_silence_holds_then_resumes_from_the_measured_posture(robot):
+    interface, context, _, simulator = _loop(robot.address, stale_timeout=0.03,
+                                             damp_timeout=0.5)
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(0.1)
+        robot.publishing.clear()
+        t_stop = time.monotonic()
+        simulator.AdvanceTo(0.25)
+        hold = next(c.t_controller - t_stop for c in robot.commands
+                    if c.t_controller > t_stop and c.mode == Mode.HOLD)
+        assert 0.02 < hold < 0.06
+        assert _status(interface, context)["stale"] == 1
+        robot.publishing.set()
+        t_back = time.monotonic()
+        simulator.AdvanceTo(0.45)
+        after = [c for c in robot.commands if c.t_controller > t_back + 0.02]
+        assert after and all(c.mode == Mode.RUN for c in after)
+        assert not any(c.mode == Mode.DAMP for c in robot.commands)
+        # Motion resumes from the measured posture, rate limited towards the command.
+        first_run = next(c for c in robot.commands if c.mode == Mode.RUN
+                         and c.t_controller > t_back)
+        assert np.max(np.abs(first_run.q_target - robot.q)) <= 0.05 + 1e-9
+        st = _status(interface, context)
+        assert st["stale"] == 0 and st["stale_events"] == 1 and st["safety_stop"] == 0
+        kinds = [e[1] for e in interface.link_report(context)["events"]]
+        assert kinds == ["stale", "fresh"]
+    finally:
+        interface.close()
+
+
+def test_long_silence_damps_and_the_stop_is_latched(robot):
     interface, context, _, simulator = _loop(robot.address, stale_timeout=0.03,
                                              damp_timeout=0.2)
     try:
@@ -163,20 +208,59 @@ def test_stale_state_holds_then_damps_then_resumes(robot):
         simulator.AdvanceTo(0.1)
         robot.publishing.clear()
         t_stop = time.monotonic()
-        simulator.AdvanceTo(0.5)
-        modes = [(c.mode, c.t_controller - t_stop) for c in robot.commands]
-        hold = next(t for m, t in modes if t > 0 and m == Mode.HOLD)
-        damp = next(t for m, t in modes if t > 0 and m == Mode.DAMP)
-        assert 0.02 < hold < 0.06 and 0.18 < damp < 0.25
-        st = _status(interface, context)
-        assert st["stale"] == 1 and st["mode_sent"] == Mode.DAMP and st["stale_events"] == 1
-        robot.publishing.set()
+        simulator.AdvanceTo(0.4)
+        damp = next(c.t_controller - t_stop for c in robot.commands
+                    if c.t_controller > t_stop and c.mode == Mode.DAMP)
+        assert 0.18 < damp < 0.25
+        robot.publishing.set()  # state comes back: the stop stays latched
+        t_back = time.monotonic()
         simulator.AdvanceTo(0.7)
+        after = [c for c in robot.commands if c.t_controller > t_back]
+        assert len(after) > 30 and all(c.mode == Mode.DAMP for c in after)
+        st = _status(interface, context)
+        assert st["stale"] == 0 and st["safety_stop"] == 1 and st["mode_sent"] == Mode.DAMP
+        stop = interface.link_report(context)["safety_stop"]
+        assert stop["mode"] == "DAMP" and "damp_timeout" in stop["reason"]
+    finally:
+        interface.close()
+
+
+def test_late_state_is_stale_by_the_robot_clock(robot):
+    """Packets keep arriving, but they were measured 80 ms ago (a queue in the network):
+    the arrival times alone would call the link fresh."""
+    interface, context, _, simulator = _loop(robot.address, stale_timeout=0.05,
+                                             damp_timeout=1.0)
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(0.15)
+        assert _status(interface, context)["state_age_s"] < 0.02
+        robot.clock_lag = 0.08
+        simulator.AdvanceTo(0.3)
+        st = _status(interface, context)
+        assert 0.07 < st["state_age_s"] < 0.1 and st["stale"] == 1
+        assert 0.07 < st["state_delay_s"] < 0.1
+        assert robot.commands[-1].mode == Mode.HOLD
+        robot.clock_lag = 0.0
+        simulator.AdvanceTo(0.4)
         assert robot.commands[-1].mode == Mode.RUN
-        # Motion resumes from the measured posture, rate limited towards the command.
-        first_run = next(c for c in robot.commands if c.mode == Mode.RUN
-                         and c.t_controller - t_stop > 0.3)
-        assert np.max(np.abs(first_run.q_target - robot.q)) <= 0.05 + 1e-9
+    finally:
+        interface.close()
+
+
+def test_restarted_robot_latches_a_safety_stop(robot):
+    interface, context, _, simulator = _loop(robot.address)
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(0.1)
+        robot.session, robot.seq, robot.t0 = protocol.new_session_id(), 0, time.monotonic()
+        t_restart = time.monotonic()
+        simulator.AdvanceTo(0.3)
+        after = [c for c in robot.commands if c.t_controller > t_restart + 0.02]
+        assert after and all(c.mode == Mode.HOLD for c in after)
+        report = interface.link_report(context)
+        assert report["robot_restarts"] == 1
+        assert "robot restarted" in report["safety_stop"]["reason"]
+        assert report["rejected_by_reason"] == {}  # the new numbering is not "out of order"
     finally:
         interface.close()
 

@@ -71,3 +71,20 @@ def test_bind_failure_is_a_config_error():
     with UdpTransport() as a:
         with pytest.raises(ConfigError, match="cannot bind"):
             UdpTransport(a.local_address)
+
+
+def test_arrival_time_is_when_the_datagram_arrived_not_when_it_was_read():
+    with UdpTransport() as a, UdpTransport() as b:
+        a.set_peer(b.local_address)
+        sent = time.monotonic()
+        a.send(b"x")
+        assert b.wait_readable(1.0)
+        time.sleep(0.05)  # the datagram waits in the buffer, as for a receiver's next tick
+        (d,) = b.receive_timed()
+        read = time.monotonic()
+        assert d.data == b"x" and d.source == a.local_address
+        if b.kernel_timestamps:
+            assert sent - 1e-3 <= d.arrival <= sent + 0.02
+        else:  # no kernel timestamps on this platform: the read time
+            assert read - 0.01 <= d.arrival <= read
+        assert not b.wait_readable(0.01)

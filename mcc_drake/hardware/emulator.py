@@ -1,21 +1,25 @@
 """The robot emulator: MuJoCo in real time behind the wire protocol, with the safety behaviour
-of a real low-level controller.
+of a real low-level controller (low_level.LowLevelController).
 
 `RobotEmulator` steps a MujocoRobot (1 ms physics, the reference model of the simulated runs)
 in wall-clock real time, one robot tick per state period (default 5 ms = 200 Hz, 5 physics
-steps): at each tick it applies the newest command, advances the physics, waits for the tick's
-deadline and publishes the state, to the address the last valid command came from.
-Commands take effect at the next robot tick (the servo target is constant over a tick).
+steps computed in one burst of ~1 ms CPU). Each tick: timeouts, the newest servo target, the
+physics; then, until the tick's deadline, the emulator waits on its socket and takes in every
+command the moment it arrives (checked, acknowledged in the next state, its target in force
+from the next tick); at the deadline it publishes the state to the address the current
+controller session commands from. A command arriving during the physics burst waits at most
+that burst.
 
-`LowLevelController` is the robot's command logic (pure, no I/O, tested on its own):
-- it starts in HOLD (servoing the initial posture) and waits for a controller;
-- RUN commands are applied only inside the joint limits and within `max_step` of the current
-  target; otherwise the command is rejected (counted, the robot holds its current target);
-- commands stopping for `hold_timeout` -> HOLD at the last target; for `damp_timeout` ->
-  DAMP (zero stiffness, servo damping only). DAMP latches: only a HOLD command (re-arming at
-  the measured posture) leaves it; RUN is rejected while damping;
-- optional gains in a command are emulated exactly at the tick instant by shifting the servo
-  target (the model's servos have fixed gains): kp'(q_c - q) - kd' qd = kp (q_t - q) - kd qd.
+State timestamps are the emulator's wall clock (time.monotonic() since start, as a real
+robot's clock), so the controller's staleness check sees real ages; the physics time is
+reported in the `stopped` event. When the loop falls behind (CPU stolen) it catches up by
+skipping the waits, and restarts its schedule only beyond RESYNC_PERIODS periods.
+
+Round trip, measured by the robot: state k leaves at t1; the command answering it
+(state_seq k) is taken in at t4; the command carries state_age, the controller's hold from
+the arrival of state k to its send. round trip = t4 - t1 - state_age (both network legs and
+both ends' servicing delays, not the controller's tick wait and compute); the full loop
+t4 - t1 is reported as state_to_command. Both are in the `stopped` event.
 """
 
 from __future__ import annotations
@@ -24,14 +28,23 @@ import json
 import math
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from mcc_drake.errors import ConfigError, ProtocolError
+from mcc_drake.errors import ConfigError
 from mcc_drake.hardware import protocol
-from mcc_drake.hardware.protocol import JointCommand, Mode, ProtocolLayout, RobotState
+from mcc_drake.hardware.low_level import LowLevelController
+from mcc_drake.hardware.protocol import PacketError, ProtocolLayout, RobotState
 from mcc_drake.hardware.transport import UdpTransport
+
+__all__ = ["EmulatorConfig", "LowLevelController", "RobotEmulator"]
+
+#: Behind schedule by more than this many periods: restart the schedule instead of catching up.
+RESYNC_PERIODS = 20
+# State send times kept for the round trip (seq -> time), and samples kept at most.
+_SENT_KEPT = 400
+_MAX_SAMPLES = 200_000
 
 
 @dataclass
@@ -70,90 +83,12 @@ class EmulatorConfig:
                               f"hold_timeout = {self.hold_timeout}")
 
 
-@dataclass
-class LowLevelController:
-    """The robot's command logic (see the module docstring). Arrays (nj,) [rad]."""
-
-    q_lower: np.ndarray
-    q_upper: np.ndarray
-    q_target: np.ndarray  # current servo target (the initial posture at start)
-    kp: np.ndarray  # the servos' own gains
-    kd: np.ndarray
-    hold_timeout: float = 0.05
-    damp_timeout: float = 1.0
-    max_step: float = 0.1
-    mode: Mode = Mode.HOLD
-    last_seq: int = 0
-    last_command_time: float = -math.inf  # when the newest valid command arrived
-    rejected: int = 0
-    reject_reasons: dict[str, int] = field(default_factory=dict)
-    events: list[tuple[float, str, str]] = field(default_factory=list)  # (t, mode, reason)
-    _gains: tuple[np.ndarray, np.ndarray] | None = None
-
-    def _set_mode(self, mode: Mode, now: float, reason: str) -> None:
-        if mode != self.mode:
-            self.mode = mode
-            self.events.append((now, mode.name, reason))
-
-    def _reject(self, now: float, reason: str) -> None:
-        self.rejected += 1
-        key = reason.split(":")[0]
-        self.reject_reasons[key] = self.reject_reasons.get(key, 0) + 1
-        if self.mode == Mode.RUN:
-            self._set_mode(Mode.HOLD, now, f"rejected command: {reason}")
-
-    def on_malformed(self, now: float, error: ProtocolError) -> None:
-        """A packet that failed to decode (counted as a rejection; the mode is unchanged)."""
-        self.rejected += 1
-        self.reject_reasons["malformed"] = self.reject_reasons.get("malformed", 0) + 1
-
-    def on_command(self, command: JointCommand, now: float, q_measured: np.ndarray) -> bool:
-        """Apply one decoded command; False when it was rejected or is old."""
-        fresh = now - self.last_command_time <= self.hold_timeout
-        if fresh and not 0 < ((command.seq - self.last_seq) & 0xFFFFFFFF) < 0x80000000:
-            return False  # duplicate or reordered: not an error, just old news
-        self.last_seq, self.last_command_time = command.seq, now
-        if command.mode == Mode.DAMP:
-            self._set_mode(Mode.DAMP, now, "DAMP commanded")
-            return True
-        if command.mode == Mode.HOLD:
-            if self.mode == Mode.DAMP:
-                self.q_target = np.clip(q_measured, self.q_lower, self.q_upper)
-            self._set_mode(Mode.HOLD, now, "HOLD commanded")
-            return True
-        if self.mode == Mode.DAMP:
-            self._reject(now, "damping: send HOLD before RUN")
-            return False
-        q = command.q_target
-        outside = np.flatnonzero((q < self.q_lower) | (q > self.q_upper))
-        if outside.size:
-            self._reject(now, f"joint limit: joint index {int(outside[0])} at {q[outside[0]]:.3f}")
-            return False
-        step = np.abs(q - self.q_target)
-        if np.max(step) > self.max_step:
-            i = int(np.argmax(step))
-            self._reject(now, f"step: joint index {i} moves {step[i]:.3f} rad > {self.max_step}")
-            return False
-        self.q_target = q.copy()
-        self._gains = None if command.kp is None else (command.kp, command.kd)
-        self._set_mode(Mode.RUN, now, "RUN")
-        return True
-
-    def tick(self, now: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """Timeouts, then the servo target for the coming tick (nj,) [rad]."""
-        silent = now - self.last_command_time
-        if not math.isfinite(silent):  # no controller yet: stand and wait
-            pass
-        elif self.mode != Mode.DAMP and silent > self.damp_timeout:
-            self._set_mode(Mode.DAMP, now, f"no command for {silent:.3f} s")
-        elif self.mode == Mode.RUN and silent > self.hold_timeout:
-            self._set_mode(Mode.HOLD, now, f"no command for {silent:.3f} s")
-        if self.mode == Mode.DAMP:
-            return q.copy()  # tau = -kd qd over the tick: no stiffness
-        if self.mode == Mode.RUN and self._gains is not None:
-            kp_c, kd_c = self._gains
-            return q + (kp_c * (self.q_target - q) - (kd_c - self.kd) * qd) / self.kp
-        return self.q_target.copy()
+def _percentiles_ms(samples: list[float]) -> dict:
+    if not samples:
+        return {"median_ms": None, "p99_ms": None, "n": 0}
+    a = np.asarray(samples) * 1e3
+    return {"median_ms": round(float(np.median(a)), 4),
+            "p99_ms": round(float(np.percentile(a, 99)), 4), "n": int(a.size)}
 
 
 class RobotEmulator:
@@ -188,11 +123,20 @@ class RobotEmulator:
             max_step=self.config.max_step)
         self.transport = UdpTransport((self.config.host, self.config.port),
                                       accept_from=(self.config.allow_from, 0))
+        self.session = protocol.new_session_id()
         self._out = out
         self._seq = 0
-        self._command_wall = math.nan
+        self._t0 = time.monotonic()
+        self._command_time = math.nan  # robot clock when the newest command was taken in
+        self._sent: dict[int, float] = {}  # state seq -> robot clock when sent
+        self._round_trip: list[float] = []
+        self._state_to_command: list[float] = []
         self.stats = {"ticks": 0, "overruns": 0, "resyncs": 0, "commands": 0,
                       "malformed": 0, "tick_compute_max_s": 0.0}
+
+    def clock(self) -> float:
+        """The robot's clock [s]: wall time since the emulator started."""
+        return time.monotonic() - self._t0
 
     def _measured(self, name: str) -> np.ndarray:
         return self.robot.output_ports[name].Eval(self._context).copy()
@@ -200,65 +144,96 @@ class RobotEmulator:
     def _event(self, **fields) -> None:
         print(json.dumps(fields), file=self._out, flush=True)
 
-    def _handle_commands(self, now: float) -> None:
+    def _handle_commands(self) -> None:
+        """Take in every waiting command now (robot clock at intake)."""
+        datagrams = self.transport.receive_timed()
+        if not datagrams:
+            return
         q = self._measured("joint_positions")
-        for data, source in self.transport.receive_from():
+        for d in datagrams:
+            now = self.clock()
             try:
-                command = protocol.decode_command(self.layout, data)
-            except ProtocolError as e:
+                command = protocol.decode_command(self.layout, d.data)
+            except PacketError as e:
                 self.stats["malformed"] += 1
                 self.controller.on_malformed(now, e)
                 continue
             self.stats["commands"] += 1
             if self.controller.on_command(command, now, q):
-                self._command_wall = now
-            self.transport.set_peer(source)  # publish to whoever commands the robot
+                self._command_time = now
+                self._measure_round_trip(command, now)
+            if command.session == self.controller.session:
+                self.transport.set_peer(d.source)  # publish to the controller in command
 
-    def _state(self, now: float) -> RobotState:
+    def _measure_round_trip(self, command, now: float) -> None:
+        sent = self._sent.get(command.state_seq)
+        if sent is None or len(self._round_trip) >= _MAX_SAMPLES:
+            return
+        self._state_to_command.append(now - sent)
+        if math.isfinite(command.state_age):
+            self._round_trip.append(max(now - sent - command.state_age, 0.0))
+
+    def _publish(self) -> None:
         self._seq = (self._seq + 1) & 0xFFFFFFFF or 1
+        now = self.clock()
         pose = (self._measured("true_base_pose") if self.config.publish_debug_pose
                 else np.full(7, np.nan))
-        return RobotState(
-            seq=self._seq, t_robot=self._context.get_time(),
-            joint_positions=self._measured("joint_positions"),
+        state = RobotState(
+            seq=self._seq, t_robot=now, joint_positions=self._measured("joint_positions"),
             joint_velocities=self._measured("joint_velocities"), imu=self._measured("imu"),
             foot_wrenches=self._measured("foot_wrenches"),
             tactile={n: self._measured(f"tactile_{n}") for n in self.layout.sheet_cells},
             robot_mode=self.controller.mode, last_command_seq=self.controller.last_seq,
             commands_rejected=self.controller.rejected,
-            command_age=now - self._command_wall, debug_base_pose=pose)
+            command_age=self.clock() - self._command_time, debug_base_pose=pose,
+            session=self.session)
+        data = protocol.encode_state(self.layout, state)
+        self._sent[self._seq] = self.clock()
+        self.transport.send(data)
+        if len(self._sent) > _SENT_KEPT:
+            for seq in list(self._sent)[: len(self._sent) - _SENT_KEPT]:
+                del self._sent[seq]
 
-    def step(self, now: float) -> None:
-        """One robot tick at wall time `now`: commands, timeouts, physics."""
-        self._handle_commands(now)
-        self._advance(now)
+    def step(self) -> None:
+        """One robot tick now: commands, timeouts, physics."""
+        self._handle_commands()
+        self._advance()
 
-    def _advance(self, now: float) -> None:
-        target = self.controller.tick(now, self._measured("joint_positions"),
+    def _advance(self) -> None:
+        target = self.controller.tick(self.clock(), self._measured("joint_positions"),
                                       self._measured("joint_velocities"))
         self._command_input.GetMutableData().set_value(target)
         self._sim.AdvanceTo(self._context.get_time() + self.period)
         self.stats["ticks"] += 1
 
-    def _report(self, reported: int) -> int:
-        """Print the mode changes after the first `reported` ones; returns the new count."""
-        for t, mode, reason in self.controller.events[reported:]:
+    def _serve_until(self, deadline: float) -> None:
+        """Take in commands as they arrive until the robot clock reaches `deadline`."""
+        while (remaining := deadline - self.clock()) > 0:
+            if self.transport.wait_readable(remaining):
+                self._handle_commands()
+
+    def _report(self, reported: tuple[int, int]) -> tuple[int, int]:
+        """Print the mode and session changes after the first `reported` ones."""
+        c = self.controller
+        for t, mode, reason in c.events[reported[0]:]:
             base = self._measured("true_base_pose")
             self._event(event="mode", t=round(t, 4), mode=mode, reason=reason,
                         base_height=round(float(base[2]), 4))
-        return len(self.controller.events)
+        for t, session in c.session_events[reported[1]:]:
+            self._event(event="session", t=round(t, 4), session=session)
+        return len(c.events), len(c.session_events)
 
-    def _lockstep_tick(self, now: float) -> str:
+    def _lockstep_tick(self) -> str:
         """Lockstep mode: "tick" (a new command: one tick, published at once), "wait"
         (commanded, nothing new yet) or "realtime" (no controller, or commands stopped)."""
-        seq = self.controller.last_seq
-        self._handle_commands(now)
-        if self.controller.last_seq != seq:
-            self._advance(now)
-            self.transport.send(protocol.encode_state(self.layout, self._state(now)))
+        seq, session = self.controller.last_seq, self.controller.session
+        self._handle_commands()
+        if (self.controller.last_seq, self.controller.session) != (seq, session):
+            self._advance()
+            self._publish()
             return "tick"
-        if now - self.controller.last_command_time <= self.config.hold_timeout:
-            time.sleep(0.0002)
+        if self.clock() - self.controller.last_command_time <= self.config.hold_timeout:
+            self.transport.wait_readable(0.001)
             return "wait"
         return "realtime"
 
@@ -267,45 +242,49 @@ class RobotEmulator:
         cfg, period = self.config, self.period
         self._event(event="ready", host=cfg.host, port=self.transport.local_address[1],
                     state_rate=cfg.state_rate, state_bytes=self.layout.state_size,
-                    command_bytes=self.layout.command_size)
-        t0 = time.monotonic()
-        deadline = t0
-        reported = 0
+                    command_bytes=self.layout.command_size, session=self.session)
+        deadline = self.clock()
+        reported = (0, 0)
         try:
-            while time.monotonic() - t0 < cfg.duration:
-                start = time.monotonic()
+            while self.clock() < cfg.duration:
+                start = self.clock()
                 if cfg.lockstep:
-                    kind = self._lockstep_tick(start - t0)
+                    kind = self._lockstep_tick()
                     if kind == "tick":
-                        deadline = time.monotonic()
+                        deadline = self.clock()
                         reported = self._report(reported)
                     if kind != "realtime":
                         continue
-                self.step(start - t0)
+                self.step()
                 reported = self._report(reported)
                 self.stats["tick_compute_max_s"] = max(self.stats["tick_compute_max_s"],
-                                                       time.monotonic() - start)
+                                                       self.clock() - start)
                 deadline += period
-                lag = time.monotonic() - deadline
-                if lag > 0:
+                lag = self.clock() - deadline
+                if lag > 0:  # behind: publish now and catch up by skipping the wait
                     self.stats["overruns"] += 1
-                    if lag > 5 * period:  # far behind (CPU stolen): restart the clock
+                    if lag > RESYNC_PERIODS * period:  # far behind: restart the schedule
                         self.stats["resyncs"] += 1
-                        deadline = time.monotonic()
+                        deadline = self.clock()
                 else:
-                    time.sleep(-lag)
-                self.transport.send(protocol.encode_state(self.layout,
-                                                          self._state(time.monotonic() - t0)))
+                    self._serve_until(deadline)
+                self._publish()
         except KeyboardInterrupt:
             pass
         finally:
             self.transport.close()
+        return self._stopped()
+
+    def _stopped(self) -> dict:
+        c = self.controller
         base = self._measured("true_base_pose")
-        result = dict(self.stats, rejected=self.controller.rejected,
-                      reject_reasons=self.controller.reject_reasons,
-                      mode=self.controller.mode.name, robot_time_s=self._context.get_time(),
-                      wall_s=time.monotonic() - t0, base_pose=base.round(4).tolist(),
-                      states_sent=self.transport.stats.sent,
-                      wrong_source=self.transport.stats.wrong_source)
+        result = dict(self.stats, rejected=c.rejected, reject_reasons=c.reject_reasons,
+                      mode=c.mode.name, sessions=c.sessions,
+                      robot_time_s=round(self.clock(), 4),
+                      physics_time_s=round(self._context.get_time(), 4),
+                      base_pose=base.round(4).tolist(), states_sent=self.transport.stats.sent,
+                      wrong_source=self.transport.stats.wrong_source,
+                      round_trip=_percentiles_ms(self._round_trip),
+                      state_to_command=_percentiles_ms(self._state_to_command))
         self._event(event="stopped", **result)
         return result

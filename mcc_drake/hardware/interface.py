@@ -5,15 +5,16 @@ The system has the ports of docs/INTERFACES.md "Robot-side ports" (no `true_*` p
 control period:
 
 - at t_k (offset 0) `receive`: drain the transport, decode every datagram, keep the newest
-  valid state (by sequence number), count and drop malformed, duplicate and out-of-order
-  packets. The controller's discrete updates at t_k run after it (Drake handles unrestricted
-  before discrete updates), so they see the newest state;
+  valid state (by sequence number within the robot's session), count every dropped packet by
+  reason (link.py). The controller's discrete updates at t_k run after it (Drake handles
+  unrestricted before discrete updates), so they see the newest state;
 - at t_k + send_delay `send`: evaluate `joint_position_command` (now computed from that state)
   and send it. The command is made safe first: a non-finite entry is replaced by the last sent
   target, every target is clipped to the joint limits (minus a margin) and to `max_step` from
-  the last sent target. When the newest state is older than `stale_timeout` (wall clock) the
-  interface sends HOLD, beyond `damp_timeout` DAMP, and says so (log warning, status port);
-  motion resumes from the measured posture when fresh state comes back.
+  the last sent target. The mode follows link.decide_mode: state older than `stale_timeout`
+  (by the robot's timestamps) -> HOLD, resuming from the measured posture when fresh state
+  returns; older than `damp_timeout`, a restarted robot, or a robot damping on its own -> a
+  latched safety stop (DAMP / HOLD until the run ends), logged and on `hardware_status`.
 
 Before the first tick an initialization event waits (sending HOLD so that the robot learns
 where to publish) for the first valid state, up to `connect_timeout`, so every stage
@@ -26,33 +27,31 @@ Wall-clock time comes from time.monotonic(): staleness is a property of the real
 
 from __future__ import annotations
 
-import copy
-import logging
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from mcc_drake.errors import ConfigError, ProtocolError
+from mcc_drake.hardware import link as links
 from mcc_drake.hardware import protocol
-from mcc_drake.hardware.protocol import JointCommand, Mode, ProtocolLayout, RobotState
+from mcc_drake.hardware.link import Link
+from mcc_drake.hardware.protocol import JointCommand, Mode, PacketError, ProtocolLayout
 from mcc_drake.hardware.transport import Transport, UdpTransport, parse_udp_address
-
-_log = logging.getLogger(__name__)
 
 #: Entries of the `hardware_status` output port, in order.
 STATUS_FIELDS = (
-    "state_age_s",  # wall time since the newest valid state [s] (inf: none yet)
+    "state_age_s",  # age of the newest valid state by the robot's clock [s] (inf: none yet)
     "stale",  # 1 when state_age_s > stale_timeout
     "mode_sent",  # Mode of the last command sent (0 hold, 1 run, 2 damp)
     "robot_mode",  # Mode the robot reports
     "state_seq",  # sequence number of the newest state
     "robot_time_s",  # robot clock of the newest state [s]
     "states_received",  # valid state packets accepted
-    "packets_rejected",  # malformed packets (ProtocolError) dropped
+    "packets_rejected",  # malformed packets (PacketError) dropped
     "packets_out_of_order",  # valid but old or duplicate state packets dropped
     "packets_wrong_source",  # datagrams from another address dropped by the transport
     "commands_sent",
@@ -61,8 +60,11 @@ STATUS_FIELDS = (
     "round_trip_s",  # last command -> acknowledging state, minus the robot's hold time [s]
     "ack_delay_s",  # last command -> first state acknowledging it [s]
     "stale_events",  # times the link went stale
+    "safety_stop",  # 1 once a safety stop is latched (link.py)
+    "state_delay_s",  # newest state's arrival after the least delayed packet's [s]
 )
 STATUS_INDEX = {name: i for i, name in enumerate(STATUS_FIELDS)}
+_DUPLICATE_REASONS = ("duplicate", "out_of_order")
 
 
 @dataclass
@@ -78,9 +80,9 @@ class HardwareInterfaceConfig:
     control_period: float = 0.005
     # Delay of the send after the receive within a period [s], in (0, control_period).
     send_delay: float = 1e-4
-    # State older than this (wall clock) stops motion: HOLD is sent [s], > 0.
+    # State older than this (robot timestamps, link.py) stops motion: HOLD is sent [s], > 0.
     stale_timeout: float = 0.05
-    # State older than this: DAMP is sent [s], > stale_timeout.
+    # State older than this: DAMP is sent and latched until the run ends [s], > stale_timeout.
     damp_timeout: float = 1.0
     # Time to wait for the first state before the run starts [s], > 0.
     connect_timeout: float = 10.0
@@ -112,29 +114,6 @@ class HardwareInterfaceConfig:
                                   f"must be {ranges.get(name, '> 0')}")
 
 
-@dataclass
-class _Link:
-    """Everything the interface remembers between ticks (abstract state)."""
-
-    state: RobotState | None = None
-    state_wall: float = -math.inf  # monotonic time the newest state arrived
-    counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(
-        ("states_received", "packets_rejected", "packets_out_of_order", "commands_sent",
-         "commands_sanitized", "stale_events"), 0))
-    last_error: str = ""
-    command_seq: int = 0
-    mode_sent: Mode = Mode.HOLD
-    q_sent: np.ndarray | None = None  # last RUN target sent
-    send_wall: dict[int, float] = field(default_factory=dict)  # command seq -> send time
-    round_trip_s: float = math.nan
-    ack_delay_s: float = math.nan
-
-
-def _newer(seq: int, than: int) -> bool:
-    """seq is after `than` in wrapping 32-bit sequence arithmetic."""
-    return 0 < ((seq - than) & 0xFFFFFFFF) < 0x80000000
-
-
 class RobotHardwareInterface(LeafSystem):
     """The robot over a network link, behind the robot-side ports.
 
@@ -153,6 +132,7 @@ class RobotHardwareInterface(LeafSystem):
         super().__init__()
         self.config = config or HardwareInterfaceConfig()
         self.layout = layout or ProtocolLayout.default()
+        self.session = protocol.new_session_id()
         robot = parse_udp_address(self.config.robot_address)
         self.transport = transport or UdpTransport(
             (self.config.local_host, self.config.local_port), peer=robot, accept_from=robot)
@@ -169,7 +149,7 @@ class RobotHardwareInterface(LeafSystem):
 
     def _declare_ports(self) -> None:
         nj, cfg = self.layout.num_joints, self.config
-        self._link_index = self.DeclareAbstractState(AbstractValue.Make(_Link()))
+        self._link_index = self.DeclareAbstractState(AbstractValue.Make(Link()))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._connect)
         self.DeclarePeriodicUnrestrictedUpdateEvent(cfg.control_period, 0.0, self._receive)
         self.DeclarePeriodicUnrestrictedUpdateEvent(cfg.control_period, cfg.send_delay,
@@ -193,14 +173,8 @@ class RobotHardwareInterface(LeafSystem):
                 self._debug_pose(context)), prerequisites_of_calc=ticket)
 
     # ---- outputs ----------------------------------------------------------------------
-    def _link(self, context) -> _Link:
+    def _link(self, context) -> Link:
         return context.get_abstract_state(self._link_index).get_value()
-
-    def _mutable_copy(self, context) -> _Link:
-        """A copy of the Context's link whose containers may be changed."""
-        link = copy.copy(self._link(context))
-        link.counts, link.send_wall = dict(link.counts), dict(link.send_wall)
-        return link
 
     def _measurement(self, context, name: str) -> np.ndarray:
         s = self._link(context).state
@@ -215,10 +189,10 @@ class RobotHardwareInterface(LeafSystem):
         s = self._link(context).state
         return np.full(7, np.nan) if s is None else s.debug_base_pose
 
-    def status(self, link: _Link, now: float | None = None) -> np.ndarray:
+    def status(self, link: Link, now: float | None = None) -> np.ndarray:
         """The STATUS_FIELDS vector of a link state."""
         now = time.monotonic() if now is None else now
-        age = now - link.state_wall
+        age = links.state_age(link, now)
         s = link.state
         values = dict(link.counts) | {
             "state_age_s": age,
@@ -227,42 +201,36 @@ class RobotHardwareInterface(LeafSystem):
             "robot_mode": math.nan if s is None else int(s.robot_mode),
             "state_seq": math.nan if s is None else s.seq,
             "robot_time_s": math.nan if s is None else s.t_robot,
+            "packets_rejected": sum(n for r, n in link.rejected.items()
+                                    if r not in _DUPLICATE_REASONS),
+            "packets_out_of_order": sum(link.rejected.get(r, 0) for r in _DUPLICATE_REASONS),
             "packets_wrong_source": self.transport.stats.wrong_source,
             "robot_commands_rejected": math.nan if s is None else s.commands_rejected,
             "round_trip_s": link.round_trip_s,
             "ack_delay_s": link.ack_delay_s,
+            "safety_stop": float(bool(link.safety_stop)),
+            "state_delay_s": links.state_delay(link),
         }
         return np.array([values[name] for name in STATUS_FIELDS], dtype=float)
 
+    def link_report(self, context) -> dict:
+        """Counters (rejections by reason), the latched safety stop and the link's events,
+        for summary.json (link.report)."""
+        return links.report(self._link(context), self.transport.stats.wrong_source)
+
     # ---- receive ----------------------------------------------------------------------
-    def _accept_packets(self, link: _Link) -> None:
+    def _accept_packets(self, link: Link) -> None:
         """Decode every waiting datagram into `link` (newest valid state wins)."""
-        for data in self.transport.receive_all():
-            now = time.monotonic()
+        for datagram in self.transport.receive_timed():
             try:
-                s = protocol.decode_state(self.layout, data)
-            except ProtocolError as e:
-                link.counts["packets_rejected"] += 1
-                if str(e) != link.last_error:
-                    _log.warning("hardware: dropped a packet: %s", e)
-                link.last_error = str(e)
+                s = protocol.decode_state(self.layout, datagram.data)
+            except PacketError as e:
+                links.count_rejected(link, e.reason, str(e))
                 continue
-            fresh = now - link.state_wall <= self.config.stale_timeout
-            # An old sequence number on a fresh link is a duplicate or reordered packet; on a
-            # stale link it is a restarted robot, whose new numbering is accepted.
-            if link.state is not None and fresh and not _newer(s.seq, link.state.seq):
-                link.counts["packets_out_of_order"] += 1
-                continue
-            link.state, link.state_wall = s, now
-            link.counts["states_received"] += 1
-            sent = link.send_wall.pop(s.last_command_seq, None)
-            if sent is not None:
-                link.ack_delay_s = now - sent
-                age = s.command_age if math.isfinite(s.command_age) else 0.0
-                link.round_trip_s = max(now - sent - age, 0.0)
+            links.accept_state(link, s, datagram.arrival)
 
     def _receive(self, context, state) -> None:
-        link = self._mutable_copy(context)
+        link = self._link(context).copy()
         self._accept_packets(link)
         deadline = time.monotonic() + self.config.sync_timeout
         while (link.state is not None and link.state.last_command_seq != link.command_seq
@@ -272,22 +240,23 @@ class RobotHardwareInterface(LeafSystem):
         state.get_mutable_abstract_state(self._link_index).set_value(link)
 
     def _connect(self, context, state) -> None:
-        link = self._mutable_copy(context)
-        deadline = time.monotonic() + self.config.connect_timeout
+        link = self._link(context).copy()
+        link.t0 = time.monotonic()
+        deadline = link.t0 + self.config.connect_timeout
         while link.state is None and time.monotonic() < deadline:
             self._transmit(link, Mode.HOLD, self._hold_target(link))
-            time.sleep(0.01)
+            self.transport.wait_readable(0.01)
             self._accept_packets(link)
         if link.state is None:
             raise ProtocolError(
                 f"no valid state from the robot at {self.config.robot_address} within "
                 f"{self.config.connect_timeout} s (accepted from {self.transport.stats.received}"
-                f" datagrams, {link.counts['packets_rejected']} malformed"
+                f" datagrams, {sum(link.rejected.values())} rejected"
                 + (f": {link.last_error}" if link.last_error else "") + ")")
         state.get_mutable_abstract_state(self._link_index).set_value(link)
 
     # ---- send -------------------------------------------------------------------------
-    def _hold_target(self, link: _Link) -> np.ndarray:
+    def _hold_target(self, link: Link) -> np.ndarray:
         """Targets carried by HOLD / DAMP (ignored by the robot, finite by the protocol)."""
         if link.q_sent is not None:
             return link.q_sent
@@ -305,22 +274,9 @@ class RobotHardwareInterface(LeafSystem):
         return q, not np.array_equal(q, q_cmd)
 
     def _send(self, context, state) -> None:
-        link = self._mutable_copy(context)
-        age = time.monotonic() - link.state_wall
-        if age > self.config.damp_timeout:
-            mode = Mode.DAMP
-        elif age > self.config.stale_timeout:
-            mode = Mode.HOLD
-        else:
-            mode = Mode.RUN
-        if mode != link.mode_sent:
-            if mode == Mode.RUN:
-                _log.warning("hardware: state fresh again: resuming motion from the measured "
-                             "posture")
-            else:
-                if link.mode_sent == Mode.RUN:
-                    link.counts["stale_events"] += 1
-                _log.warning("hardware: no state for %.3f s: commanding %s", age, mode.name)
+        link = self._link(context).copy()
+        cfg = self.config
+        mode = links.decide_mode(link, time.monotonic(), cfg.stale_timeout, cfg.damp_timeout)
         if mode == Mode.RUN:
             if link.mode_sent != Mode.RUN or link.q_sent is None:
                 link.q_sent = np.clip(link.state.joint_positions, self._q_lower, self._q_upper)
@@ -333,23 +289,27 @@ class RobotHardwareInterface(LeafSystem):
         self._transmit(link, mode, q)
         state.get_mutable_abstract_state(self._link_index).set_value(link)
 
-    def _transmit(self, link: _Link, mode: Mode, q: np.ndarray) -> None:
+    def _transmit(self, link: Link, mode: Mode, q: np.ndarray) -> None:
         link.command_seq = (link.command_seq + 1) & 0xFFFFFFFF or 1
-        command = JointCommand(seq=link.command_seq,
-                               state_seq=0 if link.state is None else link.state.seq,
-                               t_controller=time.monotonic(), mode=mode, q_target=q)
-        data = protocol.encode_command(self.layout, command)
         now = time.monotonic()
+        s = link.state
+        command = JointCommand(seq=link.command_seq, state_seq=0 if s is None else s.seq,
+                               t_controller=now, mode=mode, q_target=q,
+                               state_age=math.nan if s is None else now - link.arrival,
+                               session=self.session)
+        data = protocol.encode_command(self.layout, command)
         if self.transport.send(data):
             link.counts["commands_sent"] += 1
             link.send_wall = {k: v for k, v in link.send_wall.items() if now - v < 1.0}
             link.send_wall[link.command_seq] = now
+        if mode == Mode.RUN and not link.first_run_seq:
+            link.first_run_seq = link.command_seq
         link.mode_sent = mode
 
     def send_final(self, context, mode: Mode = Mode.HOLD) -> None:
         """Send one last HOLD (or DAMP) command at the end of a run (a few copies, against
         loss); the robot's own timeouts take over afterwards."""
-        link = self._mutable_copy(context)
+        link = self._link(context).copy()
         for _ in range(3):
             self._transmit(link, mode, self._hold_target(link))
         context.SetAbstractState(self._link_index, link)

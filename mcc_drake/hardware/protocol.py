@@ -1,4 +1,4 @@
-"""The wire protocol between the controller and the robot's low-level computer (version 1).
+"""The wire protocol between the controller and the robot's low-level computer (version 2).
 
 Two fixed-size datagrams, every field little-endian, documented in docs/hardware_protocol.md:
 
@@ -8,17 +8,24 @@ Two fixed-size datagrams, every field little-endian, documented in docs/hardware
 Sizes follow from the robot description (`ProtocolLayout`: jvrc1.JOINT_NAMES and the cells of
 every sheet of tactile_layout.TACTILE_SHEETS). The header carries a 32-bit layout id (CRC32 of
 the joint names and the sheet names and sizes), so two programs built from different robot
-descriptions reject each other's packets instead of misreading them. Every packet ends with
-the CRC32 (zlib) of all preceding bytes.
+descriptions reject each other's packets instead of misreading them, and a 32-bit session id
+(random per process start), so either end can tell a restarted peer from reordered packets.
+Every packet ends with the CRC32 (zlib) of all preceding bytes.
+
+Version 2 (after 1) added the session id and the command's `state_age`, the controller's
+counterpart of the state's `command_age`: with both, either end measures the link's round
+trip without the other's deliberate waits (see docs/hardware_protocol.md "Timing").
 
 `encode_*` / `decode_*` are pure functions. A malformed packet (length, magic, version, layout,
-CRC, a non-finite value where one is not allowed, an unknown mode) raises ProtocolError with a
-message naming what is wrong; receivers count and drop such packets.
+CRC, a non-finite value where one is not allowed, an unknown mode) raises PacketError (a
+ProtocolError) with a message naming what is wrong and a short `reason` code (REJECT_REASONS)
+by which receivers count the packets they drop.
 """
 
 from __future__ import annotations
 
 import enum
+import secrets
 import struct
 import zlib
 from collections.abc import Mapping
@@ -29,18 +36,38 @@ import numpy as np
 
 from mcc_drake.errors import ProtocolError
 
-VERSION = 1
+VERSION = 2
 STATE_MAGIC = b"MCST"
 COMMAND_MAGIC = b"MCCM"
 
-# magic, version, flags, layout id, sequence.
-_HEADER = struct.Struct("<4sHHII")
+# magic, version, flags, layout id, session, sequence.
+_HEADER = struct.Struct("<4sHHIII")
+#: Byte offset of the u16 version field (a relay rewrites it to test the version check).
+VERSION_OFFSET = 4
 _CRC = struct.Struct("<I")
 
 # State flags.
 STATE_HAS_DEBUG_POSE = 0x1
 # Command flags.
 COMMAND_HAS_GAINS = 0x1
+
+
+#: Reason codes of PacketError, the keys under which receivers count rejected packets.
+REJECT_REASONS = ("truncated", "length", "magic", "version", "layout", "crc", "non_finite",
+                  "mode", "gains")
+
+
+class PacketError(ProtocolError):
+    """A received packet is malformed; `reason` is one of REJECT_REASONS."""
+
+    def __init__(self, reason: str, message: str):
+        super().__init__(message)
+        self.reason = reason
+
+
+def new_session_id() -> int:
+    """A random non-zero 32-bit session id (one per process start of either end)."""
+    return secrets.randbits(32) or 1
 
 
 class Mode(enum.IntEnum):
@@ -61,7 +88,7 @@ class RobotState:
 
     # Packet sequence number, +1 per packet (wraps at 2^32).
     seq: int
-    # Robot clock [s] at the measurement.
+    # Robot clock [s] at the measurement (monotonic while the robot runs).
     t_robot: float
     joint_positions: np.ndarray  # (nj,) [rad]
     joint_velocities: np.ndarray  # (nj,) [rad/s]
@@ -81,6 +108,8 @@ class RobotState:
     # Optional debug field: base pose [xyz, quat wxyz] from a simulator or motion capture;
     # NaN (flag clear) when the robot does not know it. Never read by the controller.
     debug_base_pose: np.ndarray = field(default_factory=lambda: np.full(7, np.nan))
+    # The robot process's session id (new at each start of the robot's software).
+    session: int = 0
 
 
 @dataclass
@@ -99,6 +128,11 @@ class JointCommand:
     # Optional servo gains (nj,) [N m/rad], [N m s/rad]; None: the robot's own gains.
     kp: np.ndarray | None = None
     kd: np.ndarray | None = None
+    # Time from the controller's receipt of state `state_seq` to this packet [s] (NaN:
+    # unknown): the controller's hold, subtracted by the robot when it measures the round trip.
+    state_age: float = float("nan")
+    # The controller process's session id (new at each start of the controller).
+    session: int = 0
 
 
 def _layout_id(joint_names, sheet_cells) -> int:
@@ -122,8 +156,8 @@ class ProtocolLayout:
         self.num_tactile = nt  # float32
         self.state_size = (_HEADER.size + self._state_meta.size + 8 * self.num_state_floats
                            + 4 * nt + _CRC.size)
-        # After the header: state_seq, t_controller, mode (u8), 3 pad bytes.
-        self._command_meta = struct.Struct("<IdB3x")
+        # After the header: state_seq, t_controller, mode (u8), 3 pad bytes, state_age (f32).
+        self._command_meta = struct.Struct("<IdB3xf")
         self.command_size = _HEADER.size + self._command_meta.size + 8 * 3 * nj + _CRC.size
 
     @classmethod
@@ -165,36 +199,43 @@ def _vector(name: str, value, size: int, *, finite: bool = True) -> np.ndarray:
 
 
 def _check_frame(data: bytes, kind: str, magic: bytes, size: int, layout: ProtocolLayout
-                 ) -> tuple[int, int]:
-    """Length, magic, version, layout id and CRC of a packet -> (flags, seq)."""
+                 ) -> tuple[int, int, int]:
+    """Length, magic, version, layout id and CRC of a packet -> (flags, session, seq)."""
     if not isinstance(data, (bytes, bytearray, memoryview)):
-        raise ProtocolError(f"{kind} packet: expected bytes, got {type(data).__name__}")
+        raise PacketError("length", f"{kind} packet: expected bytes, got {type(data).__name__}")
     data = bytes(data)
     if len(data) < _HEADER.size:
-        raise ProtocolError(f"{kind} packet: truncated header ({len(data)} bytes)")
-    got_magic, version, flags, layout_id, seq = _HEADER.unpack_from(data)
+        raise PacketError("truncated", f"{kind} packet: truncated header ({len(data)} bytes)")
+    got_magic, version, flags, layout_id, session, seq = _HEADER.unpack_from(data)
     if got_magic != magic:
-        raise ProtocolError(f"{kind} packet: bad magic {got_magic!r} (expected {magic!r})")
+        raise PacketError("magic", f"{kind} packet: bad magic {got_magic!r} (expected "
+                          f"{magic!r})")
     if version != VERSION:
-        raise ProtocolError(f"{kind} packet: unsupported protocol version {version} "
-                            f"(this build speaks version {VERSION})")
+        raise PacketError("version", f"{kind} packet: unsupported protocol version {version} "
+                          f"(this build speaks version {VERSION})")
     if len(data) != size:
-        raise ProtocolError(f"{kind} packet: wrong length {len(data)} bytes (expected {size})")
+        raise PacketError("length", f"{kind} packet: wrong length {len(data)} bytes (expected "
+                          f"{size})")
     if layout_id != layout.layout_id:
-        raise ProtocolError(f"{kind} packet: robot description mismatch (layout id "
-                            f"{layout_id:#010x}, expected {layout.layout_id:#010x})")
+        raise PacketError("layout", f"{kind} packet: robot description mismatch (layout id "
+                          f"{layout_id:#010x}, expected {layout.layout_id:#010x})")
     (crc,) = _CRC.unpack_from(data, size - _CRC.size)
     if crc != zlib.crc32(data[: size - _CRC.size]):
-        raise ProtocolError(f"{kind} packet seq {seq}: CRC mismatch (corrupted)")
-    return flags, seq
+        raise PacketError("crc", f"{kind} packet seq {seq}: CRC mismatch (corrupted)")
+    return flags, session, seq
 
 
 def _mode(value: int, kind: str) -> Mode:
     try:
         return Mode(value)
     except ValueError:
-        raise ProtocolError(f"{kind} packet: unknown mode {value} "
-                            f"(known: {', '.join(f'{m.value}={m.name}' for m in Mode)})") from None
+        raise PacketError("mode", f"{kind} packet: unknown mode {value} (known: "
+                          f"{', '.join(f'{m.value}={m.name}' for m in Mode)})") from None
+
+
+def reseal(data: bytes) -> bytes:
+    """The packet with its trailing CRC recomputed (for tools that edit a field on purpose)."""
+    return _seal(bytearray(data[: len(data) - _CRC.size]))
 
 
 def _seal(header_and_body: bytearray) -> bytes:
@@ -219,7 +260,8 @@ def encode_state(layout: ProtocolLayout, state: RobotState) -> bytes:
     for name, rows in layout.tactile_slices.items():
         cells[rows] = _vector(f"tactile_{name}", state.tactile[name], rows.stop - rows.start)
     out = bytearray(_HEADER.pack(STATE_MAGIC, VERSION, STATE_HAS_DEBUG_POSE if has_pose else 0,
-                                 layout.layout_id, state.seq & 0xFFFFFFFF))
+                                 layout.layout_id, state.session & 0xFFFFFFFF,
+                                 state.seq & 0xFFFFFFFF))
     out += layout._state_meta.pack(float(state.t_robot), int(state.robot_mode),
                                    state.last_command_seq & 0xFFFFFFFF,
                                    state.commands_rejected & 0xFFFFFFFF,
@@ -230,8 +272,8 @@ def encode_state(layout: ProtocolLayout, state: RobotState) -> bytes:
 
 
 def decode_state(layout: ProtocolLayout, data: bytes) -> RobotState:
-    """bytes -> RobotState; ProtocolError naming what is wrong with a malformed packet."""
-    flags, seq = _check_frame(data, "state", STATE_MAGIC, layout.state_size, layout)
+    """bytes -> RobotState; PacketError naming what is wrong with a malformed packet."""
+    flags, session, seq = _check_frame(data, "state", STATE_MAGIC, layout.state_size, layout)
     offset = _HEADER.size
     t_robot, mode, last_cmd, rejected, command_age = layout._state_meta.unpack_from(data, offset)
     offset += layout._state_meta.size
@@ -239,23 +281,25 @@ def decode_state(layout: ProtocolLayout, data: bytes) -> RobotState:
     offset += 8 * layout.num_state_floats
     cells = np.frombuffer(data, "<f4", layout.num_tactile, offset).astype(float)
     if not np.isfinite(t_robot):
-        raise ProtocolError(f"state packet seq {seq}: non-finite robot timestamp")
+        raise PacketError("non_finite", f"state packet seq {seq}: non-finite robot timestamp")
     S = layout.state_slices
     arrays = {}
     for name in ("joint_positions", "joint_velocities", "imu", "foot_wrenches"):
         arrays[name] = floats[S[name]]
         if not np.all(np.isfinite(arrays[name])):
             bad = np.flatnonzero(~np.isfinite(arrays[name]))
-            raise ProtocolError(f"state packet seq {seq}: non-finite {name} at index "
-                                f"{bad[:5].tolist()}")
+            raise PacketError("non_finite", f"state packet seq {seq}: non-finite {name} at "
+                              f"index {bad[:5].tolist()}")
     if not np.all(np.isfinite(cells)):
         bad = np.flatnonzero(~np.isfinite(cells))
         sheet = next(n for n, r in layout.tactile_slices.items() if r.start <= bad[0] < r.stop)
-        raise ProtocolError(f"state packet seq {seq}: non-finite tactile cell in sheet {sheet}")
+        raise PacketError("non_finite", f"state packet seq {seq}: non-finite tactile cell in "
+                          f"sheet {sheet}")
     pose = floats[S["debug_base_pose"]] if flags & STATE_HAS_DEBUG_POSE else np.full(7, np.nan)
     return RobotState(
         seq=seq, t_robot=t_robot, robot_mode=_mode(mode, "state"), last_command_seq=last_cmd,
         commands_rejected=rejected, command_age=command_age, debug_base_pose=pose,
+        session=session,
         tactile={n: cells[r] for n, r in layout.tactile_slices.items()}, **arrays)
 
 
@@ -275,29 +319,33 @@ def encode_command(layout: ProtocolLayout, command: JointCommand) -> bytes:
     else:
         kp = kd = np.zeros(nj)
     out = bytearray(_HEADER.pack(COMMAND_MAGIC, VERSION, COMMAND_HAS_GAINS if has_gains else 0,
-                                 layout.layout_id, command.seq & 0xFFFFFFFF))
+                                 layout.layout_id, command.session & 0xFFFFFFFF,
+                                 command.seq & 0xFFFFFFFF))
     out += layout._command_meta.pack(command.state_seq & 0xFFFFFFFF,
-                                     float(command.t_controller), int(Mode(command.mode)))
+                                     float(command.t_controller), int(Mode(command.mode)),
+                                     float(command.state_age))
     out += np.concatenate([q, kp, kd]).astype("<f8").tobytes()
     return _seal(out)
 
 
 def decode_command(layout: ProtocolLayout, data: bytes) -> JointCommand:
-    """bytes -> JointCommand; ProtocolError naming what is wrong with a malformed packet."""
-    flags, seq = _check_frame(data, "command", COMMAND_MAGIC, layout.command_size, layout)
+    """bytes -> JointCommand; PacketError naming what is wrong with a malformed packet."""
+    flags, session, seq = _check_frame(data, "command", COMMAND_MAGIC, layout.command_size,
+                                       layout)
     offset = _HEADER.size
-    state_seq, t_controller, mode = layout._command_meta.unpack_from(data, offset)
+    state_seq, t_controller, mode, state_age = layout._command_meta.unpack_from(data, offset)
     offset += layout._command_meta.size
     nj = layout.num_joints
     values = np.frombuffer(data, "<f8", 3 * nj, offset).astype(float)
     q, kp, kd = values[:nj], values[nj: 2 * nj], values[2 * nj:]
     if not np.all(np.isfinite(q)):
         bad = np.flatnonzero(~np.isfinite(q))
-        raise ProtocolError(f"command packet seq {seq}: non-finite q_target at joint "
-                            f"{layout.joint_names[bad[0]]}")
+        raise PacketError("non_finite", f"command packet seq {seq}: non-finite q_target at "
+                          f"joint {layout.joint_names[bad[0]]}")
     has_gains = bool(flags & COMMAND_HAS_GAINS)
     if has_gains and not (np.all(np.isfinite(values[nj:])) and np.all(values[nj:] >= 0)):
-        raise ProtocolError(f"command packet seq {seq}: gains must be finite and >= 0")
+        raise PacketError("gains", f"command packet seq {seq}: gains must be finite and >= 0")
     return JointCommand(seq=seq, state_seq=state_seq, t_controller=t_controller,
                         mode=_mode(mode, "command"), q_target=q,
-                        kp=kp if has_gains else None, kd=kd if has_gains else None)
+                        kp=kp if has_gains else None, kd=kd if has_gains else None,
+                        state_age=state_age, session=session)

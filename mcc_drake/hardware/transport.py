@@ -4,13 +4,22 @@ The protocol (protocol.py) is transport-agnostic: a transport moves opaque datag
 one (LCM, a vendor SDK) implements the same four methods. UDP is the default: a real-time link
 must not block on a lost packet (no head-of-line blocking as with TCP), and each receive
 drains the socket so that the newest packet wins.
+
+`UdpTransport.receive_timed` also returns when each datagram arrived. On Linux that is the
+kernel's receive timestamp (SO_TIMESTAMPNS), so the time a datagram waited in the socket
+buffer for the receiver's next tick is known; elsewhere it is the time of the read.
 """
 
 from __future__ import annotations
 
 import abc
+import select
 import socket
+import struct
+import sys
+import time
 from dataclasses import dataclass
+from typing import NamedTuple
 from urllib.parse import urlparse
 
 from mcc_drake.errors import ConfigError
@@ -18,6 +27,19 @@ from mcc_drake.errors import ConfigError
 # Datagrams drained per receive call at most (bounds the time one call can take).
 _MAX_DRAIN = 256
 _RECV_BUFFER = 65536
+# SO_TIMESTAMPNS: Python does not export it; 35 on the Linux architectures that use the
+# generic socket constants (x86, arm, arm64, riscv).
+_SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35 if sys.platform == "linux" else None)
+_TIMESPEC = struct.Struct("@qq")
+
+
+class Datagram(NamedTuple):
+    """One received datagram."""
+
+    data: bytes
+    source: tuple[str, int]
+    # time.monotonic() when it arrived (kernel timestamp where available) [s].
+    arrival: float
 
 
 @dataclass
@@ -101,6 +123,13 @@ class UdpTransport(Transport):
             self._sock.close()
             raise ConfigError(f"cannot bind UDP {local[0]}:{local[1]}: {e}") from None
         self._sock.setblocking(False)
+        self.kernel_timestamps = False
+        if _SO_TIMESTAMPNS is not None:
+            try:
+                self._sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+                self.kernel_timestamps = True
+            except OSError:
+                pass
         self.peer = _resolve(peer) if peer is not None else None
         self._accept = _resolve(accept_from) if accept_from is not None else None
 
@@ -128,12 +157,22 @@ class UdpTransport(Transport):
         self.stats.sent += 1
         return True
 
-    def receive_from(self) -> list[tuple[bytes, tuple[str, int]]]:
-        """Every accepted datagram waiting now with its source, oldest first."""
+    def _arrival(self, ancillary) -> float:
+        """time.monotonic() of a datagram's arrival from its SO_TIMESTAMPNS record."""
+        now = time.monotonic()
+        for level, kind, raw in ancillary:
+            if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS and len(raw) >= 16:
+                sec, nsec = _TIMESPEC.unpack_from(raw)
+                waited = time.time() - (sec + 1e-9 * nsec)
+                return now - max(waited, 0.0)  # a stepped wall clock never dates it ahead
+        return now
+
+    def receive_timed(self) -> list[Datagram]:
+        """Every accepted datagram waiting now with its source and arrival, oldest first."""
         out = []
         for _ in range(_MAX_DRAIN):
             try:
-                data, source = self._sock.recvfrom(_RECV_BUFFER)
+                data, ancillary, _, source = self._sock.recvmsg(_RECV_BUFFER, 64)
             except (BlockingIOError, InterruptedError):
                 break
             except OSError:  # ICMP errors of earlier sends surface here on Linux
@@ -143,11 +182,20 @@ class UdpTransport(Transport):
                 self.stats.wrong_source += 1
                 continue
             self.stats.received += 1
-            out.append((data, source))
+            out.append(Datagram(data, source, self._arrival(ancillary)))
         return out
 
+    def receive_from(self) -> list[tuple[bytes, tuple[str, int]]]:
+        """Every accepted datagram waiting now with its source, oldest first."""
+        return [(d.data, d.source) for d in self.receive_timed()]
+
     def receive_all(self) -> list[bytes]:
-        return [data for data, _ in self.receive_from()]
+        return [d.data for d in self.receive_timed()]
+
+    def wait_readable(self, timeout: float) -> bool:
+        """Block up to `timeout` [s] until a datagram is waiting; True if one is."""
+        readable, _, _ = select.select([self._sock], [], [], max(timeout, 0.0))
+        return bool(readable)
 
     def close(self) -> None:
         self._sock.close()

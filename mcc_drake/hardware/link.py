@@ -1,0 +1,193 @@
+"""The controller's side of the hardware link as pure bookkeeping (no I/O, no Drake): which
+state packets to accept, the robot's clock, the age of the newest state, the mode to command,
+the latched safety stop, and every counter that summary.json reports.
+
+RobotHardwareInterface (interface.py) keeps one `Link` in its Context and calls these
+functions; they are tested on their own (tests/test_hardware_link.py).
+
+State age comes from the robot's timestamps. The robot's clock and the controller's differ by
+an unknown offset; `clock_offset` tracks min(arrival - t_robot) over accepted states, i.e. the
+offset seen by the least delayed packet, and may rise by at most CLOCK_DRIFT_ALLOWANCE per
+second (two crystal clocks drift apart by ~1e-4 s/s; the allowance is 100 times that, so a
+persistent extra delay is absorbed only slowly: 80 ms in 8 s). The age of the newest state
+is then now - (t_robot + clock_offset): a packet that sat 20 ms in a switch queue is 20 ms
+old when it arrives, which the arrival time alone would not show. The robot's timestamp must
+therefore be its real clock (the emulator stamps its wall clock, not its physics time).
+
+Safety behaviour (what a field engineer expects; docs/hardware_protocol.md):
+- state older than stale_timeout -> HOLD (a hiccup); fresh state before damp_timeout -> RUN
+  again from the measured posture;
+- state older than damp_timeout -> DAMP, latched: the run is over, motion never resumes by
+  itself;
+- a robot whose session id changed (its software restarted) or that damps on its own while
+  commanded -> safety stop latched too (HOLD to a restarted robot, DAMP to a damping one):
+  the controller's picture of the robot is no longer valid.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+import math
+from dataclasses import dataclass, field
+
+from mcc_drake.hardware.protocol import Mode, RobotState
+
+_log = logging.getLogger("mcc_drake.hardware.interface")
+
+#: How fast the estimated robot clock offset may grow [s/s] (see the module docstring).
+CLOCK_DRIFT_ALLOWANCE = 0.01
+#: At most this many link events are kept for the summary.
+MAX_EVENTS = 200
+#: Counter names of `Link.counts`.
+COUNTS = ("states_received", "commands_sent", "commands_sanitized", "stale_events",
+          "robot_restarts")
+
+
+def newer(seq: int, than: int) -> bool:
+    """seq is after `than` in wrapping 32-bit sequence arithmetic."""
+    return 0 < ((seq - than) & 0xFFFFFFFF) < 0x80000000
+
+
+@dataclass
+class Link:
+    """Everything the interface remembers between ticks (one abstract state value)."""
+
+    # Newest accepted state and time.monotonic() of its arrival.
+    state: RobotState | None = None
+    arrival: float = -math.inf
+    # Estimated (controller clock - robot clock) [s]; NaN before the first state.
+    clock_offset: float = math.nan
+    offset_time: float = -math.inf
+    robot_session: int | None = None
+    counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(COUNTS, 0))
+    # Rejected packets by reason: PacketError reasons, "duplicate", "out_of_order".
+    rejected: dict[str, int] = field(default_factory=dict)
+    last_error: str = ""
+    command_seq: int = 0
+    mode_sent: Mode = Mode.HOLD
+    q_sent: object = None  # last RUN target sent, (nj,) [rad]
+    first_run_seq: int = 0  # sequence number of the first RUN command (0: none yet)
+    send_wall: dict[int, float] = field(default_factory=dict)  # command seq -> send time
+    round_trip_s: float = math.nan
+    ack_delay_s: float = math.nan
+    stale_since: float = math.nan  # when the state went stale (NaN: fresh)
+    # Latched safety stop: its reason ("" none), the mode it commands and when [monotonic s].
+    safety_stop: str = ""
+    safety_mode: Mode = Mode.HOLD
+    safety_time: float = math.nan
+    t0: float = 0.0  # monotonic time of the link's start (event times are relative to it)
+    events: tuple = ()  # ((t [s], kind, detail), ...)
+
+    def copy(self) -> Link:
+        """A copy whose containers may be changed (the Context's value stays as it was)."""
+        link = copy.copy(self)
+        link.counts, link.rejected = dict(self.counts), dict(self.rejected)
+        link.send_wall = dict(self.send_wall)
+        return link
+
+
+def record_event(link: Link, now: float, kind: str, detail: str) -> None:
+    """Log and keep (for the summary) one link event."""
+    _log.warning("hardware: %s: %s", kind, detail)
+    if len(link.events) < MAX_EVENTS:
+        link.events += ((round(now - link.t0, 4), kind, detail),)
+
+
+def count_rejected(link: Link, reason: str, message: str = "") -> None:
+    link.rejected[reason] = link.rejected.get(reason, 0) + 1
+    if message and message != link.last_error:
+        _log.warning("hardware: dropped a packet: %s", message)
+    if message:
+        link.last_error = message
+
+
+def state_age(link: Link, now: float) -> float:
+    """Age of the newest state [s] by the robot's clock (inf: none yet)."""
+    if link.state is None:
+        return math.inf
+    return max(now - (link.state.t_robot + link.clock_offset), now - link.arrival)
+
+
+def state_delay(link: Link) -> float:
+    """How much later than the least delayed packet the newest state arrived [s]."""
+    if link.state is None:
+        return math.nan
+    return link.arrival - (link.state.t_robot + link.clock_offset)
+
+
+def _latch(link: Link, now: float, mode: Mode, reason: str) -> None:
+    if not link.safety_stop:
+        link.safety_stop, link.safety_mode, link.safety_time = reason, mode, now
+        record_event(link, now, "safety_stop", f"{reason}: commanding {mode.name} until the "
+                     "run ends (motion does not resume by itself)")
+
+
+def accept_state(link: Link, s: RobotState, arrival: float) -> bool:
+    """Take one decoded state into `link`; False (and counted) when it is a duplicate or older
+    than the newest one. A new robot session is accepted and latches a safety stop."""
+    if link.robot_session is not None and s.session != link.robot_session:
+        link.counts["robot_restarts"] += 1
+        if link.mode_sent == Mode.RUN or link.first_run_seq:
+            _latch(link, arrival, Mode.HOLD, f"robot restarted (session {link.robot_session:#x}"
+                   f" -> {s.session:#x})")
+        link.state = None  # its numbering and clock start again
+    elif link.state is not None and not newer(s.seq, link.state.seq):
+        reason = "duplicate" if s.seq == link.state.seq else "out_of_order"
+        count_rejected(link, reason)
+        return False
+    if link.state is None or math.isnan(link.clock_offset):
+        offset = arrival - s.t_robot
+    else:
+        drift = CLOCK_DRIFT_ALLOWANCE * max(arrival - link.offset_time, 0.0)
+        offset = min(link.clock_offset + drift, arrival - s.t_robot)
+    link.clock_offset, link.offset_time = offset, arrival
+    link.state, link.arrival, link.robot_session = s, arrival, s.session
+    link.counts["states_received"] += 1
+    sent = link.send_wall.pop(s.last_command_seq, None)
+    if sent is not None:
+        link.ack_delay_s = arrival - sent
+        hold = s.command_age if math.isfinite(s.command_age) else 0.0
+        link.round_trip_s = max(arrival - sent - hold, 0.0)
+    if (s.robot_mode == Mode.DAMP and link.first_run_seq and link.mode_sent == Mode.RUN
+            and not newer(link.first_run_seq, s.last_command_seq)):
+        _latch(link, arrival, Mode.DAMP, "the robot damps on its own while commanded")
+    return True
+
+
+def decide_mode(link: Link, now: float, stale_timeout: float, damp_timeout: float) -> Mode:
+    """The mode to command now (HOLD / DAMP when stale or stopped), recording transitions."""
+    age = state_age(link, now)
+    if age > damp_timeout:
+        _latch(link, now, Mode.DAMP, f"no fresh state for {age:.3f} s (> damp_timeout "
+               f"{damp_timeout} s)")
+    if link.safety_stop:
+        return link.safety_mode
+    if age > stale_timeout:
+        if math.isnan(link.stale_since):
+            link.stale_since = now
+            link.counts["stale_events"] += 1
+            record_event(link, now, "stale", f"state {age:.3f} s old (> stale_timeout "
+                         f"{stale_timeout} s): commanding HOLD")
+        return Mode.HOLD
+    if not math.isnan(link.stale_since):
+        record_event(link, now, "fresh", f"state fresh again after {now - link.stale_since:.3f}"
+                     " s: resuming motion from the measured posture")
+        link.stale_since = math.nan
+    return Mode.RUN
+
+
+def report(link: Link, wrong_source: int) -> dict:
+    """The link's counters and events for summary.json."""
+    rejected = dict(sorted(link.rejected.items()))
+    if wrong_source:
+        rejected["wrong_source"] = wrong_source
+    return {
+        "rejected_by_reason": rejected,
+        "rejected_total": sum(rejected.values()),
+        "safety_stop": ({"reason": link.safety_stop, "mode": link.safety_mode.name,
+                         "t_s": round(link.safety_time - link.t0, 4)}
+                        if link.safety_stop else None),
+        "events": [list(e) for e in link.events],
+        **{k: v for k, v in link.counts.items()},
+    }
