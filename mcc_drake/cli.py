@@ -115,6 +115,32 @@ def _cmd_robot_emulator(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_fault_relay(args: argparse.Namespace) -> int:
+    import signal
+
+    from mcc_drake.hardware.relay import FaultConfig, FaultRelay
+    from mcc_drake.hardware.transport import parse_udp_address
+
+    faults = FaultConfig(loss=args.loss, delay=args.delay, jitter=args.jitter,
+                         duplicate=args.duplicate, reorder=args.reorder, corrupt=args.corrupt,
+                         truncate=args.truncate, wrong_version=args.wrong_version)
+    none = FaultConfig()
+    relay = FaultRelay(
+        parse_udp_address(args.robot), listen=parse_udp_address(args.listen),
+        to_robot=faults if args.direction in ("both", "to-robot") else none,
+        to_controller=faults if args.direction in ("both", "to-controller") else none,
+        seed=args.seed, intruder_rate=args.intruder_rate, intruder_host=args.intruder_host)
+    signal.signal(signal.SIGTERM, lambda *_: relay.stop())
+    print(json.dumps({"event": "ready", "listen": list(relay.address), "robot": args.robot,
+                      "intruder": relay.intruder_address}), flush=True)
+    try:
+        stats = relay.run(args.duration if args.duration else float("inf"))
+    except KeyboardInterrupt:
+        stats = relay.stats()
+    print(json.dumps({"event": "stopped", **stats}), flush=True)
+    return 0
+
+
 def _cmd_compare(args: argparse.Namespace) -> int:
     from mcc_drake.analysis.compare import PAPER_VARIANTS, REGION_ONLY, compare
 
@@ -250,6 +276,32 @@ def build_parser() -> argparse.ArgumentParser:
     emu.add_argument("--set", action="append", metavar="KEY=VALUE",
                      help="override a scenario value (sim.* noise, scene_params, pushes)")
     emu.set_defaults(func=_cmd_robot_emulator)
+
+    rly = sub.add_parser("fault-relay", help="a UDP relay between controller and robot that "
+                         "injects loss, delay, duplicates, reordering and damaged packets")
+    rly.add_argument("--robot", required=True, metavar="udp://HOST:PORT",
+                     help="the robot (or robot-emulator) address")
+    rly.add_argument("--listen", default="udp://127.0.0.1:15001", metavar="udp://HOST:PORT",
+                     help="where the controller sends (its --hardware address)")
+    for name, what in (("loss", "fraction of packets dropped"),
+                       ("delay", "fixed delay of every packet [s]"),
+                       ("jitter", "extra uniform delay in [0, JITTER] [s]"),
+                       ("duplicate", "fraction of packets sent twice"),
+                       ("reorder", "fraction held back and sent after the next packet"),
+                       ("corrupt", "fraction with one bit flipped"),
+                       ("truncate", "fraction cut short"),
+                       ("wrong-version", "fraction with a rewritten protocol version")):
+        rly.add_argument(f"--{name}", type=float, default=0.0, help=what)
+    rly.add_argument("--direction", choices=("both", "to-robot", "to-controller"),
+                     default="both", help="which direction the faults apply to")
+    rly.add_argument("--seed", type=int, default=0, help="seed of every fault decision")
+    rly.add_argument("--intruder-rate", type=float, default=0.0,
+                     help="also send copies of the robot's state to the controller from "
+                     "another port at this rate [Hz] (it must reject them)")
+    rly.add_argument("--intruder-host", default="127.0.0.1",
+                     help="address the intruder sends from (e.g. 127.0.0.2)")
+    rly.add_argument("--duration", type=float, default=None, help="stop after [s]")
+    rly.set_defaults(func=_cmd_fault_relay)
 
     cmp_ = sub.add_parser("compare", help="run the tactile / region-update ablation of a "
                           "scenario and write a table and an overlay plot")
