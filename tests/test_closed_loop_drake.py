@@ -35,10 +35,12 @@ def test_two_seconds_of_the_knee_scenario_on_drake_do_not_fall():
     assert not s["fell"], s["fall_reason"]
     assert s["completed"] and s["backend"] == "drake"
     assert np.all(np.abs(log["base_rpy"][:, :2]) < 0.05)
-    # the feet carry the robot on average (the weight shift accelerates the CoM vertically,
-    # on MuJoCo as well), and at 2 s the weight is moving onto the right foot
+    # standing (after the start transient, before the weight shift) the feet carry the
+    # robot; the F/T samples are single 1 ms steps, so during the shift they swing by
+    # +-100 N at the command rate (on MuJoCo as well); at 2 s the weight moves to the right
     fz = log["foot_wrenches"][:, [5, 11]]
-    assert abs(fz.sum(axis=1).mean() - WEIGHT) < 0.03 * WEIGHT
+    standing = (log["t"] >= 0.25) & (log["t"] <= 1.5)
+    assert abs(fz[standing].sum(axis=1).mean() - WEIGHT) < 0.01 * WEIGHT
     assert fz.sum(axis=1).min() > 0.4 * WEIGHT
     assert fz[-1, 1] > fz[-1, 0] + 100.0
     assert np.max(np.abs(log["com_true"][:, :2] - log["com_desired"][:, :2])) < 0.03

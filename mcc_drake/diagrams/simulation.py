@@ -16,13 +16,16 @@ from mcc_drake.sim.disturbance import ExternalForce
 from mcc_drake.sim.mujoco_robot import MujocoRobot, MujocoRobotConfig
 from mcc_drake.sim.mujoco_robot_index import RobotIndex
 from mcc_drake.sim.mujoco_tactile import TactileSimConfig
+from mcc_drake.systems.sample_clock import SampleClock
 
 
 class ClosedLoopDiagram(Diagram):
-    """Robot + controller; `robot` and `controller` are the two subsystems."""
+    """Robot + controller; `robot` and `controller` are the two subsystems, `sample_clock`
+    (SampleClock at the control period) is where a run logger hooks in."""
 
     robot: object
     controller: ControllerDiagram
+    sample_clock: SampleClock
 
 
 def disturbances_of(scenario: Scenario) -> list[ExternalForce]:
@@ -75,14 +78,18 @@ def ConnectRobotAndController(builder: DiagramBuilder, robot, controller) -> Non
                          "joint_position_command")
 
 
-def BuildClosedLoop(builder: DiagramBuilder, robot, controller, name: str) -> ClosedLoopDiagram:
-    """Connect `robot` and `controller` (both already in `builder`) and build the diagram."""
+def BuildClosedLoop(builder: DiagramBuilder, robot, controller, name: str, *,
+                    period: float = 0.005) -> ClosedLoopDiagram:
+    """Connect `robot` and `controller` (both already in `builder`), add a SampleClock at
+    the control `period` [s] and build the diagram."""
     ConnectRobotAndController(builder, robot, controller)
+    clock = builder.AddNamedSystem("sample_clock", SampleClock(period))
     diagram = ClosedLoopDiagram()
     builder.BuildInto(diagram)
     diagram.set_name(name)
     diagram.robot = robot
     diagram.controller = controller
+    diagram.sample_clock = clock
     return diagram
 
 
@@ -107,7 +114,8 @@ def MakeMujocoSimDiagram(
     controller = builder.AddNamedSystem(
         "controller", controller or MakeControllerDiagram(scenario, meshcat=meshcat,
                                                           motion=motion))
-    return BuildClosedLoop(builder, robot, controller, f"closed_loop_{scenario.name}")
+    return BuildClosedLoop(builder, robot, controller, f"closed_loop_{scenario.name}",
+                           period=scenario.controller.control_period)
 
 
 def drake_robot_config(scenario: Scenario):
@@ -139,4 +147,5 @@ def MakeDrakeSimDiagram(
         config=drake_robot_config(scenario), meshcat=meshcat))
     controller = builder.AddNamedSystem(
         "controller", controller or MakeControllerDiagram(scenario, meshcat=meshcat))
-    return BuildClosedLoop(builder, robot, controller, f"closed_loop_{scenario.name}")
+    return BuildClosedLoop(builder, robot, controller, f"closed_loop_{scenario.name}",
+                           period=scenario.controller.control_period)

@@ -4,12 +4,19 @@ import dataclasses
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import Context, EventStatus, LeafSystem, State
+from pydrake.systems.framework import (
+    BasicVector,
+    Context,
+    DiscreteValues,
+    EventStatus,
+    LeafSystem,
+)
 
 from mcc_drake.control.motion import (
     ContactPlan,
     Motion,
     SequenceState,
+    TouchDown,
     detect_touch_down,
     plan_at,
 )
@@ -24,7 +31,11 @@ class ContactSequence(LeafSystem):
     ContactEstimator / FootWrenchConverter give it; optional): every `period` [s] a swinging
     limb is detected as touched down early when its swing has at most 0.2 s left, its swing pose
     is within 5 cm of the target and its normal force -f_z(C) >= 50 N (the motion file's
-    `touch_down` section). The touch-down state (a SequenceState) lives in the Context.
+    `touch_down` section). The touch-down state lives in the Context as a discrete vector of
+    17 numbers per swing of the motion, [detection time (NaN: none); X_WL row-major (16)]
+    (sequence_state() decodes it into a SequenceState): a discrete update is simultaneous with
+    the other stages' updates, whereas an unrestricted one at the same instant would run first
+    and invalidate every cached output of the diagram (each would be computed twice a tick).
 
     Output `contact_plan` (abstract ContactPlan): plan_at(motion, t - start_time, horizon,
     horizon_dt, state); it depends on time and the state only, so it adds no feed-through.
@@ -54,7 +65,10 @@ class ContactSequence(LeafSystem):
         self.measured_contact_wrenches_input = self.DeclareAbstractInputPort(
             "measured_contact_wrenches", AbstractValue.Make({})
         )
-        self._state_index = self.DeclareAbstractState(AbstractValue.Make(SequenceState()))
+        self._swings = [(s.limb, s.command) for s in motion.nominal.swings]
+        self._state_index = self.DeclareDiscreteState(
+            BasicVector(self._encode(SequenceState())))
+        self._decoded: tuple[bytes, SequenceState] = (b"", SequenceState())
         model = plan_at(motion, 0.0, self._horizon, self._horizon_dt)
         self.contact_plan_output = self.DeclareAbstractOutputPort(
             "contact_plan",
@@ -62,10 +76,10 @@ class ContactSequence(LeafSystem):
             self._calc_contact_plan,
             prerequisites_of_calc={
                 self.time_ticket(),
-                self.abstract_state_ticket(self._state_index),
+                self.discrete_state_ticket(self._state_index),
             },
         )
-        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._detect_touch_down)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._detect_touch_down)
 
     @property
     def motion(self) -> Motion:
@@ -76,7 +90,29 @@ class ContactSequence(LeafSystem):
         return max(context.get_time() - self._start_time, 0.0)
 
     def sequence_state(self, context: Context) -> SequenceState:
-        return context.get_abstract_state(self._state_index).get_value()
+        x = context.get_discrete_state(self._state_index).value()
+        key = x.tobytes()
+        if key != self._decoded[0]:
+            self._decoded = (key, self._decode(x))
+        return self._decoded[1]
+
+    def _encode(self, state: SequenceState) -> np.ndarray:
+        x = np.full((len(self._swings), 17), np.nan)
+        for d in state.touchdowns:
+            i = self._swings.index((d.limb, d.command))
+            x[i, 0] = d.time
+            x[i, 1:] = np.asarray(d.X_WL, float).ravel()
+        return x.ravel()
+
+    def _decode(self, x: np.ndarray) -> SequenceState:
+        rows = x.reshape(len(self._swings), 17)
+        found = [(rows[i, 0], i) for i in range(len(self._swings)) if np.isfinite(rows[i, 0])]
+        touchdowns = []
+        for t, i in sorted(found):  # detection order, as detect_touch_down appends them
+            limb, command = self._swings[i]
+            X = tuple(map(tuple, rows[i, 1:].reshape(4, 4)))
+            touchdowns.append(TouchDown(limb, command, float(t), X))
+        return SequenceState(tuple(touchdowns))
 
     def _calc_contact_plan(self, context: Context, output: AbstractValue) -> None:
         plan: ContactPlan = plan_at(
@@ -96,7 +132,7 @@ class ContactSequence(LeafSystem):
             )
         output.set_value(plan)
 
-    def _detect_touch_down(self, context: Context, state: State) -> EventStatus:
+    def _detect_touch_down(self, context: Context, discrete: DiscreteValues) -> EventStatus:
         if not self.measured_contact_wrenches_input.HasValue(context):
             return EventStatus.DidNothing()
         normal_forces = {}
@@ -108,5 +144,5 @@ class ContactSequence(LeafSystem):
         new = detect_touch_down(self._motion, current, self.motion_time(context), normal_forces)
         if new is current:
             return EventStatus.DidNothing()
-        state.get_mutable_abstract_state(self._state_index).set_value(new)
+        discrete.get_mutable_vector(self._state_index).SetFromVector(self._encode(new))
         return EventStatus.Succeeded()
