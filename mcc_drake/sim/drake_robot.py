@@ -20,22 +20,22 @@ Hunt-Crossley dissipation, optional friction override); the environment is rigid
 hydroelastic; every other robot geometry keeps the URDF's compliant properties.
 
 Timing, the same instants as MujocoRobot:
-- the controller's stages update every period at t_k and read the outputs then; the plant
-  then holds x(t_k), the state MujocoRobot's outputs describe at t_k. The outputs are plain
-  functions of the plant state (no extra hold): between ticks nothing in the controller reads
-  them, so a zero-order hold would only copy them.
-- CommandHold samples the command at t_k + period - time_step, so the plant steps t_k ..
-  t_k + period - time_step all use the command the controller had at t_k, as MujocoRobot's
-  update at t_k applies it to its 5 substeps.
+- with sampled output ports the plant's 1 ms step is an unrestricted update, and Drake runs
+  unrestricted updates before discrete ones at the same instant: the controller's stages,
+  updating at t_k, read the plant after its step t_k -> t_k + 1 ms and the contact results of
+  that step (MujocoRobot's update at t_k likewise runs its whole period first). The outputs
+  are plain functions of the plant state and its sampled contact results (no extra hold).
+- CommandHold samples the command at t_k + period - time_step, so the plant steps from
+  t_{k+1} to t_{k+1} + period - time_step use the command the controller decided at t_k, as
+  MujocoRobot's update at t_{k+1} applies it to its 5 substeps.
 - IMU: mean gyro and specific force of the period [t_k - T, t_k] from the IMU frame's
   rotation and velocity change over it (a delta-angle / delta-velocity IMU); MujocoRobot
   averages the five 1 ms samples of that period (see PeriodMeanImu).
-- Contact read-outs (foot F/T, tactile, true contact wrenches) use the plant's sampled
-  contact results (`use_sampled_output_ports`): the forces of the last step of the period,
-  the one that ended at t_k, as MujocoRobot's end-of-period mj_forward. (A sample at t_k is
-  in phase with the command changes, so it is not the period mean: standing, the feet read
-  +1.5 % of the weight; the first step after a command change would read -2.3 %.) At t = 0
-  they are those of the last settling step.
+- Contact read-outs (foot F/T, tactile, true contact wrenches) are those of one 1 ms step
+  (`use_sampled_output_ports`), not a period mean: standing they read the weight within
+  0.3 %, but while the weight shifts they swing by ~100 N at the 200 Hz command rate (the
+  end-of-period sample of MujocoRobot does too). At t = 0, before the first step, they are
+  those of the last settling step.
 Before t = 0 the robot settles for `settle_time` with the servos holding the posture; the
 settled positions become the plant's default positions (velocities restart at zero).
 """
