@@ -253,6 +253,9 @@ class FaultRelay:
                 self.counts["wrong_source"] += 1
                 continue
             self._latest_state = data
+            if self.controller is None:  # nobody to deliver to: not a packet of the link yet
+                self.counts["no_controller"] += 1
+                continue
             self._schedule("to_controller", data, now)
 
     def _send(self, sock: socket.socket, data: bytes, dest) -> None:
@@ -269,8 +272,6 @@ class FaultRelay:
             _, _, direction, data = heapq.heappop(self._queue)
             if direction == "to_robot":
                 self._send(self._back, data, self.robot)
-            elif self.controller is None:
-                self.counts["no_controller"] += 1
             else:
                 self._send(self._front, data, self.controller)
 

@@ -1,0 +1,258 @@
+"""End-to-end faults on loopback, fast: the robot emulator as a process, the fault relay as a
+thread between it and a RobotHardwareInterface commanding the standing posture (the link,
+not the balance controller: tests/test_fault_closed_loop.py runs that).
+
+Every packet the relay damages, duplicates, reorders or sends from a wrong address is found
+again, exactly, in the receiver's counters by reason (the interface's for states, the
+emulator's for commands); every command the controller sent is finite and inside the joint
+limits (checked at the relay), the emulator never rejected one for a limit or a step, and the
+robot still stands. A blackout makes the controller hold and resume; a long one damps it and
+the stop stays latched."""
+
+import dataclasses
+import json
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from mcc_drake.hardware.interface import (
+    STATUS_INDEX,
+    HardwareInterfaceConfig,
+    RobotHardwareInterface,
+)
+from mcc_drake.hardware.protocol import Mode
+from mcc_drake.hardware.relay import FaultConfig, FaultRelay
+from mcc_drake.models import jvrc1
+
+Q0 = jvrc1.initial_joint_vector()
+UNSAFE_REASONS = {"joint limit", "step", "damping", "foreign session"}
+
+
+# ---- processes (also used by test_fault_closed_loop.py) ---------------------------------
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Process:
+    """An `mcc-drake` subprocess whose JSON lines on stdout are collected as events."""
+
+    def __init__(self, *args: str):
+        self.proc = subprocess.Popen([sys.executable, "-m", "mcc_drake.cli", *args],
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self.events: list[dict] = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self):
+        for line in self.proc.stdout:
+            if line.startswith("{"):
+                self.events.append(json.loads(line))
+
+    def wait_for(self, event: str, timeout: float, since: int = 0, **match) -> dict:
+        """The first `event` with these fields among events[since:]."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            for e in self.events[since:]:
+                if e["event"] == event and all(e.get(k) == v for k, v in match.items()):
+                    return e
+            if self.proc.poll() is not None:
+                break
+            time.sleep(0.01)
+        raise AssertionError(f"no {event} {match}: {self.events} "
+                             f"{self.proc.stderr.read() if self.proc.poll() is not None else ''}")
+
+    def stop(self) -> dict:
+        """SIGINT, wait; the `stopped` event ({} if it never came)."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+        try:
+            self.proc.wait(10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait(5)
+        self._reader.join(2)
+        return next((e for e in self.events if e["event"] == "stopped"), {})
+
+    def kill(self) -> None:
+        """SIGKILL: no goodbye packet, no stopped event (a crash, a power cut)."""
+        self.proc.kill()
+        self.proc.wait(5)
+
+
+def Emulator(port: int, *extra: str) -> Process:
+    return Process("robot-emulator", "--scenario", "knee-contact", "--port", str(port),
+                   "--duration", "120", *extra)
+
+
+@dataclasses.dataclass
+class LinkRun:
+    report: dict  # interface.link_report (what summary.json gets)
+    status: dict  # hardware_status at the end
+    relay: dict  # relay.stats()
+    robot: dict  # the emulator's `stopped` event
+    events: list  # the emulator's events
+    commands: list  # every command the controller sent, decoded at the relay
+
+
+def run_link(seconds: float, *, to_robot=None, to_controller=None, intruder_rate=0.0,
+             intruder_host="127.0.0.1", script=(), **config) -> LinkRun:
+    """The interface commands Q0 through the relay for `seconds` of real time. script:
+    (time [s], callable(relay, command_port_value)) run at those times. The end is ordered so
+    that every packet in flight is counted: the controller pauses, the relay stops (its last
+    commands have reached the robot), the interface drains its socket, the emulator stops."""
+    port = free_port()
+    emulator = Emulator(port)
+    relay = interface = None
+    try:
+        emulator.wait_for("ready", 30)
+        relay = FaultRelay(("127.0.0.1", port), to_robot=to_robot, to_controller=to_controller,
+                           seed=1, intruder_rate=intruder_rate, intruder_host=intruder_host,
+                           record_commands=True).start()
+        interface = RobotHardwareInterface(HardwareInterfaceConfig(
+            robot_address=f"udp://127.0.0.1:{relay.address[1]}", **config))
+        context = interface.CreateDefaultContext()
+        command = interface.joint_position_command_port.FixValue(context, Q0)
+        simulator = Simulator(interface, context)
+        simulator.set_target_realtime_rate(1.0)
+        simulator.Initialize()
+        for t, action in sorted(script, key=lambda item: item[0]):
+            simulator.AdvanceTo(t)
+            action(relay, command)
+        simulator.AdvanceTo(seconds)
+        time.sleep(0.03)  # commands in flight reach the robot
+        relay_stats = relay.stop()
+        simulator.AdvanceTo(seconds + 0.02)  # the next receives drain every state
+        st = interface.GetOutputPort("hardware_status").Eval(context)
+        report = interface.link_report(context)
+        time.sleep(0.02)
+        robot = emulator.stop()
+        return LinkRun(report, {n: st[i] for n, i in STATUS_INDEX.items()}, relay_stats, robot,
+                       list(emulator.events), relay.checker.commands)
+    finally:
+        if interface is not None:
+            interface.close()
+        if relay is not None:
+            relay.stop()
+        emulator.stop()
+
+
+def assert_safe(run: LinkRun, *, standing: bool = True) -> None:
+    """Nothing unsafe was commanded, and the robot stands (its true base height)."""
+    assert run.relay["commands"]["undecodable"] == 0  # a NaN target would not decode
+    assert run.relay["commands"]["outside_limits"] == 0
+    assert run.relay["commands"]["checked"] > 100
+    assert all(np.all(np.isfinite(c.q_target)) for c in run.commands)
+    assert not UNSAFE_REASONS & set(run.robot["reject_reasons"]), run.robot["reject_reasons"]
+    if standing:
+        assert run.robot["base_pose"][2] > 0.8, run.robot
+
+
+def _malformed(robot: dict) -> dict:
+    return {k[len("malformed_"):]: v for k, v in robot["reject_reasons"].items()
+            if k.startswith("malformed_")}
+
+
+def test_duplicates_are_dropped_and_counted():
+    faults = FaultConfig(duplicate=0.3)
+    run = run_link(1.0, to_robot=faults, to_controller=faults)
+    assert run.report["rejected_by_reason"] == {
+        "duplicate": run.relay["to_controller"]["duplicate"]}
+    assert run.relay["to_controller"]["duplicate"] > 30
+    assert run.robot["rejected"] == 0  # old news to the robot, not an error
+    assert run.report["safety_stop"] is None
+    assert_safe(run)
+
+
+def test_reordered_packets_are_dropped_and_counted():
+    faults = FaultConfig(reorder=0.2)
+    run = run_link(1.0, to_robot=faults, to_controller=faults)
+    held = run.relay["to_controller"]["reorder"]
+    # Each held packet arrives after a newer one; the very last may instead be flushed alone.
+    assert held - 1 <= run.report["rejected_by_reason"].get("out_of_order", 0) <= held
+    assert set(run.report["rejected_by_reason"]) == {"out_of_order"} and held > 20
+    assert run.robot["rejected"] == 0
+    assert_safe(run)
+
+
+@pytest.mark.parametrize("kind, reasons", [
+    ("corrupt", {"crc", "version", "magic", "layout"}),
+    ("truncate", {"truncated", "length"}),
+    ("wrong_version", {"version"}),
+])
+def test_damaged_packets_are_rejected_and_counted_by_reason(kind, reasons):
+    faults = FaultConfig(**{kind: 0.1})
+    run = run_link(1.0, to_robot=faults, to_controller=faults)
+    by_reason = run.report["rejected_by_reason"]
+    assert set(by_reason) <= reasons
+    assert sum(by_reason.values()) == run.relay["to_controller"][kind] > 5
+    robot = _malformed(run.robot)
+    assert set(robot) <= reasons
+    assert sum(robot.values()) == run.robot["rejected"] == run.relay["to_robot"][kind] > 5
+    assert run.status["packets_rejected"] == run.report["rejected_total"]
+    assert_safe(run)
+
+
+def test_packets_from_another_address_are_rejected_and_counted():
+    run = run_link(1.0, intruder_rate=300.0)
+    assert run.relay["intruder_sent"] > 100
+    assert run.report["rejected_by_reason"] == {"wrong_source": run.relay["intruder_sent"]}
+    assert_safe(run)
+
+
+def test_packets_from_another_host_are_rejected_and_counted():
+    try:
+        FaultRelay(("127.0.0.1", 9), intruder_rate=1.0, intruder_host="127.0.0.2").stop()
+    except Exception as e:  # noqa: BLE001 - the loopback /8 is not routed on every system
+        pytest.skip(f"127.0.0.2 is not a local address here: {e}")
+    run = run_link(0.6, intruder_rate=300.0, intruder_host="127.0.0.2")
+    assert run.report["rejected_by_reason"] == {"wrong_source": run.relay["intruder_sent"]}
+    assert run.relay["intruder_sent"] > 50
+
+
+def test_unsafe_controller_output_never_reaches_the_robot():
+    def unsafe(relay, command):
+        bad = Q0.copy()
+        bad[0], bad[3], bad[5] = np.nan, 10.0, -10.0  # NaN, far beyond both limits
+        command.GetMutableData().set_value(bad)
+
+    run = run_link(1.0, script=[(0.3, unsafe)])
+    assert run.status["commands_sanitized"] > 50
+    assert_safe(run)
+    q_last = run.commands[-1].q_target
+    assert q_last[3] == pytest.approx(jvrc1.joint_limits()[jvrc1.JOINT_NAMES[3]][1] - 0.01)
+
+
+def test_a_blackout_holds_then_resumes_and_a_long_one_damps_and_latches():
+    cut, restore = FaultConfig(loss=1.0), FaultConfig()
+
+    def blackout(relay, _):
+        relay.set_faults("to_robot", cut)
+        relay.set_faults("to_controller", cut)
+
+    def back(relay, _):
+        relay.set_faults("to_robot", restore)
+        relay.set_faults("to_controller", restore)
+
+    run = run_link(3.0, script=[(0.5, blackout), (0.8, back), (1.3, blackout), (2.6, back)])
+    kinds = [e[1] for e in run.report["events"]]
+    assert kinds == ["stale", "fresh", "stale", "safety_stop"], run.report["events"]
+    stop = run.report["safety_stop"]
+    assert stop["mode"] == "DAMP" and "damp_timeout" in stop["reason"]
+    assert run.status["mode_sent"] == Mode.DAMP and run.status["stale"] == 0  # latched
+    # Commands after the second blackout ended are DAMP only.
+    modes = [c.mode for c in run.commands]
+    assert Mode.RUN not in modes[modes.index(Mode.DAMP):]
+    # The robot: its own watchdog held in both blackouts and damped in the long one.
+    robot_modes = [(e["mode"], e["reason"]) for e in run.events if e["event"] == "mode"]
+    assert [m for m, _ in robot_modes][-5:] == ["RUN", "HOLD", "RUN", "HOLD", "DAMP"]
+    assert robot_modes[-2][1].startswith("no command for")
+    assert_safe(run, standing=False)
