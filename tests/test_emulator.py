@@ -217,3 +217,48 @@ def test_controller_balances_the_emulated_robot_then_silence_holds_and_damps(tmp
     finally:
         stats = emulator.stop()
     assert stats.get("rejected") == 0, stats
+
+
+def test_emulator_takes_commands_in_between_its_ticks():
+    """A command is taken in when it arrives, not at the next 5 ms tick: answering each state
+    after a random hold of 0..4 ms, the round trip (both ends' holds removed) stays far below
+    a tick, measured by the robot (its `stopped` event) and by the controller side here."""
+    from mcc_drake.hardware import protocol
+    from mcc_drake.hardware.protocol import ProtocolLayout
+    from mcc_drake.hardware.transport import UdpTransport
+
+    layout = ProtocolLayout.default()
+    port = _free_port()
+    emulator = _Emulator(port)
+    rng = np.random.default_rng(0)
+    sent, client_rtt = {}, []
+    try:
+        emulator.wait_for("ready", 60)
+        with UdpTransport(peer=("127.0.0.1", port), accept_from=("127.0.0.1", port)) as link:
+            session, seq = protocol.new_session_id(), 0
+            deadline = time.monotonic() + 2.0
+            while time.monotonic() < deadline:
+                if not link.wait_readable(0.05):
+                    state = None
+                else:
+                    d = link.receive_timed()[-1]
+                    state = protocol.decode_state(layout, d.data)
+                    if state.last_command_seq in sent and math.isfinite(state.command_age):
+                        client_rtt.append(d.arrival - sent.pop(state.last_command_seq)
+                                          - state.command_age)
+                    time.sleep(rng.uniform(0.0, 0.004))  # the controller's tick and compute
+                seq += 1
+                now = time.monotonic()
+                link.send(protocol.encode_command(layout, JointCommand(
+                    seq=seq, state_seq=0 if state is None else state.seq, t_controller=now,
+                    mode=Mode.HOLD, q_target=Q0, session=session,
+                    state_age=math.nan if state is None else now - d.arrival)))
+                sent[seq] = now
+    finally:
+        stats = emulator.stop()
+    assert stats["sessions"] == 1 and stats["rejected"] == 0
+    robot = stats["round_trip"]
+    assert robot["n"] > 200 and robot["median_ms"] < 1.0, robot
+    # The full loop includes the client's 0..4 ms hold: it is what the round trip subtracts.
+    assert stats["state_to_command"]["median_ms"] > robot["median_ms"] + 1.0
+    assert len(client_rtt) > 200 and np.median(client_rtt) < 1e-3, np.median(client_rtt)
