@@ -29,8 +29,13 @@ ROWS = {
     "closed_loop_peak_rss_mb": ("peak memory of a knee run [MB]", "<= 1500"),
     "drake_robot_tick": ("DrakeRobot: 5 x 1 ms plant steps + read-outs", ""),
     "closed_loop_rtf_drake": ("closed loop knee scenario on Drake, real-time factor", ">= 0.5"),
-    "hardware_round_trip": ("controller <-> robot emulator round trip, UDP loopback, real time",
-                            "median <= 1 ms, p99 <= 3 ms"),
+    "hardware_round_trip": ("controller <-> robot emulator round trip at 200 Hz, UDP loopback, "
+                            "measured by the robot (state sent -> its answer taken in, minus "
+                            "the controller's hold)", "median <= 1 ms, p99 <= 3 ms"),
+    "hardware_round_trip_controller_side": ("the same measured by the controller (command -> "
+                                            "acknowledging state, minus the robot's hold)", ""),
+    "hardware_state_to_command": ("whole loop: state sent -> its answer at the robot "
+                                  "(controller tick wait + compute included)", ""),
     "hardware_missed_deadline_fraction": ("control ticks that missed real time (emulator run)",
                                           ""),
     "sweep_runs_per_minute_1_worker": ("sweep throughput, 1 dask worker [runs/min]", ""),
