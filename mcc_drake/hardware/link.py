@@ -158,17 +158,17 @@ def accept_state(link: Link, s: RobotState, arrival: float) -> bool:
 def decide_mode(link: Link, now: float, stale_timeout: float, damp_timeout: float) -> Mode:
     """The mode to command now (HOLD / DAMP when stale or stopped), recording transitions."""
     age = state_age(link, now)
+    if age > stale_timeout and math.isnan(link.stale_since):
+        link.stale_since = now
+        link.counts["stale_events"] += 1
+        record_event(link, now, "stale", f"state {age:.3f} s old (> stale_timeout "
+                     f"{stale_timeout} s): commanding HOLD")
     if age > damp_timeout:
         _latch(link, now, Mode.DAMP, f"no fresh state for {age:.3f} s (> damp_timeout "
                f"{damp_timeout} s)")
     if link.safety_stop:
         return link.safety_mode
     if age > stale_timeout:
-        if math.isnan(link.stale_since):
-            link.stale_since = now
-            link.counts["stale_events"] += 1
-            record_event(link, now, "stale", f"state {age:.3f} s old (> stale_timeout "
-                         f"{stale_timeout} s): commanding HOLD")
         return Mode.HOLD
     if not math.isnan(link.stale_since):
         record_event(link, now, "fresh", f"state fresh again after {now - link.stale_since:.3f}"
