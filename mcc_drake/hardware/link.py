@@ -95,11 +95,12 @@ def record_event(link: Link, now: float, kind: str, detail: str) -> None:
 
 
 def count_rejected(link: Link, reason: str, message: str = "") -> None:
-    link.rejected[reason] = link.rejected.get(reason, 0) + 1
-    if message and message != link.last_error:
-        _log.warning("hardware: dropped a packet: %s", message)
+    """Count one dropped packet; the 1st, 10th, 100th, ... of each reason is logged."""
+    n = link.rejected[reason] = link.rejected.get(reason, 0) + 1
     if message:
         link.last_error = message
+        if math.log10(n).is_integer():
+            _log.warning("hardware: dropped a packet (%s, %d so far): %s", reason, n, message)
 
 
 def state_age(link: Link, now: float) -> float:
