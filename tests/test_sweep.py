@@ -315,3 +315,59 @@ def test_ctrl_c_keeps_the_finished_runs_and_the_rerun_does_the_rest(tmp_path, th
     again = execute(spec, tmp_path, client=thread_client, runner=fake_runner, progress=False)
     assert again.skipped == out.ran and again.ran == 6 - out.ran
     assert len(list((tmp_path / "runs").glob("*.json"))) == 6
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_sweep_on_a_separately_started_scheduler(tmp_path, capsys):
+    """`mcc-drake sweep --scheduler tcp://...` against a scheduler and a worker started as
+    their own processes (as on a cluster), two real 0.3 s runs."""
+    import subprocess
+    import time
+
+    from distributed import Client
+
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    python_m = [sys.executable, "-m"]
+    procs = [subprocess.Popen([*python_m, "distributed.cli.dask_scheduler", "--host",
+                               "127.0.0.1", "--port", str(port), "--dashboard-address", ":0"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        procs.append(subprocess.Popen(
+            [*python_m, "distributed.cli.dask_worker", address, "--nworkers", "1",
+             "--nthreads", "1", "--no-dashboard"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        deadline = time.monotonic() + 60.0
+        while True:  # the worker has registered with the scheduler
+            try:
+                with Client(address, timeout="2s") as client:
+                    if client.scheduler_info()["workers"]:
+                        break
+            except OSError:
+                pass
+            assert time.monotonic() < deadline, "dask scheduler/worker did not come up"
+            time.sleep(0.5)
+        out = tmp_path / "sweep"
+        code = main(["sweep", "knee-contact", "--grid", "push_x=0,30", "--set", "duration=0.3",
+                     "--scheduler", address, "--out", str(out), "--quiet"])
+        assert code == 0
+        records = [json.loads(p.read_text()) for p in (out / "runs").glob("*.json")]
+        assert len(records) == 2 and all(r["status"] == "ok" for r in records)
+        assert all(r["summary"]["simulated_s"] >= 0.3 - 1e-9 for r in records)
+        assert "ran 2" in capsys.readouterr().out
+        # --workers applies to a local cluster only
+        with pytest.raises(ConfigError, match="--workers"):
+            with sweep.dask_client(address, 2):
+                pass
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            p.wait(timeout=30)
