@@ -41,7 +41,10 @@ ROWS = {
     "sweep_runs_per_minute_1_worker": ("sweep throughput, 1 dask worker [runs/min]", ""),
     "sweep_runs_per_minute_2_workers": ("sweep throughput, 2 dask workers [runs/min]", ""),
     "sweep_speedup_2_workers": ("sweep speedup, 2 workers vs 1", ">= 1.7 on 2 cores"),
-    "sweep_per_run_overhead_s": ("sweep overhead per run [s]", "<= 10 % of a knee run"),
+    "sweep_per_run_overhead_s": ("sweep overhead per run [s] (scenario, build, dask, record)",
+                                 ""),
+    "sweep_overhead_fraction_of_knee_run": ("that overhead / wall time of a full knee run",
+                                            "<= 0.10"),
 }
 
 
