@@ -96,6 +96,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _cmd_robot_emulator(args: argparse.Namespace) -> int:
     import dataclasses
+    import signal
 
     from mcc_drake.diagrams.simulation import mujoco_robot_config
     from mcc_drake.hardware.emulator import EmulatorConfig, RobotEmulator
@@ -111,7 +112,10 @@ def _cmd_robot_emulator(args: argparse.Namespace) -> int:
                                        control_period=1.0 / config.state_rate)
     robot = MujocoRobot(scenario.scene, scene_params=dict(scenario.scene_params),
                         config=robot_config)
-    RobotEmulator(robot, config).run()
+    emulator = RobotEmulator(robot, config)
+    for sig in (signal.SIGINT, signal.SIGTERM):  # stop after the tick, print the stats
+        signal.signal(sig, lambda *_: emulator.request_stop())
+    emulator.run()
     return 0
 
 
@@ -130,13 +134,11 @@ def _cmd_fault_relay(args: argparse.Namespace) -> int:
         to_robot=faults if args.direction in ("both", "to-robot") else none,
         to_controller=faults if args.direction in ("both", "to-controller") else none,
         seed=args.seed, intruder_rate=args.intruder_rate, intruder_host=args.intruder_host)
-    signal.signal(signal.SIGTERM, lambda *_: relay.stop())
+    for sig in (signal.SIGINT, signal.SIGTERM):  # stop, then print the counters
+        signal.signal(sig, lambda *_: relay.stop())
     print(json.dumps({"event": "ready", "listen": list(relay.address), "robot": args.robot,
                       "intruder": relay.intruder_address}), flush=True)
-    try:
-        stats = relay.run(args.duration if args.duration else float("inf"))
-    except KeyboardInterrupt:
-        stats = relay.stats()
+    stats = relay.run(args.duration if args.duration else float("inf"))
     print(json.dumps({"event": "stopped", **stats}), flush=True)
     return 0
 
@@ -269,7 +271,7 @@ def build_parser() -> argparse.ArgumentParser:
     emu.add_argument("--damp-timeout", type=float, default=1.0,
                      help="no command for this long: damp [s]")
     emu.add_argument("--max-step", type=float, default=0.1,
-                     help="largest accepted target change per command [rad]")
+                     help="largest accepted target change per state period [rad]")
     emu.add_argument("--duration", type=float, default=None, help="stop after [s] wall time")
     emu.add_argument("--lockstep", action="store_true",
                      help="test mode: one tick per command while commanded (not real time)")

@@ -59,6 +59,27 @@ def test_unsafe_commands_are_rejected_and_the_robot_holds(edit, reason):
     assert c.mode == Mode.RUN
 
 
+def test_the_step_limit_is_a_speed_limit_after_lost_commands():
+    j = int(np.argmax(UPPER - Q0))  # the joint with the most room to move
+
+    def moved(delta):
+        q = Q0.copy()
+        q[j] += delta
+        return q
+
+    c = _llc(max_step=0.1, period=0.005, hold_timeout=0.05)
+    assert c.on_command(_cmd(1, Q0), 0.0, Q0)
+    assert not c.on_command(_cmd(2, moved(0.15)), 0.005, Q0)  # 0.15 rad in one period
+    c = _llc(max_step=0.1, period=0.005, hold_timeout=0.05)
+    assert c.on_command(_cmd(1, Q0), 0.0, Q0)
+    # Three commands lost: 0.25 rad after four periods is within 0.1 rad per period ...
+    assert c.on_command(_cmd(5, moved(0.25)), 0.020, Q0)
+    # ... 0.45 rad more after four more periods is not; the allowance stops at hold_timeout's.
+    assert not c.on_command(_cmd(9, moved(0.7)), 0.040, Q0)
+    assert c.reject_reasons == {"step": 1}
+    assert c.allowed_step(10.0) == pytest.approx(1.0)
+
+
 def test_silence_holds_then_damps_and_damping_latches():
     c = _llc(hold_timeout=0.05, damp_timeout=1.0)
     c.tick(10.0, Q0, np.zeros(32))

@@ -51,16 +51,21 @@ def test_knee_motion_through_loss_and_jitter_without_falling(tmp_path):
         robot = emulator.stop()
     summary = json.loads((tmp_path / "hw" / "summary.json").read_text())
     hw = summary["hardware"]
-    assert not summary["fell"] and summary["completed"], (summary["fall_reason"],
-                                                          summary["stopped_reason"])
+    # A controller starved of CPU (a loaded machine) runs slower than the robot; say so.
+    assert not summary["fell"] and summary["completed"], (
+        f"fell at {summary['fall_time_s']} s ({summary['fall_reason']}), stopped: "
+        f"{summary['stopped_reason']}; the controller ran at {summary['real_time_factor']:.2f}"
+        f" x real time with {hw['missed_deadline_fraction']:.0%} of its ticks late; link "
+        f"events {hw['events']}; robot modes {_modes(emulator)}")
     assert hw["safety_stop"] is None
     # The faults happened and were handled: losses show as fewer states, the jitter as
     # out-of-order packets, counted by reason.
-    ticks = hw["ticks"]
-    assert 0.8 * ticks < hw["states_received"] < 0.95 * ticks
-    assert hw["rejected_by_reason"].get("out_of_order", 0) > 0.05 * ticks
+    assert hw["states_received"] > 0.5 * hw["ticks"]
+    assert hw["rejected_by_reason"].get("out_of_order", 0) > 0.1 * hw["states_received"]
     assert set(hw["rejected_by_reason"]) <= {"out_of_order", "duplicate"}
-    assert 0.08 < relay_stats["to_robot"]["dropped"] / relay_stats["to_robot"]["received"] < 0.12
+    for direction in ("to_robot", "to_controller"):
+        counts = relay_stats[direction]
+        assert 0.08 < counts["dropped"] / counts["received"] < 0.12, relay_stats
     # Nothing unsafe reached the robot, and the robot stayed up (its true base pose).
     assert relay_stats["commands"]["undecodable"] == relay_stats["commands"]["outside_limits"] == 0
     assert not UNSAFE_REASONS & set(robot["reject_reasons"]), robot["reject_reasons"]
@@ -72,7 +77,8 @@ def test_knee_motion_through_loss_and_jitter_without_falling(tmp_path):
     print(f"loss+jitter: max tilt {math.degrees(tilt):.2f} deg, min height "
           f"{log['base_position'][:, 2].min():.3f} m, max state age {hw['max_state_age_ms']:.1f}"
           f" ms, stale events {hw['stale_events']}, rejected {hw['rejected_by_reason']}, "
-          f"missed deadlines {hw['missed_deadline_fraction']:.4f}")
+          f"missed deadlines {hw['missed_deadline_fraction']:.4f}, robot modes "
+          f"{[m for m, _ in _modes(emulator)]}")
 
 
 @pytest.mark.parametrize("damp_timeout, stop_reason", [

@@ -63,7 +63,8 @@ class EmulatorConfig:
     hold_timeout: float = 0.05
     # No command for this long -> DAMP [s], > hold_timeout.
     damp_timeout: float = 1.0
-    # Largest accepted change of a joint target between two commands [rad], > 0.
+    # Largest accepted change of a joint target per state period since the last applied
+    # command [rad], > 0 (a joint speed limit, see low_level.py).
     max_step: float = 0.1
     # Stop after this wall time [s] (inf: until interrupted).
     duration: float = math.inf
@@ -120,11 +121,12 @@ class RobotEmulator:
             q_upper=np.array([limits[n][1] for n in self.layout.joint_names]),
             q_target=jvrc1.initial_joint_vector(), kp=gains[:, 0], kd=gains[:, 1],
             hold_timeout=self.config.hold_timeout, damp_timeout=self.config.damp_timeout,
-            max_step=self.config.max_step)
+            max_step=self.config.max_step, period=self.period)
         self.transport = UdpTransport((self.config.host, self.config.port),
                                       accept_from=(self.config.allow_from, 0))
         self.session = protocol.new_session_id()
         self._out = out
+        self._stop_requested = False
         self._seq = 0
         self._t0 = time.monotonic()
         self._command_time = math.nan  # robot clock when the newest command was taken in
@@ -142,7 +144,12 @@ class RobotEmulator:
         return self.robot.output_ports[name].Eval(self._context).copy()
 
     def _event(self, **fields) -> None:
-        print(json.dumps(fields), file=self._out, flush=True)
+        self._out.write(json.dumps(fields) + "\n")  # one write: a line is never split
+        self._out.flush()
+
+    def request_stop(self) -> None:
+        """End run() after the current tick (safe from a signal handler)."""
+        self._stop_requested = True
 
     def _handle_commands(self) -> None:
         """Take in every waiting command now (robot clock at intake)."""
@@ -238,7 +245,8 @@ class RobotEmulator:
         return "realtime"
 
     def run(self) -> dict:
-        """The real-time loop until config.duration or KeyboardInterrupt; returns stats."""
+        """The real-time loop until config.duration, request_stop() or KeyboardInterrupt;
+        prints the `stopped` event and returns its stats."""
         cfg, period = self.config, self.period
         self._event(event="ready", host=cfg.host, port=self.transport.local_address[1],
                     state_rate=cfg.state_rate, state_bytes=self.layout.state_size,
@@ -246,7 +254,7 @@ class RobotEmulator:
         deadline = self.clock()
         reported = (0, 0)
         try:
-            while self.clock() < cfg.duration:
+            while self.clock() < cfg.duration and not self._stop_requested:
                 start = self.clock()
                 if cfg.lockstep:
                     kind = self._lockstep_tick()

@@ -5,8 +5,10 @@ the robot emulator runs it and as a real robot's joint-level controller behaves:
 - one controller session at a time: a command carrying another session id is accepted only
   when the current controller has been silent for `hold_timeout` (a restarted controller takes
   over cleanly; a second one cannot fight the first); its numbering starts afresh;
-- RUN commands are applied only inside the joint limits and within `max_step` of the current
-  target; otherwise the command is rejected (counted by reason, the robot holds its target);
+- RUN commands are applied only inside the joint limits and within `max_step` per command
+  `period` of the current target (a joint speed limit: after lost or late commands the
+  allowed step grows with the time since the last applied one, up to hold_timeout's worth);
+  otherwise the command is rejected (counted by reason, the robot holds its target);
 - commands stopping for `hold_timeout` -> HOLD at the last target; for `damp_timeout` ->
   DAMP (zero stiffness, servo damping only). DAMP latches: only a HOLD command (re-arming at
   the measured posture) leaves it; RUN is rejected while damping;
@@ -36,12 +38,15 @@ class LowLevelController:
     hold_timeout: float = 0.05
     damp_timeout: float = 1.0
     max_step: float = 0.1
+    # Nominal command period [s]: max_step is allowed per period since the last applied RUN.
+    period: float = 0.005
     mode: Mode = Mode.HOLD
     # Session id of the controller in command (None: none yet) and its newest sequence number.
     session: int | None = None
     sessions: int = 0  # controller sessions accepted so far
     last_seq: int = 0
     last_command_time: float = -math.inf  # when the newest valid command arrived
+    last_applied_time: float = -math.inf  # when the last RUN target was applied
     rejected: int = 0
     # Rejections by reason: "joint limit", "step", "damping", "foreign session",
     # "malformed_<PacketError reason>".
@@ -104,14 +109,21 @@ class LowLevelController:
             self._reject(now, f"joint limit: joint index {int(outside[0])} at {q[outside[0]]:.3f}")
             return False
         step = np.abs(q - self.q_target)
-        if np.max(step) > self.max_step:
+        allowed = self.allowed_step(now)
+        if np.max(step) > allowed:
             i = int(np.argmax(step))
-            self._reject(now, f"step: joint index {i} moves {step[i]:.3f} rad > {self.max_step}")
+            self._reject(now, f"step: joint index {i} moves {step[i]:.3f} rad > {allowed:.3f}")
             return False
-        self.q_target = q.copy()
+        self.q_target, self.last_applied_time = q.copy(), now
         self._gains = None if command.kp is None else (command.kp, command.kd)
         self._set_mode(Mode.RUN, now, "RUN")
         return True
+
+    def allowed_step(self, now: float) -> float:
+        """Largest accepted target change now [rad]: max_step per period since the last
+        applied RUN target, at least one period's, at most hold_timeout's worth."""
+        periods = (now - self.last_applied_time) / self.period
+        return self.max_step * min(max(periods, 1.0), max(self.hold_timeout / self.period, 1.0))
 
     def tick(self, now: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Timeouts, then the servo target for the coming tick (nj,) [rad]."""
