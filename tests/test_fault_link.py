@@ -7,7 +7,7 @@ again, exactly, in the receiver's counters by reason (the interface's for states
 emulator's for commands); every command the controller sent is finite and inside the joint
 limits (checked at the relay), the emulator never rejected one for a limit or a step, and the
 robot still stands. A blackout makes the controller hold and resume; a long one damps it and
-the stop stays latched."""
+the stop stays latched. Commands from another host never reach the robot."""
 
 import dataclasses
 import json
@@ -256,3 +256,33 @@ def test_a_blackout_holds_then_resumes_and_a_long_one_damps_and_latches():
     assert [m for m, _ in robot_modes][-5:] == ["RUN", "HOLD", "RUN", "HOLD", "DAMP"]
     assert robot_modes[-2][1].startswith("no command for")
     assert_safe(run, standing=False)
+
+
+def test_commands_from_another_host_never_reach_the_robot():
+    """The robot accepts commands only from its allowed host: a valid command from
+    127.0.0.2 is dropped and counted, and never opens a controller session."""
+    from mcc_drake.hardware import protocol
+    from mcc_drake.hardware.protocol import JointCommand, ProtocolLayout
+
+    try:
+        intruder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        intruder.bind(("127.0.0.2", 0))
+    except OSError as e:
+        pytest.skip(f"127.0.0.2 is not a local address here: {e}")
+    port = free_port()
+    emulator = Emulator(port)
+    try:
+        emulator.wait_for("ready", 30)
+        layout = ProtocolLayout.default()
+        for seq in range(1, 21):
+            intruder.sendto(protocol.encode_command(layout, JointCommand(
+                seq=seq, state_seq=0, t_controller=0.0, mode=Mode.DAMP, q_target=Q0,
+                session=77)), ("127.0.0.1", port))
+            time.sleep(0.005)
+        time.sleep(0.05)
+    finally:
+        intruder.close()
+        robot = emulator.stop()
+    assert robot["wrong_source"] == 20
+    assert robot["sessions"] == 0 and robot["commands"] == 0 and robot["mode"] == "HOLD"
+    assert robot["states_sent"] == 0  # it never learned where to publish
