@@ -70,8 +70,12 @@ def test_knee_motion_through_loss_and_jitter_without_falling(tmp_path):
     assert relay_stats["commands"]["undecodable"] == relay_stats["commands"]["outside_limits"] == 0
     assert not UNSAFE_REASONS & set(robot["reject_reasons"]), robot["reject_reasons"]
     log = load_log(tmp_path / "hw" / "log.npz")
-    tilt = np.abs(log["base_rpy"][:, :2]).max()
-    assert tilt < math.radians(10) and log["base_position"][:, 2].min() > 0.7
+    tilts = np.abs(log["base_rpy"][:, :2]).max(axis=1)
+    tilt, worst = tilts.max(), int(np.argmax(tilts))
+    assert tilt < math.radians(10) and log["base_position"][:, 2].min() > 0.7, (
+        f"true base tilt {math.degrees(tilt):.1f} deg at t = {log['t'][worst]:.3f} s (rpy "
+        f"{log['base_rpy'][worst].round(3)}, height {log['base_position'][worst, 2]:.3f} m; "
+        f"estimated rpy {log['base_rpy_estimated'][worst].round(3)})")
     knee = log["t"] >= 5.2
     assert knee.sum() > 100  # through the knee touch-down
     print(f"loss+jitter: max tilt {math.degrees(tilt):.2f} deg, min height "
