@@ -69,7 +69,9 @@ def test_tactile_cells_lie_on_the_pads():
             for p in jvrc1.COLLISION_PRIMITIVES
             if p.link == sheet.link and p.name.endswith("_pad")
         )
-        d = np.abs(sheet.cell_positions_L() - np.array(pad.xyz)) - np.array(pad.size)
+        X_LG = pad.X_LG()  # the pad box may be turned (the elbow pad is, 45 deg about z)
+        p_G = (sheet.cell_positions_L() - X_LG[:3, 3]) @ X_LG[:3, :3]
+        d = np.abs(p_G) - np.array(pad.size)
         assert np.all(d <= 1e-12), sheet.name  # inside the box ...
         assert np.all(np.isclose(d, 0.0, atol=1e-12).any(axis=1)), sheet.name  # ... on a face
         link, X_LC = jvrc1.LIMB_FRAMES[sheet.name]

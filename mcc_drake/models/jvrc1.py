@@ -115,6 +115,9 @@ def _side(s: str, y: float) -> float:
     return y if s == "R" else -y
 
 
+_C45 = float(np.cos(np.pi / 4))
+
+
 def _limb_primitives(s: str) -> list[CollisionPrimitive]:
     """Primitives of one side ("R" or "L"); sizes from the upstream mesh bounding boxes."""
     P = CollisionPrimitive
@@ -127,8 +130,11 @@ def _limb_primitives(s: str) -> list[CollisionPrimitive]:
         P(f"{s}_SHOULDER_Y_S", f"{s}_upper_arm", "capsule", (-0.01, 0.0, -0.16), (0.045, 0.20)),
         P(f"{s}_ELBOW_P_S", f"{s}_elbow", "sphere", (-0.01, 0.0, 0.0), (0.045,)),
         P(f"{s}_ELBOW_P_S", f"{s}_forearm", "capsule", (-0.015, 0.0, -0.12), (0.042, 0.14)),
-        P(f"{s}_ELBOW_P_S", f"{s}_elbow_pad", "box", (-0.015, _side(s, -0.035), -0.07),
-          (0.04, 0.01, 0.055)),
+        # Posterior-lateral side of the forearm (45 deg around its axis from the outer side, see
+        # _limb_frames): thickness along the pad normal, 3 mm proud of the forearm capsule.
+        P(f"{s}_ELBOW_P_S", f"{s}_elbow_pad", "box",
+          (-0.015 - 0.035 * _C45, _side(s, -0.035 * _C45), -0.07), (0.04, 0.01, 0.055),
+          (0.0, 0.0, _side(s, -np.pi / 4))),
         P(f"{s}_WRIST_Y_S", f"{s}_hand", "box", (0.0, _side(s, 0.008), -0.075),
           (0.04, 0.03, 0.075)),
     ]  # fmt: skip
@@ -161,10 +167,19 @@ def _limb_frames() -> dict[str, tuple[str, np.ndarray]]:
         frames[f"{side}_knee"] = (f"{s}_KNEE_S", _frame((0.10, 0.0, -0.06), down, (1, 0, 0)))
         # Back of the thigh (the surface one sits on), x along the thigh towards the knee.
         frames[f"{side}_thigh"] = (f"{s}_HIP_Y_S", _frame((-0.065, 0.0, -0.20), down, (-1, 0, 0)))
-        # Outer side of the forearm near the elbow, x along the forearm towards the wrist.
+        # Posterior-lateral side of the forearm near the elbow (the elbow pad), x along the
+        # forearm towards the wrist. Not the purely lateral side: the upper arm direction in
+        # this link is (sin e, 0, cos e) for any elbow angle e, always perpendicular to a
+        # lateral normal, so a lateral pad on a wall always brings the upper arm onto it too.
+        # Turned 45 deg to the back, the pad faces down-outward with the upper arm hanging and
+        # the forearm forward, and the shoulder stays clear of a 45-degree wall.
         frames[f"{side}_elbow"] = (
             f"{s}_ELBOW_P_S",
-            _frame((-0.015, _side(s, -0.045), -0.07), down, (0, _side(s, -1.0), 0)),
+            _frame(
+                (-0.015 - 0.045 * _C45, _side(s, -0.045 * _C45), -0.07),
+                down,
+                (-_C45, _side(s, -_C45), 0.0),
+            ),
         )
         # Grasp point between the fingers, z out of the hand along the forearm axis.
         frames[f"{side}_hand"] = (
