@@ -5,15 +5,20 @@ description: Walk forward in 0.2 m steps with the right elbow on a 45-degree wal
 motion: elbow_wall_walk.yaml
 scene: elbow-wall
 scene_params:
-  # The planned elbow contacts are on the plane y + z = 0.44 (through y = -0.65 at z = 1.09):
-  # 4 cm higher than the motion header's first design (y + z = 0.40), which JVRC1 cannot reach
-  # within its joint limits with the CoM still over the right foot (pinocchio least squares,
-  # see the motion header). A height error is added with scene_params.wall_height_error.
+  # Wall surface y + z = 0.515 (through y = -0.65, as in the paper, at z = 1.165): the planned
+  # elbow contacts (motion file) are on y + z = 0.509, 4 mm inside it, where the elbow pad (on
+  # the posterior-lateral side of the forearm, jvrc1.py) reaches with the upper arm hanging,
+  # the elbow flexed and the shoulder ~0.25 m from the wall, for CoM y = -0.09..-0.15
+  # (pinocchio, see the motion header). A height error is added with
+  # scene_params.wall_height_error.
   wall_y: -0.65
-  elbow_height: 1.09
-duration: 25.0
+  elbow_height: 1.165
+  # The plate reaches 0.38 m down the slope from y = -0.65, to (y, z) = (-0.38, 0.90): 7 cm
+  # past the pad's lower edge, and clear of the pelvis, thighs and torso with the CoM shifted.
+  wall_slope_width: 0.76
+duration: 34.0
 controller_start: 1.0
-balance_phase_start: 23.0
+balance_phase_start: 32.0
 controller:
   tactile_feedback: true
   region_update: start
