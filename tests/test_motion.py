@@ -211,6 +211,79 @@ def test_early_touch_down_starts_the_contact_at_detection():
     assert detect_touch_down(motion, state, 1.95, {"left_foot": 80.0}) is state
 
 
+def _late_motion(late: str = "all") -> dict:
+    data = _step_motion()
+    data["touch_down"] = {"late": late, "late_normal_force": 20.0, "approach_speed": 0.02,
+                          "max_approach": 0.05}
+    return data
+
+
+def test_late_touch_down_waits_then_starts_the_contact_where_it_touches():
+    motion = parse_motion(_late_motion())
+    state = SequenceState()
+    # No reading at the swing end: the contact waits (no weight, no planned force).
+    state = detect_touch_down(motion, state, 2.0, {"left_foot": 5.0})
+    assert state.pending == (("left_foot", 1),) and state.touchdowns == ()
+    plan = plan_at(motion, 2.5, 3, 0.05, state)
+    assert "left_foot" not in {c.limb for c in plan.contacts}
+    assert all(len(knot) == 1 for knot in plan.horizon_contacts)  # right foot only
+    target = plan.limb_targets["left_foot"]
+    assert not target.in_contact
+    # ... and the sole keeps going down its normal (z of the sole frame is -z of W)
+    z_2 = plan_at(motion, 2.0, 3, 0.05, state).limb_targets["left_foot"].X_WL[2, 3]
+    z_25 = target.X_WL[2, 3]
+    z_end = plan_at(motion, 9.0, 3, 0.05, state).limb_targets["left_foot"].X_WL[2, 3]
+    assert z_2 == pytest.approx(0.0, abs=1e-9) and -0.02 < z_25 < -0.002
+    assert z_end == pytest.approx(-0.05, abs=1e-9)  # at most max_approach
+    assert detect_touch_down(motion, state, 2.3, {"left_foot": 10.0}) is state  # still light
+    # It touches at 2.5 s: the contact starts there, at the approach pose, weight ramping.
+    state = detect_touch_down(motion, state, 2.5, {"left_foot": 30.0})
+    assert state.pending == () and len(state.touchdowns) == 1
+    (td,) = state.touchdowns
+    assert td.time == 2.5 and np.array(td.X_WL)[2, 3] == pytest.approx(z_25)
+    plan = plan_at(motion, 2.55, 3, 0.05, state)
+    left = [c for c in plan.contacts if c.limb == "left_foot"][0]
+    assert left.weight == pytest.approx(0.5)
+    assert plan.limb_targets["left_foot"].in_contact
+    np.testing.assert_allclose(left.constraint.vertices_W[:, 2], z_25)
+
+
+def test_late_touch_down_on_time_keeps_the_nominal_plan():
+    motion = parse_motion(_late_motion())
+    state = detect_touch_down(motion, SequenceState(), 2.0, {"left_foot": 40.0})
+    assert state.pending == () and state.touchdowns[0].time == 2.0
+    for t in (2.02, 2.5):
+        got, nominal = plan_at(motion, t, 3, 0.05, state), plan_at(motion, t, 3, 0.05)
+        assert [(c.limb, c.weight) for c in got.contacts] == [
+            (c.limb, c.weight) for c in nominal.contacts]
+        np.testing.assert_allclose(got.limb_targets["left_foot"].X_WL,
+                                   nominal.limb_targets["left_foot"].X_WL)
+    # decided once: a later dip of the force does not make it wait
+    assert detect_touch_down(motion, state, 2.1, {"left_foot": 0.0}) is state
+
+
+def test_late_touch_down_needs_a_measurement_and_the_option():
+    state = SequenceState()
+    # without a reading of that limb (no sensor, NaN filtered out) the nominal timing holds
+    assert detect_touch_down(parse_motion(_late_motion()), state, 2.0, {}) is state
+    # off by default, and "tactile" only concerns contacts marked tactile
+    for late in ("none", "tactile"):
+        motion = parse_motion(_late_motion(late))
+        assert detect_touch_down(motion, state, 2.0, {"left_foot": 0.0}) is state
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("late", "sometimes", "allowed values are none, tactile, all"),
+    ("approach_speed", 0.0, "approach_speed: must be > 0"),
+    ("max_approach", -0.1, "max_approach: must be > 0"),
+])
+def test_bad_touch_down_settings_fail(field, value, message):
+    data = _late_motion()
+    data["touch_down"][field] = value
+    with pytest.raises(ConfigError, match=message):
+        parse_motion(data)
+
+
 def test_normal_force_sign():
     X_WL = np.eye(4)
     X_WL[:3, :3] = np.diag([1.0, -1.0, -1.0])  # sole: z_L down

@@ -81,3 +81,18 @@ def test_straight_move_is_rest_to_rest():
 def test_bad_params_fail(kwargs):
     with pytest.raises(ConfigError, match=next(iter(kwargs))):
         SwingParams(**kwargs)
+
+
+def test_approach_moves_along_z_at_the_given_speed():
+    from mcc_drake.control.swing import make_approach
+
+    X0 = np.eye(4)
+    X0[:3, :3] = np.array([[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]])  # z down
+    X0[:3, 3] = [0.1, 0.2, 0.3]
+    traj = make_approach(1.0, X0, 0.02, 0.05)
+    X, V, _ = traj.evaluate(1.5)
+    np.testing.assert_allclose(V[3:], [0.0, 0.0, -0.02], atol=1e-12)  # cruising
+    np.testing.assert_allclose(X[:3, :3], X0[:3, :3])
+    np.testing.assert_allclose(traj.pose(10.0)[:3, 3], [0.1, 0.2, 0.25], atol=1e-12)
+    with pytest.raises(ConfigError, match="approach"):
+        make_approach(0.0, X0, 0.0, 0.05)

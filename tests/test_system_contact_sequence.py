@@ -95,3 +95,25 @@ def test_no_touch_down_without_force_or_input():
 def test_bad_settings_fail():
     with pytest.raises(ConfigError, match="horizon_dt"):
         ContactSequence(_step_motion(), horizon_dt=0.0)
+
+
+def test_late_touch_down_waits_in_the_context_then_starts_on_contact():
+    data = yaml.safe_load(STEP_MOTION)
+    data["touch_down"] = {"late": "all"}
+    system = ContactSequence(parse_motion(data, "late"), horizon=4, horizon_dt=0.05)
+    simulator = Simulator(system)
+    context = simulator.get_mutable_context()
+    system.measured_contact_wrenches_input.FixValue(context, {"left_foot": _wrench_C(0.0)})
+    simulator.AdvanceTo(2.3)
+    assert system.sequence_state(context).pending == (("left_foot", 1),)
+    plan = system.contact_plan_output.Eval(context)
+    assert "left_foot" not in {c.limb for c in plan.contacts}
+    assert plan.limb_targets["left_foot"].X_WL[2, 3] < -0.002  # approaching along -z
+    system.measured_contact_wrenches_input.FixValue(context, {"left_foot": _wrench_C(30.0)})
+    simulator.AdvanceTo(2.5)
+    (touchdown,) = system.sequence_state(context).touchdowns
+    assert system.sequence_state(context).pending == ()
+    assert abs(touchdown.time - 2.3) < 1e-9  # the update at 2.3 s read the new force
+    plan = system.contact_plan_output.Eval(context)
+    left = [c for c in plan.contacts if c.limb == "left_foot"][0]
+    assert left.weight == pytest.approx(1.0)

@@ -44,7 +44,14 @@ from scipy.optimize import nnls
 
 from mcc_drake.control.contact import ContactConstraint
 from mcc_drake.control.so3 import cross, rpy_to_matrix
-from mcc_drake.control.swing import LimbTrajectory, SwingParams, make_straight, make_swing, pose
+from mcc_drake.control.swing import (
+    LimbTrajectory,
+    SwingParams,
+    make_approach,
+    make_straight,
+    make_swing,
+    pose,
+)
 from mcc_drake.errors import ConfigError
 
 MOTIONS_DIR = Path(__file__).resolve().parents[1] / "models" / "motions"
@@ -157,7 +164,18 @@ class ComSpec:
 
 @dataclass
 class TouchDownSpec:
-    """Early touch-down detection (METHOD.md §9)."""
+    """Early touch-down detection (METHOD.md §9), and late touch-down handling.
+
+    Late touch-down (`late`): when an add-swing of a limb with a force measurement ends and
+    the limb reads less than `late_normal_force`, its contact does not start: the limb keeps
+    moving along its contact normal (z of the contact frame, into the surface) at
+    `approach_speed` for at most `max_approach`, carrying no planned force (weight 0; the
+    MPC, the stabilizer and the distribution plan without it), until it reads the force;
+    the contact then starts there, its weight ramping in from that moment, as for an early
+    touch-down. It makes a surface that is farther than planned (a lower wall) safe: without
+    it the distribution asks the missing contact for force and the robot leans into the
+    void. Limbs without a measurement (e.g. tactile feedback off) keep the nominal timing.
+    """
 
     enabled: bool = True
     # [s] detection allowed when at most this much swing time remains.
@@ -166,6 +184,14 @@ class TouchDownSpec:
     position_error: float = 0.05
     # [N] minimum measured normal force.
     normal_force: float = 50.0
+    # Late touch-down handling for: "none", "tactile" (contacts marked tactile), "all".
+    late: str = "none"
+    # [N] normal force that counts as contact at and after the swing end.
+    late_normal_force: float = 20.0
+    # [m/s] approach speed along the contact normal while waiting, > 0.
+    approach_speed: float = 0.02
+    # [m] farthest approach beyond the planned contact pose, > 0.
+    max_approach: float = 0.05
 
 
 @dataclass
@@ -316,7 +342,19 @@ def _initial_q(spec: InitialConfigurationSpec) -> np.ndarray:
     return q
 
 
+def _check_touch_down(td: TouchDownSpec) -> None:
+    if td.late not in ("none", "tactile", "all"):
+        raise _FieldError("touch_down.late", f"allowed values are none, tactile, all; got "
+                          f"{td.late!r}")  # fmt: skip
+    for name in ("remaining_time", "position_error", "normal_force", "late_normal_force",
+                 "approach_speed", "max_approach"):
+        value = getattr(td, name)
+        if not (np.isfinite(value) and value > 0.0):
+            raise _FieldError(f"touch_down.{name}", f"must be > 0, got {value}")
+
+
 def _check_times(spec: MotionSpec) -> None:
+    _check_touch_down(spec.touch_down)
     if not spec.duration > 0.0:
         raise _FieldError("duration", f"must be > 0, got {spec.duration}")
     if not 0.0 < spec.ramp_duration <= 1.0:
@@ -383,9 +421,12 @@ class TouchDown:
 
 @dataclass(frozen=True)
 class SequenceState:
-    """The touch-down state of a ContactSequence (kept in its Context)."""
+    """The touch-down state of a ContactSequence (kept in its Context): the detected
+    touch-downs (early, on time or late), and the contacts still waiting for a late one,
+    as (limb, command) pairs."""
 
     touchdowns: tuple[TouchDown, ...] = ()
+    pending: tuple[tuple[str, int], ...] = ()
 
     def __deepcopy__(self, memo) -> "SequenceState":
         # Frozen and made of tuples of frozen records: a copy is the object itself. Drake
@@ -448,7 +489,7 @@ def _hold(X_WL: np.ndarray, in_contact: bool) -> LimbTarget:
 
 @dataclass(frozen=True, eq=False)
 class _Swing:
-    """A nominal add-swing, for early touch-down detection."""
+    """A nominal add-swing, for early and late touch-down detection."""
 
     limb: str
     command: int
@@ -456,6 +497,7 @@ class _Swing:
     end: float
     trajectory: LimbTrajectory
     X_target: np.ndarray
+    tactile: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -514,8 +556,11 @@ class _Timeline:
         spec: MotionSpec,
         touchdowns: Mapping[tuple[str, int], TouchDown],
         initial_poses: Mapping[str, np.ndarray],
+        pending: frozenset = frozenset(),
     ) -> None:
         self.ramp = spec.ramp_duration
+        self._touch_down = spec.touch_down
+        self._pending = pending
         self.phases: list[ContactPhase] = []
         self.swings: list[_Swing] = []
         self.limbs: dict[str, _LimbTimeline] = {}
@@ -590,13 +635,20 @@ class _Timeline:
         X1 = _pose_of(cmd.contact, key)
         traj = make_swing(cmd.start, cmd.end, X, X1, cmd.swing, from_contact=from_contact)
         touchdown = touchdowns.get((limb, i))
-        self.swings.append(_Swing(limb, i, cmd.start, cmd.end, traj, X1))
+        self.swings.append(_Swing(limb, i, cmd.start, cmd.end, traj, X1,
+                                  cmd.contact.tactile))
         t_on = cmd.end
+        line.append(cmd.start, traj)
+        late = (touchdown is not None and touchdown.time > cmd.end) or (limb, i) in self._pending
+        if late:  # waiting for a late touch-down: approach along the contact normal
+            line.append(cmd.end, approach_trajectory(self._touch_down, cmd.end, X1))
         if touchdown is not None:
             t_on, X1 = touchdown.time, np.array(touchdown.X_WL)
+        elif (limb, i) in self._pending:
+            t_on = np.inf  # no contact (weight 0) until it touches
         constraint = _make_constraint(limb, cmd.contact, X1, key)
-        line.append(cmd.start, traj)
-        line.append(t_on, _hold(X1, True))
+        if np.isfinite(t_on):
+            line.append(t_on, _hold(X1, True))
         return X1, (t_on, constraint, cmd.contact.tactile)
 
     def _build_com(self, spec: MotionSpec) -> None:
@@ -667,7 +719,7 @@ class Motion:
                                else _initial_q(spec.initial_configuration))
         except _FieldError as e:
             raise ConfigError(f"{source}: {e.key}: {e.problem}") from None
-        self._timelines: dict[tuple[TouchDown, ...], _Timeline] = {(): self.nominal}
+        self._timelines: dict[tuple, _Timeline] = {((), ()): self.nominal}
 
     @property
     def limbs(self) -> tuple[str, ...]:
@@ -677,17 +729,19 @@ class Motion:
         """Pinocchio q (39,) the motion starts from, or None for jvrc1.initial_configuration()."""
         return None if self._q_initial is None else self._q_initial.copy()
 
-    def _build(self, touchdowns: Mapping[tuple[str, int], TouchDown]) -> _Timeline:
+    def _build(self, touchdowns: Mapping[tuple[str, int], TouchDown],
+               pending: frozenset = frozenset()) -> _Timeline:
         try:
-            return _Timeline(self.spec, touchdowns, self._initial_poses)
+            return _Timeline(self.spec, touchdowns, self._initial_poses, pending)
         except _FieldError as e:
             raise ConfigError(f"{self.source}: {e.key}: {e.problem}") from None
 
     def timeline(self, state: SequenceState | None) -> _Timeline:
         """The precomputed plan under a touch-down state (memoized: states are immutable)."""
-        key = () if state is None else state.touchdowns
+        key = ((), ()) if state is None else (state.touchdowns, state.pending)
         if key not in self._timelines:
-            self._timelines[key] = self._build({(d.limb, d.command): d for d in key})
+            self._timelines[key] = self._build({(d.limb, d.command): d for d in key[0]},
+                                               frozenset(key[1]))
         return self._timelines[key]
 
 
@@ -758,29 +812,72 @@ def contact_normal_force(wrench_W: np.ndarray, X_WL: np.ndarray) -> float:
     return float(-np.asarray(wrench_W)[3:] @ X_WL[:3, 2])
 
 
+def approach_trajectory(cfg: TouchDownSpec, t_end: float, X_target: np.ndarray):
+    """Waiting for a late touch-down: from the planned contact pose along its normal (z, into
+    the surface) at cfg.approach_speed, up to cfg.max_approach, then held."""
+    return make_approach(t_end, np.asarray(X_target, dtype=float), cfg.approach_speed,
+                         cfg.max_approach)
+
+
+def _late_applies(cfg: TouchDownSpec, swing: _Swing) -> bool:
+    return cfg.late == "all" or (cfg.late == "tactile" and swing.tactile)
+
+
 def detect_touch_down(
     motion: Motion, state: SequenceState, t: float, normal_forces: Mapping[str, float]
 ) -> SequenceState:
-    """The state with any new early touch-down at time t (METHOD.md §9).
+    """The state with any new touch-down decision at time t (METHOD.md §9).
 
-    A swinging limb touches down early when at most `remaining_time` of its swing remains, its
-    swing pose is within `position_error` of the target and its measured normal force
-    normal_forces[limb] [N] is at least `normal_force`.
+    Early: a swinging limb touches down early when at most `remaining_time` of its swing
+    remains, its swing pose is within `position_error` of the target and its measured normal
+    force normal_forces[limb] [N] is at least `normal_force`.
+    Late (TouchDownSpec.late): at the first call at or after the end of a swing whose limb has
+    a measurement (a key of normal_forces), a limb reading at least `late_normal_force` is
+    recorded as touched down on time; otherwise its contact waits (`pending`) and touches
+    down at the first call where it reads that force, at its approach pose then, as long as
+    the limb's next command has not started.
     """
     cfg = motion.spec.touch_down
     if not cfg.enabled:
         return state
     done = {(d.limb, d.command) for d in state.touchdowns}
+    pending = set(state.pending)
     new = []
+    window = cfg.max_approach / cfg.approach_speed + 0.2
     for swing in motion.nominal.swings:
-        if not (swing.start <= t < swing.end) or (swing.limb, swing.command) in done:
+        key = (swing.limb, swing.command)
+        if key in done:
             continue
-        if swing.end - t > cfg.remaining_time:
+        force = normal_forces.get(swing.limb)
+        if swing.start <= t < swing.end:
+            if swing.end - t > cfg.remaining_time:
+                continue
+            X = swing.trajectory.pose(t)
+            error = float(np.linalg.norm(X[:3, 3] - swing.X_target[:3, 3]))
+            if error <= cfg.position_error and (force or 0.0) >= cfg.normal_force:
+                new.append(TouchDown(swing.limb, swing.command, t, tuple(map(tuple, X))))
             continue
-        X = swing.trajectory.pose(t)
-        error = float(np.linalg.norm(X[:3, 3] - swing.X_target[:3, 3]))
-        if error <= cfg.position_error and normal_forces.get(swing.limb, 0.0) >= cfg.normal_force:
+        if not (_late_applies(cfg, swing) and t >= swing.end and force is not None):
+            continue
+        commands = motion.spec.limbs[swing.limb].commands
+        next_start = (commands[swing.command + 1].start
+                      if swing.command + 1 < len(commands) else np.inf)
+        if t >= next_start:
+            continue
+        if key not in pending:
+            if t >= swing.end + window:
+                continue  # never seen at its end (e.g. the sequence started later)
+            if force >= cfg.late_normal_force:  # on time: the nominal contact
+                new.append(TouchDown(swing.limb, swing.command, swing.end,
+                                     tuple(map(tuple, swing.X_target))))
+            else:
+                pending.add(key)
+        elif force >= cfg.late_normal_force:
+            X = approach_trajectory(cfg, swing.end, swing.X_target).pose(t)
             new.append(TouchDown(swing.limb, swing.command, t, tuple(map(tuple, X))))
-    if not new:
+            pending.discard(key)
+    if not new and pending == set(state.pending):
         return state
-    return SequenceState(state.touchdowns + tuple(new))
+    ordered = tuple(k for k in ((s.limb, s.command) for s in motion.nominal.swings)
+                    if k in pending)
+    return SequenceState(state.touchdowns + tuple(new), ordered)

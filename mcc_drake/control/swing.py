@@ -179,3 +179,27 @@ def make_straight(
     )
     R0 = X_W0[:3, :3]
     return LimbTrajectory(position, R0, log_so3(R0.T @ X_W1[:3, :3]), _progress(t_start, t_end))
+
+
+def make_approach(t_start: float, X_W0: np.ndarray, speed: float, distance: float,
+                  accel_time: float = 0.1) -> LimbTrajectory:
+    """Move along X_W0's z axis from X_W0 at `speed` [m/s] for `distance` [m]: constant speed
+    after a smooth start over `accel_time` [s], smooth stop at the end; orientation held
+    (the approach of a late touch-down)."""
+    if not (speed > 0.0 and distance > 0.0 and accel_time > 0.0):
+        raise ConfigError(f"approach speed {speed} m/s, distance {distance} m, accel_time "
+                          f"{accel_time} s: must all be > 0")
+    z = X_W0[:3, 2]
+    p0 = X_W0[:3, 3]
+    cruise = max(distance / speed - accel_time, 0.0)
+    ramp = 0.5 * speed * accel_time
+    times = [t_start, t_start + accel_time, t_start + accel_time + cruise,
+             t_start + 2 * accel_time + cruise]
+    offsets = [0.0, ramp, ramp + speed * cruise, 2 * ramp + speed * cruise]
+    if cruise == 0.0:
+        times, offsets = [times[0], times[1], times[3]], [0.0, ramp, 2 * ramp]
+    rates = [0.0] + [speed] * (len(times) - 2) + [0.0]
+    position = PiecewisePolynomial.CubicHermite(
+        times, np.column_stack([p0 + d * z for d in offsets]),
+        np.column_stack([r * z for r in rates]))
+    return LimbTrajectory(position, X_W0[:3, :3], np.zeros(3), _progress(times[0], times[-1]))

@@ -23,6 +23,9 @@ from mcc_drake.control.motion import (
 from mcc_drake.errors import ConfigError
 
 
+_ROW = 18  # state numbers per swing (see ContactSequence)
+
+
 class ContactSequence(LeafSystem):
     """Outputs the ContactPlan of a motion at the current time (docs/INTERFACES.md).
 
@@ -31,8 +34,10 @@ class ContactSequence(LeafSystem):
     ContactEstimator / FootWrenchConverter give it; optional): every `period` [s] a swinging
     limb is detected as touched down early when its swing has at most 0.2 s left, its swing pose
     is within 5 cm of the target and its normal force -f_z(C) >= 50 N (the motion file's
-    `touch_down` section). The touch-down state lives in the Context as a discrete vector of
-    17 numbers per swing of the motion, [detection time (NaN: none); X_WL row-major (16)]
+    `touch_down` section); with late touch-down handling on, a limb that reads no contact at
+    its swing end waits for it (control/motion.py TouchDownSpec). The touch-down state lives
+    in the Context as a discrete vector of 18 numbers per swing of the motion, [detection time
+    (NaN: none); X_WL row-major (16); waiting for a late touch-down (0/1)]
     (sequence_state() decodes it into a SequenceState): a discrete update is simultaneous with
     the other stages' updates, whereas an unrestricted one at the same instant would run first
     and invalidate every cached output of the diagram (each would be computed twice a tick).
@@ -97,22 +102,26 @@ class ContactSequence(LeafSystem):
         return self._decoded[1]
 
     def _encode(self, state: SequenceState) -> np.ndarray:
-        x = np.full((len(self._swings), 17), np.nan)
+        x = np.full((len(self._swings), _ROW), np.nan)
+        x[:, 17] = 0.0
         for d in state.touchdowns:
             i = self._swings.index((d.limb, d.command))
             x[i, 0] = d.time
-            x[i, 1:] = np.asarray(d.X_WL, float).ravel()
+            x[i, 1:17] = np.asarray(d.X_WL, float).ravel()
+        for key in state.pending:
+            x[self._swings.index(key), 17] = 1.0
         return x.ravel()
 
     def _decode(self, x: np.ndarray) -> SequenceState:
-        rows = x.reshape(len(self._swings), 17)
+        rows = x.reshape(len(self._swings), _ROW)
         found = [(rows[i, 0], i) for i in range(len(self._swings)) if np.isfinite(rows[i, 0])]
         touchdowns = []
         for t, i in sorted(found):  # detection order, as detect_touch_down appends them
             limb, command = self._swings[i]
-            X = tuple(map(tuple, rows[i, 1:].reshape(4, 4)))
+            X = tuple(map(tuple, rows[i, 1:17].reshape(4, 4)))
             touchdowns.append(TouchDown(limb, command, float(t), X))
-        return SequenceState(tuple(touchdowns))
+        pending = tuple(self._swings[i] for i in range(len(self._swings)) if rows[i, 17] > 0.5)
+        return SequenceState(tuple(touchdowns), pending)
 
     def _calc_contact_plan(self, context: Context, output: AbstractValue) -> None:
         plan: ContactPlan = plan_at(
