@@ -287,7 +287,8 @@ def run_scenario(
         if recording is not None and t >= recording_next[0] - 1e-9:
             q_now = recorder.rows["q"][-1]
             arrows = arrow_maker(q_now, recorder.last["true_contact_wrenches"])
-            if recording.maybe_add_frame(t, q_now, _tactile_of(recorder), arrows):
+            if recording.maybe_add_frame(t, q_now, _tactile_of(recorder), arrows,
+                                         regions=_regions_of(recorder)):
                 recording_next[0] = t + recording.frame_period
         if bar is not None and k % 20 == 0:
             elapsed = time.perf_counter() - wall1
@@ -382,7 +383,8 @@ def run_hardware(
             p_WB, R_WB = recorder.estimated_base()
             reason = fall_reason(scenario.fall, R_WB, p_WB, set(), set())
             if recording is not None:
-                recording.maybe_add_frame(t, recorder.rows["q"][-1], _tactile_of(recorder), {})
+                recording.maybe_add_frame(t, recorder.rows["q"][-1], _tactile_of(recorder), {},
+                                          regions=_regions_of(recorder))
             if bar is not None and k % 20 == 0:
                 bar.update(20)
             if reason is not None:
@@ -457,6 +459,14 @@ class _ContactArrows:
                 fid, X_LC = self._frames[limb]
                 out[limb] = ((self._data.oMf[fid] * X_LC).translation.copy(), np.asarray(w)[3:])
         return out
+
+
+def _regions_of(recorder: _Recorder) -> dict[str, tuple[np.ndarray, np.ndarray, bool]]:
+    """Tactile limb -> (planned polygon, used polygon, in contact) of the latest sample."""
+    rows = recorder.rows
+    return {limb: (rows[f"region_planned_{limb}"][-1], rows[f"region_{limb}"][-1],
+                   bool(rows[f"active_{limb}"][-1]))
+            for limb in recorder.limbs if limb in TACTILE_SHEETS}
 
 
 def _tactile_of(recorder: _Recorder) -> dict[str, np.ndarray]:

@@ -75,3 +75,26 @@ def test_maybe_add_frame_skips_within_period():
     q = jvrc1.initial_configuration()
     added = [rec.maybe_add_frame(k * 0.005, q) for k in range(100)]
     assert sum(added) == 5 and rec.num_frames == 5
+
+
+def test_contact_regions_are_drawn_while_in_contact_and_redrawn_when_they_change(tmp_path):
+    from mcc_drake.models.tactile_layout import TACTILE_SHEETS
+
+    sheets = {"left_knee": TACTILE_SHEETS["left_knee"]}
+    rec = MeshcatRecorder("knee-contact", sheets=sheets, frame_period=0.1)
+    q = jvrc1.initial_configuration()
+    full = np.array([[0.05, 0.05], [-0.05, 0.05], [-0.05, -0.05], [0.05, -0.05]])
+    shrunk = 0.5 * full
+    for k in range(10):
+        active = k >= 2  # touches down at 0.2 s, region updated at 0.5 s
+        used = shrunk if k >= 5 else full
+        rec.add_frame(0.1 * k, q, regions={"left_knee": (full, used, active)})
+    # the planned loop once, the used loop twice (full, then shrunk); nothing before contact
+    assert rec._region_count == {("left_knee", "planned"): 1, ("left_knee", "used"): 2}
+    assert rec._region_shown[("left_knee", "used")][1] == "tactile/left_knee/region_used/1"
+    html = rec.save_html(tmp_path / "r.html").read_text(encoding="utf-8")
+    commands = _embedded_commands(html)
+    for path in (b"tactile/left_knee/region_planned/0", b"tactile/left_knee/region_used/1"):
+        assert any(path in c for c in commands), path
+    with pytest.raises(SensorError, match="region"):
+        rec.add_frame(2.0, q, regions={"left_knee": (np.zeros((2, 2)), full, True)})

@@ -7,7 +7,11 @@ cell colours and the arrows at the frame's time; save_html() publishes the anima
 Meshcat.StaticHtml(), which inlines three.js, the meshes and the animation (no network).
 
 Meshcat paths: /robot (the plant's illustration geometry), /tactile/<sheet>/c<i> (one flat
-cylinder per cell, child of the sheet's link pose), /forces/<limb> (arrow: shaft + head).
+cylinder per cell, child of the sheet's link pose), /forces/<limb> (arrow: shaft + head),
+/tactile/<sheet>/region_planned/<k> and /region_used/<k> (the limb's planned contact polygon,
+white, and the one the controller uses after the tactile region update, magenta, while the
+limb is in contact; a new line loop <k> each time a polygon changes, the previous one hidden
+from then on: Meshcat animates visibility, not vertices).
 Cell colours are animated through the mesh's `material.color` (a three.js track on the
 `<object>` node); Meshcat's own "color" property is not animatable. Colours are quantized to
 COLOR_LEVELS and keyed only when they change (held with a key at the previous frame), so a
@@ -44,6 +48,9 @@ _ARROW_RGBA = Rgba(0.1, 0.3, 1.0, 1.0)
 _ARROW_HEAD = 0.04  # [m] length of the arrow head
 _CELL_THICKNESS = 0.002  # [m]
 _MIN_ARROW_FORCE = 1.0  # [N] below this an arrow is hidden
+_REGION_RGBA = {"planned": Rgba(1.0, 1.0, 1.0, 1.0), "used": Rgba(1.0, 0.0, 0.85, 1.0)}
+_REGION_LIFT = {"planned": 0.004, "used": 0.006}  # [m] above the skin, over the cells
+_REGION_RESOLUTION = 1e-3  # [m] polygon changes smaller than this are not redrawn
 # Initial camera: in front of the robot, to its right, looking at the pelvis.
 _CAMERA_POSITION_W = np.array([2.2, -1.8, 1.4])
 _CAMERA_TARGET_W = np.array([0.2, 0.0, 0.6])
@@ -114,6 +121,9 @@ class MeshcatRecorder:
         self._arrows: set[str] = set()
         self._cell_level: dict[str, np.ndarray] = {}
         self._arrow_visible: dict[str, bool] = {}
+        # (sheet, kind) -> (rounded polygon, meshcat path) of the loop shown now; counters.
+        self._region_shown: dict[tuple[str, str], tuple[tuple, str]] = {}
+        self._region_count: dict[tuple[str, str], int] = {}
         self._last_time: float | None = None
         self._next_time = -np.inf
         self.num_frames = 0
@@ -171,6 +181,7 @@ class MeshcatRecorder:
         contact_forces: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
         *,
         scene_positions: np.ndarray | None = None,
+        regions: dict[str, tuple[np.ndarray, np.ndarray, bool]] | None = None,
     ) -> None:
         """Record one frame at sim time t [s] (rounded to the frame grid).
 
@@ -178,6 +189,9 @@ class MeshcatRecorder:
         cell forces [N] (missing sheets are drawn with no force). contact_forces: limb ->
         (p_W (3,), f_W (3,)): application point [m] and force on the robot [N] in the world.
         scene_positions: Drake positions of the scene's joints (hinged boards), if any.
+        regions: sheet (limb) -> (planned (4, 2), used (4, 2), in contact): contact polygons
+        (x, y) in the limb's contact frame [m] (the log's region_planned_<L> and region_<L>);
+        drawn while in contact.
         """
         q_pin = np.asarray(q_pin, dtype=float)
         if q_pin.shape != (39,):
@@ -196,6 +210,10 @@ class MeshcatRecorder:
             self.meshcat.SetTransform(f"tactile/{name}", self._X_WL(name), t_frame)
             self._set_cell_colors(name, (tactile_forces or {}).get(name), t_frame)
         self._set_arrows(contact_forces or {}, t_frame)
+        for name in self.sheets:
+            planned, used, active = (regions or {}).get(name, (None, None, False))
+            self._set_region(name, "planned", planned if active else None, t_frame)
+            self._set_region(name, "used", used if active else None, t_frame)
         self._last_time = t_frame
         self._next_time = t_frame + self.frame_period
         self.num_frames += 1
@@ -248,6 +266,40 @@ class MeshcatRecorder:
                 RotationMatrix.MakeXRotation(np.pi), [0.0, 0.0, shaft + _ARROW_HEAD]
             )
             self.meshcat.SetTransform(f"{base}/head", X_AH, t)
+
+    def _set_region(self, sheet: str, kind: str, polygon, t: float) -> None:
+        key = None
+        if polygon is not None:
+            polygon = np.asarray(polygon, dtype=float)
+            if polygon.ndim != 2 or polygon.shape[1] != 2 or len(polygon) < 3:
+                raise SensorError(f"add_frame: regions[{sheet!r}] {kind} polygon has shape "
+                                  f"{polygon.shape}, expected (n >= 3, 2)")
+            if np.all(np.isfinite(polygon)):
+                key = tuple(np.round(polygon / _REGION_RESOLUTION).astype(int).ravel())
+        shown = self._region_shown.get((sheet, kind))
+        if (shown[0] if shown else None) == key:
+            return
+        if shown is not None:  # visible up to the previous frame, hidden from t
+            self.meshcat.SetProperty(shown[1], "visible", True, self._last_time or 0.0)
+            self.meshcat.SetProperty(shown[1], "visible", False, t)
+            del self._region_shown[(sheet, kind)]
+        if key is None:
+            return
+        k = self._region_count.get((sheet, kind), 0)
+        self._region_count[(sheet, kind)] = k + 1
+        path = f"tactile/{sheet}/region_{kind}/{k}"
+        loop = np.vstack([polygon, polygon[:1]])
+        vertices_S = np.column_stack([loop, np.full(len(loop), _REGION_LIFT[kind])])
+        X_LS = np.asarray(self.sheets[sheet].X_LS)
+        vertices_L = X_LS[:3, :3] @ vertices_S.T + X_LS[:3, 3:4]
+        self.meshcat.SetLine(path, vertices_L, 3.0, _REGION_RGBA[kind])
+        self.meshcat.SetProperty(path, "visible", False)
+        if t > 0.0:
+            self.meshcat.SetProperty(path, "visible", False, 0.0)
+            if self._last_time is not None:
+                self.meshcat.SetProperty(path, "visible", False, self._last_time)
+        self.meshcat.SetProperty(path, "visible", True, t)
+        self._region_shown[(sheet, kind)] = (key, path)
 
     # ---- output -------------------------------------------------------------------------------
 
