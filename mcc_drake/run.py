@@ -369,19 +369,25 @@ def run_hardware(
     fell, fall_time, reason, late, stopped = False, None, None, 0, None
     bar = _progress_bar(steps, progress)
     interface = diagram.robot
+    # As in run_scenario, the recorder samples inside the controller's update at each t_k
+    # (SampleClock), sharing the values the controller computes: sampling after AdvanceTo
+    # would recompute them (the interface's send, an unrestricted update, invalidates them)
+    # and cost about 1 ms of the 5 ms real-time budget.
+    diagram.sample_clock.set_hook(lambda t: recorder.sample(np.zeros(3)))
     try:
         simulator.Initialize()  # waits for the robot's first state (connect_timeout)
         wall1 = wall_prev = time.perf_counter()
         for k in range(steps + 1):
             t = k * period
-            if k > 0:
-                simulator.AdvanceTo(t)
+            # AdvanceTo(t_{k+1}) handles the receive, the controller's update (sample k) and
+            # the send of t_k; the last call only handles the end time's pending updates.
+            simulator.AdvanceTo(min(k + 1, steps) * period)
             now = time.perf_counter()  # a tick that took over a period (+1 ms) missed it
             late += int(k > 0 and now - wall_prev > period + 1e-3)
             wall_prev = now
-            recorder.sample(np.zeros(3))
-            p_WB, R_WB = recorder.estimated_base()
-            reason = fall_reason(scenario.fall, R_WB, p_WB, set(), set())
+            q_est = recorder.rows["q"][-1]  # the estimated base [xyz, quat xyzw], joints
+            R_WB = conventions.quat_xyzw_to_matrix(q_est[3:7])
+            reason = fall_reason(scenario.fall, R_WB, q_est[:3], set(), set())
             if recording is not None:
                 recording.maybe_add_frame(t, recorder.rows["q"][-1], _tactile_of(recorder), {},
                                           regions=_regions_of(recorder))
@@ -395,6 +401,7 @@ def run_hardware(
                 break
         sim_wall = time.perf_counter() - wall1
     finally:
+        diagram.sample_clock.set_hook(None)
         final_mode = Mode.DAMP if fell else Mode.HOLD
         if stopped is not None:
             final_mode = Mode[stopped["mode"]]

@@ -169,7 +169,7 @@ def test_unsafe_commands_are_made_safe(robot):
         interface.close()
 
 
-def test_short_silence_holds_then_resumes_from_the_measured_posture(robot):
+def test_short_silence_holds_then_resumes_from_the_last_target(robot):
     interface, context, _, simulator = _loop(robot.address, stale_timeout=0.03,
                                              damp_timeout=0.5)
     try:
@@ -188,7 +188,7 @@ def test_short_silence_holds_then_resumes_from_the_measured_posture(robot):
         after = [c for c in robot.commands if c.t_controller > t_back + 0.02]
         assert after and all(c.mode == Mode.RUN for c in after)
         assert not any(c.mode == Mode.DAMP for c in robot.commands)
-        # Motion resumes from the measured posture, rate limited towards the command.
+        # Motion resumes from the last target (where the robot held), rate limited.
         first_run = next(c for c in robot.commands if c.mode == Mode.RUN
                          and c.t_controller > t_back)
         assert np.max(np.abs(first_run.q_target - robot.q)) <= 0.05 + 1e-9

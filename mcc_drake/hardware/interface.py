@@ -11,10 +11,13 @@ control period:
 - at t_k + send_delay `send`: evaluate `joint_position_command` (now computed from that state)
   and send it. The command is made safe first: a non-finite entry is replaced by the last sent
   target, every target is clipped to the joint limits (minus a margin) and to `max_step` from
-  the last sent target. The mode follows link.decide_mode: state older than `stale_timeout`
-  (by the robot's timestamps) -> HOLD, resuming from the measured posture when fresh state
-  returns; older than `damp_timeout`, a restarted robot, or a robot damping on its own -> a
-  latched safety stop (DAMP / HOLD until the run ends), logged and on `hardware_status`.
+  the last sent target. The mode is decided at the receive (link.decide_mode), from the age
+  of the newest state then, so the controller's own compute time between receive and send
+  does not count as a stale link: state older than `stale_timeout` (by the robot's
+  timestamps) -> HOLD, and RUN again from the last target (where the robot's servos held)
+  when fresh state returns; older than `damp_timeout`, a restarted robot, or a robot damping
+  on its own -> a latched safety stop (DAMP / HOLD until the run ends), logged and on
+  `hardware_status`.
 
 Before the first tick an initialization event waits (sending HOLD so that the robot learns
 where to publish) for the first valid state, up to `connect_timeout`, so every stage
@@ -237,6 +240,9 @@ class RobotHardwareInterface(LeafSystem):
                and time.monotonic() < deadline):
             time.sleep(0.0001)
             self._accept_packets(link)
+        cfg = self.config
+        link.mode = links.decide_mode(link, time.monotonic(), cfg.stale_timeout,
+                                      cfg.damp_timeout)
         state.get_mutable_abstract_state(self._link_index).set_value(link)
 
     def _connect(self, context, state) -> None:
@@ -275,10 +281,9 @@ class RobotHardwareInterface(LeafSystem):
 
     def _send(self, context, state) -> None:
         link = self._link(context).copy()
-        cfg = self.config
-        mode = links.decide_mode(link, time.monotonic(), cfg.stale_timeout, cfg.damp_timeout)
+        mode = link.mode
         if mode == Mode.RUN:
-            if link.mode_sent != Mode.RUN or link.q_sent is None:
+            if link.q_sent is None:  # the first RUN starts from the measured posture
                 link.q_sent = np.clip(link.state.joint_positions, self._q_lower, self._q_upper)
             q_cmd = np.asarray(self.joint_position_command_port.Eval(context), float)
             q, changed = self.safe_target(q_cmd, link.q_sent)
@@ -300,7 +305,8 @@ class RobotHardwareInterface(LeafSystem):
         data = protocol.encode_command(self.layout, command)
         if self.transport.send(data):
             link.counts["commands_sent"] += 1
-            link.send_wall = {k: v for k, v in link.send_wall.items() if now - v < 1.0}
+            # Kept 0.25 s (50 commands): an acknowledgement comes within a few periods.
+            link.send_wall = {k: v for k, v in link.send_wall.items() if now - v < 0.25}
             link.send_wall[link.command_seq] = now
         if mode == Mode.RUN and not link.first_run_seq:
             link.first_run_seq = link.command_seq

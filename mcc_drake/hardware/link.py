@@ -16,7 +16,7 @@ therefore be its real clock (the emulator stamps its wall clock, not its physics
 
 Safety behaviour (what a field engineer expects; docs/hardware_protocol.md):
 - state older than stale_timeout -> HOLD (a hiccup); fresh state before damp_timeout -> RUN
-  again from the measured posture;
+  again, from the last target (the robot's servos held it: no jump);
 - state older than damp_timeout -> DAMP, latched: the run is over, motion never resumes by
   itself;
 - a robot whose session id changed (its software restarted) or that damps on its own while
@@ -65,6 +65,7 @@ class Link:
     rejected: dict[str, int] = field(default_factory=dict)
     last_error: str = ""
     command_seq: int = 0
+    mode: Mode = Mode.HOLD  # the mode decided at the last receive (decide_mode)
     mode_sent: Mode = Mode.HOLD
     q_sent: object = None  # last RUN target sent, (nj,) [rad]
     first_run_seq: int = 0  # sequence number of the first RUN command (0: none yet)
@@ -85,6 +86,12 @@ class Link:
         link.counts, link.rejected = dict(self.counts), dict(self.rejected)
         link.send_wall = dict(self.send_wall)
         return link
+
+    def __deepcopy__(self, memo) -> Link:
+        # Drake clones abstract state on every unrestricted update: the decoded state, the
+        # last target and the event tuple are never changed in place, so copying the
+        # containers is a full copy at a fraction of deepcopy's cost.
+        return self.copy()
 
 
 def record_event(link: Link, now: float, kind: str, detail: str) -> None:
@@ -173,7 +180,7 @@ def decide_mode(link: Link, now: float, stale_timeout: float, damp_timeout: floa
         return Mode.HOLD
     if not math.isnan(link.stale_since):
         record_event(link, now, "fresh", f"state fresh again after {now - link.stale_since:.3f}"
-                     " s: resuming motion from the measured posture")
+                     " s: resuming motion from the last target")
         link.stale_since = math.nan
     return Mode.RUN
 
