@@ -5,6 +5,7 @@ and `recording.html` (a self-contained Meshcat replay). Files are written atomic
 summary last, so a folder with a summary.json is complete.
 """
 
+import gc
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -374,6 +375,13 @@ def run_hardware(
     # would recompute them (the interface's send, an unrestricted update, invalidates them)
     # and cost about 1 ms of the 5 ms real-time budget.
     diagram.sample_clock.set_hook(lambda t: recorder.sample(np.zeros(3)))
+    # No garbage-collector pauses in the real-time loop: a full collection walks every
+    # object (the growing log among them) and stalled the controller for tens of
+    # milliseconds, long enough for the robot to hold. The loop makes little cyclic garbage;
+    # the collector runs again after the run.
+    gc.collect()
+    gc.freeze()
+    gc.disable()
     try:
         simulator.Initialize()  # waits for the robot's first state (connect_timeout)
         wall1 = wall_prev = time.perf_counter()
@@ -401,6 +409,8 @@ def run_hardware(
                 break
         sim_wall = time.perf_counter() - wall1
     finally:
+        gc.enable()
+        gc.unfreeze()
         diagram.sample_clock.set_hook(None)
         final_mode = Mode.DAMP if fell else Mode.HOLD
         if stopped is not None:

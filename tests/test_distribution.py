@@ -193,3 +193,25 @@ def test_osqp_option_is_exact_on_a_standing_problem():
 def test_config_rejects_bad_values(kwargs):
     with pytest.raises(ConfigError):
         WrenchDistributorConfig(**kwargs)
+
+
+def test_lawson_hanson_does_not_cycle_on_a_rounding_size_kkt_violation():
+    """A problem logged in a hardware run under 10 % loss and 20 ms jitter: the pivoting
+    freed a variable whose KKT violation was of rounding size, it returned to its bound at
+    once, and the solver cycled to its 500-pivot cap (~50 ms, stalling the controller)."""
+    from pathlib import Path
+
+
+    case = np.load(Path(__file__).parent / "data" / "bvls_cycling_case.npz")
+    A, b, lo, hi, reg, x0 = (case[k] for k in ("A", "b", "lo", "hi", "reg", "x0"))
+    x, converged, iterations = bounded_least_squares(A, b, lo, hi, float(reg), x0)
+    assert converged and iterations < 50
+    n = A.shape[1]
+    ref = lsq_linear(np.vstack([A, np.sqrt(reg) * np.eye(n)]), np.concatenate([b, np.zeros(n)]),
+                     bounds=(lo, hi), method="bvls", tol=1e-12)
+
+    def objective(z):
+        return np.sum((A @ z - b) ** 2) + reg * z @ z
+
+    assert objective(x) <= objective(ref.x) * (1 + 1e-12)
+    assert np.all(x >= lo) and np.all(x <= hi)

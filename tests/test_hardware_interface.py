@@ -106,6 +106,9 @@ def test_newest_state_on_the_ports_and_commands_sent(robot):
         assert interface.GetOutputPort("tactile_left_knee").Eval(context).shape == (36,)
         assert np.all(np.isnan(interface.GetOutputPort("debug_base_pose").Eval(context)))
         st = _status(interface, context)
+        # the sample's robot clock, for the controller's state estimator
+        assert interface.GetOutputPort("robot_time").Eval(context)[0] == st["robot_time_s"]
+        assert np.isfinite(st["robot_time_s"])
         assert st["stale"] == 0 and st["mode_sent"] == Mode.RUN
         assert st["states_received"] >= 30 and st["packets_rejected"] == 0
         assert 0.0 <= st["round_trip_s"] < 0.02
@@ -274,3 +277,17 @@ def test_no_robot_is_a_clear_error():
                 simulator.Initialize()
         finally:
             interface.close()
+
+
+def test_hardware_diagram_feeds_the_robot_clock_to_the_estimator():
+    from mcc_drake.diagrams.hardware import MakeHardwareDiagram
+    from mcc_drake.scenario import load_scenario
+
+    diagram = MakeHardwareDiagram(load_scenario("knee-contact"), address="udp://127.0.0.1:9")
+    try:
+        estimator = diagram.controller.parts.estimator
+        assert estimator.measurement_time_input is not None
+        assert diagram.controller.HasInputPort("robot_time")
+        assert not diagram.HasInputPort("robot_time")  # connected inside, to the interface
+    finally:
+        diagram.robot.close()

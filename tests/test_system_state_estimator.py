@@ -161,3 +161,33 @@ def test_matches_mujoco_ground_truth_standing():
     assert tilt < 5e-3
     np.testing.assert_allclose(x[:3], true_com, atol=5e-3)
     np.testing.assert_allclose(x[6:9], 0.0, atol=0.02)
+
+
+def _yaw_after(robot_dt: float | None, ticks: int = 40) -> float:
+    """Estimated yaw after `ticks` 5 ms updates with a 0.5 rad/s yaw rate, the robot's sample
+    clock advancing robot_dt per tick (None: no measurement_time input)."""
+    est = StateEstimator(measurement_time_input=robot_dt is not None)
+    _, joints, imu, plan, _ = truth(est, np.array([0.0, 0.0, 0.8]), np.zeros(3))
+    imu = imu.copy()
+    imu[4:7] = est.kinematics().R_BI.T @ [0.0, 0.0, 0.5]  # yaw rate, IMU frame
+    context = est.CreateDefaultContext()
+    fix(est, context, joints, imu, plan)
+    simulator = Simulator(est, context)
+    for k in range(ticks + 1):
+        if robot_dt is not None:
+            est.measurement_time_input.FixValue(context, [100.0 + robot_dt * k])
+        simulator.AdvanceTo(0.005 * k + 1e-4)  # the update at 0.005 k
+    return float(est.estimated_centroidal_state_output.Eval(context)[5])
+
+
+def test_robot_timestamps_set_the_prediction_step():
+    nominal = _yaw_after(None)
+    assert nominal == pytest.approx(0.5 * 0.005 * 40, rel=0.05)
+    # the robot's samples 5 ms apart: as without timestamps
+    assert _yaw_after(0.005) == pytest.approx(nominal, rel=1e-6)
+    # a controller running at half the robot's speed: 10 ms of robot time per tick
+    assert _yaw_after(0.010) == pytest.approx(2.0 * nominal, rel=0.05)
+    # the same sample again and again (state packets lost): nothing new is integrated
+    assert abs(_yaw_after(0.0)) < 1e-9
+    default = StateEstimator()  # no such input unless asked for
+    assert default.measurement_time_input is None and not default.HasInputPort("measurement_time")

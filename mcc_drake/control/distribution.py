@@ -182,11 +182,23 @@ def bounded_least_squares(
     # Restart from the feasible warm start (or the lower bounds): its free set is small, so
     # the pivots below are few; PDAS's last iterate may have most variables free.
     free = movable & (x > lo) & (x < hi)
+    # Anti-cycling: a variable freed for a KKT violation of rounding size goes straight back
+    # to its bound with x unchanged, and would be freed again forever (seen under noisy
+    # inputs: 500 pivots, ~50 ms). Such a variable is set aside until x moves.
+    stalled = np.zeros_like(movable)
+    x_before = x.copy()
     for pivots in range(max_iterations):
         _minimize_on_free_set(A, b, lo, hi, reg, x, free)
+        if pivots > 0:
+            if np.abs(x - x_before).max(initial=0.0) <= 1e-12 * (1.0 + np.abs(x).max()):
+                stalled[j] = True
+            else:
+                stalled[:] = False
+        x_before[:] = x
         grad = A.T @ (A @ x - b) + reg * x
-        violation = np.where(movable & ~free & (x <= lo), -grad, 0.0)
-        violation = np.where(movable & ~free & (x >= hi), grad, violation)
+        candidate = movable & ~free & ~stalled
+        violation = np.where(candidate & (x <= lo), -grad, 0.0)
+        violation = np.where(candidate & (x >= hi), grad, violation)
         j = int(np.argmax(violation)) if x.size else 0
         if x.size == 0 or violation[j] <= tol:
             return x, True, iterations + pivots

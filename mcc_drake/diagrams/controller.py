@@ -63,11 +63,14 @@ def _load_motion(scenario: Scenario) -> Motion:
 
 
 def MakeControllerDiagram(
-    scenario: Scenario, *, meshcat=None, motion: Motion | None = None
+    scenario: Scenario, *, meshcat=None, motion: Motion | None = None,
+    robot_clock: bool = False,
 ) -> ControllerDiagram:
     """The controller of METHOD.md for `scenario` (tactile feedback and region update as its
     `controller` options say). `meshcat` is accepted for symmetry with the other builders;
-    the controller draws nothing itself."""
+    the controller draws nothing itself. robot_clock: add the input `robot_time` (1,) [s],
+    the robot's timestamp of the sensor sample, over which the state estimator integrates
+    (a real robot's link; the simulated robots step exactly one period per tick)."""
     options = scenario.controller
     period = options.control_period
     motion = motion or _load_motion(scenario)
@@ -87,7 +90,8 @@ def MakeControllerDiagram(
 
     # The motion's start configuration (None: standing); the simulated robot starts there too.
     q_initial = motion.initial_configuration()
-    estimator = builder.AddNamedSystem("state_estimator", StateEstimator(q_initial=q_initial))
+    estimator = builder.AddNamedSystem("state_estimator", StateEstimator(
+        q_initial=q_initial, measurement_time_input=robot_clock))
     mpc = builder.AddNamedSystem("centroidal_mpc",
                                  CentroidalMpcSystem(options.mpc, period=period))
     stabilizer = builder.AddNamedSystem("centroidal_stabilizer", CentroidalStabilizerSystem(
@@ -125,6 +129,8 @@ def MakeControllerDiagram(
     builder.ExportInput(estimator.GetInputPort("joint_positions"), "joint_positions")
     builder.ExportInput(estimator.GetInputPort("joint_velocities"), "joint_velocities")
     builder.ExportInput(estimator.GetInputPort("imu"), "imu")
+    if robot_clock:
+        builder.ExportInput(estimator.measurement_time_input, "robot_time")
     builder.ExportInput(feet.foot_wrenches_input, "foot_wrenches")
     for limb, _ in FOOT_SENSORS:
         if limb in damping.measured_wrench_inputs:

@@ -41,5 +41,6 @@ def MakeHardwareDiagram(
     interface = builder.AddNamedSystem("robot_hardware_interface",
                                        RobotHardwareInterface(config))
     controller = builder.AddNamedSystem(
-        "controller", controller or MakeControllerDiagram(scenario, meshcat=meshcat))
+        "controller", controller or MakeControllerDiagram(scenario, meshcat=meshcat,
+                                                          robot_clock=True))
     return BuildClosedLoop(builder, interface, controller, f"hardware_{scenario.name}")

@@ -174,6 +174,11 @@ class RobotHardwareInterface(LeafSystem):
         self.output_ports["debug_base_pose"] = self.DeclareVectorOutputPort(
             "debug_base_pose", 7, lambda context, out: out.SetFromVector(
                 self._debug_pose(context)), prerequisites_of_calc=ticket)
+        # The robot clock of the newest state's sensor sample [s] (NaN before the first):
+        # the controller's state estimator integrates over robot time (StateEstimator).
+        self.output_ports["robot_time"] = self.DeclareVectorOutputPort(
+            "robot_time", 1, lambda context, out: out.SetFromVector(
+                [self._robot_time(context)]), prerequisites_of_calc=ticket)
 
     # ---- outputs ----------------------------------------------------------------------
     def _link(self, context) -> Link:
@@ -187,6 +192,10 @@ class RobotHardwareInterface(LeafSystem):
         if name.startswith("tactile_"):
             return s.tactile[name[len("tactile_"):]]
         return getattr(s, name)
+
+    def _robot_time(self, context) -> float:
+        s = self._link(context).state
+        return math.nan if s is None else float(s.t_robot)
 
     def _debug_pose(self, context) -> np.ndarray:
         s = self._link(context).state

@@ -34,6 +34,9 @@ class StateEstimatorConfig:
             raise ConfigError(f"StateEstimatorConfig.period = {self.period!r}: allowed (0, 0.1] s")
 
 
+_MAX_DT = 0.1  # [s] longest EKF prediction step from robot timestamps
+
+
 class StateEstimator(LeafSystem):
     """Estimated floating-base state from joint encoders, the pelvis IMU and the contact plan.
 
@@ -45,6 +48,11 @@ class StateEstimator(LeafSystem):
     `estimated_configuration` (nq,) and `estimated_velocity` (nv,) (Pinocchio convention),
     `estimator_status` (3,) [held: 1 while inputs are non-finite and the last valid estimate is
     output, count of rejected samples, 1 once the EKF is initialized].
+    Optional input `measurement_time` (1,) [s] (measurement_time_input=True): the robot's
+    clock of the sensor sample (a real robot's state timestamp). The EKF then predicts over
+    the robot time since the previous sample instead of one period (a controller tick that
+    came late, or a lost state packet, is not integrated as 5 ms), clamped to (0, 0.1] s, and
+    a sample it has already used (same time) changes nothing.
     The EKF state [R_WI, b_g, P] and the last valid estimate live in the discrete state; the
     outputs are computed from it and the current encoders (no extra tick of latency on them).
     """
@@ -55,6 +63,7 @@ class StateEstimator(LeafSystem):
         *,
         kinematics: RobotKinematics | None = None,
         q_initial: np.ndarray | None = None,
+        measurement_time_input: bool = False,
     ) -> None:
         super().__init__()
         self._config = config or StateEstimatorConfig()
@@ -68,15 +77,17 @@ class StateEstimator(LeafSystem):
 
             q_initial = jvrc1.initial_configuration()
         q_initial = np.asarray(q_initial, float)
-        # State layout: [ekf (48) | q (nq) | v (nv) | x (12) | invalid count | initialized].
+        # State layout: [ekf (48) | q (nq) | v (nv) | x (12) | invalid count | initialized |
+        # time of the last sample used (robot clock, NaN: none)].
         self._i_q = ImuOrientationEkf.VECTOR_SIZE
         self._i_v = self._i_q + nq
         self._i_x = self._i_v + nv
         self._i_count = self._i_x + 12
         self._i_init = self._i_count + 1
+        self._i_time = self._i_init + 1
         _, R_WB0 = self._kin.base_pose(q_initial)
         x0 = np.concatenate(
-            (self._ekf.to_vector(), q_initial, np.zeros(nv), np.zeros(12), [0.0, 0.0])
+            (self._ekf.to_vector(), q_initial, np.zeros(nv), np.zeros(12), [0.0, 0.0, np.nan])
         )
         x0[:9] = (R_WB0 @ self._kin.R_BI).ravel()
         self._state = self.DeclareDiscreteState(x0)
@@ -85,6 +96,8 @@ class StateEstimator(LeafSystem):
         self.joint_positions_input = self.DeclareVectorInputPort("joint_positions", n)
         self.joint_velocities_input = self.DeclareVectorInputPort("joint_velocities", n)
         self.imu_input = self.DeclareVectorInputPort("imu", 10)
+        self.measurement_time_input = (
+            self.DeclareVectorInputPort("measurement_time", 1) if measurement_time_input else None)
         self.contact_plan_input = self.DeclareAbstractInputPort(
             "contact_plan", AbstractValue.Make(None)
         )
@@ -176,9 +189,23 @@ class StateEstimator(LeafSystem):
             discrete_state.get_mutable_vector(self._state).set_value(x_state)
             return
         imu = self.imu_input.Eval(context)
+        dt = self._config.period
+        if self.measurement_time_input is not None:
+            t_sample = float(self.measurement_time_input.Eval(context)[0])
+            t_last = x_state[self._i_time]
+            if np.isfinite(t_sample) and np.isfinite(t_last):
+                if not t_sample > t_last:  # the sample already used: nothing new to fuse
+                    x_state[self._i_q : self._i_v] = estimate.q
+                    x_state[self._i_v : self._i_x] = estimate.v
+                    x_state[self._i_x : self._i_count] = estimate.x
+                    discrete_state.get_mutable_vector(self._state).set_value(x_state)
+                    return
+                dt = min(t_sample - t_last, _MAX_DT)
+            if np.isfinite(t_sample):
+                x_state[self._i_time] = t_sample
         if x_state[self._i_init] > 0.5:
             self._ekf.load_vector(x_state[: self._i_q])
-            self._ekf.predict(imu[4:7], self._config.period)
+            self._ekf.predict(imu[4:7], dt)
             static = context.get_time() < self._config.ekf.static_time
             self._ekf.update(imu[7:10], self._config.ekf.static_accel_noise if static else None)
         else:
