@@ -146,3 +146,21 @@ def test_preview_planner_system():
     np.testing.assert_allclose(system.desired_state_output.Eval(context), out.x_next, atol=1e-12)
     np.testing.assert_allclose(system.mpc_wrench_output.Eval(context), out.w_projected, atol=1e-9)
     assert np.all(system.mpc_lambda_output.Eval(context) >= 0)
+
+
+def test_ticks_compile_nothing_after_the_warm_up():
+    """Every numba kernel the control ticks call was compiled by the constructor's warm-up
+    for the very argument types the ticks pass (read-only previous solutions included): a
+    kernel compiled at the second tick stalls a robot's controller for half a second."""
+    from numba.core.registry import CPUDispatcher
+
+    from mcc_drake.control import ddp
+
+    system = CentroidalMpcSystem(CentroidalMpcConfig(horizon_steps=N))
+    kernels = {name: f for name, f in vars(ddp).items() if isinstance(f, CPUDispatcher)}
+    before = {name: len(f.signatures) for name, f in kernels.items()}
+    plan = _plan(True)
+    context = _context(system, plan, plan.x_ref[0])
+    Simulator(system, context).AdvanceTo(0.05)
+    after = {name: len(f.signatures) for name, f in kernels.items()}
+    assert after == before

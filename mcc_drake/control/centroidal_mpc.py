@@ -188,6 +188,16 @@ def pack_horizon(contacts_per_knot: Sequence[Sequence[ContactConstraint]], n_max
     )
 
 
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """A read-only view of a. The previous solution reaches the kernels read-only or not
+    depending on who kept it, and numba compiles a kernel again for each combination (0.5 s
+    at the second control tick when the kernels are not cached: on a robot, long enough for a
+    safety stop); passing every previous-solution array as a read-only view gives one type."""
+    view = a.view()
+    view.flags.writeable = False
+    return view
+
+
 class CentroidalMpc:
     """Centroidal MPC of eq. 4 by control-limited DDP; holds only config and constants."""
 
@@ -236,9 +246,9 @@ class CentroidalMpc:
         shift = max(float(time_shift_s), 0.0) / self.config.dt
         reinit = np.zeros(self.N, dtype=np.bool_)
         ddp.shift_warm_start(
-            prev[0],
-            prev[1],
-            prev[2],
+            _read_only(prev[0]),
+            _read_only(prev[1]),
+            _read_only(prev[2]),
             layout.nu,
             layout.sig,
             layout.Rho,
@@ -277,7 +287,7 @@ class CentroidalMpc:
         us = self.initial_inputs(layout, x_ref, prev, time_shift_s)
         xs = np.empty((self.N + 1, 12))
         if prev is not None:
-            ddp.shift_states(prev[3], max(float(time_shift_s), 0.0) / self.config.dt, xs)
+            ddp.shift_states(_read_only(prev[3]), max(float(time_shift_s), 0.0) / self.config.dt, xs)
         info = np.empty(4)
         cfg = self.config
         ddp.solve_kernel(
