@@ -29,15 +29,16 @@ def test_drake_sim_diagram_has_the_closed_loop_ports():
     assert diagram.robot.get_name() == "drake_robot"
 
 
-def test_two_seconds_of_the_knee_scenario_on_drake_do_not_fall():
-    result = _run("duration=2.0")
+def test_the_knee_scenario_weight_shift_on_drake_does_not_fall():
+    result = _run("duration=2.5")
     s, log = result.summary, result.log
     assert not s["fell"], s["fall_reason"]
     assert s["completed"] and s["backend"] == "drake"
     assert np.all(np.abs(log["base_rpy"][:, :2]) < 0.05)
     # standing (after the start transient, before the weight shift) the feet carry the
     # robot; the F/T samples are single 1 ms steps, so during the shift they swing by
-    # +-100 N at the command rate (on MuJoCo as well); at 2 s the weight moves to the right
+    # +-100 N at the command rate (on MuJoCo as well); from 1 s to 2 s the weight moves to the
+    # right foot
     fz = log["foot_wrenches"][:, [5, 11]]
     standing = (log["t"] >= 0.25) & (log["t"] <= 1.5)
     assert abs(fz[standing].sum(axis=1).mean() - WEIGHT) < 0.01 * WEIGHT

@@ -112,6 +112,9 @@ def test_newest_state_on_the_ports_and_commands_sent(robot):
         assert st["stale"] == 0 and st["mode_sent"] == Mode.RUN
         assert st["states_received"] >= 30 and st["packets_rejected"] == 0
         assert 0.0 <= st["round_trip_s"] < 0.02
+        # the mean loop delay, over which the estimator predicts its estimate
+        loop_delay = interface.GetOutputPort("loop_delay").Eval(context)[0]
+        assert loop_delay == st["loop_delay_s"] and 0.0 <= loop_delay < 0.02
         run = [c for c in robot.commands if c.mode == Mode.RUN]
         assert len(run) >= 40
         np.testing.assert_allclose(run[-1].q_target, Q0)
@@ -288,6 +291,9 @@ def test_hardware_diagram_feeds_the_robot_clock_to_the_estimator():
         estimator = diagram.controller.parts.estimator
         assert estimator.measurement_time_input is not None
         assert diagram.controller.HasInputPort("robot_time")
+        assert estimator.prediction_horizon_input is not None
+        assert diagram.controller.HasInputPort("loop_delay")
+        assert not diagram.HasInputPort("loop_delay")
         assert not diagram.HasInputPort("robot_time")  # connected inside, to the interface
     finally:
         diagram.robot.close()

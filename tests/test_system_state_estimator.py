@@ -191,3 +191,35 @@ def test_robot_timestamps_set_the_prediction_step():
     assert abs(_yaw_after(0.0)) < 1e-9
     default = StateEstimator()  # no such input unless asked for
     assert default.measurement_time_input is None and not default.HasInputPort("measurement_time")
+
+
+def _predicted(horizon: float | None):
+    """(estimated configuration, yaw) with a 0.5 rad/s yaw rate and one joint moving at
+    2 rad/s, the prediction horizon input at `horizon` (None: no such input)."""
+    est = StateEstimator(prediction_input=horizon is not None)
+    _, joints, imu, plan, _ = truth(est, np.array([0.0, 0.0, 0.8]), np.zeros(3))
+    imu = imu.copy()
+    imu[4:7] = est.kinematics().R_BI.T @ [0.0, 0.0, 0.5]
+    rates = np.zeros_like(joints)
+    rates[0] = 2.0
+    context = est.CreateDefaultContext()
+    fix(est, context, joints, imu, plan)
+    est.joint_velocities_input.FixValue(context, rates)
+    if horizon is not None:
+        est.prediction_horizon_input.FixValue(context, [horizon])
+    Simulator(est, context).AdvanceTo(0.0)  # the EKF initialized, no rotation integrated
+    q = est.estimated_configuration_output.Eval(context).copy()
+    return q, float(est.estimated_centroidal_state_output.Eval(context)[5]), joints
+
+
+def test_prediction_over_the_loop_delay():
+    q0, yaw0, joints = _predicted(None)
+    assert yaw0 == pytest.approx(0.0, abs=1e-9)
+    for horizon, used in ((0.0, 0.0), (0.02, 0.02), (1.0, 0.05), (np.nan, 0.0), (-1.0, 0.0)):
+        q, yaw, _ = _predicted(horizon)
+        assert yaw == pytest.approx(0.5 * used, abs=1e-9), horizon
+        # the moving joint advanced by its velocity over the horizon, the others not
+        np.testing.assert_allclose(q[7:], q0[7:] + np.eye(len(joints))[0] * 2.0 * used,
+                                   atol=1e-12)
+    with pytest.raises(ValueError, match="max_prediction"):
+        StateEstimatorConfig(max_prediction=-0.01)

@@ -301,11 +301,11 @@ def reproduce_sweeps(quick: bool) -> dict[str, tuple[str, SweepSpec]]:
     """name -> (what it reproduces, the sweep). Quick: coarse grids, one seed."""
     if quick:
         push = tuple(range(-160, 161, 20))
-        height = (-0.04, -0.02, 0.0, 0.02, 0.04)
+        height = (-0.12, -0.09, -0.06, -0.03, 0.0, 0.03, 0.06, 0.09)
         seeds_sit = 1
     else:
         push = tuple(range(-150, 151, 10))
-        height = tuple(round(-0.05 + 0.01 * i, 10) for i in range(11))
+        height = tuple(round(-0.14 + 0.01 * i, 10) for i in range(24))  # -0.14..0.09
         seeds_sit = 3
     return {
         "knee-push": ("(B) knee on a block: 1 s front/back push on the base at the balancing "
@@ -369,6 +369,23 @@ def _measured(name: str, rep: dict, variant: str) -> str:
     return outcome_text(rep["spec"], rep["rows"], variant)
 
 
+def _falls(spec: SweepSpec, rows: list[dict]) -> list[str]:
+    """Markdown table of the runs that fell: variant, grid values, seed, when and why."""
+    fell = [r for r in rows if r["status"] == "fell"]
+    if not fell:
+        return []
+    keys = [a.key for a in spec.axes]
+    lines = ["| fell: variant | " + " | ".join(f"`{k}`" for k in keys)
+             + (" | " if keys else "") + "seed | t [s] | reason |",
+             "|---" * (len(keys) + 4) + "|"]
+    for r in fell:
+        t = r.get("fall_time_s")
+        lines.append(f"| {r['variant']} | " + " | ".join(_num(r[k]) for k in keys)
+                     + (" | " if keys else "") + f"{r['seed']} | "
+                     f"{'' if t is None else _num(round(t, 2))} | {r.get('fall_reason') or ''} |")
+    return lines + [""]
+
+
 def results_markdown(sweeps, reports, *, quick, command, elapsed_s, n_workers, out_dir,
                      fig_rel, ran=None) -> str:
     v = versions()
@@ -410,14 +427,7 @@ def results_markdown(sweeps, reports, *, quick, command, elapsed_s, n_workers, o
                   + f"; seeds: {spec.seeds}.",
                   "",
                   "Runs: " + ", ".join(f"{k} {n}" for k, n in c.items() if n) + ".", ""]
-        fell = [r for r in rep["rows"] if r["status"] == "fell"]
-        if fell and name == "elbow-wall-height":
-            times = sorted({round(r["fall_time_s"], 2) for r in fell})
-            reasons = sorted({r["fall_reason"] for r in fell})
-            lines += ["Every run of this sweep that fell did so at "
-                      f"t = {_num(times[0])}..{_num(times[-1])} s ({'; '.join(reasons)}): the "
-                      "elbow-wall walk does not yet balance in closed loop (its approach phase "
-                      "does), so these numbers say nothing about the wall height error yet.", ""]
+        lines += _falls(spec, rep["rows"])
         lines += [f"![{name}]({fig_rel}/{name}.png)", ""]
     lines += ["## How to reproduce", "",
               "    " + (command or "mcc-drake reproduce" + (" --quick" if quick else "")), "",

@@ -70,7 +70,8 @@ def MakeControllerDiagram(
     `controller` options say). `meshcat` is accepted for symmetry with the other builders;
     the controller draws nothing itself. robot_clock: add the input `robot_time` (1,) [s],
     the robot's timestamp of the sensor sample, over which the state estimator integrates
-    (a real robot's link; the simulated robots step exactly one period per tick)."""
+    (a real robot's link; the simulated robots step exactly one period per tick), and the
+    input `loop_delay` (1,) [s] over which it predicts its estimate (StateEstimator)."""
     options = scenario.controller
     period = options.control_period
     motion = motion or _load_motion(scenario)
@@ -91,7 +92,7 @@ def MakeControllerDiagram(
     # The motion's start configuration (None: standing); the simulated robot starts there too.
     q_initial = motion.initial_configuration()
     estimator = builder.AddNamedSystem("state_estimator", StateEstimator(
-        q_initial=q_initial, measurement_time_input=robot_clock))
+        q_initial=q_initial, measurement_time_input=robot_clock, prediction_input=robot_clock))
     mpc = builder.AddNamedSystem("centroidal_mpc",
                                  CentroidalMpcSystem(options.mpc, period=period))
     stabilizer = builder.AddNamedSystem("centroidal_stabilizer", CentroidalStabilizerSystem(
@@ -131,6 +132,7 @@ def MakeControllerDiagram(
     builder.ExportInput(estimator.GetInputPort("imu"), "imu")
     if robot_clock:
         builder.ExportInput(estimator.measurement_time_input, "robot_time")
+        builder.ExportInput(estimator.prediction_horizon_input, "loop_delay")
     builder.ExportInput(feet.foot_wrenches_input, "foot_wrenches")
     for limb, _ in FOOT_SENSORS:
         if limb in damping.measured_wrench_inputs:

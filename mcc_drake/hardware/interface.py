@@ -65,6 +65,7 @@ STATUS_FIELDS = (
     "stale_events",  # times the link went stale
     "safety_stop",  # 1 once a safety stop is latched (link.py)
     "state_delay_s",  # newest state's arrival after the least delayed packet's [s]
+    "loop_delay_s",  # running mean of round_trip_s (link.py) [s]
 )
 STATUS_INDEX = {name: i for i, name in enumerate(STATUS_FIELDS)}
 _DUPLICATE_REASONS = ("duplicate", "out_of_order")
@@ -179,6 +180,12 @@ class RobotHardwareInterface(LeafSystem):
         self.output_ports["robot_time"] = self.DeclareVectorOutputPort(
             "robot_time", 1, lambda context, out: out.SetFromVector(
                 [self._robot_time(context)]), prerequisites_of_calc=ticket)
+        # The mean delay from a sensor sample on the robot to the command computed from it
+        # taking effect there [s] (NaN before the first acknowledged command): the
+        # estimator predicts its estimate over it (StateEstimator `prediction_horizon`).
+        self.output_ports["loop_delay"] = self.DeclareVectorOutputPort(
+            "loop_delay", 1, lambda context, out: out.SetFromVector(
+                [self._link(context).loop_delay_s]), prerequisites_of_calc=ticket)
 
     # ---- outputs ----------------------------------------------------------------------
     def _link(self, context) -> Link:
@@ -222,6 +229,7 @@ class RobotHardwareInterface(LeafSystem):
             "ack_delay_s": link.ack_delay_s,
             "safety_stop": float(bool(link.safety_stop)),
             "state_delay_s": links.state_delay(link),
+            "loop_delay_s": link.loop_delay_s,
         }
         return np.array([values[name] for name in STATUS_FIELDS], dtype=float)
 

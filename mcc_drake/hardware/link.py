@@ -72,6 +72,9 @@ class Link:
     send_wall: dict[int, float] = field(default_factory=dict)  # command seq -> send time
     round_trip_s: float = math.nan
     ack_delay_s: float = math.nan
+    # Running mean of round_trip_s (LOOP_DELAY_SMOOTHING per sample): the delay from a state's
+    # sample on the robot to the command computed from it reaching the robot [s].
+    loop_delay_s: float = math.nan
     stale_since: float = math.nan  # when the state went stale (NaN: fresh)
     # Latched safety stop: its reason ("" none), the mode it commands and when [monotonic s].
     safety_stop: str = ""
@@ -108,6 +111,10 @@ def count_rejected(link: Link, reason: str, message: str = "") -> None:
         link.last_error = message
         if math.log10(n).is_integer():
             _log.warning("hardware: dropped a packet (%s, %d so far): %s", reason, n, message)
+
+
+#: Weight of each new round trip in Link.loop_delay_s (about the last 20 commands, 0.1 s).
+LOOP_DELAY_SMOOTHING = 0.05
 
 
 def state_age(link: Link, now: float) -> float:
@@ -157,6 +164,9 @@ def accept_state(link: Link, s: RobotState, arrival: float) -> bool:
         link.ack_delay_s = arrival - sent
         hold = s.command_age if math.isfinite(s.command_age) else 0.0
         link.round_trip_s = max(arrival - sent - hold, 0.0)
+        link.loop_delay_s = (link.round_trip_s if math.isnan(link.loop_delay_s) else
+                             link.loop_delay_s + LOOP_DELAY_SMOOTHING
+                             * (link.round_trip_s - link.loop_delay_s))
     if (s.robot_mode == Mode.DAMP and link.first_run_seq and link.mode_sent == Mode.RUN
             and not newer(link.first_run_seq, s.last_command_seq)):
         _latch(link, arrival, Mode.DAMP, "the robot damps on its own while commanded")

@@ -15,6 +15,7 @@ from mcc_drake.control.estimation import (
     tilt_from_accel,
 )
 from mcc_drake.control.kinematics import RobotKinematics
+from mcc_drake.control.so3 import exp_so3
 from mcc_drake.errors import ConfigError
 
 STATUS_SIZE = 3  # [held (0/1), invalid sample count, EKF initialized (0/1)]
@@ -28,10 +29,15 @@ class StateEstimatorConfig:
     period: float = 0.005
     # IMU orientation EKF noise model.
     ekf: ImuEkfConfig = field(default_factory=ImuEkfConfig)
+    # Longest prediction over the loop delay (input `prediction_horizon`) [s], >= 0 (0: off).
+    max_prediction: float = 0.05
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.period) and 0.0 < self.period <= 0.1):
             raise ConfigError(f"StateEstimatorConfig.period = {self.period!r}: allowed (0, 0.1] s")
+        if not (np.isfinite(self.max_prediction) and 0.0 <= self.max_prediction <= 0.2):
+            raise ConfigError(f"StateEstimatorConfig.max_prediction = {self.max_prediction!r}: "
+                              "allowed [0, 0.2] s")
 
 
 _MAX_DT = 0.1  # [s] longest EKF prediction step from robot timestamps
@@ -53,6 +59,14 @@ class StateEstimator(LeafSystem):
     the robot time since the previous sample instead of one period (a controller tick that
     came late, or a lost state packet, is not integrated as 5 ms), clamped to (0, 0.1] s, and
     a sample it has already used (same time) changes nothing.
+    Optional input `prediction_horizon` (1,) [s] (prediction_input=True): the loop delay of
+    a networked robot, from its sensor sample to the command computed from it taking effect
+    (RobotHardwareInterface `loop_delay`). The estimate is then that of the robot when the
+    command arrives: encoders advanced by their velocities and the IMU orientation by the
+    bias-corrected gyro over the horizon (clamped to [0, config.max_prediction]; NaN: 0),
+    and the base placed from those by the anchor as usual. The EKF itself fuses the samples
+    at their own times. Without it a 40 ms round trip drove the robot into a 2 Hz sway that
+    grew until it fell (README "Running on a robot").
     The EKF state [R_WI, b_g, P] and the last valid estimate live in the discrete state; the
     outputs are computed from it and the current encoders (no extra tick of latency on them).
     """
@@ -64,6 +78,7 @@ class StateEstimator(LeafSystem):
         kinematics: RobotKinematics | None = None,
         q_initial: np.ndarray | None = None,
         measurement_time_input: bool = False,
+        prediction_input: bool = False,
     ) -> None:
         super().__init__()
         self._config = config or StateEstimatorConfig()
@@ -98,6 +113,8 @@ class StateEstimator(LeafSystem):
         self.imu_input = self.DeclareVectorInputPort("imu", 10)
         self.measurement_time_input = (
             self.DeclareVectorInputPort("measurement_time", 1) if measurement_time_input else None)
+        self.prediction_horizon_input = (
+            self.DeclareVectorInputPort("prediction_horizon", 1) if prediction_input else None)
         self.contact_plan_input = self.DeclareAbstractInputPort(
             "contact_plan", AbstractValue.Make(None)
         )
@@ -148,7 +165,13 @@ class StateEstimator(LeafSystem):
         valid = valid and all(np.isfinite(p.p_C).all() and np.isfinite(p.p_W).all() for p in points)
         return joints, rates, imu, points, valid
 
-    def _estimate(self, x_state, joints, rates, imu, points) -> BaseEstimate:
+    def _horizon(self, context) -> float:
+        if self.prediction_horizon_input is None:
+            return 0.0
+        h = float(self.prediction_horizon_input.Eval(context)[0])
+        return min(h, self._config.max_prediction) if h > 0.0 else 0.0  # NaN -> 0
+
+    def _estimate(self, x_state, joints, rates, imu, points, horizon=0.0) -> BaseEstimate:
         kin = self._kin
         if x_state[self._i_init] > 0.5:
             self._ekf.load_vector(x_state[: self._i_q])
@@ -157,6 +180,9 @@ class StateEstimator(LeafSystem):
             self._ekf.reset(tilt_from_accel(imu[7:10]))
             R_WI = self._ekf.R_WI
         omega_I = self._ekf.angular_velocity_I(imu[4:7])
+        if horizon > 0.0:
+            R_WI = R_WI @ exp_so3(omega_I * horizon)
+            joints = joints + rates * horizon
         R_WB = R_WI @ kin.R_BI.T
         omega_B = kin.R_BI @ omega_I
         p_WB_last = x_state[self._i_q : self._i_q + 3]
@@ -173,7 +199,8 @@ class StateEstimator(LeafSystem):
         x_state = context.get_discrete_state(self._state).get_value()
         joints, rates, imu, points, valid = self._read_inputs(context)
         if valid:
-            estimate = self._estimate(x_state, joints, rates, imu, points)
+            estimate = self._estimate(x_state, joints, rates, imu, points,
+                                      self._horizon(context))
         else:
             estimate = self._held(x_state)
         value.set_value((estimate, not valid))

@@ -26,7 +26,13 @@ scene:
 com:
   targets:
     - {time: 0.0, position: [-0.014, 0.0, 0.88]}
-    - {time: 1.0, position: [0.0, -0.096, 0.86]}   # over the right sole centre (y in [-0.136, -0.056])
+    # Over the right sole centre (y in [-0.136, -0.056]) in three steps, 1.0..2.0 s. In one
+    # step the MPC moves the CoM at up to 0.15 m/s and stops it with the ZMP at the sole's
+    # outer edge (v / omega = 4.4 cm past the centre), leaving the stabilizer no room: over a
+    # link with 10 % loss and 20 ms jitter half of the runs overshot and fell sideways.
+    - {time: 1.0, position: [0.0, -0.032, 0.873]}
+    - {time: 1.5, position: [0.0, -0.064, 0.867]}
+    - {time: 2.0, position: [0.0, -0.096, 0.86]}
     - {time: 5.2, position: [0.10, -0.02, 0.84]}   # above the foot + knee support
 limbs:
   right_foot:
