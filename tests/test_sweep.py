@@ -255,6 +255,9 @@ def test_reproduce_writes_the_results_document(tmp_path, thread_client):
     assert "-100..70 N" in text and "-90..40 N" in text  # the paper's
     assert "-100..100 N" in text and "-60..60 N" in text  # the fake runner's
     assert "mcc-drake reproduce --quick" in text
+    # each run that fell is listed with its variant, grid value, time and reason
+    assert "| without tactile feedback | -80 | 8.5 | base tilt |" in text
+    assert "| with tactile feedback | 0 |" not in text
     for name in ("knee-push", "sitting", "elbow-wall-height"):
         assert (tmp_path / "docs" / "results" / f"{name}.png").exists()
         assert f"results/{name}.png" in text

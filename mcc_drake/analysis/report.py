@@ -370,19 +370,19 @@ def _measured(name: str, rep: dict, variant: str) -> str:
 
 
 def _falls(spec: SweepSpec, rows: list[dict]) -> list[str]:
-    """Markdown table of the runs that fell: variant, grid values, seed, when and why."""
+    """Markdown table of the runs that fell: variant, grid values, seed (if several), when
+    and why."""
     fell = [r for r in rows if r["status"] == "fell"]
     if not fell:
         return []
-    keys = [a.key for a in spec.axes]
-    lines = ["| fell: variant | " + " | ".join(f"`{k}`" for k in keys)
-             + (" | " if keys else "") + "seed | t [s] | reason |",
-             "|---" * (len(keys) + 4) + "|"]
+    cols = [a.key for a in spec.axes] + (["seed"] if spec.seeds > 1 else [])
+    lines = ["| fell: variant | " + "".join(f"`{c}` | " for c in cols) + "t [s] | reason |",
+             "|---" * (len(cols) + 3) + "|"]
     for r in fell:
         t = r.get("fall_time_s")
-        lines.append(f"| {r['variant']} | " + " | ".join(_num(r[k]) for k in keys)
-                     + (" | " if keys else "") + f"{r['seed']} | "
-                     f"{'' if t is None else _num(round(t, 2))} | {r.get('fall_reason') or ''} |")
+        lines.append(f"| {r['variant']} | " + "".join(f"{_num(r[c])} | " for c in cols)
+                     + f"{'' if t is None else _num(round(t, 2))} | "
+                     f"{r.get('fall_reason') or ''} |")
     return lines + [""]
 
 
