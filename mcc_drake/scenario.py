@@ -250,9 +250,14 @@ def apply_override(data: dict, key: str, text: str) -> None:
                 raise ConfigError(f"--set {key}: {part} is not a mapping")
 
 
+#: Other names of scenarios (the paper's experiment names).
+SCENARIO_ALIASES = {"elbow-wall-walk": "elbow-wall"}
+
+
 def load_scenario(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
     """Load a scenario by name (see available_scenarios) or path, apply `key=value` overrides,
     and validate. Raises ConfigError with the file and key on any problem."""
+    name_or_path = SCENARIO_ALIASES.get(name_or_path, name_or_path)
     path = Path(name_or_path)
     if not path.suffix:
         known = available_scenarios()
@@ -272,8 +277,11 @@ def load_scenario(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()
     for item in overrides:
         if "=" not in item:
             raise ConfigError(f"--set {item!r}: expected key=value")
-        key, text = item.split("=", 1)
-        apply_override(data, key.strip(), text.strip())
+        key, text = (part.strip() for part in item.split("=", 1))
+        if key.startswith("scene."):  # shorthand: scene.NAME is a scene parameter
+            table = "scene_vectors" if text.startswith("[") else "scene_params"
+            key = f"{table}.{key[len('scene.'):]}"
+        apply_override(data, key, text)
     return scenario_from_dict(data, source=str(path))
 
 

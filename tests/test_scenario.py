@@ -53,3 +53,10 @@ def test_push_default_start_is_balance_phase():
                                        {"start": 2.0, "duration": 0.5,
                                         "force": [0.0, 1.0, 0.0]}]})
     assert s.push_times() == [(7.0, 8.0), (2.0, 2.5)]
+
+
+def test_the_paper_name_of_the_elbow_walk_loads_the_elbow_wall_scenario():
+    s = load_scenario("elbow-wall-walk", ["scene.wall_height_error=0.03"])
+    assert s.name == "elbow-wall" and s.scene_params["wall_height_error"] == 0.03
+    s = load_scenario("sitting", ["scene.hinge_xy=[0.01, 0]"])
+    assert s.scene_vectors["hinge_xy"] == [0.01, 0]
