@@ -26,5 +26,5 @@ def test_readme_script_runs_as_written(tmp_path):
     assert proc.returncode == 0, proc.stderr
     line = next(l for l in proc.stdout.splitlines() if l.startswith("CoM [m]:"))
     com = np.array([float(v) for v in line.split("[", 2)[2].strip(" ]").split()])
-    # By t = 2 s the CoM has started its shift toward the right foot (y < 0), upright height.
+    # By t = 2.5 s the CoM is shifting toward the right foot (y < 0), upright height.
     assert com[1] < -0.02 and 0.8 < com[2] < 0.9
