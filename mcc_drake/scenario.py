@@ -44,6 +44,9 @@ class Push:
     point: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
 
 
+_DRAKE_APPROXIMATIONS = ("sap", "lagged", "similar")
+
+
 @dataclass
 class DrakeContactOptions:
     """Hydroelastic contact of the Drake backend (sim.backend = "drake"), sim/drake_robot.py.
@@ -68,6 +71,10 @@ class DrakeContactOptions:
     # Skin on every robot collision geometry (true) or on the sheet links and feet only
     # (false: the other links keep the URDF's compliant properties).
     skin_everywhere: bool = False
+    # MultibodyPlant discrete contact approximation: "sap" (the reference), or "lagged"
+    # (friction from the previous step's normal forces; its standing plant step cost 1.27 ms
+    # against SAP's 2.0 ms on the 2026-12-17 machine) or "similar".
+    approximation: str = "sap"
 
     def __post_init__(self) -> None:
         if not self.skin_modulus > 0.0:
@@ -82,6 +89,9 @@ class DrakeContactOptions:
         if not 0.0 <= self.friction < 2.0:
             raise ConfigError(f"DrakeContactOptions.friction = {self.friction}: "
                               "allowed range [0, 2) (0: the scene's values)")
+        if self.approximation not in _DRAKE_APPROXIMATIONS:
+            raise ConfigError(f"DrakeContactOptions.approximation = {self.approximation!r}: "
+                              f"allowed {', '.join(_DRAKE_APPROXIMATIONS)}")
 
 
 @dataclass

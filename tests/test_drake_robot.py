@@ -141,3 +141,19 @@ def test_skin_modulus_and_friction_override_reach_the_geometries():
                  if inspector.GetName(g).endswith("floor"))
     friction = inspector.GetProximityProperties(floor).GetProperty("material", "coulomb_friction")
     assert friction.dynamic_friction() == 0.8
+
+
+def test_the_contact_approximation_is_a_scenario_option():
+    from pydrake.multibody.plant import DiscreteContactApproximation
+
+    from mcc_drake.scenario import DrakeContactOptions, load_scenario
+
+    with pytest.raises(ConfigError, match="approximation = 'tamsi'"):
+        DrakeContactOptions(approximation="tamsi")
+    scenario = load_scenario("knee-contact", ["sim.drake.approximation=lagged"])
+    robot = DrakeRobot("flat", config=DrakeRobotConfig(contact=scenario.sim.drake,
+                                                       settle_time=0.0))
+    assert (robot.plant.get_discrete_contact_approximation()
+            == DiscreteContactApproximation.kLagged)
+    assert (DrakeRobot("flat", config=DrakeRobotConfig(settle_time=0.0)).plant
+            .get_discrete_contact_approximation() == DiscreteContactApproximation.kSap)

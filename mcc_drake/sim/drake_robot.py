@@ -196,7 +196,8 @@ class DrakeRobot(Diagram):
         builder = DiagramBuilder()
         plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(
             time_step=cfg.time_step, contact_model="hydroelastic_with_fallback",
-            discrete_contact_approximation="sap", contact_surface_representation="polygon",
+            discrete_contact_approximation=cfg.contact.approximation,
+            contact_surface_representation="polygon",
             use_sampled_output_ports=True), builder)
         robot = add_jvrc1(plant, scene_graph)
         for name in jvrc1.JOINT_NAMES:
