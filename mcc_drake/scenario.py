@@ -71,9 +71,8 @@ class DrakeContactOptions:
     # Skin on every robot collision geometry (true) or on the sheet links and feet only
     # (false: the other links keep the URDF's compliant properties).
     skin_everywhere: bool = False
-    # MultibodyPlant discrete contact approximation: "sap" (the reference), or "lagged"
-    # (friction from the previous step's normal forces; its standing plant step cost 1.27 ms
-    # against SAP's 2.0 ms on the 2026-12-17 machine) or "similar".
+    # MultibodyPlant discrete contact approximation: "sap" (the reference), "lagged" or
+    # "similar" (README "Backends": lagged is cheaper standing, slower in the knee run).
     approximation: str = "sap"
 
     def __post_init__(self) -> None:
