@@ -215,34 +215,38 @@ class StateEstimator(LeafSystem):
             x_state[self._i_count] += 1.0
             discrete_state.get_mutable_vector(self._state).set_value(x_state)
             return
-        imu = self.imu_input.Eval(context)
-        dt = self._config.period
-        if self.measurement_time_input is not None:
-            t_sample = float(self.measurement_time_input.Eval(context)[0])
-            t_last = x_state[self._i_time]
-            if np.isfinite(t_sample) and np.isfinite(t_last):
-                if not t_sample > t_last:  # the sample already used: nothing new to fuse
-                    x_state[self._i_q : self._i_v] = estimate.q
-                    x_state[self._i_v : self._i_x] = estimate.v
-                    x_state[self._i_x : self._i_count] = estimate.x
-                    discrete_state.get_mutable_vector(self._state).set_value(x_state)
-                    return
-                dt = min(t_sample - t_last, _MAX_DT)
-            if np.isfinite(t_sample):
-                x_state[self._i_time] = t_sample
-        if x_state[self._i_init] > 0.5:
-            self._ekf.load_vector(x_state[: self._i_q])
-            self._ekf.predict(imu[4:7], dt)
-            static = context.get_time() < self._config.ekf.static_time
-            self._ekf.update(imu[7:10], self._config.ekf.static_accel_noise if static else None)
-        else:
-            self._ekf.reset(tilt_from_accel(imu[7:10]))
-            x_state[self._i_init] = 1.0
-        x_state[: self._i_q] = self._ekf.to_vector()
+        dt = self._step(context, x_state)
+        if dt is not None:  # a new sample: fuse it
+            imu = self.imu_input.Eval(context)
+            if x_state[self._i_init] > 0.5:
+                self._ekf.load_vector(x_state[: self._i_q])
+                self._ekf.predict(imu[4:7], dt)
+                static = context.get_time() < self._config.ekf.static_time
+                self._ekf.update(imu[7:10],
+                                 self._config.ekf.static_accel_noise if static else None)
+            else:
+                self._ekf.reset(tilt_from_accel(imu[7:10]))
+                x_state[self._i_init] = 1.0
+            x_state[: self._i_q] = self._ekf.to_vector()
         x_state[self._i_q : self._i_v] = estimate.q
         x_state[self._i_v : self._i_x] = estimate.v
         x_state[self._i_x : self._i_count] = estimate.x
         discrete_state.get_mutable_vector(self._state).set_value(x_state)
+
+    def _step(self, context, x_state) -> float | None:
+        """EKF prediction step [s] for this tick: one period, or with robot timestamps the
+        robot time since the last sample used (clamped to _MAX_DT; that sample's time is
+        recorded in x_state); None when the sample was used already."""
+        if self.measurement_time_input is None:
+            return self._config.period
+        t_sample = float(self.measurement_time_input.Eval(context)[0])
+        if not np.isfinite(t_sample):
+            return self._config.period
+        t_last = x_state[self._i_time]
+        if np.isfinite(t_last) and not t_sample > t_last:
+            return None
+        x_state[self._i_time] = t_sample
+        return min(t_sample - t_last, _MAX_DT) if np.isfinite(t_last) else self._config.period
 
     # -- outputs ---------------------------------------------------------------------------
     def _calc_centroidal_state(self, context, output: BasicVector) -> None:
