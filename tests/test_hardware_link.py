@@ -123,3 +123,25 @@ def test_round_trip_from_the_acknowledging_state():
     assert link.round_trip_s == pytest.approx(0.0005)
     assert link.ack_delay_s == pytest.approx(0.0035)
     assert 4 not in link.send_wall and math.isnan(Link().round_trip_s)
+
+
+def test_loop_delay_from_the_answered_state_by_the_robot_clock():
+    """Sample of state (robot clock 1.000) -> command answering it arrives at the robot at
+    1.012 (state at 1.015 held it 3 ms): 12 ms of loop, whatever the clock offset."""
+    link = Link()
+    link.send_wall, link.send_answers = {7: 50.0}, {7: 1.000}
+    s = _state(1, 1.015, last_command_seq=7)
+    s.command_age = 0.003
+    links.accept_state(link, s, 50.002)
+    assert link.loop_delay_s == pytest.approx(0.012)
+    assert 7 not in link.send_answers
+    # the next sample moves the running mean by LOOP_DELAY_SMOOTHING of the difference
+    link.send_wall, link.send_answers = {8: 50.01}, {8: 1.010}
+    s = _state(2, 1.040, last_command_seq=8)
+    s.command_age = 0.0
+    links.accept_state(link, s, 50.03)
+    assert link.loop_delay_s == pytest.approx(0.012 + links.LOOP_DELAY_SMOOTHING * 0.018)
+    # a command that answered no state, or a state without command_age, leaves it alone
+    link.send_wall, link.send_answers = {9: 50.04}, {9: math.nan}
+    links.accept_state(link, _state(3, 1.050, last_command_seq=9), 50.05)
+    assert link.loop_delay_s == pytest.approx(0.012 + links.LOOP_DELAY_SMOOTHING * 0.018)

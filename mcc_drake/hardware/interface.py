@@ -65,7 +65,7 @@ STATUS_FIELDS = (
     "stale_events",  # times the link went stale
     "safety_stop",  # 1 once a safety stop is latched (link.py)
     "state_delay_s",  # newest state's arrival after the least delayed packet's [s]
-    "loop_delay_s",  # running mean of round_trip_s (link.py) [s]
+    "loop_delay_s",  # running mean of state sample -> its command at the robot (link.py) [s]
 )
 STATUS_INDEX = {name: i for i, name in enumerate(STATUS_FIELDS)}
 _DUPLICATE_REASONS = ("duplicate", "out_of_order")
@@ -324,7 +324,10 @@ class RobotHardwareInterface(LeafSystem):
             link.counts["commands_sent"] += 1
             # Kept 0.25 s (50 commands): an acknowledgement comes within a few periods.
             link.send_wall = {k: v for k, v in link.send_wall.items() if now - v < 0.25}
+            link.send_answers = {k: v for k, v in link.send_answers.items()
+                                 if k in link.send_wall}
             link.send_wall[link.command_seq] = now
+            link.send_answers[link.command_seq] = math.nan if s is None else s.t_robot
         if mode == Mode.RUN and not link.first_run_seq:
             link.first_run_seq = link.command_seq
         link.mode_sent = mode

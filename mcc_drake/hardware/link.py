@@ -70,10 +70,13 @@ class Link:
     q_sent: object = None  # last RUN target sent, (nj,) [rad]
     first_run_seq: int = 0  # sequence number of the first RUN command (0: none yet)
     send_wall: dict[int, float] = field(default_factory=dict)  # command seq -> send time
+    # command seq -> robot timestamp of the state it answers (for loop_delay_s)
+    send_answers: dict[int, float] = field(default_factory=dict)
     round_trip_s: float = math.nan
     ack_delay_s: float = math.nan
-    # Running mean of round_trip_s (LOOP_DELAY_SMOOTHING per sample): the delay from a state's
-    # sample on the robot to the command computed from it reaching the robot [s].
+    # Running mean (LOOP_DELAY_SMOOTHING per sample) of the whole loop by the robot's clock:
+    # from the sample of a state to the arrival of the command computed from it (both network
+    # legs, the wait for the controller's tick and its compute time) [s].
     loop_delay_s: float = math.nan
     stale_since: float = math.nan  # when the state went stale (NaN: fresh)
     # Latched safety stop: its reason ("" none), the mode it commands and when [monotonic s].
@@ -87,7 +90,7 @@ class Link:
         """A copy whose containers may be changed (the Context's value stays as it was)."""
         link = copy.copy(self)
         link.counts, link.rejected = dict(self.counts), dict(self.rejected)
-        link.send_wall = dict(self.send_wall)
+        link.send_wall, link.send_answers = dict(self.send_wall), dict(self.send_answers)
         return link
 
     def __deepcopy__(self, memo) -> Link:
@@ -113,7 +116,7 @@ def count_rejected(link: Link, reason: str, message: str = "") -> None:
             _log.warning("hardware: dropped a packet (%s, %d so far): %s", reason, n, message)
 
 
-#: Weight of each new round trip in Link.loop_delay_s (about the last 20 commands, 0.1 s).
+#: Weight of each new loop sample in Link.loop_delay_s (about the last 20 commands, 0.1 s).
 LOOP_DELAY_SMOOTHING = 0.05
 
 
@@ -160,13 +163,18 @@ def accept_state(link: Link, s: RobotState, arrival: float) -> bool:
     link.state, link.arrival, link.robot_session = s, arrival, s.session
     link.counts["states_received"] += 1
     sent = link.send_wall.pop(s.last_command_seq, None)
+    answered = link.send_answers.pop(s.last_command_seq, math.nan)
     if sent is not None:
         link.ack_delay_s = arrival - sent
         hold = s.command_age if math.isfinite(s.command_age) else 0.0
         link.round_trip_s = max(arrival - sent - hold, 0.0)
-        link.loop_delay_s = (link.round_trip_s if math.isnan(link.loop_delay_s) else
-                             link.loop_delay_s + LOOP_DELAY_SMOOTHING
-                             * (link.round_trip_s - link.loop_delay_s))
+        # The command reached the robot at t_robot - command_age (robot clock), answering
+        # the state sampled at `answered`: one sample of the whole loop, no clock offset.
+        loop = s.t_robot - s.command_age - answered
+        if math.isfinite(loop) and loop >= 0.0:
+            link.loop_delay_s = (loop if math.isnan(link.loop_delay_s) else
+                                 link.loop_delay_s + LOOP_DELAY_SMOOTHING
+                                 * (loop - link.loop_delay_s))
     if (s.robot_mode == Mode.DAMP and link.first_run_seq and link.mode_sent == Mode.RUN
             and not newer(link.first_run_seq, s.last_command_seq)):
         _latch(link, arrival, Mode.DAMP, "the robot damps on its own while commanded")
