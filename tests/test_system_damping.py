@@ -147,3 +147,38 @@ def test_bad_limbs_rejected():
         DampingController(["left_foot", "left_foot"])
     with pytest.raises(ConfigError):
         DampingController(["tail"])
+
+
+def test_robot_clock_steps_integrate_over_the_robot_time():
+    """With measurement_time, an update integrates over the robot time since the last
+    measurement used: two ticks whose samples are 10 ms apart move the offset as far as two
+    plain 5 ms updates; a repeated sample integrates nothing; a stall counts at most
+    MAX_STEP_PERIODS periods."""
+    from mcc_drake.systems.robot_clock import MAX_STEP_PERIODS
+
+    w_des, w_meas = np.r_[0, 0, 0, 0, 0, 300.0], np.r_[0, 0, 0, 0, 0, 330.0]
+    plain, psim, pctx = setup(w_des={"left_foot": w_des}, w_meas={"left_foot": w_meas})
+    psim.AdvanceTo(0.0101)  # updates at 0, 5, 10 ms
+    system = DampingController(LIMBS, measurement_time_input=True)
+    sim = Simulator(system)
+    ctx = sim.get_mutable_context()
+    system.contact_plan_input.FixValue(ctx, AbstractValue.Make(make_plan({"left_foot": 1.0,
+                                                                         "right_elbow": 1.0})))
+    system.desired_wrenches_input.FixValue(ctx, AbstractValue.Make({"left_foot": w_des}))
+    system.measured_wrench_inputs["left_foot"].FixValue(ctx, w_meas)
+    clock = system.measurement_time_input
+    clock.FixValue(ctx, [100.0])
+    sim.Initialize()
+    sim.AdvanceTo(0.0001)  # update at 0: the first sample, one period
+    clock.FixValue(ctx, [100.010])
+    sim.AdvanceTo(0.0051)  # update at 5 ms over 10 ms of robot time
+    np.testing.assert_allclose(offsets(system, ctx), offsets(plain, pctx), rtol=1e-9, atol=1e-15)
+    moved = offsets(system, ctx).copy()
+    assert np.abs(moved[0]).max() > 0.0
+    sim.AdvanceTo(0.0101)  # the same sample again: nothing new to integrate
+    np.testing.assert_allclose(offsets(system, ctx), moved, rtol=0, atol=0)
+    # a 1 s stall integrates MAX_STEP_PERIODS periods, as that many plain updates would
+    clock.FixValue(ctx, [101.010])
+    sim.AdvanceTo(0.0151)
+    psim.AdvanceTo(0.0101 + MAX_STEP_PERIODS * 0.005)
+    np.testing.assert_allclose(offsets(system, ctx), offsets(plain, pctx), rtol=1e-6)

@@ -287,7 +287,8 @@ class CentroidalMpc:
         us = self.initial_inputs(layout, x_ref, prev, time_shift_s)
         xs = np.empty((self.N + 1, 12))
         if prev is not None:
-            ddp.shift_states(_read_only(prev[3]), max(float(time_shift_s), 0.0) / self.config.dt, xs)
+            shift = max(float(time_shift_s), 0.0) / self.config.dt
+            ddp.shift_states(_read_only(prev[3]), shift, xs)
         info = np.empty(4)
         cfg = self.config
         ddp.solve_kernel(

@@ -187,6 +187,7 @@ def bounded_least_squares(
     # inputs: 500 pivots, ~50 ms). Such a variable is set aside until x moves.
     stalled = np.zeros_like(movable)
     x_before = x.copy()
+    j = -1  # the variable freed by the last pivot
     for pivots in range(max_iterations):
         _minimize_on_free_set(A, b, lo, hi, reg, x, free)
         if pivots > 0:

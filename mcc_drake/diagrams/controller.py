@@ -69,8 +69,9 @@ def MakeControllerDiagram(
     """The controller of METHOD.md for `scenario` (tactile feedback and region update as its
     `controller` options say). `meshcat` is accepted for symmetry with the other builders;
     the controller draws nothing itself. robot_clock: add the input `robot_time` (1,) [s],
-    the robot's timestamp of the sensor sample, over which the state estimator integrates
-    (a real robot's link; the simulated robots step exactly one period per tick), and the
+    the robot's timestamp of the sensor sample, over which the state estimator and the damping
+    control integrate (a real robot's link; the simulated robots step exactly one period per
+    tick; systems/robot_clock.py), and the
     input `loop_delay` (1,) [s] over which it predicts its estimate (StateEstimator)."""
     options = scenario.controller
     period = options.control_period
@@ -100,8 +101,8 @@ def MakeControllerDiagram(
     distributor = builder.AddNamedSystem("wrench_distributor", WrenchDistributorSystem(
         options.distribution, period=period))
     damping = builder.AddNamedSystem("damping_controller", DampingController(
-        contact_limbs, DampingConfig(period=period,
-                                     tactile_feedback=options.tactile_feedback)))
+        contact_limbs, DampingConfig(period=period, tactile_feedback=options.tactile_feedback),
+        measurement_time_input=robot_clock))
     ik = builder.AddNamedSystem("whole_body_ik", WholeBodyIK(
         dataclasses.replace(options.ik, period=period), q_initial=q_initial))
     feet = builder.AddNamedSystem("foot_wrench_converter", FootWrenchConverter())
@@ -132,6 +133,7 @@ def MakeControllerDiagram(
     builder.ExportInput(estimator.GetInputPort("imu"), "imu")
     if robot_clock:
         builder.ExportInput(estimator.measurement_time_input, "robot_time")
+        builder.ConnectInput("robot_time", damping.measurement_time_input)
         builder.ExportInput(estimator.prediction_horizon_input, "loop_delay")
     builder.ExportInput(feet.foot_wrenches_input, "foot_wrenches")
     for limb, _ in FOOT_SENSORS:

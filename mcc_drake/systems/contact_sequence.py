@@ -22,7 +22,6 @@ from mcc_drake.control.motion import (
 )
 from mcc_drake.errors import ConfigError
 
-
 _ROW = 18  # state numbers per swing (see ContactSequence)
 
 

@@ -15,6 +15,7 @@ from mcc_drake.control.damping import (
     lowpass_step,
 )
 from mcc_drake.errors import ConfigError
+from mcc_drake.systems.robot_clock import robot_time_step
 
 # Per-limb discrete state: [dr (6) [rad; m], gain blend s (1), filtered measured wrench (6)
 # (NaN until the first finite measurement)].
@@ -38,13 +39,15 @@ def limb_update(
     w_des: np.ndarray | None,
     gains,
     config: DampingConfig,
+    dt: float | None = None,
 ) -> np.ndarray:
-    """Next per-limb state (13,) from the state x (13,) and this tick's inputs.
+    """Next per-limb state (13,) from the state x (13,) and this tick's inputs, after dt [s]
+    (default config.period).
 
     w_meas / w_des (6,) in the desired contact frame, or None when unavailable (then the wrench
     error is zero: the springs act alone). Non-finite measurements are ignored.
     """
-    dt = config.period
+    dt = config.period if dt is None else dt
     dr, s, w_filt = x[:6], float(x[6]), x[7:]
     s = blend_weight_step(s, weight, dt, config.gain_ramp_time)
     if w_meas is not None and np.all(np.isfinite(w_meas)):
@@ -81,13 +84,20 @@ class DampingController(LeafSystem):
       offset (R = R_WD exp(dr_A), p = p_WD + R_WD dr_L) for every limb of the plan's targets.
     - `compliance_offsets` (6 * n_limbs,) the offsets dr [rad; m] in D, limbs in constructor
       order.
+    - Optional `measurement_time` (1,) [s] (measurement_time_input=True): the robot clock of
+      the measurements (RobotHardwareInterface `robot_time`). Each update then integrates
+      over the robot time since the last measurement used (robot_clock.robot_time_step)
+      instead of one period, so that a controller running late
+      (behind real time) keeps the damping dynamics of eq. 9 in real time.
     State: 13 per limb [dr (6), gain blend 0..1 (1), filtered w^a (6), NaN until the first
-    finite sample], updated every `config.period`. The gain blend starts at the initial
-    contact weight, then follows it with a rate limit, so the gains (and hence dr') change
-    smoothly when a limb makes or breaks contact.
+    finite sample], then the robot time of the last measurement used (NaN: none), updated
+    every `config.period`. The gain blend starts at the initial contact weight, then follows
+    it with a rate limit, so the gains (and hence dr') change smoothly when a limb makes or
+    breaks contact.
     """
 
-    def __init__(self, limbs: Sequence[str], config: DampingConfig | None = None) -> None:
+    def __init__(self, limbs: Sequence[str], config: DampingConfig | None = None, *,
+                 measurement_time_input: bool = False) -> None:
         super().__init__()
         self._config = config or DampingConfig()
         self._limbs = tuple(limbs)
@@ -103,8 +113,12 @@ class DampingController(LeafSystem):
         self.measured_wrench_inputs = {
             limb: self.DeclareVectorInputPort(f"measured_wrench_{limb}", 6) for limb in self._limbs
         }
+        self.measurement_time_input = (
+            self.DeclareVectorInputPort("measurement_time", 1) if measurement_time_input
+            else None)
         x0 = np.tile(np.r_[np.zeros(7), np.full(6, np.nan)], len(self._limbs))
-        self._state = self.DeclareDiscreteState(x0)
+        self._n_limb_state = x0.size
+        self._state = self.DeclareDiscreteState(np.r_[x0, np.nan])
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(self._config.period, 0.0, self._update)
         self.compliance_poses_output = self.DeclareAbstractOutputPort(
@@ -129,7 +143,7 @@ class DampingController(LeafSystem):
 
     def _limb_states(self, context) -> np.ndarray:
         x = context.get_discrete_state(self._state).value()
-        return x.reshape(len(self._limbs), _LIMB_STATE)
+        return x[: self._n_limb_state].reshape(len(self._limbs), _LIMB_STATE)
 
     def _measured(self, context, limb: str) -> np.ndarray | None:
         port = self.measured_wrench_inputs[limb]
@@ -140,7 +154,16 @@ class DampingController(LeafSystem):
         plan = self.contact_plan_input.Eval(context)
         xs = self._limb_states(context).copy()
         xs[:, 6] = [contact_weight(plan, limb) for limb in self._limbs]
-        discrete_state.get_mutable_vector(self._state).SetFromVector(xs.ravel())
+        t_last = context.get_discrete_state(self._state).value()[-1]
+        discrete_state.get_mutable_vector(self._state).SetFromVector(np.r_[xs.ravel(), t_last])
+
+    def _step(self, context, t_last: float) -> tuple[float, float]:
+        """(dt [s] of this update, robot time of the measurement used)."""
+        period = self._config.period
+        if self.measurement_time_input is None:
+            return period, t_last
+        return robot_time_step(float(self.measurement_time_input.Eval(context)[0]), t_last,
+                               period)
 
     def _update(self, context, discrete_state) -> None:
         plan = self.contact_plan_input.Eval(context)
@@ -148,6 +171,7 @@ class DampingController(LeafSystem):
         if self.desired_wrenches_input.HasValue(context):
             w_des = self.desired_wrenches_input.Eval(context) or {}
         xs = self._limb_states(context)
+        dt, t_used = self._step(context, context.get_discrete_state(self._state).value()[-1])
         new = np.empty_like(xs)
         for i, limb in enumerate(self._limbs):
             des = w_des.get(limb)
@@ -158,8 +182,9 @@ class DampingController(LeafSystem):
                 None if des is None else np.asarray(des, dtype=float),
                 self._gains[limb],
                 self._config,
+                dt,
             )
-        discrete_state.get_mutable_vector(self._state).SetFromVector(new.ravel())
+        discrete_state.get_mutable_vector(self._state).SetFromVector(np.r_[new.ravel(), t_used])
 
     def _calc_poses(self, context, output) -> None:
         plan = self.contact_plan_input.Eval(context)
