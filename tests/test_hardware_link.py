@@ -145,3 +145,14 @@ def test_loop_delay_from_the_answered_state_by_the_robot_clock():
     link.send_wall, link.send_answers = {9: 50.04}, {9: math.nan}
     links.accept_state(link, _state(3, 1.050, last_command_seq=9), 50.05)
     assert link.loop_delay_s == pytest.approx(0.012 + links.LOOP_DELAY_SMOOTHING * 0.018)
+
+
+def test_schedule_lag_of_late_ticks():
+    """Lag behind the real-time schedule set by the first tick; never negative."""
+    link = Link()
+    links.update_schedule_lag(link, 100.0, 0.0)
+    assert link.schedule_lag_s == 0.0
+    links.update_schedule_lag(link, 100.004, 0.005)  # early: on schedule
+    assert link.schedule_lag_s == 0.0
+    links.update_schedule_lag(link, 100.018, 0.010)  # 8 ms late
+    assert link.schedule_lag_s == pytest.approx(0.008)

@@ -164,3 +164,38 @@ def test_ticks_compile_nothing_after_the_warm_up():
     Simulator(system, context).AdvanceTo(0.05)
     after = {name: len(f.signatures) for name, f in kernels.items()}
     assert after == before
+
+
+def test_late_ticks_skip_every_other_ddp_iteration():
+    """schedule_lag over one period: the DDP iterates on every other tick only; a skipped tick
+    keeps the previous plan shifted in time (no iteration) and still moves x^d forward from
+    the planned state. On time again: every tick iterates."""
+    config = CentroidalMpcConfig(horizon_steps=N)
+    plain, late = CentroidalMpcSystem(config), CentroidalMpcSystem(config, schedule_input=True)
+    plan = _plan(True)
+    x_est = plan.x_ref[0].copy()
+    contexts = [_context(s, plan, x_est) for s in (plain, late)]
+    late.schedule_lag_input.FixValue(contexts[1], [0.02])
+    iterations = []
+    for k in range(5):
+        for system, context in zip((plain, late), contexts, strict=True):
+            context.SetTime(0.005 * k)
+            _tick(system, context)
+        iterations.append(late.mpc_info_output.Eval(contexts[1])[1])
+        x_d = late.desired_state_output.Eval(contexts[1])
+        assert np.all(np.isfinite(x_d))
+        if k > 0 and iterations[-1] == 0:
+            # a skipped tick: x^d = one period on from the last x^d under the shifted inputs
+            assert not np.allclose(x_d, x_prev, atol=1e-12)
+        x_prev = x_d.copy()
+    assert iterations[0] > 1  # the cold start always solves
+    assert iterations[1:] == [0.0, 1.0, 0.0, 1.0]
+    assert plain.mpc_info_output.Eval(contexts[0])[1] == 1
+    # the plans stay close: shedding every other iteration of a converged plan costs little
+    np.testing.assert_allclose(late.desired_state_output.Eval(contexts[1]),
+                               plain.desired_state_output.Eval(contexts[0]), atol=1e-3)
+    late.schedule_lag_input.FixValue(contexts[1], [0.0])
+    for k in range(5, 7):
+        contexts[1].SetTime(0.005 * k)
+        _tick(late, contexts[1])
+        assert late.mpc_info_output.Eval(contexts[1])[1] == 1

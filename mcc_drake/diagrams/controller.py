@@ -71,8 +71,10 @@ def MakeControllerDiagram(
     the controller draws nothing itself. robot_clock: add the input `robot_time` (1,) [s],
     the robot's timestamp of the sensor sample, over which the state estimator and the damping
     control integrate (a real robot's link; the simulated robots step exactly one period per
-    tick; systems/robot_clock.py), and the
-    input `loop_delay` (1,) [s] over which it predicts its estimate (StateEstimator)."""
+    tick; systems/robot_clock.py), the input `loop_delay` (1,) [s] over which it predicts
+    its estimate (StateEstimator), and the input `schedule_lag` (1,) [s], the tick's lag
+    behind real time, on which the MPC sheds every other DDP iteration
+    (CentroidalMpcSystem)."""
     options = scenario.controller
     period = options.control_period
     motion = motion or _load_motion(scenario)
@@ -95,7 +97,8 @@ def MakeControllerDiagram(
     estimator = builder.AddNamedSystem("state_estimator", StateEstimator(
         q_initial=q_initial, measurement_time_input=robot_clock, prediction_input=robot_clock))
     mpc = builder.AddNamedSystem("centroidal_mpc",
-                                 CentroidalMpcSystem(options.mpc, period=period))
+                                 CentroidalMpcSystem(options.mpc, period=period,
+                                                     schedule_input=robot_clock))
     stabilizer = builder.AddNamedSystem("centroidal_stabilizer", CentroidalStabilizerSystem(
         options.stabilizer, period=period))
     distributor = builder.AddNamedSystem("wrench_distributor", WrenchDistributorSystem(
@@ -135,6 +138,7 @@ def MakeControllerDiagram(
         builder.ExportInput(estimator.measurement_time_input, "robot_time")
         builder.ConnectInput("robot_time", damping.measurement_time_input)
         builder.ExportInput(estimator.prediction_horizon_input, "loop_delay")
+        builder.ExportInput(mpc.schedule_lag_input, "schedule_lag")
     builder.ExportInput(feet.foot_wrenches_input, "foot_wrenches")
     for limb, _ in FOOT_SENSORS:
         if limb in damping.measured_wrench_inputs:

@@ -66,6 +66,7 @@ STATUS_FIELDS = (
     "safety_stop",  # 1 once a safety stop is latched (link.py)
     "state_delay_s",  # newest state's arrival after the least delayed packet's [s]
     "loop_delay_s",  # running mean of state sample -> its command at the robot (link.py) [s]
+    "schedule_lag_s",  # this tick's start behind the real-time schedule [s]
 )
 STATUS_INDEX = {name: i for i, name in enumerate(STATUS_FIELDS)}
 _DUPLICATE_REASONS = ("duplicate", "out_of_order")
@@ -186,6 +187,12 @@ class RobotHardwareInterface(LeafSystem):
         self.output_ports["loop_delay"] = self.DeclareVectorOutputPort(
             "loop_delay", 1, lambda context, out: out.SetFromVector(
                 [self._link(context).loop_delay_s]), prerequisites_of_calc=ticket)
+        # How far the current control tick started behind the real-time schedule [s]: the
+        # MPC skips its DDP iteration on every other tick while it is late (MPC
+        # `schedule_lag`), so a controller that cannot keep pace sheds load.
+        self.output_ports["schedule_lag"] = self.DeclareVectorOutputPort(
+            "schedule_lag", 1, lambda context, out: out.SetFromVector(
+                [self._link(context).schedule_lag_s]), prerequisites_of_calc=ticket)
 
     # ---- outputs ----------------------------------------------------------------------
     def _link(self, context) -> Link:
@@ -230,6 +237,7 @@ class RobotHardwareInterface(LeafSystem):
             "safety_stop": float(bool(link.safety_stop)),
             "state_delay_s": links.state_delay(link),
             "loop_delay_s": link.loop_delay_s,
+            "schedule_lag_s": link.schedule_lag_s,
         }
         return np.array([values[name] for name in STATUS_FIELDS], dtype=float)
 
@@ -258,8 +266,9 @@ class RobotHardwareInterface(LeafSystem):
             time.sleep(0.0001)
             self._accept_packets(link)
         cfg = self.config
-        link.mode = links.decide_mode(link, time.monotonic(), cfg.stale_timeout,
-                                      cfg.damp_timeout)
+        now = time.monotonic()
+        links.update_schedule_lag(link, now, context.get_time())
+        link.mode = links.decide_mode(link, now, cfg.stale_timeout, cfg.damp_timeout)
         state.get_mutable_abstract_state(self._link_index).set_value(link)
 
     def _connect(self, context, state) -> None:

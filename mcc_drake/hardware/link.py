@@ -84,6 +84,10 @@ class Link:
     safety_mode: Mode = Mode.HOLD
     safety_time: float = math.nan
     t0: float = 0.0  # monotonic time of the link's start (event times are relative to it)
+    # Real-time schedule of the control ticks: (monotonic time, controller time) of the first
+    # periodic receive, and how far the latest tick started behind that schedule [s].
+    schedule: tuple[float, float] | None = None
+    schedule_lag_s: float = 0.0
     events: tuple = ()  # ((t [s], kind, detail), ...)
 
     def copy(self) -> Link:
@@ -179,6 +183,14 @@ def accept_state(link: Link, s: RobotState, arrival: float) -> bool:
             and not newer(link.first_run_seq, s.last_command_seq)):
         _latch(link, arrival, Mode.DAMP, "the robot damps on its own while commanded")
     return True
+
+
+def update_schedule_lag(link: Link, now: float, t_controller: float) -> None:
+    """How far behind real time the tick at controller time t_controller [s] starts (>= 0,
+    measured from the first tick; a controller that keeps pace sleeps to stay on it)."""
+    if link.schedule is None:
+        link.schedule = (now, t_controller)
+    link.schedule_lag_s = max((now - link.schedule[0]) - (t_controller - link.schedule[1]), 0.0)
 
 
 def decide_mode(link: Link, now: float, stale_timeout: float, damp_timeout: float) -> Mode:

@@ -16,9 +16,9 @@ from mcc_drake.errors import ConfigError, MccError
 # mpc_info: [cost, iterations, solve_time_s, converged, failures, status].
 INFO_SIZE = 6
 # Meta state: [t_last, initialized, mu, delta, cost, iterations, solve_time_s, converged,
-# failures, status].
-_META = 10
-_T, _INIT, _MU, _DELTA, _COST, _ITER, _TIME, _CONV, _FAIL, _STATUS = range(_META)
+# failures, status, skipped (1: the last update skipped its DDP iteration)].
+_META = 11
+_T, _INIT, _MU, _DELTA, _COST, _ITER, _TIME, _CONV, _FAIL, _STATUS, _SKIP = range(_META)
 
 
 class CentroidalMpcSystem(LeafSystem):
@@ -41,6 +41,12 @@ class CentroidalMpcSystem(LeafSystem):
       contact_plan.horizon_contacts[0] at the tick.
     - `mpc_info` (6,): [cost of eq. 4, iterations, solve time [s], converged (0/1), failures
       so far (count), solver status (mcc_drake.control.ddp.STATUS_*)].
+    - Optional `schedule_lag` (1,) [s] (schedule_input=True): how far the tick started behind
+      the real-time schedule (RobotHardwareInterface `schedule_lag`). While it exceeds one
+      period the DDP runs on every other tick only; the ticks in between keep the previous
+      plan, shifted in time and rolled out from the planned state (no iteration, mpc_info
+      iterations = 0), so a controller that cannot keep real time sheds the MPC's cost
+      (20-25 % of a tick) instead of falling further behind.
     State (numeric discrete, padded; no state on self): the previous plan's inputs (N, n_max),
     states (N+1, 12), layout counts and signatures (N,) x 2, the preview state (6, 3), the
     outputs, and meta data. A failed tick keeps the last good plan and counts the failure.
@@ -52,6 +58,7 @@ class CentroidalMpcSystem(LeafSystem):
         *,
         period: float = 0.005,
         feedback: bool = False,
+        schedule_input: bool = False,
     ) -> None:
         super().__init__()
         if not (np.isfinite(period) and period > 0.0):
@@ -74,6 +81,8 @@ class CentroidalMpcSystem(LeafSystem):
             "contact_plan", AbstractValue.Make(object())
         )
         self.estimated_state_input = self.DeclareVectorInputPort("estimated_centroidal_state", 12)
+        self.schedule_lag_input = (
+            self.DeclareVectorInputPort("schedule_lag", 1) if schedule_input else None)
         self._us = self.DeclareDiscreteState(N * n_max)
         self._xs = self.DeclareDiscreteState((N + 1) * 12)
         self._layout = self.DeclareDiscreteState(2 * N)
@@ -151,6 +160,9 @@ class CentroidalMpcSystem(LeafSystem):
             else np.array([self.config.regularization_init, 1.0])
         )
         iterations = self.config.iterations_per_call if warm else self.config.max_iterations
+        skip = warm and meta[_SKIP] == 0.0 and self._late(context)
+        if skip:
+            iterations = 0
         xs, us, info = mpc.plan(
             x0, layout, x_ref, prev, reg, t - meta[_T] if warm else 0.0, iterations
         )
@@ -164,9 +176,14 @@ class CentroidalMpcSystem(LeafSystem):
             np.concatenate([layout.nu, layout.sig])
         )
         self._write_out(discrete_state, x_next, wrench, us[0, : layout.nu[0]], n_max)
-        meta[_INIT], meta[_MU : _DELTA + 1] = 1.0, reg
+        meta[_INIT], meta[_MU : _DELTA + 1], meta[_SKIP] = 1.0, reg, float(skip)
         meta[_COST], meta[_ITER], meta[_CONV], meta[_STATUS] = info[0], info[1], info[2], info[3]
         return True
+
+    def _late(self, context) -> bool:
+        if self.schedule_lag_input is None:
+            return False
+        return float(self.schedule_lag_input.Eval(context)[0]) > self._period  # NaN: False
 
     def _previous_plan(self, context):
         N, n_max = self._mpc.N, self._mpc.n_max
