@@ -176,7 +176,7 @@ def test_late_ticks_skip_every_other_ddp_iteration():
     x_est = plan.x_ref[0].copy()
     contexts = [_context(s, plan, x_est) for s in (plain, late)]
     late.schedule_lag_input.FixValue(contexts[1], [0.02])
-    iterations = []
+    iterations, x_prev = [], None
     for k in range(5):
         for system, context in zip((plain, late), contexts, strict=True):
             context.SetTime(0.005 * k)
@@ -184,7 +184,7 @@ def test_late_ticks_skip_every_other_ddp_iteration():
         iterations.append(late.mpc_info_output.Eval(contexts[1])[1])
         x_d = late.desired_state_output.Eval(contexts[1])
         assert np.all(np.isfinite(x_d))
-        if k > 0 and iterations[-1] == 0:
+        if x_prev is not None and iterations[-1] == 0:
             # a skipped tick: x^d = one period on from the last x^d under the shifted inputs
             assert not np.allclose(x_d, x_prev, atol=1e-12)
         x_prev = x_d.copy()
