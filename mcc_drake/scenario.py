@@ -14,6 +14,7 @@ from pathlib import Path
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 
+from mcc_drake import yaml_io
 from mcc_drake.analysis.metrics import FallCriteria
 from mcc_drake.control.centroidal_mpc import CentroidalMpcConfig
 from mcc_drake.control.distribution import WrenchDistributorConfig
@@ -223,7 +224,7 @@ def available_scenarios() -> dict[str, Path]:
 
 def _parse_value(text: str) -> object:
     try:
-        return yaml.safe_load(text)
+        return yaml_io.load(text)
     except yaml.YAMLError as e:
         raise ConfigError(f"--set value {text!r} is not valid YAML: {e}") from None
 
@@ -277,7 +278,7 @@ def load_scenario(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()
     if not path.is_file():
         raise ConfigError(f"scenario file {path} does not exist")
     try:
-        data = yaml.safe_load(path.read_text()) or {}
+        data = yaml_io.load(path.read_text()) or {}
     except yaml.YAMLError as e:
         raise ConfigError(f"{path}: not valid YAML: {e}") from None
     if not isinstance(data, dict):

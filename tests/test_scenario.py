@@ -60,3 +60,14 @@ def test_the_paper_name_of_the_elbow_walk_loads_the_elbow_wall_scenario():
     assert s.name == "elbow-wall" and s.scene_params["wall_height_error"] == 0.03
     s = load_scenario("sitting", ["scene.hinge_xy=[0.01, 0]"])
     assert s.scene_vectors["hinge_xy"] == [0.01, 0]
+
+
+def test_exponent_numbers_are_floats_in_files_and_overrides(tmp_path):
+    """YAML 1.1 (PyYAML) reads 1e4 and 1e-6 as strings; scenario text reads them as numbers."""
+    s = load_scenario("knee-contact", ["controller.ik.com_weight=1e4", "duration=2e0"])
+    assert s.controller.ik.com_weight == 1e4 and s.duration == 2.0
+    path = tmp_path / "exp.yaml"
+    path.write_text("motion: knee_contact.yaml\ncontroller:\n  mpc:\n    w_lambda: 5e-6\n")
+    assert load_scenario(str(path)).controller.mpc.w_lambda == 5e-6
+    with pytest.raises(ConfigError, match="controller.ik.com_weight"):
+        load_scenario("knee-contact", ["controller.ik.com_weight=1e4x"])

@@ -42,6 +42,7 @@ import numpy as np
 import yaml
 from scipy.optimize import nnls
 
+from mcc_drake import yaml_io
 from mcc_drake.control.contact import ContactConstraint
 from mcc_drake.control.so3 import cross, rpy_to_matrix
 from mcc_drake.control.swing import (
@@ -763,7 +764,7 @@ def load_motion(path: str | Path, initial_poses: Mapping[str, np.ndarray] | None
     if not path.exists() and not path.is_absolute():
         path = MOTIONS_DIR / (path.name if path.suffix else f"{path.name}.yaml")
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml_io.load(path.read_text())
     except (OSError, yaml.YAMLError) as e:
         raise ConfigError(f"{path}: cannot read motion file: {e}") from None
     return parse_motion(data, str(path), initial_poses)
