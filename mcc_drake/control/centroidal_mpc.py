@@ -30,9 +30,9 @@ _MAX_PITCH = 1.4
 
 def _check_vector(name: str, value: list[float], size: int, positive: bool = False) -> None:
     arr = np.asarray(value, dtype=float)
-    if arr.shape != (size,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+    if arr.shape != (size,) or not np.isfinite(arr).all() or (arr < 0).any():
         raise ConfigError(f"{name} must be {size} finite values >= 0, got {value}")
-    if positive and np.any(arr <= 0):
+    if positive and (arr <= 0).any():
         raise ConfigError(f"{name} must be {size} values in (0, inf), got {value}")
 
 
@@ -354,9 +354,9 @@ class CentroidalMpc:
         """Contiguous float copies of x0 (12,) and x_ref (N+1, 12); ConfigError if not finite."""
         x0 = np.ascontiguousarray(x0, dtype=float)
         x_ref = np.ascontiguousarray(x_ref, dtype=float)
-        if x0.shape != (12,) or not np.all(np.isfinite(x0)):
+        if x0.shape != (12,) or not np.isfinite(x0).all():
             raise ConfigError(f"x0 must be a finite (12,) state, got {x0}")
-        if x_ref.shape != (self.N + 1, 12) or not np.all(np.isfinite(x_ref)):
+        if x_ref.shape != (self.N + 1, 12) or not np.isfinite(x_ref).all():
             raise ConfigError(f"x_ref must be a finite ({self.N + 1}, 12) array")
         if abs(x0[4]) > _MAX_PITCH:
             raise ConfigError(
@@ -392,7 +392,7 @@ class CentroidalMpc:
         t0 = time.perf_counter()
         xs, us, info = self.plan(x0, layout, x_ref, prev, reg, time_shift_s, iterations)
         elapsed = time.perf_counter() - t0
-        if not (np.isfinite(info[0]) and np.all(np.isfinite(xs)) and np.all(np.isfinite(us))):
+        if not (np.isfinite(info[0]) and np.isfinite(xs).all() and np.isfinite(us).all()):
             if cold:
                 raise SolverError("centroidal DDP produced non-finite values on a cold start")
             return replace(

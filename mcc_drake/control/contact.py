@@ -78,7 +78,7 @@ class ContactConstraint:
             raise ConfigError(f"contact {self.name!r}: vertices_W must be (k>=1, 3), got {V.shape}")
         if R.shape != (3, 3):
             raise ConfigError(f"contact {self.name!r}: R_WC must be (3, 3), got {R.shape}")
-        if not (np.all(np.isfinite(V)) and np.all(np.isfinite(R))):
+        if not (np.isfinite(V).all() and np.isfinite(R).all()):
             raise ConfigError(f"contact {self.name!r}: vertices_W and R_WC must be finite")
         if np.abs(R.T @ R - np.eye(3)).max() > _ORTHONORMAL_TOL or np.linalg.det(R) < 0:
             raise ConfigError(f"contact {self.name!r}: R_WC must be a rotation matrix")
@@ -92,7 +92,7 @@ class ContactConstraint:
             rho_C = _pyramid_ridges_C(float(self.mu), int(self.num_ridges))
         else:
             rho_C = np.array(self.ridges_C, dtype=float)
-            if rho_C.ndim != 2 or rho_C.shape[1] != 3 or not np.all(np.isfinite(rho_C)):
+            if rho_C.ndim != 2 or rho_C.shape[1] != 3 or not np.isfinite(rho_C).all():
                 raise ConfigError(f"contact {self.name!r}: ridges_C must be finite (r, 3)")
             rho_C = rho_C / np.linalg.norm(rho_C, axis=1, keepdims=True)
         rho_W = rho_C @ R.T

@@ -33,11 +33,11 @@ from mcc_drake.errors import ConfigError
 
 def _three(name: str, value: list[float], positive: bool = False) -> np.ndarray:
     a = np.asarray(value, dtype=float)
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
+    if a.shape != (3,) or not np.isfinite(a).all():
         raise ConfigError(f"{name} = {value!r}: must be 3 finite numbers")
-    if positive and not np.all(a > 0.0):
+    if positive and not (a > 0.0).all():
         raise ConfigError(f"{name} = {value!r}: every entry must be > 0")
-    if not positive and not np.all(a >= 0.0):
+    if not positive and not (a >= 0.0).all():
         raise ConfigError(f"{name} = {value!r}: every entry must be >= 0")
     return a
 
@@ -206,7 +206,7 @@ def blend_gains(gains: LimbDampingGains | PhaseGains, s: float) -> GainArrays:
 def blend_weight_step(s: float, target: float, dt: float, ramp_time: float) -> float:
     """Move the blend weight toward target in [0, 1] by at most dt / ramp_time."""
     step = dt / ramp_time
-    return float(np.clip(target, s - step, s + step))
+    return min(max(float(target), s - step), s + step)
 
 
 def lowpass_step(w_filt: np.ndarray, w: np.ndarray, dt: float, tau: float) -> np.ndarray:

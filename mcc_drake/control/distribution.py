@@ -79,7 +79,7 @@ class WrenchDistributorConfig:
 
     def __post_init__(self) -> None:
         W = np.asarray(self.wrench_weight, dtype=float)
-        if W.shape != (6,) or not np.all(np.isfinite(W)) or np.any(W <= 0.0):
+        if W.shape != (6,) or not np.isfinite(W).all() or (W <= 0.0).any():
             raise ConfigError("WrenchDistributorConfig.wrench_weight must be 6 finite values > 0")
         checks = [
             ("regularization", self.regularization, 0.0, False),
@@ -234,7 +234,7 @@ def _minimize_on_free_set(A, b, lo, hi, reg, x, free) -> None:
         x_bound = np.where(free, 0.0, x)
         z = _free_set_solution(A, b - A @ x_bound, reg, free)[F]
         lo_F, hi_F, x_F = lo[F], hi[F], x[F]
-        if np.all((z > lo_F) & (z < hi_F)):
+        if ((z > lo_F) & (z < hi_F)).all():
             x[F] = z
             return
         d = z - x_F
@@ -304,7 +304,7 @@ class _OsqpProgram:
             self._guess[self.size :] = G @ x0 - w
         result = self._solver.Solve(self._prog, self._guess, self._options)
         x = result.GetSolution(self._lambda)[:n]
-        ok = bool(result.is_success()) and bool(np.all(np.isfinite(x)))
+        ok = bool(result.is_success()) and bool(np.isfinite(x).all())
         return x, ok, int(result.get_solver_details().iter)
 
 
@@ -340,9 +340,9 @@ class WrenchDistributor:
         """
         t0 = time.perf_counter()
         w_des, c = np.asarray(w_des, dtype=float), np.asarray(c, dtype=float)
-        if w_des.shape != (6,) or not np.all(np.isfinite(w_des)):
+        if w_des.shape != (6,) or not np.isfinite(w_des).all():
             raise SensorError(f"w_des must be a finite wrench (6,), got {w_des!r}")
-        if c.shape != (3,) or not np.all(np.isfinite(c)):
+        if c.shape != (3,) or not np.isfinite(c).all():
             raise SensorError(f"c must be a finite point (3,), got {c!r}")
         if len(contacts) == 0:
             return DistributionResult(np.zeros(0), [], np.zeros(6), True, 0,
@@ -381,7 +381,7 @@ class WrenchDistributor:
         if G.shape[1] > self._osqp.size:  # a bigger contact set than configured: grow once
             self._osqp = _OsqpProgram(G.shape[1], self.config)
         x, ok, iterations = self._osqp.solve(G, w_des, lo, hi, x0)
-        return x, ok and bool(np.all(np.isfinite(x))), iterations
+        return x, ok and bool(np.isfinite(x).all()), iterations
 
 
 def wrench_in_contact_frame(w_W: np.ndarray, c: np.ndarray, X_WC: np.ndarray) -> np.ndarray:

@@ -29,6 +29,9 @@ from mcc_drake.control.kinematics import RobotKinematics
 from mcc_drake.control.so3 import exp_so3, matrix_to_rpy, skew
 from mcc_drake.errors import ConfigError
 
+_I3, _I6 = np.eye(3), np.eye(6)  # identities, read-only
+_I3.flags.writeable = _I6.flags.writeable = False
+
 GRAVITY = 9.81
 E_Z = np.array([0.0, 0.0, 1.0])
 
@@ -136,7 +139,7 @@ class ImuOrientationEkf:
         # Error dynamics: d_theta' = -[omega]x d_theta - d_b - n_g,  d_b' = n_b.
         F = np.eye(6)
         F[:3, :3] = dR.T
-        F[:3, 3:] = -dt * np.eye(3)
+        F[:3, 3:] = -dt * _I3
         Q = np.diag([c.gyro_noise_density**2 * dt] * 3 + [c.gyro_bias_random_walk**2 * dt] * 3)
         self.P = F @ self.P @ F.T + Q
 
@@ -155,19 +158,19 @@ class ImuOrientationEkf:
         H = np.zeros((3, 6))
         H[:, :3] = skew(z_pred)
         sigma = (self.config.accel_noise if accel_noise is None else accel_noise) / GRAVITY
-        S = H @ self.P @ H.T + sigma**2 * np.eye(3)
+        S = H @ self.P @ H.T + sigma**2 * _I3
         K = np.linalg.solve(S, H @ self.P).T
         dx = K @ (z_meas - z_pred)
         self.R_WI = self.R_WI @ pin.exp3(dx[:3])
         self.gyro_bias = self.gyro_bias + dx[3:]
-        I_KH = np.eye(6) - K @ H
+        I_KH = _I6 - K @ H
         self.P = I_KH @ self.P @ I_KH.T + sigma**2 * K @ K.T  # Joseph form keeps P symmetric
         self._orthonormalize()
         return True
 
     def _orthonormalize(self) -> None:
         # One Newton step toward the nearest rotation: enough for the 1e-16 drift per tick.
-        self.R_WI = 0.5 * self.R_WI @ (3.0 * np.eye(3) - self.R_WI.T @ self.R_WI)
+        self.R_WI = 0.5 * self.R_WI @ (3.0 * _I3 - self.R_WI.T @ self.R_WI)
 
 
 # -- anchor point ---------------------------------------------------------------------------

@@ -156,7 +156,7 @@ def solve_box_qp(
     the wrong sign, re-solve the free block. Returns (x, number of active bounds); x is always
     clipped into the box, so the bounds hold even if the iteration cap is hit."""
     x = np.linalg.solve(H, g)
-    if np.all(x >= lower) and np.all(x <= upper):
+    if (x >= lower).all() and (x <= upper).all():
         return x, 0
     # Warm start of the active set: the bounds the unconstrained minimum violates.
     at_lower = x < lower

@@ -286,7 +286,7 @@ def _vec(values: list[float], n: int, key: str) -> np.ndarray:
     if len(values) != n:
         raise _FieldError(key, f"expected {n} numbers, got {len(values)}")
     v = np.array(values, dtype=float)
-    if not np.all(np.isfinite(v)):
+    if not np.isfinite(v).all():
         raise _FieldError(key, "values must be finite")
     return v
 

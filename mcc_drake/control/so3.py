@@ -7,6 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 
+_I3 = np.eye(3)  # the identity, read-only
+_I3.flags.writeable = False
+
 
 def skew(w: np.ndarray) -> np.ndarray:
     """Cross-product matrix [w]x such that skew(w) @ u == np.cross(w, u)."""
@@ -39,8 +42,8 @@ def exp_so3(w: np.ndarray) -> np.ndarray:
     theta = float(np.linalg.norm(w))
     K = skew(w)
     if theta < 1e-9:
-        return np.eye(3) + K + 0.5 * K @ K
-    return np.eye(3) + np.sin(theta) / theta * K + (1.0 - np.cos(theta)) / theta**2 * K @ K
+        return _I3 + K + 0.5 * K @ K
+    return _I3 + np.sin(theta) / theta * K + (1.0 - np.cos(theta)) / theta**2 * K @ K
 
 
 def log_so3(R: np.ndarray) -> np.ndarray:
@@ -54,7 +57,7 @@ def log_so3(R: np.ndarray) -> np.ndarray:
     if sin_theta > 1e-4 or cos_theta > 0.0:
         return theta / (2.0 * sin_theta) * v
     # Near pi the antisymmetric part vanishes: M = (R + R^T)/2 - cos I = (1 - cos) a a^T.
-    M = 0.5 * (R + R.T) - cos_theta * np.eye(3)
+    M = 0.5 * (R + R.T) - cos_theta * _I3
     i = int(np.argmax(np.diag(M)))
     axis = M[i] / np.linalg.norm(M[i])
     if v @ axis < 0:
@@ -77,7 +80,7 @@ def rpy_to_matrix(rpy: np.ndarray) -> np.ndarray:
 
 def matrix_to_rpy(R: np.ndarray) -> np.ndarray:
     """Inverse of rpy_to_matrix, pitch in [-pi/2, pi/2]."""
-    pitch = np.arcsin(np.clip(-R[2, 0], -1.0, 1.0))
+    pitch = np.arcsin(min(max(-R[2, 0], -1.0), 1.0))
     roll = np.arctan2(R[2, 1], R[2, 2])
     yaw = np.arctan2(R[1, 0], R[0, 0])
     return np.array([roll, pitch, yaw])

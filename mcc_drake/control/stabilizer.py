@@ -29,7 +29,7 @@ CENTROIDAL_STATE_SIZE = 12
 
 def _check_gain(name: str, value: list[float]) -> None:
     gain = np.asarray(value, dtype=float)
-    if gain.shape != (3,) or not np.all(np.isfinite(gain)) or np.any(gain < 0.0):
+    if gain.shape != (3,) or not np.isfinite(gain).all() or (gain < 0.0).any():
         raise ConfigError(f"StabilizerConfig.{name} must be 3 finite values >= 0, got {value!r}")
 
 
@@ -64,7 +64,7 @@ class StabilizerConfig:
 
 def _check_state(name: str, x: np.ndarray) -> np.ndarray:
     x = np.asarray(x, dtype=float)
-    if x.shape != (CENTROIDAL_STATE_SIZE,) or not np.all(np.isfinite(x)):
+    if x.shape != (CENTROIDAL_STATE_SIZE,) or not np.isfinite(x).all():
         raise SensorError(f"{name} must be a finite centroidal state (12,), got {x!r}")
     return x
 
@@ -78,8 +78,8 @@ def stabilizing_wrench_delta(
     """
     x_des = _check_state("x_des", x_des)
     x_act = _check_state("x_act", x_act)
-    c_d, rpy_d, v_d, omega_d = np.split(x_des, 4)
-    c_a, rpy_a, v_a, omega_a = np.split(x_act, 4)
+    c_d, rpy_d, v_d, omega_d = x_des[0:3], x_des[3:6], x_des[6:9], x_des[9:12]
+    c_a, rpy_a, v_a, omega_a = x_act[0:3], x_act[3:6], x_act[6:9], x_act[9:12]
     R_d = rpy_to_matrix(rpy_d)
     R_a = rpy_to_matrix(rpy_a)
     moment = np.asarray(config.orientation_gain) * log_so3(R_d @ R_a.T) + np.asarray(
@@ -99,7 +99,7 @@ def stabilizing_wrench(
     w_mpc (6,): the MPC's resultant wrench w(lambda^mpc, c^d), [moment about c^d; force].
     """
     w_mpc = np.asarray(w_mpc, dtype=float)
-    if w_mpc.shape != (6,) or not np.all(np.isfinite(w_mpc)):
+    if w_mpc.shape != (6,) or not np.isfinite(w_mpc).all():
         raise SensorError(f"w_mpc must be a finite wrench (6,), got {w_mpc!r}")
     return w_mpc + stabilizing_wrench_delta(config, x_des, x_act)
 

@@ -192,7 +192,7 @@ def _vector(name: str, value, size: int, *, finite: bool = True) -> np.ndarray:
     a = np.asarray(value, dtype=float).ravel()
     if a.shape != (size,):
         raise ProtocolError(f"{name}: expected {size} values, got {a.size}")
-    if finite and not np.all(np.isfinite(a)):
+    if finite and not np.isfinite(a).all():
         bad = np.flatnonzero(~np.isfinite(a))
         raise ProtocolError(f"{name}: non-finite value at index {bad[:5].tolist()}")
     return a
@@ -251,7 +251,7 @@ def encode_state(layout: ProtocolLayout, state: RobotState) -> bytes:
     for name in ("joint_positions", "joint_velocities", "imu", "foot_wrenches"):
         floats[S[name]] = _vector(name, getattr(state, name), S[name].stop - S[name].start)
     pose = _vector("debug_base_pose", state.debug_base_pose, 7, finite=False)
-    has_pose = bool(np.all(np.isfinite(pose)))
+    has_pose = bool(np.isfinite(pose).all())
     floats[S["debug_base_pose"]] = pose if has_pose else np.nan
     if set(state.tactile) != set(layout.sheet_cells):
         raise ProtocolError(f"tactile: sheets {sorted(state.tactile)} do not match the layout's "
@@ -286,11 +286,11 @@ def decode_state(layout: ProtocolLayout, data: bytes) -> RobotState:
     arrays = {}
     for name in ("joint_positions", "joint_velocities", "imu", "foot_wrenches"):
         arrays[name] = floats[S[name]]
-        if not np.all(np.isfinite(arrays[name])):
+        if not np.isfinite(arrays[name]).all():
             bad = np.flatnonzero(~np.isfinite(arrays[name]))
             raise PacketError("non_finite", f"state packet seq {seq}: non-finite {name} at "
                               f"index {bad[:5].tolist()}")
-    if not np.all(np.isfinite(cells)):
+    if not np.isfinite(cells).all():
         bad = np.flatnonzero(~np.isfinite(cells))
         sheet = next(n for n, r in layout.tactile_slices.items() if r.start <= bad[0] < r.stop)
         raise PacketError("non_finite", f"state packet seq {seq}: non-finite tactile cell in "
@@ -314,7 +314,7 @@ def encode_command(layout: ProtocolLayout, command: JointCommand) -> bytes:
     has_gains = command.kp is not None
     if has_gains:
         kp, kd = _vector("kp", command.kp, nj), _vector("kd", command.kd, nj)
-        if np.any(kp < 0) or np.any(kd < 0):
+        if (kp < 0).any() or (kd < 0).any():
             raise ProtocolError("gains: kp and kd must be >= 0")
     else:
         kp = kd = np.zeros(nj)
@@ -338,12 +338,12 @@ def decode_command(layout: ProtocolLayout, data: bytes) -> JointCommand:
     nj = layout.num_joints
     values = np.frombuffer(data, "<f8", 3 * nj, offset).astype(float)
     q, kp, kd = values[:nj], values[nj: 2 * nj], values[2 * nj:]
-    if not np.all(np.isfinite(q)):
+    if not np.isfinite(q).all():
         bad = np.flatnonzero(~np.isfinite(q))
         raise PacketError("non_finite", f"command packet seq {seq}: non-finite q_target at "
                           f"joint {layout.joint_names[bad[0]]}")
     has_gains = bool(flags & COMMAND_HAS_GAINS)
-    if has_gains and not (np.all(np.isfinite(values[nj:])) and np.all(values[nj:] >= 0)):
+    if has_gains and not (np.isfinite(values[nj:]).all() and (values[nj:] >= 0).all()):
         raise PacketError("gains", f"command packet seq {seq}: gains must be finite and >= 0")
     return JointCommand(seq=seq, state_seq=state_seq, t_controller=t_controller,
                         mode=_mode(mode, "command"), q_target=q,

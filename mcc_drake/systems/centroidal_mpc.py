@@ -166,7 +166,7 @@ class CentroidalMpcSystem(LeafSystem):
         xs, us, info = mpc.plan(
             x0, layout, x_ref, prev, reg, t - meta[_T] if warm else 0.0, iterations
         )
-        if not (np.all(np.isfinite(info)) and np.all(np.isfinite(xs)) and np.all(np.isfinite(us))):
+        if not (np.isfinite(info).all() and np.isfinite(xs).all() and np.isfinite(us).all()):
             return False
         x_next = mpc.next_state(x0, layout, us[0], self._period)
         wrench = mpc.first_knot_wrench(layout, us[0], x_next[:3])
@@ -200,7 +200,7 @@ class CentroidalMpcSystem(LeafSystem):
             x0, x_ref = self._mpc.validate(self._initial_state(context), x_ref)
             s = self._preview.initial_state(x0)
         s_next, out = self._preview.step(s, x_ref, plan.horizon_contacts[0])
-        if not (np.all(np.isfinite(s_next)) and np.all(np.isfinite(out.w_projected))):
+        if not (np.isfinite(s_next).all() and np.isfinite(out.w_projected).all()):
             return False
         discrete_state.get_mutable_vector(self._s_preview).SetFromVector(s_next.reshape(-1))
         self._write_out(discrete_state, out.x_next, out.w_projected, out.lambda_, self._mpc.n_max)

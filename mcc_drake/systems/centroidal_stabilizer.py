@@ -69,7 +69,7 @@ class CentroidalStabilizerSystem(LeafSystem):
 
     def _update_filter(self, context, discrete_state) -> None:
         measured = self.estimated_state_input.Eval(context)[6:]
-        if not np.all(np.isfinite(measured)):
+        if not np.isfinite(measured).all():
             return  # keep the last good filter value; the output raises on the bad sample
         filtered = self._filtered_velocity(context, measured)
         discrete_state.get_mutable_vector(self._filter_state).SetFromVector(
@@ -79,7 +79,7 @@ class CentroidalStabilizerSystem(LeafSystem):
     def _calc_desired_wrench(self, context, output) -> None:
         x_des = self.desired_state_input.Eval(context)
         x_act = np.array(self.estimated_state_input.Eval(context), dtype=float)
-        if self._filter_state is not None and np.all(np.isfinite(x_act[6:])):
+        if self._filter_state is not None and np.isfinite(x_act[6:]).all():
             x_act[6:] = self._filtered_velocity(context, x_act[6:])
         w_mpc = self.mpc_wrench_input.Eval(context)
         output.SetFromVector(stabilizing_wrench(self._config, x_des, x_act, w_mpc))

@@ -27,7 +27,7 @@ def contact_weight(plan, limb: str) -> float:
     LimbTarget says in_contact, else 0 (duck-typed ContactPlan, docs/INTERFACES.md)."""
     for contact in plan.contacts:
         if contact.limb == limb:
-            return float(np.clip(contact.weight, 0.0, 1.0))
+            return min(max(float(contact.weight), 0.0), 1.0)
     target = plan.limb_targets.get(limb)
     return 1.0 if target is not None and target.in_contact else 0.0
 
@@ -50,18 +50,18 @@ def limb_update(
     dt = config.period if dt is None else dt
     dr, s, w_filt = x[:6], float(x[6]), x[7:]
     s = blend_weight_step(s, weight, dt, config.gain_ramp_time)
-    if w_meas is not None and np.all(np.isfinite(w_meas)):
-        if not np.all(np.isfinite(w_filt)):  # first sample seeds the filter (no transient)
+    if w_meas is not None and np.isfinite(w_meas).all():
+        if not np.isfinite(w_filt).all():  # first sample seeds the filter (no transient)
             w_filt = np.asarray(w_meas, dtype=float)
         w_filt = lowpass_step(w_filt, w_meas, dt, config.wrench_filter_time_constant)
         have_meas = True
     else:
         have_meas = False
     err = np.zeros(6)
-    if have_meas and w_des is not None and np.all(np.isfinite(w_des)):
+    if have_meas and w_des is not None and np.isfinite(w_des).all():
         err = w_filt - w_des
     dr_new = damping_step(dr, err, np.zeros(6), blend_gains(gains, s), dt)
-    if not np.all(np.isfinite(dr_new)):
+    if not np.isfinite(dr_new).all():
         dr_new = dr
     return np.concatenate([dr_new, [s], w_filt])
 
