@@ -283,7 +283,7 @@ def compliance_pose(X_WD: np.ndarray, dr: np.ndarray) -> np.ndarray:
 def compliance_offset(X_WD: np.ndarray, X_WC: np.ndarray) -> np.ndarray:
     """Inverse of `compliance_pose`: dr (6,) = [log(R_WD^T R_WC); R_WD^T (p_WC - p_WD)]."""
     R_WD = X_WD[:3, :3]
-    return np.r_[log_so3(R_WD.T @ X_WC[:3, :3]), R_WD.T @ (X_WC[:3, 3] - X_WD[:3, 3])]
+    return np.concatenate([log_so3(R_WD.T @ X_WC[:3, :3]), R_WD.T @ (X_WC[:3, 3] - X_WD[:3, 3])])
 
 
 def steady_state_offset(w_err: np.ndarray, gains: GainArrays) -> np.ndarray:

@@ -155,7 +155,7 @@ class DampingController(LeafSystem):
         xs = self._limb_states(context).copy()
         xs[:, 6] = [contact_weight(plan, limb) for limb in self._limbs]
         t_last = context.get_discrete_state(self._state).value()[-1]
-        discrete_state.get_mutable_vector(self._state).SetFromVector(np.r_[xs.ravel(), t_last])
+        discrete_state.get_mutable_vector(self._state).SetFromVector(np.append(xs.ravel(), t_last))
 
     def _step(self, context, t_last: float) -> tuple[float, float]:
         """(dt [s] of this update, robot time of the measurement used)."""
@@ -184,7 +184,7 @@ class DampingController(LeafSystem):
                 self._config,
                 dt,
             )
-        discrete_state.get_mutable_vector(self._state).SetFromVector(np.r_[new.ravel(), t_used])
+        discrete_state.get_mutable_vector(self._state).SetFromVector(np.append(new.ravel(), t_used))
 
     def _calc_poses(self, context, output) -> None:
         plan = self.contact_plan_input.Eval(context)
