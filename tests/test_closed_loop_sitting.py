@@ -30,7 +30,8 @@ def _assert_seated(result):
     end = log["t"] >= log["t"][-1] - 1.0
     # The thighs carry the body: the sheets measure > 250 N together (the sheets' cells cover
     # about 3/4 of the loaded pad, so they read less than the true thigh load).
-    thighs = -(log["wrench_measured_left_thigh"][end, 5] + log["wrench_measured_right_thigh"][end, 5])
+    thighs = -(log["wrench_measured_left_thigh"][end, 5]
+               + log["wrench_measured_right_thigh"][end, 5])
     assert thighs.min() > 250.0
     assert thighs.max() < WEIGHT
     pitch = log["base_rpy"][:, 1]
@@ -53,7 +54,8 @@ def test_sitting_with_region_update_stays_seated_and_shrinks_the_region():
 def test_sitting_with_full_sheet_region_stays_seated_in_this_simulation():
     log = _assert_seated(_run("sitting-full-region"))
     end = log["t"] >= log["t"][-1] - 1.0
-    np.testing.assert_allclose(log["region_right_thigh"][end], log["region_planned_right_thigh"][end])
+    np.testing.assert_allclose(log["region_right_thigh"][end],
+                               log["region_planned_right_thigh"][end])
 
 
 def test_sitting_without_tactile_feedback_stays_seated_in_this_simulation():

@@ -117,7 +117,6 @@ class DampingController(LeafSystem):
             self.DeclareVectorInputPort("measurement_time", 1) if measurement_time_input
             else None)
         x0 = np.tile(np.r_[np.zeros(7), np.full(6, np.nan)], len(self._limbs))
-        self._n_limb_state = x0.size
         self._state = self.DeclareDiscreteState(np.r_[x0, np.nan])
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(self._config.period, 0.0, self._update)
@@ -143,7 +142,7 @@ class DampingController(LeafSystem):
 
     def _limb_states(self, context) -> np.ndarray:
         x = context.get_discrete_state(self._state).value()
-        return x[: self._n_limb_state].reshape(len(self._limbs), _LIMB_STATE)
+        return x[:-1].reshape(len(self._limbs), _LIMB_STATE)  # the last entry: robot time
 
     def _measured(self, context, limb: str) -> np.ndarray | None:
         port = self.measured_wrench_inputs[limb]
@@ -170,8 +169,9 @@ class DampingController(LeafSystem):
         w_des: Mapping = {}
         if self.desired_wrenches_input.HasValue(context):
             w_des = self.desired_wrenches_input.Eval(context) or {}
-        xs = self._limb_states(context)
-        dt, t_used = self._step(context, context.get_discrete_state(self._state).value()[-1])
+        x = context.get_discrete_state(self._state).value()
+        xs = x[:-1].reshape(len(self._limbs), _LIMB_STATE)
+        dt, t_used = self._step(context, x[-1])
         new = np.empty_like(xs)
         for i, limb in enumerate(self._limbs):
             des = w_des.get(limb)

@@ -17,6 +17,7 @@ from mcc_drake.control.estimation import (
 from mcc_drake.control.kinematics import RobotKinematics
 from mcc_drake.control.so3 import exp_so3
 from mcc_drake.errors import ConfigError
+from mcc_drake.systems.robot_clock import robot_time_step
 
 STATUS_SIZE = 3  # [held (0/1), invalid sample count, EKF initialized (0/1)]
 
@@ -235,18 +236,14 @@ class StateEstimator(LeafSystem):
 
     def _step(self, context, x_state) -> float | None:
         """EKF prediction step [s] for this tick: one period, or with robot timestamps the
-        robot time since the last sample used (clamped to _MAX_DT; that sample's time is
-        recorded in x_state); None when the sample was used already."""
+        robot time since the last sample used (robot_clock.robot_time_step, at most _MAX_DT;
+        that sample's time is recorded in x_state); None when the sample was used already."""
         if self.measurement_time_input is None:
             return self._config.period
-        t_sample = float(self.measurement_time_input.Eval(context)[0])
-        if not np.isfinite(t_sample):
-            return self._config.period
-        t_last = x_state[self._i_time]
-        if np.isfinite(t_last) and not t_sample > t_last:
-            return None
-        x_state[self._i_time] = t_sample
-        return min(t_sample - t_last, _MAX_DT) if np.isfinite(t_last) else self._config.period
+        dt, x_state[self._i_time] = robot_time_step(
+            float(self.measurement_time_input.Eval(context)[0]), x_state[self._i_time],
+            self._config.period, _MAX_DT)
+        return dt if dt > 0.0 else None
 
     # -- outputs ---------------------------------------------------------------------------
     def _calc_centroidal_state(self, context, output: BasicVector) -> None:
