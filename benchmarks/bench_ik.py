@@ -79,7 +79,7 @@ def _scene(kin: RobotKinematics):
 def _bench_pure_ik() -> dict:
     kin = RobotKinematics.jvrc1()
     q, poses, _, x_d = _scene(kin)
-    ik = WholeBodyIk(kin, kin.joints(q))
+    ik = WholeBodyIk(kin, kin.joints(q), period=0.005)
     limbs = {limb: LimbTask(poses[limb]) for limb in CONTACT_LIMBS}
     limbs["left_hand"] = LimbTask(poses["left_hand"], np.zeros(6), in_contact=False)
     targets = IkTargets(com_W=x_d[:3], R_WB=np.eye(3), com_velocity_W=x_d[6:9], limbs=limbs)
@@ -103,7 +103,7 @@ def _bench_system(system, context) -> dict:
 
 
 def _bench_ik_system() -> dict:
-    system = WholeBodyIK()
+    system = WholeBodyIK(period=0.005)
     q, poses, plan, x_d = _scene(system.kinematics())
     context = system.CreateDefaultContext()
     system.desired_centroidal_state_input.FixValue(context, x_d)
@@ -115,7 +115,7 @@ def _bench_ik_system() -> dict:
 
 
 def _bench_estimator() -> dict:
-    system = StateEstimator()
+    system = StateEstimator(period=0.005)
     q, _, plan, _ = _scene(system.kinematics())
     rng = np.random.default_rng(1)
     context = system.CreateDefaultContext()

@@ -71,7 +71,7 @@ def _damping_pure():
 
     def tick():
         for limb in DAMPING_LIMBS:
-            x_new = limb_update(x, contact_weight(plan, limb), w_meas, w_des, gains[limb], config)
+            x_new = limb_update(x, contact_weight(plan, limb), w_meas, w_des, gains[limb], config, 0.005)
             compliance_pose(plan.limb_targets[limb].X_WL, x_new[:6])
 
     return tick
@@ -92,7 +92,7 @@ def _tactile_system():
     builder = DiagramBuilder()
     pairs = []
     for limb, sheet in TACTILE_SHEETS.items():
-        array = builder.AddSystem(TactileArray(sheet))
+        array = builder.AddSystem(TactileArray(sheet, period=0.005))
         estimator = builder.AddSystem(ContactEstimator(sheet, LIMB_FRAMES[limb][1]))
         builder.Connect(array.cell_forces_output, estimator.cell_forces_input)
         builder.ExportInput(array.raw_input, f"raw_{limb}")
@@ -119,7 +119,7 @@ def _tactile_system():
 
 
 def _damping_system():
-    system = DampingController(DAMPING_LIMBS)
+    system = DampingController(DAMPING_LIMBS, period=0.005)
     simulator = Simulator(system)
     ctx = simulator.get_mutable_context()
     system.contact_plan_input.FixValue(ctx, AbstractValue.Make(_plan(DAMPING_LIMBS)))

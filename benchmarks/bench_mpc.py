@@ -63,7 +63,7 @@ def _cold_solve(mpc: CentroidalMpc):
 
 
 def _preview_tick():
-    planner = PreviewPlanner(PreviewControlConfig(), mass=62.4)
+    planner = PreviewPlanner(PreviewControlConfig(), dt=0.005, mass=62.4)
     contacts = standing_with_elbow()
     x_ref = _reference(planner.num_knots - 1)
     state = {"s": planner.initial_state(x_ref[0])}

@@ -75,10 +75,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.no_tactile_feedback:
         overrides.append("controller.tactile_feedback=false")
     if args.no_region_update:
-        overrides.append("controller.region_update=off")
+        overrides.append("controller.region.mode=off")
     for push in args.push or []:
         overrides += _parse_push(push)
     scenario = load_scenario(args.scenario, overrides)
+    if args.print_config:
+        from mcc_drake.scenario import scenario_to_yaml
+
+        print(scenario_to_yaml(scenario), end="")
+        return 0
     out_dir = prepare_out_dir(args.out or f"runs/{scenario.name}")
     if args.hardware:
         from mcc_drake.hardware.transport import parse_udp_address
@@ -256,6 +261,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", default=None, help="output folder (default runs/SCENARIO)")
     run.add_argument("--no-html", action="store_true", help="skip the Meshcat recording")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--print-config", action="store_true",
+                     help="print the resolved scenario (every key, YAML) and exit")
     run.set_defaults(func=_cmd_run)
 
     emu = sub.add_parser("robot-emulator",

@@ -12,20 +12,24 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
-from pydrake.common.yaml import yaml_load_typed
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from mcc_drake import yaml_io
 from mcc_drake.analysis.metrics import FallCriteria
 from mcc_drake.control.centroidal_mpc import CentroidalMpcConfig
+from mcc_drake.control.damping import DampingConfig
 from mcc_drake.control.distribution import WrenchDistributorConfig
 from mcc_drake.control.ik import WholeBodyIkConfig
 from mcc_drake.control.stabilizer import StabilizerConfig
+from mcc_drake.control.tactile import RegionUpdateConfig
 from mcc_drake.errors import ConfigError
+from mcc_drake.systems.contact_estimator import ContactEstimatorConfig
+from mcc_drake.systems.state_estimator import StateEstimatorConfig
+from mcc_drake.systems.tactile_array import TactileArrayConfig
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 MOTION_DIR = Path(__file__).resolve().parent / "models" / "motions"
 
-REGION_UPDATE_MODES = ("off", "start", "continuous")
 BACKENDS = ("mujoco", "drake")
 
 
@@ -119,25 +123,48 @@ class SimOptions:
 
 
 @dataclass
-class ControllerOptions:
-    """Controller-side options: the paper's two ablation switches, then one config per stage
-    (each validated by its own dataclass; see the stage's module for fields and units)."""
+class TactileOptions:
+    """The tactile sheets' stages: TactileArray (calibration, fault masking) and
+    ContactEstimator (contact threshold, region), the same settings for every sheet."""
 
-    # Use the tactile sheets' measured wrenches in damping control ("tactile feedback").
+    # Raw intensity -> force, fault detection, neighbour radius, systems/tactile_array.py.
+    array: TactileArrayConfig = field(default_factory=TactileArrayConfig)
+    # Contact threshold per cell [N] (3 N in the paper) and region margin,
+    # systems/contact_estimator.py.
+    contact: ContactEstimatorConfig = field(default_factory=ContactEstimatorConfig)
+
+
+@dataclass
+class ControllerOptions:
+    """Controller-side options: the paper's ablation switch, the control period, then one
+    config per stage in the order of the pipeline (each validated by its own dataclass; see
+    the stage's module for fields and units). Every leaf is settable with
+    `--set controller.<stage>.<key>=VALUE`; `mcc-drake run --print-config` shows them all."""
+
+    # Use the tactile sheets' measured wrenches in damping control ("tactile feedback"); false
+    # zeroes K_f on the tactile limbs (the paper's ablation; damping.gains stay as written).
     tactile_feedback: bool = True
-    # When the contact region estimated from the sheets replaces the planned polygon:
-    # "off", "start" (once per contact phase, from region_update_time on) or "continuous".
-    region_update: str = "start"
-    # Controller time from which the region estimate is taken [s].
-    region_update_time: float = 2.0
-    # Controller period [s] (every stage runs at it).
+    # Control period [s]: every stage of the controller (and the robot's sensor sample and
+    # command) runs at it. The only place it is set.
     control_period: float = 0.005
-    # Centroidal MPC / preview control (eq. 2-4), control/centroidal_mpc.py.
+    # Tactile sheets: calibration, faults, contact threshold (eq. 11).
+    tactile: TactileOptions = field(default_factory=TactileOptions)
+    # When the tactile contact region replaces the planned polygon (mode off | once |
+    # continuous) and from when: region.start_time is on the scenario clock (simulation time,
+    # the clock of controller_start and duration), control/tactile.py RegionUpdateConfig.
+    region: RegionUpdateConfig = field(default_factory=RegionUpdateConfig)
+    # State estimator: IMU EKF noise, loop-delay prediction, systems/state_estimator.py.
+    estimator: StateEstimatorConfig = field(default_factory=StateEstimatorConfig)
+    # Centroidal MPC / preview control (eq. 2-4) and its horizon (also that of the contact
+    # sequence), control/centroidal_mpc.py.
     mpc: CentroidalMpcConfig = field(default_factory=CentroidalMpcConfig)
     # Centroidal stabilizer gains (eq. 5-6), control/stabilizer.py.
     stabilizer: StabilizerConfig = field(default_factory=StabilizerConfig)
     # Wrench distribution QP (eq. 7), control/distribution.py.
     distribution: WrenchDistributorConfig = field(default_factory=WrenchDistributorConfig)
+    # Damping control (eq. 9-10): per limb kind gains (Table II, tactile limbs), gain ramp,
+    # wrench filter, control/damping.py.
+    damping: DampingConfig = field(default_factory=DampingConfig)
     # Whole-body IK weights and gains, control/ik.py.
     ik: WholeBodyIkConfig = field(default_factory=WholeBodyIkConfig)
 
@@ -201,13 +228,13 @@ def validate(s: Scenario) -> Scenario:
     need(s.sim.tactile_noise >= 0, "sim.tactile_noise", ">= 0", s.sim.tactile_noise)
     need(len(s.sim.gyro_bias) == 3, "sim.gyro_bias", "3 values", s.sim.gyro_bias)
     c = s.controller
-    need(c.region_update in REGION_UPDATE_MODES, "controller.region_update",
-         f"one of {REGION_UPDATE_MODES}", c.region_update)
     need(0 < c.control_period <= 0.05, "controller.control_period", "in (0, 0.05] s",
          c.control_period)
     ratio = c.control_period / s.sim.timestep
     need(abs(ratio - round(ratio)) < 1e-9, "controller.control_period",
          "a multiple of sim.timestep", c.control_period)
+    need(c.damping.gain_ramp_time >= c.control_period, "controller.damping.gain_ramp_time",
+         ">= controller.control_period", c.damping.gain_ramp_time)
     for i, p in enumerate(s.pushes):
         need(p.duration > 0, f"pushes[{i}].duration", "> 0 s", p.duration)
         need(len(p.force) == 3, f"pushes[{i}].force", "3 values [N]", p.force)
@@ -340,6 +367,12 @@ def scenario_from_dict(data: dict, *, source: str = "<dict>") -> Scenario:
         raise ConfigError(f"{source}: {e}") from None
     _revalidate(scenario, "", source)
     return validate(scenario)
+
+
+def scenario_to_yaml(scenario: Scenario) -> str:
+    """The resolved scenario, every key with its value (defaults included), as YAML that
+    `scenario_from_dict` reads back to the same Scenario (`mcc-drake run --print-config`)."""
+    return yaml_dump_typed(scenario)
 
 
 def _revalidate(obj: object, key: str, source: str) -> None:

@@ -37,7 +37,8 @@ def _run(system, plan, region, t_end):
 
 
 def test_small_real_region_replaces_planned_polygon_in_plan_and_horizon():
-    system = ContactRegionUpdate(["left_knee"], RegionUpdateConfig(mode="once", start_time=0.0))
+    system = ContactRegionUpdate(["left_knee"], RegionUpdateConfig(mode="once", start_time=0.0),
+                                 period=0.005)
     ctx = _run(system, _plan(0.0, 1.0), _region(0.01), 0.02)
     plan = system.contact_plan_output.Eval(ctx)
     V = plan.contacts[0].constraint.vertices_W
@@ -51,12 +52,27 @@ def test_small_real_region_replaces_planned_polygon_in_plan_and_horizon():
 
 
 def test_no_replacement_when_off_or_not_in_contact():
-    off = ContactRegionUpdate(["left_knee"], RegionUpdateConfig(mode="off"))
+    off = ContactRegionUpdate(["left_knee"], RegionUpdateConfig(mode="off"), period=0.005)
     ctx = _run(off, _plan(0.0, 1.0), _region(0.01), 0.02)
     V = off.contact_plan_output.Eval(ctx).contacts[0].constraint.vertices_W
     assert abs(np.ptp(V[:, 0]) - 0.06) < 1e-12
     ramping = ContactRegionUpdate(["left_knee"], RegionUpdateConfig(mode="once",
-                                                                    start_time=0.0))
+                                                                    start_time=0.0),
+                                   period=0.005)
     ctx = _run(ramping, _plan(0.0, 0.5), _region(0.01), 0.02)
     V = ramping.contact_plan_output.Eval(ctx).contacts[0].constraint.vertices_W
     assert abs(np.ptp(V[:, 0]) - 0.06) < 1e-12
+
+
+def test_start_time_is_on_the_scenario_clock_not_the_motion_clock():
+    """The decision waits for the system's Context time (the scenario / simulation clock)
+    to reach start_time, whatever the plan's motion time (which starts at controller_start)."""
+    config = RegionUpdateConfig(mode="once", start_time=0.05)
+    for motion_t in (0.0, 10.0):  # motion clock behind or ahead of the scenario clock
+        system = ContactRegionUpdate(["left_knee"], config, period=0.005)
+        before = _run(system, _plan(motion_t, 1.0), _region(0.01), 0.045)
+        V = system.contact_plan_output.Eval(before).contacts[0].constraint.vertices_W
+        assert abs(np.ptp(V[:, 0]) - 0.06) < 1e-12, motion_t  # still the planned polygon
+        after = _run(system, _plan(motion_t, 1.0), _region(0.01), 0.06)
+        V = system.contact_plan_output.Eval(after).contacts[0].constraint.vertices_W
+        assert abs(np.ptp(V[:, 0]) - 0.02) < 1e-12, motion_t  # the tactile rectangle

@@ -112,10 +112,11 @@ def test_flat_sheet_axes_ignore_wrench_error():
 
 
 def test_tactile_ablation_zeroes_wrench_gain_of_tactile_limbs_only():
-    cfg = D.DampingConfig(tactile_feedback=False)
-    assert np.all(D.blend_gains(cfg.limb_gains("left_knee"), 1.0)[2] == 0.0)
+    cfg = D.DampingConfig()
+    assert np.all(D.blend_gains(cfg.limb_gains("left_knee", False), 1.0)[2] == 0.0)
+    assert np.any(D.blend_gains(cfg.limb_gains("left_knee", True), 1.0)[2] != 0.0)
     np.testing.assert_array_equal(
-        D.blend_gains(cfg.limb_gains("left_foot"), 1.0)[2], [1, 1, 0, 1, 1, 1]
+        D.blend_gains(cfg.limb_gains("left_foot", False), 1.0)[2], [1, 1, 0, 1, 1, 1]
     )
 
 
@@ -160,10 +161,14 @@ def test_config_validation_and_yaml_round_trip():
     with pytest.raises(ConfigError, match="ks_angular"):
         D.DampingGains(ks_angular=[1.0, -1.0, 1.0])
     with pytest.raises(ConfigError, match="gain_ramp_time"):
-        D.DampingConfig(gain_ramp_time=0.001)
+        D.DampingConfig(gain_ramp_time=0.001).check_period(0.005)
     with pytest.raises(ConfigError, match="limb"):
-        D.DampingConfig(gains={"tail": D.LimbDampingGains()})
-    cfg = D.DampingConfig(gains={"left_knee": D.default_limb_gains("left_knee")})
+        D.DampingConfig().limb_gains("tail")
+    cfg = D.DampingConfig()
+    assert cfg.gains.knee.contact.kd_linear == [300, 300, 2e3]  # METHOD.md §6 preset
+    assert cfg.limb_gains("left_knee") is cfg.gains.knee
+    cfg.gains.knee.contact.kd_linear = [400.0, 400.0, 3e3]
     text = yaml_dump_typed(cfg)
     back = yaml_load_typed(schema=D.DampingConfig, data=text)
-    assert back.gains["left_knee"].contact.kd_linear == [300, 300, 2e3]
+    assert back.gains.knee.contact.kd_linear == [400, 400, 3e3]
+    assert back.gains.thigh.contact.kd_linear == [300, 300, 1e5]

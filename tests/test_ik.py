@@ -89,7 +89,7 @@ def test_limb_jacobian_matches_finite_difference(kin, q0):
 
 
 def test_com_task_alone_converges(kin, q0):
-    ik = WholeBodyIk(kin, kin.joints(q0))
+    ik = WholeBodyIk(kin, kin.joints(q0), period=0.005)
     kin.update(q0)
     target = kin.com() + np.array([0.03, -0.02, -0.04])
     _, result = run(ik, q0, IkTargets(com_W=target, R_WB=None), 150)
@@ -97,14 +97,14 @@ def test_com_task_alone_converges(kin, q0):
 
 
 def test_base_orientation_task_alone_converges(kin, q0):
-    ik = WholeBodyIk(kin, kin.joints(q0))
+    ik = WholeBodyIk(kin, kin.joints(q0), period=0.005)
     R_target = rpy_to_matrix(np.array([0.1, -0.15, 0.3]))
     _, result = run(ik, q0, IkTargets(com_W=None, R_WB=R_target), 150)
     assert np.linalg.norm(result.base_rotation_error) < 1e-4
 
 
 def test_foot_pose_task_converges_with_com_and_other_foot(kin, q0):
-    ik = WholeBodyIk(kin, kin.joints(q0))
+    ik = WholeBodyIk(kin, kin.joints(q0), period=0.005)
     tasks = feet_tasks(kin, q0)
     com = kin.com() + np.array([0.0, 0.06, 0.0])  # over the left foot
     X = tasks["right_foot"].X_WC.copy()
@@ -118,8 +118,8 @@ def test_foot_pose_task_converges_with_com_and_other_foot(kin, q0):
 
 
 def test_velocity_feedforward_tracks_a_moving_target_without_lag(kin, q0):
-    ik = WholeBodyIk(kin, kin.joints(q0))
-    dt = ik.config.period
+    ik = WholeBodyIk(kin, kin.joints(q0), period=0.005)
+    dt = ik.period
     kin.update(q0)
     c0 = kin.com()
     speed = np.array([0.1, 0.0, 0.0])
@@ -140,7 +140,7 @@ def test_conflicting_tasks_respect_weights(kin, q0):
         config = WholeBodyIkConfig(
             com_weight=w_com, contact_position_weight=w_feet, contact_rotation_weight=w_feet
         )
-        ik = WholeBodyIk(kin, kin.joints(q0), config)
+        ik = WholeBodyIk(kin, kin.joints(q0), config, period=0.005)
         _, result = run(ik, q0, IkTargets(com_W=far, R_WB=None, limbs=tasks), 150)
         feet = max(np.linalg.norm(e[3:]) for e in result.limb_errors.values())
         errors[name] = (np.linalg.norm(result.com_error), feet)
@@ -150,9 +150,9 @@ def test_conflicting_tasks_respect_weights(kin, q0):
 
 def test_limits_never_violated_with_far_targets(kin, q0):
     rng = np.random.default_rng(2)
-    ik = WholeBodyIk(kin, kin.joints(q0))
+    ik = WholeBodyIk(kin, kin.joints(q0), period=0.005)
     vmax = kin.joint_velocity_limit
-    dt = ik.config.period
+    dt = ik.period
     for trial in range(3):
         kin.update(q0)
         tasks = {}
@@ -175,7 +175,7 @@ def test_limits_never_violated_with_far_targets(kin, q0):
 
 
 def test_joints_start_outside_limits_are_brought_back(kin, q0):
-    ik = WholeBodyIk(kin, kin.joints(q0))
+    ik = WholeBodyIk(kin, kin.joints(q0), period=0.005)
     q = q0.copy()
     i = kin.joint_q_index[3]  # R_KNEE
     q[i] = kin.joint_upper[3] + 0.2
@@ -184,7 +184,7 @@ def test_joints_start_outside_limits_are_brought_back(kin, q0):
 
 
 def test_posture_task_returns_to_the_initial_posture(kin, q0):
-    ik = WholeBodyIk(kin, kin.joints(q0))
+    ik = WholeBodyIk(kin, kin.joints(q0), period=0.005)
     q = q0.copy()
     q[kin.joint_q_index[20]] += 0.3  # right shoulder yaw
     # 7.5 s: the posture task is a soft regularizer (1/s).
@@ -206,4 +206,4 @@ def test_config_validation_names_the_field():
     with pytest.raises(ConfigError, match="com_gain"):
         WholeBodyIkConfig(com_gain=1.5)
     with pytest.raises(ConfigError, match="period"):
-        WholeBodyIkConfig(period=-1.0)
+        WholeBodyIk(RobotKinematics.jvrc1(), np.zeros(44), period=-1.0)

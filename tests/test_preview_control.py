@@ -34,7 +34,7 @@ def test_gains_stabilize_and_have_unit_dc_gain():
 
 
 def test_step_reference_is_previewed_and_tracked():
-    planner = PreviewPlanner(PreviewControlConfig(), mass=62.4)
+    planner = PreviewPlanner(PreviewControlConfig(), dt=0.005, mass=62.4)
     x_ref = np.zeros((41, 12))
     x_ref[:, 2] = 0.8
     s = planner.initial_state(x_ref[0])
@@ -51,7 +51,7 @@ def test_step_reference_is_previewed_and_tracked():
 
 
 def test_planned_wrench_and_projection():
-    planner = PreviewPlanner(PreviewControlConfig(), mass=62.4)
+    planner = PreviewPlanner(PreviewControlConfig(), dt=0.005, mass=62.4)
     x = np.zeros(12)
     x[2], x[6] = 0.8, 0.1
     s = planner.initial_state(x)

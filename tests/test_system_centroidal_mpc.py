@@ -64,7 +64,7 @@ def _tick(system, context):
 @pytest.mark.parametrize("with_elbow", [False, True])
 def test_first_tick_matches_pure_planner(with_elbow):
     config = CentroidalMpcConfig(horizon_steps=N)
-    system = CentroidalMpcSystem(config)
+    system = CentroidalMpcSystem(config, period=0.005)
     plan = _plan(with_elbow)
     x_est = plan.x_ref[0].copy()
     x_est[1] = -0.02
@@ -89,7 +89,7 @@ def test_first_tick_matches_pure_planner(with_elbow):
 
 def test_warm_ticks_follow_the_pure_receding_horizon():
     config = CentroidalMpcConfig(horizon_steps=N)
-    system = CentroidalMpcSystem(config)
+    system = CentroidalMpcSystem(config, period=0.005)
     plan = _plan(True)
     x_est = plan.x_ref[0].copy()
     context = _context(system, plan, x_est)
@@ -108,7 +108,7 @@ def test_warm_ticks_follow_the_pure_receding_horizon():
 
 
 def test_simulator_runs_and_outputs_are_finite():
-    system = CentroidalMpcSystem(CentroidalMpcConfig(horizon_steps=N))
+    system = CentroidalMpcSystem(CentroidalMpcConfig(horizon_steps=N), period=0.005)
     plan = _plan(True)
     context = _context(system, plan, plan.x_ref[0])
     simulator = Simulator(system, context)
@@ -119,7 +119,7 @@ def test_simulator_runs_and_outputs_are_finite():
 
 
 def test_nan_estimate_holds_and_counts_failure():
-    system = CentroidalMpcSystem(CentroidalMpcConfig(horizon_steps=N))
+    system = CentroidalMpcSystem(CentroidalMpcConfig(horizon_steps=N), period=0.005)
     plan = _plan(False)
     context = _context(system, plan, np.full(12, np.nan))
     _tick(system, context)
@@ -130,13 +130,14 @@ def test_nan_estimate_holds_and_counts_failure():
 
 def test_preview_planner_system():
     config = CentroidalMpcConfig(horizon_steps=N, planner="preview")
-    system = CentroidalMpcSystem(config)
+    system = CentroidalMpcSystem(config, period=0.005)
     plan = _plan(True)
     x_est = plan.x_ref[0].copy()
     context = _context(system, plan, x_est)
     _tick(system, context)
     planner = PreviewPlanner(
         config.preview,
+        dt=0.005,
         mass=config.mass,
         inertia=np.diag(config.inertia_diag),
         knot_dt=config.dt,
@@ -156,7 +157,7 @@ def test_ticks_compile_nothing_after_the_warm_up():
 
     from mcc_drake.control import ddp
 
-    system = CentroidalMpcSystem(CentroidalMpcConfig(horizon_steps=N))
+    system = CentroidalMpcSystem(CentroidalMpcConfig(horizon_steps=N), period=0.005)
     kernels = {name: f for name, f in vars(ddp).items() if isinstance(f, CPUDispatcher)}
     before = {name: len(f.signatures) for name, f in kernels.items()}
     plan = _plan(True)
@@ -171,7 +172,7 @@ def test_late_ticks_skip_every_other_ddp_iteration():
     keeps the previous plan shifted in time (no iteration) and still moves x^d forward from
     the planned state. On time again: every tick iterates."""
     config = CentroidalMpcConfig(horizon_steps=N)
-    plain, late = CentroidalMpcSystem(config), CentroidalMpcSystem(config, schedule_input=True)
+    plain, late = CentroidalMpcSystem(config, period=0.005), CentroidalMpcSystem(config, period=0.005, schedule_input=True)
     plan = _plan(True)
     x_est = plan.x_ref[0].copy()
     contexts = [_context(s, plan, x_est) for s in (plain, late)]

@@ -35,7 +35,7 @@ def _plan(system, context, t):
 
 def test_plan_matches_plan_at_at_several_times():
     motion = load_motion("knee_contact")
-    system = ContactSequence(motion, horizon=40, horizon_dt=0.05)
+    system = ContactSequence(motion, horizon=40, horizon_dt=0.05, period=0.005)
     context = system.CreateDefaultContext()
     for t in (0.0, 1.0, 3.05, 4.0, 5.05, 8.0):
         plan = _plan(system, context, t)
@@ -51,7 +51,8 @@ def test_plan_matches_plan_at_at_several_times():
 
 def test_start_time_offsets_the_motion_clock():
     motion = _step_motion()
-    system = ContactSequence(motion, start_time=2.0)
+    system = ContactSequence(motion, horizon=40, horizon_dt=0.05, period=0.005,
+                             start_time=2.0)
     context = system.CreateDefaultContext()
     assert _plan(system, context, 1.0).t == 0.0
     assert _plan(system, context, 3.5).t == 1.5
@@ -60,7 +61,7 @@ def test_start_time_offsets_the_motion_clock():
 
 
 def _simulate(forces: dict[str, np.ndarray] | None, t_end: float):
-    system = ContactSequence(_step_motion(), horizon=4, horizon_dt=0.05)
+    system = ContactSequence(_step_motion(), horizon=4, horizon_dt=0.05, period=0.005)
     simulator = Simulator(system)
     context = simulator.get_mutable_context()
     if forces is not None:
@@ -94,13 +95,13 @@ def test_no_touch_down_without_force_or_input():
 
 def test_bad_settings_fail():
     with pytest.raises(ConfigError, match="horizon_dt"):
-        ContactSequence(_step_motion(), horizon_dt=0.0)
+        ContactSequence(_step_motion(), horizon=4, horizon_dt=0.0, period=0.005)
 
 
 def test_late_touch_down_waits_in_the_context_then_starts_on_contact():
     data = yaml.safe_load(STEP_MOTION)
     data["touch_down"] = {"late": "all"}
-    system = ContactSequence(parse_motion(data, "late"), horizon=4, horizon_dt=0.05)
+    system = ContactSequence(parse_motion(data, "late"), horizon=4, horizon_dt=0.05, period=0.005)
     simulator = Simulator(system)
     context = simulator.get_mutable_context()
     system.measured_contact_wrenches_input.FixValue(context, {"left_foot": _wrench_C(0.0)})

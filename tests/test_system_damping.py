@@ -25,7 +25,7 @@ def make_plan(in_contact: dict[str, float], X_WL=None):
 
 
 def setup(config=None, plan=None, w_des=None, w_meas=None):
-    system = DampingController(LIMBS, config)
+    system = DampingController(LIMBS, config, period=0.005)
     sim = Simulator(system)
     ctx = sim.get_mutable_context()
     plan = plan or make_plan({limb: 1.0 for limb in LIMBS})
@@ -64,7 +64,7 @@ def test_offset_converges_to_kf_error_over_ks_on_spring_axes():
             kf_angular=[1, 1, 1],
         ),
     )
-    cfg = D.DampingConfig(gains={"left_foot": gains}, wrench_filter_time_constant=0.0)
+    cfg = D.DampingConfig(D.DampingGainTable(foot=gains), wrench_filter_time_constant=0.0)
     err = np.array([4.0, -8.0, 2.0, 45.0, -22.5, 90.0])
     system, sim, ctx = setup(cfg, w_des={"left_foot": np.zeros(6)}, w_meas={"left_foot": err})
     sim.AdvanceTo(2.0)
@@ -144,9 +144,9 @@ def test_pose_offset_in_the_desired_frame():
 
 def test_bad_limbs_rejected():
     with pytest.raises(ConfigError):
-        DampingController(["left_foot", "left_foot"])
+        DampingController(["left_foot", "left_foot"], period=0.005)
     with pytest.raises(ConfigError):
-        DampingController(["tail"])
+        DampingController(["tail"], period=0.005)
 
 
 def test_robot_clock_steps_integrate_over_the_robot_time():
@@ -159,7 +159,7 @@ def test_robot_clock_steps_integrate_over_the_robot_time():
     w_des, w_meas = np.r_[0, 0, 0, 0, 0, 300.0], np.r_[0, 0, 0, 0, 0, 330.0]
     plain, psim, pctx = setup(w_des={"left_foot": w_des}, w_meas={"left_foot": w_meas})
     psim.AdvanceTo(0.0101)  # updates at 0, 5, 10 ms
-    system = DampingController(LIMBS, measurement_time_input=True)
+    system = DampingController(LIMBS, period=0.005, measurement_time_input=True)
     sim = Simulator(system)
     ctx = sim.get_mutable_context()
     system.contact_plan_input.FixValue(ctx, AbstractValue.Make(make_plan({"left_foot": 1.0,

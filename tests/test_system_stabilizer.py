@@ -23,7 +23,7 @@ def _fixed(system):
 
 def test_unfiltered_output_equals_the_pure_function():
     config = StabilizerConfig(filter_velocity=False)
-    system = CentroidalStabilizerSystem(config)
+    system = CentroidalStabilizerSystem(config, period=0.005)
     context = _fixed(system)
     assert context.num_discrete_state_groups() == 0
     w = system.desired_wrench_output.Eval(context)
@@ -50,7 +50,7 @@ def test_filter_initializes_on_the_first_sample_then_low_passes():
 
 
 def test_nan_estimate_raises():
-    system = CentroidalStabilizerSystem(StabilizerConfig(filter_velocity=False))
+    system = CentroidalStabilizerSystem(StabilizerConfig(filter_velocity=False), period=0.005)
     context = _fixed(system)
     bad = X_ACT.copy()
     bad[0] = np.nan

@@ -32,7 +32,7 @@ class Plan:
 
 @pytest.fixture(scope="module")
 def estimator():
-    return StateEstimator()
+    return StateEstimator(period=0.005)
 
 
 def truth(estimator, p_WB, rpy):
@@ -118,9 +118,9 @@ def test_nan_sensor_data_holds_the_last_estimate_and_is_flagged(estimator):
     assert estimator.estimator_status_output.Eval(context)[0] == 0.0
 
 
-def test_config_rejects_a_bad_period():
+def test_rejects_a_bad_period():
     with pytest.raises(ValueError, match="period"):
-        StateEstimatorConfig(period=0.0)
+        StateEstimator(period=0.0)
 
 
 def test_matches_mujoco_ground_truth_standing():
@@ -137,7 +137,7 @@ def test_matches_mujoco_ground_truth_standing():
     robot = builder.AddSystem(MujocoRobot("flat", config=config))
     # The robot stands still with no controller: a 1 s standing calibration learns the bias.
     estimator = builder.AddSystem(StateEstimator(
-        StateEstimatorConfig(ekf=ImuEkfConfig(static_time=1.0))))
+        StateEstimatorConfig(ekf=ImuEkfConfig(static_time=1.0)), period=0.005))
     p_WB0 = jvrc1.initial_configuration()[:3]  # the feet planned where MuJoCo starts them
     _, joints, _, plan, _ = truth(estimator, p_WB0, np.zeros(3))
     command = builder.AddSystem(ConstantVectorSource(joints))
@@ -166,7 +166,7 @@ def test_matches_mujoco_ground_truth_standing():
 def _yaw_after(robot_dt: float | None, ticks: int = 40) -> float:
     """Estimated yaw after `ticks` 5 ms updates with a 0.5 rad/s yaw rate, the robot's sample
     clock advancing robot_dt per tick (None: no measurement_time input)."""
-    est = StateEstimator(measurement_time_input=robot_dt is not None)
+    est = StateEstimator(period=0.005, measurement_time_input=robot_dt is not None)
     _, joints, imu, plan, _ = truth(est, np.array([0.0, 0.0, 0.8]), np.zeros(3))
     imu = imu.copy()
     imu[4:7] = est.kinematics().R_BI.T @ [0.0, 0.0, 0.5]  # yaw rate, IMU frame
@@ -189,14 +189,14 @@ def test_robot_timestamps_set_the_prediction_step():
     assert _yaw_after(0.010) == pytest.approx(2.0 * nominal, rel=0.05)
     # the same sample again and again (state packets lost): nothing new is integrated
     assert abs(_yaw_after(0.0)) < 1e-9
-    default = StateEstimator()  # no such input unless asked for
+    default = StateEstimator(period=0.005)  # no such input unless asked for
     assert default.measurement_time_input is None and not default.HasInputPort("measurement_time")
 
 
 def _predicted(horizon: float | None):
     """(estimated configuration, yaw) with a 0.5 rad/s yaw rate and one joint moving at
     2 rad/s, the prediction horizon input at `horizon` (None: no such input)."""
-    est = StateEstimator(prediction_input=horizon is not None)
+    est = StateEstimator(period=0.005, prediction_input=horizon is not None)
     _, joints, imu, plan, _ = truth(est, np.array([0.0, 0.0, 0.8]), np.zeros(3))
     imu = imu.copy()
     imu[4:7] = est.kinematics().R_BI.T @ [0.0, 0.0, 0.5]

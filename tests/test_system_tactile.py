@@ -18,7 +18,7 @@ CAL = T.TactileCalibration()
 def build(limb, array_config=None):
     sheet = TACTILE_SHEETS[limb]
     builder = DiagramBuilder()
-    array = builder.AddSystem(TactileArray(sheet, array_config))
+    array = builder.AddSystem(TactileArray(sheet, array_config, period=0.005))
     estimator = builder.AddSystem(ContactEstimator(sheet, LIMB_FRAMES[limb][1]))
     builder.Connect(array.cell_forces_output, estimator.cell_forces_input)
     builder.ExportInput(array.raw_input, "raw")
@@ -91,7 +91,7 @@ def test_faulty_cells_are_masked_counted_and_never_nan():
 def test_dead_cell_index_out_of_range_is_rejected():
     cfg = TactileArrayConfig(faults=T.TactileFaultConfig(dead_cells=[99]))
     with pytest.raises(ConfigError, match="dead_cells"):
-        TactileArray(TACTILE_SHEETS["right_elbow"], cfg)
+        TactileArray(TACTILE_SHEETS["right_elbow"], cfg, period=0.005)
 
 
 def test_calibrator_matches_the_array_on_healthy_cells_and_zeroes_nan():
@@ -102,7 +102,7 @@ def test_calibrator_matches_the_array_on_healthy_cells_and_zeroes_nan():
     sheet = TACTILE_SHEETS["right_thigh"]
     raw = np.linspace(50.0, 900.0, sheet.num_cells)
     raw[3] = np.nan
-    cal, arr = TactileCalibrator(sheet), TactileArray(sheet)
+    cal, arr = TactileCalibrator(sheet), TactileArray(sheet, period=0.005)
     c_ctx, a_ctx = cal.CreateDefaultContext(), arr.CreateDefaultContext()
     cal.raw_input.FixValue(c_ctx, raw)
     arr.GetInputPort("raw").FixValue(a_ctx, raw)

@@ -25,7 +25,7 @@ class Plan:
 
 @pytest.fixture(scope="module")
 def ik():
-    return WholeBodyIK()
+    return WholeBodyIK(period=0.005)
 
 
 def setup(ik, com_offset=(0.0, 0.0, 0.0), swing=None):
@@ -119,8 +119,8 @@ def test_moves_the_mujoco_robot_com_with_the_feet_held():
 
     builder = DiagramBuilder()
     robot = builder.AddSystem(MujocoRobot("flat"))
-    estimator = builder.AddSystem(StateEstimator())
-    ik = builder.AddSystem(WholeBodyIK())
+    estimator = builder.AddSystem(StateEstimator(period=0.005))
+    ik = builder.AddSystem(WholeBodyIK(period=0.005))
     kin = ik.kinematics()
     kin.update(jvrc1.initial_configuration())
     feet = {f: kin.limb_pose(f).copy() for f in ("left_foot", "right_foot")}

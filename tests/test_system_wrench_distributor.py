@@ -61,7 +61,7 @@ def _fixed(system, plan):
 
 
 def test_outputs_match_the_pure_function():
-    system = WrenchDistributorSystem()
+    system = WrenchDistributorSystem(period=0.005)
     plan = _plan()
     context = _fixed(system, plan)
     expected = WrenchDistributor().solve([p.constraint for p in plan.contacts], W_DES, X_DES[:3],
@@ -83,7 +83,7 @@ def test_outputs_match_the_pure_function():
 
 
 def test_update_stores_the_warm_start():
-    system = WrenchDistributorSystem()
+    system = WrenchDistributorSystem(period=0.005)
     context = _fixed(system, _plan())
     info = system.distribution_info_output.Eval(context)
     state = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector().get_value()
@@ -94,7 +94,7 @@ def test_update_stores_the_warm_start():
 
 
 def test_no_contact_gives_empty_wrenches_and_a_flag():
-    system = WrenchDistributorSystem()
+    system = WrenchDistributorSystem(period=0.005)
     context = _fixed(system, _Plan([]))
     assert system.desired_contact_wrenches_output.Eval(context) == {}
     info = system.distribution_info_output.Eval(context)

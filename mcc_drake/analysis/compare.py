@@ -24,11 +24,11 @@ class Variant:
 
     name: str
     tactile_feedback: bool
-    region_update: str  # "off" | "start" | "continuous"
+    region_update: str  # controller.region.mode: "off" | "once" | "continuous"
 
     def overrides(self) -> list[str]:
         return [f"controller.tactile_feedback={'true' if self.tactile_feedback else 'false'}",
-                f"controller.region_update='{self.region_update}'"]
+                f"controller.region.mode={self.region_update}"]
 
 
 #: The paper's three variants (section IV-C): no tactile feedback; tactile feedback with the
@@ -36,10 +36,10 @@ class Variant:
 PAPER_VARIANTS: tuple[Variant, ...] = (
     Variant("no-tactile", False, "off"),
     Variant("tactile-full-region", True, "off"),
-    Variant("tactile-region-update", True, "start"),
+    Variant("tactile-region-update", True, "once"),
 )
 #: The fourth combination of the two switches (the region update without tactile feedback).
-REGION_ONLY = Variant("region-update-no-tactile", False, "start")
+REGION_ONLY = Variant("region-update-no-tactile", False, "once")
 
 COLUMNS = ("variant", "tactile_feedback", "region_update", "fell", "fall_time_s",
            "fall_reason", "simulated_s", "max_pitch_change_deg", "final_pitch_deg",

@@ -276,11 +276,11 @@ def write_report(out_dir: str | Path) -> dict:
 TACTILE = (Variant("with tactile feedback", ("controller.tactile_feedback=true",)),
            Variant("without tactile feedback", ("controller.tactile_feedback=false",)))
 SITTING = (Variant("no tactile feedback", ("controller.tactile_feedback=false",
-                                           "controller.region_update='off'")),
+                                           "controller.region.mode=off")),
            Variant("tactile, full sheet as region", ("controller.tactile_feedback=true",
-                                                     "controller.region_update='off'")),
+                                                     "controller.region.mode=off")),
            Variant("tactile, region updated", ("controller.tactile_feedback=true",
-                                               "controller.region_update='start'")))
+                                               "controller.region.mode=once")))
 
 LABELS = {"knee-push": "(B) knee on a block, push [N]", "sitting": "(C) sitting",
           "elbow-wall-height": "(A) elbow on a wall, height error [m]"}

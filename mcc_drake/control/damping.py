@@ -125,43 +125,61 @@ def default_limb_gains(limb: str) -> LimbDampingGains:
     return LimbDampingGains(copy.deepcopy(contact), copy.deepcopy(NON_CONTACT_GAINS))
 
 
+def _preset(kind: str):
+    return lambda: default_limb_gains(kind)
+
+
+@dataclass
+class DampingGainTable:
+    """Gains of both phases per limb kind (a limb uses the entry of its kind, `limb_kind`).
+    Defaults: Table II for feet and hands, METHOD.md §6 for the tactile limbs."""
+
+    foot: LimbDampingGains = field(default_factory=_preset("foot"))
+    hand: LimbDampingGains = field(default_factory=_preset("hand"))
+    elbow: LimbDampingGains = field(default_factory=_preset("elbow"))
+    knee: LimbDampingGains = field(default_factory=_preset("knee"))
+    thigh: LimbDampingGains = field(default_factory=_preset("thigh"))
+
+
 @dataclass
 class DampingConfig:
-    """Configuration of the DampingController stage."""
+    """Configuration of the DampingController stage (the control period dt of eq. 10 is the
+    controller's, given to the system, not a field here)."""
 
-    # Control period dt of eq. 10 [s], > 0.
-    period: float = 0.005
-    # Per-limb gain overrides; limbs not listed use `default_limb_gains`.
-    gains: dict[str, LimbDampingGains] = field(default_factory=dict)
+    # Per limb kind gains of eq. 9 (contact and non-contact phase).
+    gains: DampingGainTable = field(default_factory=DampingGainTable)
     # Blend weight 0 (non-contact gains) .. 1 (contact gains) follows the plan's contact weight
-    # rate-limited to a full switch in this time [s] (>= period), so gains never jump.
+    # rate-limited to a full switch in this time [s] (>= the control period), so gains never
+    # jump.
     gain_ramp_time: float = 0.1
     # Time constant of the first-order low-pass on the measured wrench [s] (0 = off).
     wrench_filter_time_constant: float = 0.01
-    # False: K_f = 0 on tactile limbs (elbow, knee, thigh), the paper's "without tactile
-    # feedback" ablation.
-    tactile_feedback: bool = True
 
     def __post_init__(self) -> None:
-        if not self.period > 0.0:
-            raise ConfigError(f"DampingConfig.period = {self.period}: must be > 0")
-        if not self.gain_ramp_time >= self.period:
-            raise ConfigError(
-                f"DampingConfig.gain_ramp_time = {self.gain_ramp_time}: must be"
-                f" >= period ({self.period})"
-            )
+        if not self.gain_ramp_time > 0.0:
+            raise ConfigError(f"DampingConfig.gain_ramp_time = {self.gain_ramp_time}: must be > 0")
         if not self.wrench_filter_time_constant >= 0.0:
             raise ConfigError(
                 "DampingConfig.wrench_filter_time_constant = "
                 f"{self.wrench_filter_time_constant}: must be >= 0"
             )
-        for limb in self.gains:
-            limb_kind(limb)
 
-    def limb_gains(self, limb: str) -> LimbDampingGains:
-        """Gains for `limb` (override or preset), with the tactile ablation applied."""
-        g = self.gains.get(limb) or default_limb_gains(limb)
-        if not self.tactile_feedback and limb_kind(limb) in TACTILE_CONTACT_GAINS:
+    def check_period(self, period: float) -> None:
+        """Raise ConfigError unless the control period suits these settings."""
+        if not (math.isfinite(period) and period > 0.0):
+            raise ConfigError(f"damping control period = {period}: must be > 0 s")
+        if not self.gain_ramp_time >= period:
+            raise ConfigError(
+                f"DampingConfig.gain_ramp_time = {self.gain_ramp_time}: must be"
+                f" >= the control period ({period})"
+            )
+
+    def limb_gains(self, limb: str, tactile_feedback: bool = True) -> LimbDampingGains:
+        """Gains for `limb` (its kind's entry); tactile_feedback False: K_f = 0 on tactile
+        limbs (elbow, knee, thigh), the paper's "without tactile feedback" ablation."""
+        kind = limb_kind(limb)
+        g = getattr(self.gains, kind)
+        if not tactile_feedback and kind in TACTILE_CONTACT_GAINS:
             c = g.contact
             g = LimbDampingGains(
                 DampingGains(

@@ -33,8 +33,6 @@ class WholeBodyIkConfig:
     """Weights [-] (on squared velocity errors, m/s or rad/s) and gains (fraction of the task
     error corrected per tick, in (0, 1]) of the whole-body IK."""
 
-    # Control period: q^c is integrated over it [s].
-    period: float = 0.005
     com_weight: float = 1e3
     com_gain: float = 0.5
     base_orientation_weight: float = 1e2
@@ -70,7 +68,6 @@ class WholeBodyIkConfig:
 
     def __post_init__(self) -> None:
         positive = [
-            "period",
             "com_weight",
             "base_orientation_weight",
             "contact_rotation_weight",
@@ -193,9 +190,14 @@ def pose_error(X_target: np.ndarray, X: np.ndarray) -> np.ndarray:
 class WholeBodyIk:
     """Velocity-based whole-body IK (see module doc). Stateless: q^c is passed in and out."""
 
-    def __init__(self, kin: RobotKinematics, q_posture: np.ndarray, config=None) -> None:
-        """q_posture (n,) port-ordered posture-task joint angles [rad] (the initial posture)."""
+    def __init__(self, kin: RobotKinematics, q_posture: np.ndarray, config=None, *,
+                 period: float) -> None:
+        """q_posture (n,) port-ordered posture-task joint angles [rad] (the initial posture);
+        period [s]: the control period, over which q^c is integrated."""
+        if not (np.isfinite(period) and period > 0.0):
+            raise ConfigError(f"WholeBodyIk period = {period!r}: must be > 0 s")
         self.kin = kin
+        self.period = float(period)
         self.config = config or WholeBodyIkConfig()
         self.q_posture = np.asarray(q_posture, float)
         c = self.config
@@ -216,7 +218,7 @@ class WholeBodyIk:
     def solve(self, q: np.ndarray, targets: IkTargets) -> IkResult:
         """One tick from the commanded configuration q (nq,): QP, then q (+) v dt."""
         c, kin = self.config, self.kin
-        dt = c.period
+        dt = self.period
         kin.update(q)
         nv = kin.model.nv
         A, b, com_error, base_error, limb_errors = self._tasks(q, targets)
@@ -235,7 +237,7 @@ class WholeBodyIk:
     def _tasks(self, q: np.ndarray, targets: IkTargets):
         """Weighted task rows A (m, nv), b (m,) and the task errors; kin.update(q) called."""
         c, kin = self.config, self.kin
-        dt = c.period
+        dt = self.period
         A = np.zeros((6 + 6 * len(targets.limbs), kin.model.nv))
         b = np.zeros(A.shape[0])
         sqrt_w = np.zeros(A.shape[0])
@@ -278,7 +280,7 @@ class WholeBodyIk:
 
     def _bounds(self, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Box on v (nv,): joint rates within velocity limits and keeping q + qdot dt in range."""
-        dt, nv, iv = self.config.period, self.kin.model.nv, self.kin.joint_v_index
+        dt, nv, iv = self.period, self.kin.model.nv, self.kin.joint_v_index
         lower = np.full(nv, -np.inf)
         upper = np.full(nv, np.inf)
         lo = np.maximum(-self._qdot_max, (self._q_min - joints) / dt)

@@ -29,12 +29,11 @@ from mcc_drake.errors import ConfigError, SolverError
 
 @dataclass
 class PreviewControlConfig:
-    """Preview-control settings (METHOD.md §2: horizon 2 s at 5 ms)."""
+    """Preview-control settings (METHOD.md §2: horizon 2 s at 5 ms); the model period T is
+    the control period, given to PreviewPlanner."""
 
     # [s] preview horizon.
     horizon: float = 2.0
-    # [s] model period T (= the control period).
-    dt: float = 0.005
     # Tracking weight Q on the CoM position error [1/m^2].
     weight_linear: float = 1.0
     # Tracking weight Q on the base angle error [1/rad^2].
@@ -48,7 +47,6 @@ class PreviewControlConfig:
     def __post_init__(self) -> None:
         for name in [
             "horizon",
-            "dt",
             "weight_linear",
             "weight_angular",
             "weight_jerk_linear",
@@ -57,8 +55,7 @@ class PreviewControlConfig:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ConfigError(f"preview.{name} must be in (0, inf), got {value}")
-        if self.horizon < self.dt:
-            raise ConfigError(f"preview.horizon must be >= preview.dt, got {self.horizon}")
+        # (horizon >= the control period: checked by PreviewPlanner, which knows the period)
         r = self.projection_regularization
         if not (np.isfinite(r) and r >= 0):
             raise ConfigError(f"preview.projection_regularization must be in [0, inf), got {r}")
@@ -98,32 +95,37 @@ def interpolation_matrix(sample_times: np.ndarray, knot_times: np.ndarray) -> np
 class PreviewPlanner:
     """Six 1-D preview controllers; state s (6, 3) = [p, p', p''] per axis (x, y, z, r, p, y).
 
-    `step(s, x_ref, contacts)` advances one period and returns (s_next, PreviewOutput).
-    The reference x_ref (N+1, 12) is sampled on knots of period knot_dt [s].
+    `step(s, x_ref, contacts)` advances one period dt [s] (the control period) and returns
+    (s_next, PreviewOutput). The reference x_ref (N+1, 12) is sampled on knots of period
+    knot_dt [s].
     """
 
     def __init__(
         self,
         config: PreviewControlConfig,
         *,
+        dt: float,
         mass: float,
         inertia: np.ndarray | None = None,
         knot_dt: float = 0.05,
         num_knots: int = 41,
     ) -> None:
+        if not (np.isfinite(dt) and 0.0 < dt <= config.horizon):
+            raise ConfigError(f"preview period dt = {dt!r}: must be in (0, preview.horizon] s")
         self.config = config
+        self.dt = float(dt)
         self.mass = float(mass)
         self.inertia = np.diag([10.0, 10.0, 3.0]) if inertia is None else np.asarray(inertia)
-        self.num_preview = int(round(config.horizon / config.dt))
-        self.A, self.b = jerk_model(config.dt)
+        self.num_preview = int(round(config.horizon / dt))
+        self.A, self.b = jerk_model(dt)
         K_lin, f_lin = preview_gains(
-            config.dt, config.weight_linear, config.weight_jerk_linear, self.num_preview
+            dt, config.weight_linear, config.weight_jerk_linear, self.num_preview
         )
         K_ang, f_ang = preview_gains(
-            config.dt, config.weight_angular, config.weight_jerk_angular, self.num_preview
+            dt, config.weight_angular, config.weight_jerk_angular, self.num_preview
         )
         self.K = np.array([K_lin] * 3 + [K_ang] * 3)  # (6, 3)
-        times = config.dt * np.arange(1, self.num_preview + 1)
+        times = dt * np.arange(1, self.num_preview + 1)
         W = interpolation_matrix(times, knot_dt * np.arange(num_knots))
         self.F = np.vstack([f_lin @ W] * 3 + [f_ang @ W] * 3)  # (6, num_knots)
         self.num_knots = num_knots

@@ -394,13 +394,15 @@ def contact_rectangle(
 class RegionUpdateConfig:
     """Rule for replacing a planned contact polygon by the tactile rectangle (section III-A).
 
-    mode "off": never; "once": decide once at the first tick with t >= start_time and keep that
-    rectangle (the reference: controller start, 2.0 s); "continuous": follow the latest
-    rectangle while it differs, with hysteresis.
+    mode "off": never; "once": decide once per contact phase at the first tick with
+    t >= start_time and keep that rectangle (the reference: at controller start);
+    "continuous": follow the latest rectangle while it differs, with hysteresis.
     """
 
+    # "off" | "once" | "continuous".
     mode: str = "once"
-    # [s] time of the "once" decision (controller start in the reference).
+    # [s] time of the "once" decision on the scenario (simulation) clock, the clock of
+    # Scenario.controller_start, not the motion clock (ContactRegionUpdate's Context time).
     start_time: float = 2.0
     # Minimum number of contact cells for the estimate to be trusted.
     min_cells: int = 2

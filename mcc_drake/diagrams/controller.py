@@ -9,14 +9,11 @@ connects to MujocoRobot, DrakeRobot or the hardware interface:
   `mpc_info`, `ik_info`, `estimator_status`, `planned_contact_plan` (before the region update).
 """
 
-import dataclasses
 from dataclasses import dataclass
 
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
-from mcc_drake.control.damping import DampingConfig
 from mcc_drake.control.motion import Motion, load_motion
-from mcc_drake.control.tactile import RegionUpdateConfig
 from mcc_drake.models import jvrc1
 from mcc_drake.models.tactile_layout import TACTILE_SHEETS
 from mcc_drake.scenario import Scenario
@@ -32,9 +29,6 @@ from mcc_drake.systems.tactile_array import TactileArray
 from mcc_drake.systems.tactile_calibrator import TactileCalibrator
 from mcc_drake.systems.whole_body_ik import WholeBodyIK
 from mcc_drake.systems.wrench_distributor import WrenchDistributorSystem
-
-_REGION_MODES = {"off": "off", "start": "once", "continuous": "continuous"}
-
 
 @dataclass
 class ControllerParts:
@@ -66,8 +60,8 @@ def MakeControllerDiagram(
     scenario: Scenario, *, meshcat=None, motion: Motion | None = None,
     robot_clock: bool = False,
 ) -> ControllerDiagram:
-    """The controller of METHOD.md for `scenario` (tactile feedback and region update as its
-    `controller` options say). `meshcat` is accepted for symmetry with the other builders;
+    """The controller of METHOD.md for `scenario`: every stage is configured from its section
+    of `scenario.controller` and runs at `controller.control_period`. `meshcat` is accepted for symmetry with the other builders;
     the controller draws nothing itself. robot_clock: add the input `robot_time` (1,) [s],
     the robot's timestamp of the sensor sample, over which the state estimator and the damping
     control integrate (a real robot's link; the simulated robots step exactly one period per
@@ -82,20 +76,20 @@ def MakeControllerDiagram(
     tactile_limbs = tuple(limb for limb in contact_limbs if limb in TACTILE_SHEETS)
     builder = DiagramBuilder()
 
+    # The MPC's horizon (knots, knot period) is the contact sequence's too.
     sequence = builder.AddNamedSystem("contact_sequence", ContactSequence(
         motion, horizon=options.mpc.horizon_steps, horizon_dt=options.mpc.dt, period=period,
         start_time=scenario.controller_start))
     region = builder.AddNamedSystem("contact_region_update", ContactRegionUpdate(
-        tactile_limbs, RegionUpdateConfig(mode=_REGION_MODES[options.region_update],
-                                          start_time=options.region_update_time),
-        period=period))
+        tactile_limbs, options.region, period=period))
     builder.Connect(sequence.contact_plan_output, region.contact_plan_input)
     plan = region.contact_plan_output
 
     # The motion's start configuration (None: standing); the simulated robot starts there too.
     q_initial = motion.initial_configuration()
     estimator = builder.AddNamedSystem("state_estimator", StateEstimator(
-        q_initial=q_initial, measurement_time_input=robot_clock, prediction_input=robot_clock))
+        options.estimator, period=period, q_initial=q_initial,
+        measurement_time_input=robot_clock, prediction_input=robot_clock))
     mpc = builder.AddNamedSystem("centroidal_mpc",
                                  CentroidalMpcSystem(options.mpc, period=period,
                                                      schedule_input=robot_clock))
@@ -104,10 +98,10 @@ def MakeControllerDiagram(
     distributor = builder.AddNamedSystem("wrench_distributor", WrenchDistributorSystem(
         options.distribution, period=period))
     damping = builder.AddNamedSystem("damping_controller", DampingController(
-        contact_limbs, DampingConfig(period=period, tactile_feedback=options.tactile_feedback),
-        measurement_time_input=robot_clock))
+        contact_limbs, options.damping, period=period,
+        tactile_feedback=options.tactile_feedback, measurement_time_input=robot_clock))
     ik = builder.AddNamedSystem("whole_body_ik", WholeBodyIK(
-        dataclasses.replace(options.ik, period=period), q_initial=q_initial))
+        options.ik, period=period, q_initial=q_initial))
     feet = builder.AddNamedSystem("foot_wrench_converter", FootWrenchConverter())
 
     for port in (estimator.contact_plan_input, mpc.contact_plan_input,
@@ -147,7 +141,9 @@ def MakeControllerDiagram(
         builder.ExportOutput(feet.measured_wrench_outputs[limb], f"measured_wrench_{limb}")
     for name, sheet in TACTILE_SHEETS.items():
         # Sheets no contact of the motion uses are only calibrated on demand (for the log).
-        stage = TactileArray(sheet) if name in tactile_limbs else TactileCalibrator(sheet)
+        stage = (TactileArray(sheet, options.tactile.array, period=period)
+                 if name in tactile_limbs
+                 else TactileCalibrator(sheet, options.tactile.array.calibration))
         array = builder.AddNamedSystem(f"tactile_array_{name}", stage)
         builder.ExportInput(array.GetInputPort("raw"), f"tactile_{name}")
         builder.ExportOutput(array.GetOutputPort("cell_forces"), f"cell_forces_{name}")
@@ -155,7 +151,8 @@ def MakeControllerDiagram(
             continue
         _, X_LC = jvrc1.LIMB_FRAMES[name]
         estimator_i = builder.AddNamedSystem(f"contact_estimator_{name}",
-                                             ContactEstimator(sheet, X_LC))
+                                             ContactEstimator(sheet, X_LC,
+                                                              options.tactile.contact))
         builder.Connect(array.GetOutputPort("cell_forces"), estimator_i.cell_forces_input)
         builder.Connect(estimator_i.contact_region_output, region.region_inputs[name])
         builder.Connect(estimator_i.measured_wrench_output,

@@ -43,4 +43,5 @@ def MakeHardwareDiagram(
     controller = builder.AddNamedSystem(
         "controller", controller or MakeControllerDiagram(scenario, meshcat=meshcat,
                                                           robot_clock=True))
-    return BuildClosedLoop(builder, interface, controller, f"hardware_{scenario.name}")
+    return BuildClosedLoop(builder, interface, controller, f"hardware_{scenario.name}",
+                           period=scenario.controller.control_period)

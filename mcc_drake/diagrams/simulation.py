@@ -79,7 +79,7 @@ def ConnectRobotAndController(builder: DiagramBuilder, robot, controller) -> Non
 
 
 def BuildClosedLoop(builder: DiagramBuilder, robot, controller, name: str, *,
-                    period: float = 0.005) -> ClosedLoopDiagram:
+                    period: float) -> ClosedLoopDiagram:
     """Connect `robot` and `controller` (both already in `builder`), add a SampleClock at
     the control `period` [s] and build the diagram."""
     ConnectRobotAndController(builder, robot, controller)

@@ -21,8 +21,11 @@ controller_start: 1.0
 balance_phase_start: 32.0
 controller:
   tactile_feedback: true
-  region_update: start
-  region_update_time: 2.0
+  # The region is decided once per contact phase from 3.0 s on (scenario clock):
+  # 2.0 s after controller_start (1.0 s), as before the clock fix of issue 13.
+  region:
+    mode: once
+    start_time: 3.0
   # Same JVRC1 gains as knee-contact.yaml (README "Tuning"): with Table I's P_L = 750 the ZMP
   # feedback gain P_L h / (m g) is 1.05 and the CoM creeps for seconds after every shift.
   stabilizer:

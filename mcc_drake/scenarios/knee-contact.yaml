@@ -11,8 +11,11 @@ controller_start: 1.0
 balance_phase_start: 8.0
 controller:
   tactile_feedback: true
-  region_update: start
-  region_update_time: 2.0
+  # The region is decided once per contact phase from 3.0 s on (scenario clock):
+  # 2.0 s after controller_start (1.0 s), as before the clock fix of issue 13.
+  region:
+    mode: once
+    start_time: 3.0
   # JVRC1 is light (62 kg, CoM 0.86 m): with Table I's P_L = 750 the ZMP feedback gain
   # P_L h / (m g) is 1.05, barely above the neutral 1, and the CoM creeps for seconds.
   # 1500 (gain 2.1) with D_L = 300 settles it; see README "Tuning".

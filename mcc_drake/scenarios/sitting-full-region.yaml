@@ -19,8 +19,11 @@ balance_phase_start: 4.0
 controller:
   # The paper's second variant: tactile feedback, the full sheet kept as the contact region.
   tactile_feedback: true
-  region_update: "off"
-  region_update_time: 2.0
+  # Mode off: the planned (full-sheet) polygon is kept; start_time (scenario clock) as in
+  # sitting.yaml.
+  region:
+    mode: off
+    start_time: 4.0
   # Same JVRC1 gains as knee-contact.yaml (README "Tuning"): P_L = 750 gives a ZMP feedback
   # gain of ~1 for the light JVRC1.
   stabilizer:

@@ -24,9 +24,11 @@ controller_start: 2.0
 balance_phase_start: 4.0
 controller:
   tactile_feedback: true
-  region_update: start
-  # At controller start (the reference decides the region once, at 2.0 s).
-  region_update_time: 2.0
+  # The region is decided once per contact phase from 4.0 s on (scenario clock):
+  # 2.0 s after controller_start (2.0 s), as before the clock fix of issue 13.
+  region:
+    mode: once
+    start_time: 4.0
   # Same JVRC1 gains as knee-contact.yaml (README "Tuning"): P_L = 750 gives a ZMP feedback
   # gain of ~1 for the light JVRC1.
   stabilizer:

@@ -56,7 +56,7 @@ class CentroidalMpcSystem(LeafSystem):
         self,
         config: CentroidalMpcConfig | None = None,
         *,
-        period: float = 0.005,
+        period: float,
         feedback: bool = False,
         schedule_input: bool = False,
     ) -> None:
@@ -71,6 +71,7 @@ class CentroidalMpcSystem(LeafSystem):
         if self.config.planner == "preview":
             self._preview = PreviewPlanner(
                 self.config.preview,
+                dt=self._period,
                 mass=self.config.mass,
                 inertia=np.diag(self.config.inertia_diag),
                 knot_dt=self.config.dt,

@@ -33,7 +33,7 @@ class CentroidalStabilizerSystem(LeafSystem):
     initializes the filter (no start-up transient from zero).
     """
 
-    def __init__(self, config: StabilizerConfig | None = None, *, period: float = 0.005) -> None:
+    def __init__(self, config: StabilizerConfig | None = None, *, period: float) -> None:
         super().__init__()
         if not (np.isfinite(period) and period > 0.0):
             raise ConfigError(f"CentroidalStabilizerSystem period must be > 0 [s], got {period}")

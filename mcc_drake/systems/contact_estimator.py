@@ -78,6 +78,10 @@ class ContactEstimator(LeafSystem):
         )
 
     @property
+    def config(self) -> ContactEstimatorConfig:
+        return self._config
+
+    @property
     def cell_positions_C(self) -> np.ndarray:
         """(n,3) [m] cell positions in C."""
         return self._p_C

@@ -77,13 +77,15 @@ class ContactRegionUpdate(LeafSystem):
     of the polygon in use, in C [m], for logging (zeros when the limb is not in contact).
 
     The rule decides per contact phase: the first decision is taken at the first tick with
-    t >= config.start_time at which the limb is fully in contact (plan weight 1), and the state
+    t >= config.start_time (t: this system's Context time, the scenario / simulation clock
+    that starts at 0 with the run, not the motion clock that starts at controller_start) at
+    which the limb is fully in contact (plan weight 1), and the state
     resets when the limb leaves contact, so a later contact phase is decided anew.
     Discrete state (14 per limb), periodic update at `period`.
     """
 
     def __init__(self, limbs: Sequence[str], config: RegionUpdateConfig | None = None, *,
-                 period: float = 0.005) -> None:
+                 period: float) -> None:
         super().__init__()
         self._limbs = tuple(limbs)
         self._config = config or RegionUpdateConfig()
@@ -111,6 +113,10 @@ class ContactRegionUpdate(LeafSystem):
     def limbs(self) -> tuple[str, ...]:
         return self._limbs
 
+    @property
+    def config(self) -> RegionUpdateConfig:
+        return self._config
+
     def _limb_state(self, x: np.ndarray, i: int) -> RegionUpdateState:
         s = x[_STATE_SIZE * i : _STATE_SIZE * (i + 1)]
         replacing = bool(s[0] > 0.5)
@@ -132,8 +138,8 @@ class ContactRegionUpdate(LeafSystem):
                 continue  # decided for this contact phase: no need to estimate the region
             region = self.region_inputs[limb].Eval(context)
             planned_C = vertices_to_frame(contact.constraint.vertices_W, contact.X_WC)
-            state, _ = region_update(self._limb_state(x, i), region, planned_C, plan.t,
-                                     self._config)
+            state, _ = region_update(self._limb_state(x, i), region, planned_C,
+                                     context.get_time(), self._config)
             block[0], block[1] = float(state.replacing), float(state.decided)
             block[2:] = state.corners_C.ravel() if state.replacing else 0.0
 

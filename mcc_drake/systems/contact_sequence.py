@@ -51,9 +51,9 @@ class ContactSequence(LeafSystem):
         self,
         motion: Motion,
         *,
-        horizon: int = 40,
-        horizon_dt: float = 0.05,
-        period: float = 0.005,
+        horizon: int,
+        horizon_dt: float,
+        period: float,
         start_time: float = 0.0,
     ) -> None:
         super().__init__()

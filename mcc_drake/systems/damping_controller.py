@@ -39,15 +39,14 @@ def limb_update(
     w_des: np.ndarray | None,
     gains,
     config: DampingConfig,
-    dt: float | None = None,
+    dt: float,
 ) -> np.ndarray:
     """Next per-limb state (13,) from the state x (13,) and this tick's inputs, after dt [s]
-    (default config.period).
+    (one control period, or the robot time since the last measurement).
 
     w_meas / w_des (6,) in the desired contact frame, or None when unavailable (then the wrench
     error is zero: the springs act alone). Non-finite measurements are ignored.
     """
-    dt = config.period if dt is None else dt
     dr, s, w_filt = x[:6], float(x[6]), x[7:]
     s = blend_weight_step(s, weight, dt, config.gain_ramp_time)
     if w_meas is not None and np.isfinite(w_meas).all():
@@ -91,19 +90,24 @@ class DampingController(LeafSystem):
       (behind real time) keeps the damping dynamics of eq. 9 in real time.
     State: 13 per limb [dr (6), gain blend 0..1 (1), filtered w^a (6), NaN until the first
     finite sample], then the robot time of the last measurement used (NaN: none), updated
-    every `config.period`. The gain blend starts at the initial contact weight, then follows
+    every `period` [s] (the control period). tactile_feedback False: no wrench feedback on the
+    tactile limbs (DampingConfig.limb_gains). The gain blend starts at the initial contact weight, then follows
     it with a rate limit, so the gains (and hence dr') change smoothly when a limb makes or
     breaks contact.
     """
 
     def __init__(self, limbs: Sequence[str], config: DampingConfig | None = None, *,
+                 period: float, tactile_feedback: bool = True,
                  measurement_time_input: bool = False) -> None:
         super().__init__()
         self._config = config or DampingConfig()
+        self._config.check_period(period)
+        self._period = float(period)
         self._limbs = tuple(limbs)
         if len(set(self._limbs)) != len(self._limbs) or not self._limbs:
             raise ConfigError(f"DampingController limbs {limbs!r}: must be distinct, non-empty")
-        self._gains = {limb: self._config.limb_gains(limb).phase_arrays() for limb in self._limbs}
+        self._gains = {limb: self._config.limb_gains(limb, tactile_feedback).phase_arrays()
+                       for limb in self._limbs}
         self.contact_plan_input = self.DeclareAbstractInputPort(
             "contact_plan", AbstractValue.Make(object())
         )
@@ -119,7 +123,7 @@ class DampingController(LeafSystem):
         x0 = np.tile(np.r_[np.zeros(7), np.full(6, np.nan)], len(self._limbs))
         self._state = self.DeclareDiscreteState(np.r_[x0, np.nan])
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._config.period, 0.0, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
         self.compliance_poses_output = self.DeclareAbstractOutputPort(
             "compliance_poses",
             lambda: AbstractValue.Make({}),
@@ -140,6 +144,14 @@ class DampingController(LeafSystem):
     def limbs(self) -> tuple[str, ...]:
         return self._limbs
 
+    @property
+    def period(self) -> float:
+        return self._period
+
+    def phase_gains(self, limb: str):
+        """The (contact, non-contact) gain arrays `limb` uses (PhaseGains)."""
+        return self._gains[limb]
+
     def _limb_states(self, context) -> np.ndarray:
         x = context.get_discrete_state(self._state).value()
         return x[:-1].reshape(len(self._limbs), _LIMB_STATE)  # the last entry: robot time
@@ -158,7 +170,7 @@ class DampingController(LeafSystem):
 
     def _step(self, context, t_last: float) -> tuple[float, float]:
         """(dt [s] of this update, robot time of the measurement used)."""
-        period = self._config.period
+        period = self._period
         if self.measurement_time_input is None:
             return period, t_last
         return robot_time_step(float(self.measurement_time_input.Eval(context)[0]), t_last,

@@ -24,18 +24,15 @@ STATUS_SIZE = 3  # [held (0/1), invalid sample count, EKF initialized (0/1)]
 
 @dataclass
 class StateEstimatorConfig:
-    """Settings of the StateEstimator stage."""
+    """Settings of the StateEstimator stage (its update period is the control period, given
+    to the system)."""
 
-    # Update period of the EKF [s].
-    period: float = 0.005
     # IMU orientation EKF noise model.
     ekf: ImuEkfConfig = field(default_factory=ImuEkfConfig)
     # Longest prediction over the loop delay (input `prediction_horizon`) [s], >= 0 (0: off).
     max_prediction: float = 0.05
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.period) and 0.0 < self.period <= 0.1):
-            raise ConfigError(f"StateEstimatorConfig.period = {self.period!r}: allowed (0, 0.1] s")
         if not (np.isfinite(self.max_prediction) and 0.0 <= self.max_prediction <= 0.2):
             raise ConfigError(f"StateEstimatorConfig.max_prediction = {self.max_prediction!r}: "
                               "allowed [0, 0.2] s")
@@ -76,12 +73,17 @@ class StateEstimator(LeafSystem):
         self,
         config: StateEstimatorConfig | None = None,
         *,
+        period: float,
         kinematics: RobotKinematics | None = None,
         q_initial: np.ndarray | None = None,
         measurement_time_input: bool = False,
         prediction_input: bool = False,
     ) -> None:
+        """period [s]: the EKF update period (the control period), in (0, 0.1]."""
         super().__init__()
+        if not (np.isfinite(period) and 0.0 < period <= 0.1):
+            raise ConfigError(f"StateEstimator period = {period!r}: allowed (0, 0.1] s")
+        self._period = float(period)
         self._config = config or StateEstimatorConfig()
         self._kin = kinematics or RobotKinematics.jvrc1()
         self._ekf = ImuOrientationEkf(self._config.ekf)
@@ -107,7 +109,7 @@ class StateEstimator(LeafSystem):
         )
         x0[:9] = (R_WB0 @ self._kin.R_BI).ravel()
         self._state = self.DeclareDiscreteState(x0)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._config.period, 0.0, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
 
         self.joint_positions_input = self.DeclareVectorInputPort("joint_positions", n)
         self.joint_velocities_input = self.DeclareVectorInputPort("joint_velocities", n)
@@ -150,6 +152,14 @@ class StateEstimator(LeafSystem):
             self._calc_status,
             prerequisites_of_calc={self._estimate_cache.ticket()},
         )
+
+    @property
+    def config(self) -> StateEstimatorConfig:
+        return self._config
+
+    @property
+    def period(self) -> float:
+        return self._period
 
     def kinematics(self) -> RobotKinematics:
         return self._kin
@@ -239,10 +249,10 @@ class StateEstimator(LeafSystem):
         robot time since the last sample used (robot_clock.robot_time_step, at most _MAX_DT;
         that sample's time is recorded in x_state); None when the sample was used already."""
         if self.measurement_time_input is None:
-            return self._config.period
+            return self._period
         dt, x_state[self._i_time] = robot_time_step(
             float(self.measurement_time_input.Eval(context)[0]), x_state[self._i_time],
-            self._config.period, _MAX_DT)
+            self._period, _MAX_DT)
         return dt if dt > 0.0 else None
 
     # -- outputs ---------------------------------------------------------------------------

@@ -27,14 +27,10 @@ class TactileArrayConfig:
     calibration: TactileCalibration = field(default_factory=TactileCalibration)
     # NaN / dead / stuck cell detection.
     faults: TactileFaultConfig = field(default_factory=TactileFaultConfig)
-    # Period of the fault-monitor update [s] (the control period by default).
-    period: float = 0.005
     # Cells within this many pitches of each other are neighbours (dead-cell test).
     neighbour_radius_pitches: float = 1.5
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.period) and self.period > 0.0):
-            raise ConfigError(f"TactileArrayConfig.period = {self.period!r}: must be > 0 s")
         if not self.neighbour_radius_pitches >= 1.0:
             raise ConfigError(
                 "TactileArrayConfig.neighbour_radius_pitches = "
@@ -53,9 +49,14 @@ class TactileArray(LeafSystem):
     flags of the last update (no extra latency on the forces).
     """
 
-    def __init__(self, sheet, config: TactileArrayConfig | None = None) -> None:
-        """sheet: a TactileSheet (uses .name, .pitch, .cell_positions_L())."""
+    def __init__(self, sheet, config: TactileArrayConfig | None = None, *,
+                 period: float) -> None:
+        """sheet: a TactileSheet (uses .name, .pitch, .cell_positions_L()); period [s]: the
+        fault monitor's update period (the control period)."""
         super().__init__()
+        if not (np.isfinite(period) and period > 0.0):
+            raise ConfigError(f"TactileArray period = {period!r}: must be > 0 s")
+        self._period = float(period)
         self._config = config or TactileArrayConfig()
         positions = np.asarray(sheet.cell_positions_L(), dtype=float)
         n = len(positions)
@@ -70,7 +71,7 @@ class TactileArray(LeafSystem):
         )
         self.raw_input = self.DeclareVectorInputPort("raw", n)
         self._state = self.DeclareDiscreteState(initial_monitor_state(n))
-        self.DeclarePeriodicDiscreteUpdateEvent(self._config.period, 0.0, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
         self.cell_forces_output = self.DeclareVectorOutputPort(
             "cell_forces",
             n,
@@ -94,6 +95,14 @@ class TactileArray(LeafSystem):
     def num_cells(self) -> int:
         return self._n
 
+    @property
+    def period(self) -> float:
+        return self._period
+
+    @property
+    def config(self) -> TactileArrayConfig:
+        return self._config
+
     def _masked(self, context) -> tuple[np.ndarray, np.ndarray]:
         raw = self.raw_input.Eval(context)
         state = context.get_discrete_state(self._state).value()
@@ -110,6 +119,6 @@ class TactileArray(LeafSystem):
         state = context.get_discrete_state(self._state).value()
         forces = calibrate(raw, self._config.calibration)
         new = update_fault_monitor(
-            state, raw, forces, self._neighbours, self._config.faults, self._config.period
+            state, raw, forces, self._neighbours, self._config.faults, self._period
         )
         discrete_state.get_mutable_vector(self._state).SetFromVector(new)

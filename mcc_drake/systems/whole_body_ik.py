@@ -69,6 +69,7 @@ class WholeBodyIK(LeafSystem):
         self,
         config: WholeBodyIkConfig | None = None,
         *,
+        period: float,
         kinematics: RobotKinematics | None = None,
         q_initial: np.ndarray | None = None,
     ) -> None:
@@ -80,12 +81,13 @@ class WholeBodyIK(LeafSystem):
 
             q_initial = jvrc1.initial_configuration()
         q_initial = np.asarray(q_initial, float)
-        self._ik = WholeBodyIk(self._kin, self._kin.joints(q_initial), self._config)
+        self._ik = WholeBodyIk(self._kin, self._kin.joints(q_initial), self._config,
+                               period=period)
         nq, n = self._kin.model.nq, self._kin.num_joints
         self._nq = nq
         x0 = np.concatenate((self._ik.clamp_to_limits(q_initial), [0.0], np.zeros(IK_INFO_SIZE)))
         self._state = self.DeclareDiscreteState(x0)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._config.period, 0.0, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._ik.period, 0.0, self._update)
 
         self.desired_centroidal_state_input = self.DeclareVectorInputPort(
             "desired_centroidal_state", 12

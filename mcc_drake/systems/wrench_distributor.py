@@ -46,7 +46,7 @@ class WrenchDistributorSystem(LeafSystem):
     """
 
     def __init__(
-        self, config: WrenchDistributorConfig | None = None, *, period: float = 0.005
+        self, config: WrenchDistributorConfig | None = None, *, period: float
     ) -> None:
         super().__init__()
         if not (np.isfinite(period) and period > 0.0):
