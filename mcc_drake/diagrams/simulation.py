@@ -138,14 +138,18 @@ def MakeDrakeSimDiagram(
 ) -> ClosedLoopDiagram:
     """The scenario's closed loop on Drake: DrakeRobot (MultibodyPlant, 1 ms SAP, hydroelastic
     skin, pressure-field tactile sheets, the scenario's pushes; Drake's MeshcatVisualizer and
-    ContactVisualizer when `meshcat` is given) + MakeControllerDiagram."""
+    ContactVisualizer when `meshcat` is given) + MakeControllerDiagram. Robot and controller
+    start from the motion file's initial configuration, as on MuJoCo."""
     from mcc_drake.sim.drake_robot import DrakeRobot
 
     builder = DiagramBuilder()
+    motion = load_motion(scenario.motion_path()) if scenario.motion else None
+    q_initial = motion.initial_configuration() if motion is not None else None
     robot = builder.AddNamedSystem("drake_robot", DrakeRobot(
         scenario.scene, scene_params=scenario.scene_parameters(),
-        config=drake_robot_config(scenario), meshcat=meshcat))
+        config=drake_robot_config(scenario), meshcat=meshcat, q_initial=q_initial))
     controller = builder.AddNamedSystem(
-        "controller", controller or MakeControllerDiagram(scenario, meshcat=meshcat))
+        "controller", controller or MakeControllerDiagram(scenario, meshcat=meshcat,
+                                                          motion=motion))
     return BuildClosedLoop(builder, robot, controller, f"closed_loop_{scenario.name}",
                            period=scenario.controller.control_period)

@@ -186,7 +186,11 @@ class DrakeRobot(Diagram):
     """
 
     def __init__(self, scene: str = "flat", *, scene_params=None,
-                 config: DrakeRobotConfig | None = None, sheets=None, meshcat=None):
+                 config: DrakeRobotConfig | None = None, sheets=None, meshcat=None,
+                 q_initial: np.ndarray | None = None):
+        """q_initial: the Pinocchio configuration (nq,) the robot starts (and settles) in,
+        with the servos holding its joint angles (None: jvrc1.initial_configuration(),
+        standing); as MujocoRobot's initial_qpos."""
         super().__init__()
         self.config = cfg = config or DrakeRobotConfig()
         if sheets is None:
@@ -206,7 +210,9 @@ class DrakeRobot(Diagram):
         apply_contact_options(plant, scene_graph, robot, cfg.contact, skin_links(sheets))
         plant.Finalize()
         check_joint_order(plant, robot)
-        q0 = conventions.pin_to_drake_q(jvrc1.initial_configuration())
+        if q_initial is None:
+            q_initial = jvrc1.initial_configuration()
+        q0 = conventions.pin_to_drake_q(np.asarray(q_initial, float))
         plant.SetDefaultPositions(robot, q0)
         self.plant, self.scene_graph, self.robot = plant, scene_graph, robot
         self._add_systems(builder, sheets, q0[7:])
