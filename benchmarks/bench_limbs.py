@@ -71,7 +71,8 @@ def _damping_pure():
 
     def tick():
         for limb in DAMPING_LIMBS:
-            x_new = limb_update(x, contact_weight(plan, limb), w_meas, w_des, gains[limb], config, 0.005)
+            x_new = limb_update(x, contact_weight(plan, limb), w_meas, w_des, gains[limb],
+                                config, 0.005)
             compliance_pose(plan.limb_targets[limb].X_WL, x_new[:6])
 
     return tick

@@ -165,7 +165,3 @@ def base_pose_wxyz(q_pin: np.ndarray) -> np.ndarray:
     q = np.asarray(q_pin, dtype=float)
     return np.concatenate([q[:3], xyzw_to_wxyz(q[3:7])])
 
-
-def base_velocity_world(q_pin: np.ndarray, v_pin: np.ndarray) -> np.ndarray:
-    """The `true_base_velocity` layout (6,) [w_WB_W, v_WB_W] from Pinocchio q, v."""
-    return pin_to_drake_v(q_pin, v_pin)[:6]

@@ -227,10 +227,6 @@ def _margins(log: dict, tactile_limbs) -> dict:
     return out
 
 
-def _planned_bodies(plan) -> set[str]:
-    return {jvrc1.LIMB_FRAMES[c.limb][0] for c in plan.contacts}
-
-
 def run_scenario(
     scenario: Scenario,
     out_dir: str | Path | None = None,

@@ -3,10 +3,7 @@ import pytest
 
 from mcc_drake.control.contact import (
     ContactConstraint,
-    contact_wrenches,
-    resultant_wrench_jacobian_point,
     resultant_wrench_matrix,
-    resultant_wrench_matrix_derivative,
     wrench_about,
 )
 from mcc_drake.control.so3 import rpy_to_matrix
@@ -19,6 +16,11 @@ def _foot(y: float) -> ContactConstraint:
     return ContactConstraint.rectangle(f"foot{y}", X, 0.1, 0.04, 0.5)
 
 
+def _ridges_W(c: ContactConstraint) -> np.ndarray:
+    """(r, 3) unit ridge directions in W (the same at every vertex)."""
+    return c.ridges_C @ c.R_WC.T
+
+
 def _tilted(seed: int) -> ContactConstraint:
     rng = np.random.default_rng(seed)
     X = np.eye(4)
@@ -29,7 +31,7 @@ def _tilted(seed: int) -> ContactConstraint:
 
 def test_ridges_are_unit_inside_cone_and_count():
     c = _tilted(0)
-    rho = c.ridges_W()
+    rho = _ridges_W(c)
     assert rho.shape == (4, 3) and c.num_inputs == 16
     np.testing.assert_allclose(np.linalg.norm(rho, axis=1), 1.0)
     n = c.R_WC[:, 2]
@@ -49,31 +51,12 @@ def test_resultant_matrix_matches_eq1_sum():
     i = 0
     for con in contacts:
         for p in con.vertices_W:
-            for rho in con.ridges_W():
+            for rho in _ridges_W(con):
                 w += np.concatenate([np.cross(p - c, lam[i] * rho), lam[i] * rho])
                 i += 1
     G = resultant_wrench_matrix(contacts, c)
     assert G.shape == (6, 48)
     np.testing.assert_allclose(G @ lam, w, atol=1e-10)
-    np.testing.assert_allclose(sum(contact_wrenches(contacts, lam, c)), w, atol=1e-10)
-
-
-def test_derivatives_wrt_point_match_finite_differences():
-    contacts = [_foot(0.1), _tilted(2)]
-    rng = np.random.default_rng(4)
-    lam = rng.uniform(0, 10, 32)
-    c = rng.normal(size=3)
-    dG = resultant_wrench_matrix_derivative(contacts)
-    J = resultant_wrench_jacobian_point(contacts, lam, c)
-    eps = 1e-6
-    for j in range(3):
-        e = np.zeros(3)
-        e[j] = eps
-        dG_fd = (
-            resultant_wrench_matrix(contacts, c + e) - resultant_wrench_matrix(contacts, c - e)
-        ) / (2 * eps)
-        np.testing.assert_allclose(dG[j], dG_fd, atol=1e-8)
-        np.testing.assert_allclose(J[:, j], dG_fd @ lam, atol=1e-6)
 
 
 def test_wrench_about_round_trip_and_consistency():
@@ -94,7 +77,7 @@ def test_grasp_is_bilateral():
     # Any force is a non-negative combination of the ridges (conic hull = R^3).
     from scipy.optimize import nnls
 
-    rho = g.ridges_W()
+    rho = _ridges_W(g)
     for f in [np.array([0, 0, -100.0]), np.array([50.0, 20.0, 30.0]), np.array([0, -80.0, 0])]:
         lam, res = nnls(rho.T, f)
         assert res < 1e-9

@@ -172,7 +172,8 @@ def test_late_ticks_skip_every_other_ddp_iteration():
     keeps the previous plan shifted in time (no iteration) and still moves x^d forward from
     the planned state. On time again: every tick iterates."""
     config = CentroidalMpcConfig(horizon_steps=N)
-    plain, late = CentroidalMpcSystem(config, period=0.005), CentroidalMpcSystem(config, period=0.005, schedule_input=True)
+    plain = CentroidalMpcSystem(config, period=0.005)
+    late = CentroidalMpcSystem(config, period=0.005, schedule_input=True)
     plan = _plan(True)
     x_est = plan.x_ref[0].copy()
     contexts = [_context(s, plan, x_est) for s in (plain, late)]

@@ -168,10 +168,6 @@ class ContactConstraint:
         """Number of ridge forces lambda_ijk of this contact (vertices x ridges)."""
         return int(self.points_per_input.shape[0])
 
-    def ridges_W(self) -> np.ndarray:
-        """(r, 3) unit ridge directions in W (the same at every vertex)."""
-        return self.ridges_C @ self.R_WC.T
-
 
 def stack_inputs(contacts: Sequence[ContactConstraint]) -> tuple[np.ndarray, np.ndarray]:
     """Per-input vertex P (n, 3) [m] and ridge Rho (n, 3), contact-major order."""
@@ -201,44 +197,6 @@ def resultant_wrench_matrix(contacts: Sequence[ContactConstraint], p_W: np.ndarr
     """
     P, Rho = stack_inputs(contacts)
     return np.vstack([cross(P - np.asarray(p_W, dtype=float), Rho).T, Rho.T])
-
-
-def resultant_wrench_matrix_derivative(contacts: Sequence[ContactConstraint]) -> np.ndarray:
-    """dG/dp_W as (3, 6, n): entry [j] is dG/d(p_W)_j (independent of p_W).
-
-    The moment rows are (p - p_W) x rho, so d/d(p_W)_j = -e_j x rho; force rows are constant.
-    """
-    _, Rho = stack_inputs(contacts)
-    dG = np.zeros((3, 6, Rho.shape[0]))
-    for j in range(3):
-        dG[j, :3, :] = -cross(np.eye(3)[j], Rho).T
-    return dG
-
-
-def resultant_wrench_jacobian_point(
-    contacts: Sequence[ContactConstraint], lambda_: np.ndarray, p_W: np.ndarray
-) -> np.ndarray:
-    """d(G(p_W) lambda)/dp_W (6, 3) = [ [f]x ; 0 ] with f = sum lambda rho the total force."""
-    _, Rho = stack_inputs(contacts)
-    f = Rho.T @ np.asarray(lambda_, dtype=float)
-    J = np.zeros((6, 3))
-    J[:3] = np.array([[0.0, -f[2], f[1]], [f[2], 0.0, -f[0]], [-f[1], f[0], 0.0]])
-    return J
-
-
-def contact_wrenches(
-    contacts: Sequence[ContactConstraint], lambda_: np.ndarray, p_W: np.ndarray
-) -> list[np.ndarray]:
-    """Per-contact wrenches (6,) [moment about p_W; force] in W (eq. 8)."""
-    lambda_ = np.asarray(lambda_, dtype=float)
-    if lambda_.shape != (num_inputs(contacts),):
-        raise ConfigError(f"lambda_ must be ({num_inputs(contacts)},), got {lambda_.shape}")
-    out, start = [], 0
-    for c in contacts:
-        end = start + c.num_inputs
-        out.append(resultant_wrench_matrix([c], p_W) @ lambda_[start:end])
-        start = end
-    return out
 
 
 def wrench_about(w: np.ndarray, p_from: np.ndarray, p_to: np.ndarray) -> np.ndarray:

@@ -30,6 +30,7 @@ from mcc_drake.systems.tactile_calibrator import TactileCalibrator
 from mcc_drake.systems.whole_body_ik import WholeBodyIK
 from mcc_drake.systems.wrench_distributor import WrenchDistributorSystem
 
+
 @dataclass
 class ControllerParts:
     """Handles on the stages of a built controller (for tests and tools)."""
@@ -61,14 +62,14 @@ def MakeControllerDiagram(
     robot_clock: bool = False,
 ) -> ControllerDiagram:
     """The controller of METHOD.md for `scenario`: every stage is configured from its section
-    of `scenario.controller` and runs at `controller.control_period`. `meshcat` is accepted for symmetry with the other builders;
-    the controller draws nothing itself. robot_clock: add the input `robot_time` (1,) [s],
-    the robot's timestamp of the sensor sample, over which the state estimator and the damping
-    control integrate (a real robot's link; the simulated robots step exactly one period per
-    tick; systems/robot_clock.py), the input `loop_delay` (1,) [s] over which it predicts
-    its estimate (StateEstimator), and the input `schedule_lag` (1,) [s], the tick's lag
-    behind real time, on which the MPC sheds every other DDP iteration
-    (CentroidalMpcSystem)."""
+    of `scenario.controller` and runs at `controller.control_period`. `meshcat` is accepted
+    for symmetry with the other builders; the controller draws nothing itself.
+    robot_clock: add the input `robot_time` (1,) [s], the robot's timestamp of the sensor
+    sample, over which the state estimator and the damping control integrate (a real robot's
+    link; the simulated robots step exactly one period per tick; systems/robot_clock.py), the
+    input `loop_delay` (1,) [s] over which it predicts its estimate (StateEstimator), and the
+    input `schedule_lag` (1,) [s], the tick's lag behind real time, on which the MPC sheds every
+    other DDP iteration (CentroidalMpcSystem)."""
     options = scenario.controller
     period = options.control_period
     motion = motion or _load_motion(scenario)

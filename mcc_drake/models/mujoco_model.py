@@ -29,7 +29,6 @@ jvrc1.collision_exclusions(); scene geoms have priority 1 so their friction is t
 from __future__ import annotations
 
 import functools
-import hashlib
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,7 +38,7 @@ import numpy as np
 
 from mcc_drake import conventions
 from mcc_drake.errors import ConfigError
-from mcc_drake.models import generate, jvrc1, scenes
+from mcc_drake.models import jvrc1, scenes
 from mcc_drake.models.tactile_layout import TACTILE_SHEETS
 from mcc_drake.models.urdf_tree import UrdfTree
 
@@ -362,20 +361,6 @@ def mjcf_text(
     _keyframe(root, scene)
     ET.indent(root, space="  ")
     return ET.tostring(root, encoding="unicode") + "\n"
-
-
-def mjcf_path(
-    scene: str | scenes.FlatScene | None = None,
-    *,
-    scene_params: dict | None = None,
-    options: MujocoOptions | None = None,
-) -> Path:
-    """Write the MJCF into the model cache (named by its hash) and return its path."""
-    text = mjcf_text(scene, scene_params=scene_params, options=options)
-    path = jvrc1.urdf_path().parent / f"jvrc1-{hashlib.sha256(text.encode()).hexdigest()[:16]}.xml"
-    if not path.exists():
-        generate._atomic_write(path, text.encode())
-    return path
 
 
 def build_model(

@@ -29,8 +29,7 @@ class CentroidalMpcSystem(LeafSystem):
       .horizon_contacts (N lists of ContactConstraint, world frame, knot l at t + l dt) and
       .x_ref (N+1, 12) [c [m], rpy [rad], v [m/s], omega_W [rad/s]].
     - `estimated_centroidal_state` (12,) same layout, in W: the initial state of the first
-      plan (afterwards the MPC starts from its own planned state, as in the paper, unless
-      `feedback=True`).
+      plan (afterwards the MPC starts from its own planned state, as in the paper).
     Outputs (read from the Context's discrete state, i.e. the plan of the latest tick):
     - `desired_centroidal_state` (12,) x^d: the planned state one `period` after the tick
       (= x[1] of the plan when period equals the knot period): the target of IK at the next
@@ -57,7 +56,6 @@ class CentroidalMpcSystem(LeafSystem):
         config: CentroidalMpcConfig | None = None,
         *,
         period: float,
-        feedback: bool = False,
         schedule_input: bool = False,
     ) -> None:
         super().__init__()
@@ -65,7 +63,6 @@ class CentroidalMpcSystem(LeafSystem):
             raise ConfigError(f"CentroidalMpcSystem period must be > 0 [s], got {period}")
         self.config = config or CentroidalMpcConfig()
         self._period = float(period)
-        self._feedback = bool(feedback)
         self._mpc = CentroidalMpc(self.config)
         self._preview = None
         if self.config.planner == "preview":
@@ -150,7 +147,7 @@ class CentroidalMpcSystem(LeafSystem):
         warm = meta[_INIT] > 0.0
         x0 = (
             self._initial_state(context)
-            if not warm or self._feedback
+            if not warm
             else context.get_discrete_state(self._out).get_value()[:12].copy()
         )
         x0, x_ref = mpc.validate(x0, plan.x_ref)
@@ -195,7 +192,7 @@ class CentroidalMpcSystem(LeafSystem):
 
     def _update_preview(self, context, discrete_state, plan, meta) -> bool:
         x_ref = np.asarray(plan.x_ref, dtype=float)
-        if meta[_INIT] > 0.0 and not self._feedback:
+        if meta[_INIT] > 0.0:
             s = context.get_discrete_state(self._s_preview).get_value().reshape(6, 3)
         else:
             x0, x_ref = self._mpc.validate(self._initial_state(context), x_ref)

@@ -91,9 +91,9 @@ class DampingController(LeafSystem):
     State: 13 per limb [dr (6), gain blend 0..1 (1), filtered w^a (6), NaN until the first
     finite sample], then the robot time of the last measurement used (NaN: none), updated
     every `period` [s] (the control period). tactile_feedback False: no wrench feedback on the
-    tactile limbs (DampingConfig.limb_gains). The gain blend starts at the initial contact weight, then follows
-    it with a rate limit, so the gains (and hence dr') change smoothly when a limb makes or
-    breaks contact.
+    tactile limbs (DampingConfig.limb_gains). The gain blend starts at the initial contact
+    weight, then follows it with a rate limit, so the gains (and hence dr') change smoothly
+    when a limb makes or breaks contact.
     """
 
     def __init__(self, limbs: Sequence[str], config: DampingConfig | None = None, *,
