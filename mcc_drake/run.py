@@ -29,8 +29,6 @@ from mcc_drake.models.tactile_layout import TACTILE_SHEETS
 from mcc_drake.scenario import Scenario
 from mcc_drake.systems.foot_wrench_converter import FOOT_SENSORS
 
-FEET = ("left_foot", "right_foot")
-
 
 @dataclass
 class RunResult:
@@ -180,8 +178,8 @@ def _feet_quantities(log: dict) -> None:
     model, data = jvrc1.load_pinocchio()
     sensor_ids = [model.getFrameId(s) for _, s in FOOT_SENSORS]
     sole = {limb: (model.getFrameId(jvrc1.LIMB_FRAMES[limb][0]),
-                   pin.SE3(np.asarray(jvrc1.LIMB_FRAMES[limb][1]))) for limb in FEET}
-    half = np.array([[0.1, 0.04], [-0.1, 0.04], [-0.1, -0.04], [0.1, -0.04]])
+                   pin.SE3(np.asarray(jvrc1.LIMB_FRAMES[limb][1]))) for limb in jvrc1.FEET}
+    half = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]]) * jvrc1.SOLE_HALF_SIZE
     T = len(log["t"])
     zmp = np.full((T, 2), np.nan)
     support = np.zeros((T, 2, 4, 2))
@@ -202,7 +200,7 @@ def _feet_quantities(log: dict) -> None:
             zmp[k] = z
     log["feet_zmp"] = zmp
     log["foot_support_W"] = support
-    log["foot_active"] = np.column_stack([log[f"active_{f}"] for f in FEET])
+    log["foot_active"] = np.column_stack([log[f"active_{f}"] for f in jvrc1.FEET])
 
 
 def _margins(log: dict, tactile_limbs) -> dict:

@@ -5,15 +5,11 @@ time, then commands stopping make the robot hold, then damp."""
 
 import json
 import math
-import signal
-import socket
-import subprocess
-import sys
-import threading
 import time
 
 import numpy as np
 import pytest
+from conftest import Emulator, free_port
 
 from mcc_drake.analysis.log_format import load_log
 from mcc_drake.hardware.emulator import EmulatorConfig, LowLevelController
@@ -138,51 +134,6 @@ def test_config_is_validated():
 
 
 # ---- two processes ---------------------------------------------------------------------
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class _Emulator:
-    def __init__(self, port: int, *extra: str):
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "mcc_drake.cli", "robot-emulator", "--scenario",
-             "knee-contact", "--port", str(port), "--duration", "120", *extra],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        self.events: list[dict] = []
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self):
-        for line in self.proc.stdout:
-            if line.startswith("{"):
-                self.events.append(json.loads(line))
-
-    def wait_for(self, event: str, timeout: float, since: int = 0, **match) -> dict:
-        """The first `event` with these fields among events[since:]."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            for e in self.events[since:]:
-                if e["event"] == event and all(e.get(k) == v for k, v in match.items()):
-                    return e
-            if self.proc.poll() is not None:
-                break
-            time.sleep(0.02)
-        raise AssertionError(f"no {event} {match} from the emulator: {self.events} "
-                             f"{self.proc.stderr.read() if self.proc.poll() is not None else ''}")
-
-    def stop(self) -> dict:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-        try:
-            self.proc.wait(10)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-        self._reader.join(2)
-        return next((e for e in self.events if e["event"] == "stopped"), {})
-
-
 @pytest.mark.slow
 def test_controller_balances_the_emulated_robot_then_silence_holds_and_damps(tmp_path):
     from pydrake.systems.analysis import Simulator
@@ -191,8 +142,8 @@ def test_controller_balances_the_emulated_robot_then_silence_holds_and_damps(tmp
     from mcc_drake.run import run_hardware
     from mcc_drake.scenario import load_scenario
 
-    port = _free_port()
-    emulator = _Emulator(port, "--lockstep")
+    port = free_port()
+    emulator = Emulator(port, "--lockstep")
     try:
         ready = emulator.wait_for("ready", 60)
         assert ready["state_bytes"] == 1464 and ready["command_bytes"] == 812
@@ -249,8 +200,8 @@ def test_emulator_takes_commands_in_between_its_ticks():
     from mcc_drake.hardware.transport import UdpTransport
 
     layout = ProtocolLayout.default()
-    port = _free_port()
-    emulator = _Emulator(port)
+    port = free_port()
+    emulator = Emulator(port)
     rng = np.random.default_rng(0)
     sent, client_rtt = {}, []
     try:

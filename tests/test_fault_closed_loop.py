@@ -15,8 +15,8 @@ import time
 
 import numpy as np
 import pytest
+from conftest import Emulator, Process, free_port
 from pydrake.systems.analysis import Simulator
-from test_fault_link import Emulator, Process, free_port
 
 from mcc_drake.analysis.log_format import load_log
 from mcc_drake.hardware.interface import HardwareInterfaceConfig, RobotHardwareInterface

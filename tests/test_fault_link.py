@@ -10,16 +10,12 @@ robot still stands. A blackout makes the controller hold and resume; a long one 
 the stop stays latched. Commands from another host never reach the robot."""
 
 import dataclasses
-import json
-import signal
 import socket
-import subprocess
-import sys
-import threading
 import time
 
 import numpy as np
 import pytest
+from conftest import Emulator, free_port
 from pydrake.systems.analysis import Simulator
 
 from mcc_drake.hardware.interface import (
@@ -33,64 +29,6 @@ from mcc_drake.models import jvrc1
 
 Q0 = jvrc1.initial_joint_vector()
 UNSAFE_REASONS = {"joint limit", "step", "damping", "foreign session"}
-
-
-# ---- processes (also used by test_fault_closed_loop.py) ---------------------------------
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class Process:
-    """An `mcc-drake` subprocess whose JSON lines on stdout are collected as events."""
-
-    def __init__(self, *args: str):
-        self.proc = subprocess.Popen([sys.executable, "-m", "mcc_drake.cli", *args],
-                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        self.events: list[dict] = []
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self):
-        for line in self.proc.stdout:
-            if line.startswith("{"):
-                self.events.append(json.loads(line))
-
-    def wait_for(self, event: str, timeout: float, since: int = 0, **match) -> dict:
-        """The first `event` with these fields among events[since:]."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            for e in self.events[since:]:
-                if e["event"] == event and all(e.get(k) == v for k, v in match.items()):
-                    return e
-            if self.proc.poll() is not None:
-                break
-            time.sleep(0.01)
-        raise AssertionError(f"no {event} {match}: {self.events} "
-                             f"{self.proc.stderr.read() if self.proc.poll() is not None else ''}")
-
-    def stop(self) -> dict:
-        """SIGINT, wait; the `stopped` event ({} if it never came)."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-        try:
-            self.proc.wait(10)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait(5)
-        self._reader.join(2)
-        return next((e for e in self.events if e["event"] == "stopped"), {})
-
-    def kill(self) -> None:
-        """SIGKILL: no goodbye packet, no stopped event (a crash, a power cut)."""
-        self.proc.kill()
-        self.proc.wait(5)
-
-
-def Emulator(port: int, *extra: str) -> Process:
-    return Process("robot-emulator", "--scenario", "knee-contact", "--port", str(port),
-                   "--duration", "120", *extra)
 
 
 @dataclasses.dataclass

@@ -1,7 +1,7 @@
-from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
+from conftest import StandInPlan, feet_contacts
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 
@@ -9,25 +9,6 @@ from mcc_drake.control.estimation import GRAVITY, ImuEkfConfig
 from mcc_drake.control.so3 import rpy_to_matrix
 from mcc_drake.models import jvrc1
 from mcc_drake.systems.state_estimator import StateEstimator, StateEstimatorConfig
-
-
-@dataclass
-class Constraint:
-    vertices_W: np.ndarray
-
-
-@dataclass
-class Contact:
-    limb: str
-    constraint: Constraint
-    weight: float
-    X_WC: np.ndarray
-
-
-@dataclass
-class Plan:
-    contacts: list = field(default_factory=list)
-    anchor_W: np.ndarray | None = None
 
 
 @pytest.fixture(scope="module")
@@ -40,14 +21,8 @@ def truth(estimator, p_WB, rpy):
     joints = jvrc1.initial_joint_vector()
     q = kin.configuration(p_WB, rpy_to_matrix(rpy), joints)
     kin.update(q)
-    contacts = []
-    for foot in ("left_foot", "right_foot"):
-        X_WC = kin.limb_pose(foot).copy()
-        corners = np.array([[0.1, 0.04, 0], [-0.1, 0.04, 0], [-0.1, -0.04, 0], [0.1, -0.04, 0]])
-        contacts.append(
-            Contact(foot, Constraint(corners @ X_WC[:3, :3].T + X_WC[:3, 3]), 1.0, X_WC)
-        )
-    plan = Plan(contacts, np.array([9.0, 9.0, 9.0]))  # unused: see control/estimation.py
+    contacts = feet_contacts({f: kin.limb_pose(f).copy() for f in jvrc1.FEET})
+    plan = StandInPlan(contacts, np.array([9.0, 9.0, 9.0]))  # unused: see control/estimation.py
     R_WI = rpy_to_matrix(rpy) @ kin.R_BI
     imu = np.concatenate(([1.0, 0.0, 0.0, 0.0], np.zeros(3), R_WI.T @ [0.0, 0.0, GRAVITY]))
     return q, joints, imu, plan, kin.com()

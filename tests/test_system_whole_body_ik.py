@@ -2,6 +2,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
+from conftest import StandInPlan, feet_contacts
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 
@@ -132,24 +133,7 @@ def test_moves_the_mujoco_robot_com_with_the_feet_held():
     source = builder.AddSystem(TrajectorySource(x_d))
     builder.Connect(source.get_output_port(), ik.desired_centroidal_state_input)
     targets = {f: LimbTarget(X) for f, X in feet.items()}
-    corners = np.array([[0.1, 0.04, 0], [-0.1, 0.04, 0], [-0.1, -0.04, 0], [0.1, -0.04, 0]])
-
-    @dataclass
-    class Constraint:
-        vertices_W: np.ndarray
-
-    @dataclass
-    class Contact:
-        limb: str
-        constraint: Constraint
-        weight: float
-        X_WC: np.ndarray
-
-    contacts = [
-        Contact(f, Constraint(corners @ X[:3, :3].T + X[:3, 3]), 1.0, X) for f, X in feet.items()
-    ]
-    plan = Plan(targets)
-    plan.contacts = contacts
+    plan = StandInPlan(feet_contacts(feet), limb_targets=targets)
     plan_source = builder.AddSystem(ConstantValueSource(AbstractValue.Make(plan)))
     poses_source = builder.AddSystem(ConstantValueSource(AbstractValue.Make(feet)))
     builder.Connect(plan_source.get_output_port(), ik.contact_plan_input)

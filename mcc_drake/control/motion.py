@@ -54,6 +54,7 @@ from mcc_drake.control.swing import (
     pose,
 )
 from mcc_drake.errors import ConfigError
+from mcc_drake.models.jvrc1 import FEET, SOLE_HALF_SIZE
 
 MOTIONS_DIR = Path(__file__).resolve().parents[1] / "models" / "motions"
 
@@ -61,10 +62,9 @@ LIMB_NAMES = (
     "left_foot", "right_foot", "left_knee", "right_knee", "left_thigh", "right_thigh",
     "right_elbow", "left_elbow", "right_hand", "left_hand",
 )  # fmt: skip
-FEET = ("left_foot", "right_foot")
 # Default contact rectangles, half sizes (x, y) [m] in the contact frame (METHOD.md §1).
 DEFAULT_HALF_SIZES = {
-    "foot": (0.1, 0.04), "knee": (0.03, 0.03), "thigh": (0.05, 0.03), "elbow": (0.05, 0.03),
+    "foot": SOLE_HALF_SIZE, "knee": (0.03, 0.03), "thigh": (0.05, 0.03), "elbow": (0.05, 0.03),
     "hand": (0.02, 0.02),
 }  # fmt: skip
 # Default friction coefficients (METHOD.md §1: 0.5, 1.0 for thighs and hand grasps).

@@ -109,6 +109,11 @@ class CollisionPrimitive:
 
 #: Sole of the foot box: z [m] in the ankle link frame (the F/T sensor frame origin is at z = 0).
 SOLE_Z = -0.108
+#: The two feet (limb names of LIMB_FRAMES).
+FEET = ("left_foot", "right_foot")
+#: Half sizes (x, y) [m] of a foot's contact rectangle in its contact frame (METHOD.md §1),
+#: inside the sole box: the planned support polygon of a foot and the feet-ZMP metric's.
+SOLE_HALF_SIZE = (0.1, 0.04)
 
 
 def _side(s: str, y: float) -> float:
