@@ -139,9 +139,13 @@ def test_the_hardware_diagram_runs_at_the_control_period():
     try:
         attribute = diagram.GetUniquePeriodicDiscreteUpdateAttribute()
         assert attribute is not None and attribute.period_sec() == 0.004
-        assert diagram.robot.config.control_period == 0.004
+        assert diagram.robot.period == 0.004
     finally:
         diagram.robot.close()
+    from mcc_drake.hardware.interface import HardwareInterfaceConfig, RobotHardwareInterface
+
+    with pytest.raises(ConfigError, match="send_delay"):  # the send must come within a period
+        RobotHardwareInterface(HardwareInterfaceConfig(send_delay=0.004), period=0.004)
 
 
 def test_yaml_off_is_a_mode_not_a_boolean():

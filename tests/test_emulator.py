@@ -170,7 +170,7 @@ def test_controller_balances_the_emulated_robot_then_silence_holds_and_damps(tmp
         # A controller that stops without a word: the robot holds, then damps.
         since = len(emulator.events)
         interface = RobotHardwareInterface(HardwareInterfaceConfig(
-            robot_address=f"udp://127.0.0.1:{port}"))
+            robot_address=f"udp://127.0.0.1:{port}"), period=0.005)
         context = interface.CreateDefaultContext()
         interface.joint_position_command_port.FixValue(context, Q0)
         simulator = Simulator(interface, context)

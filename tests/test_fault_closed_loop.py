@@ -154,7 +154,7 @@ def test_controller_killed_and_restarted(tmp_path):
         # HOLD at its measured posture, then commands it.
         since = len(emulator.events)
         interface = RobotHardwareInterface(HardwareInterfaceConfig(
-            robot_address=f"udp://127.0.0.1:{port}"))
+            robot_address=f"udp://127.0.0.1:{port}"), period=0.005)
         context = interface.CreateDefaultContext()
         command = interface.joint_position_command_port.FixValue(context, np.zeros(32))
         simulator = Simulator(interface, context)

@@ -56,7 +56,7 @@ def run_link(seconds: float, *, to_robot=None, to_controller=None, intruder_rate
                            seed=1, intruder_rate=intruder_rate, intruder_host=intruder_host,
                            record_commands=True).start()
         interface = RobotHardwareInterface(HardwareInterfaceConfig(
-            robot_address=f"udp://127.0.0.1:{relay.address[1]}", **config))
+            robot_address=f"udp://127.0.0.1:{relay.address[1]}", **config), period=0.005)
         context = interface.CreateDefaultContext()
         command = interface.joint_position_command_port.FixValue(context, Q0)
         simulator = Simulator(interface, context)

@@ -82,7 +82,7 @@ def robot():
 
 def _loop(address, **config):
     interface = RobotHardwareInterface(HardwareInterfaceConfig(robot_address=address,
-                                                               **config))
+                                                               **config), period=0.005)
     context = interface.CreateDefaultContext()
     command = interface.joint_position_command_port.FixValue(context, Q0)
     simulator = Simulator(interface, context)

@@ -35,11 +35,10 @@ def MakeHardwareDiagram(
     `debug_base_pose` besides the usual ports. `diagram.robot` is the interface (close it
     with `diagram.robot.close()` when done)."""
     config = interface_config or HardwareInterfaceConfig(local_port=local_port)
-    config = dataclasses.replace(config, robot_address=address,
-                                 control_period=scenario.controller.control_period)
+    config = dataclasses.replace(config, robot_address=address)
     builder = DiagramBuilder()
-    interface = builder.AddNamedSystem("robot_hardware_interface",
-                                       RobotHardwareInterface(config))
+    interface = builder.AddNamedSystem("robot_hardware_interface", RobotHardwareInterface(
+        config, period=scenario.controller.control_period))
     controller = builder.AddNamedSystem(
         "controller", controller or MakeControllerDiagram(scenario, meshcat=meshcat,
                                                           robot_clock=True))

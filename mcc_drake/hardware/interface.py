@@ -81,9 +81,8 @@ class HardwareInterfaceConfig:
     # Local address the interface binds (loopback by default; port 0: any free port).
     local_host: str = "127.0.0.1"
     local_port: int = 0
-    # Control period [s], > 0 (one command per period).
-    control_period: float = 0.005
-    # Delay of the send after the receive within a period [s], in (0, control_period).
+    # Delay of the send after the receive within a control period [s], in (0, period) (the
+    # period is the controller's, given to RobotHardwareInterface).
     send_delay: float = 1e-4
     # State older than this (robot timestamps, link.py) stops motion: HOLD is sent [s], > 0.
     stale_timeout: float = 0.05
@@ -102,8 +101,7 @@ class HardwareInterfaceConfig:
     def __post_init__(self) -> None:
         parse_udp_address(self.robot_address)
         checks = {
-            "control_period": self.control_period > 0,
-            "send_delay": 0 < self.send_delay < self.control_period,
+            "send_delay": self.send_delay > 0,
             "stale_timeout": self.stale_timeout > 0,
             "damp_timeout": self.damp_timeout > self.stale_timeout,
             "connect_timeout": self.connect_timeout > 0,
@@ -111,7 +109,7 @@ class HardwareInterfaceConfig:
             "max_step": self.max_step > 0,
             "joint_limit_margin": self.joint_limit_margin >= 0,
         }
-        ranges = {"send_delay": "in (0, control_period)", "damp_timeout": "> stale_timeout",
+        ranges = {"damp_timeout": "> stale_timeout",
                   "joint_limit_margin": ">= 0", "sync_timeout": ">= 0"}
         for name, ok in checks.items():
             if not ok:
@@ -128,14 +126,21 @@ class RobotHardwareInterface(LeafSystem):
     quat wxyz] (NaN unless the robot reports one; never read by the controller).
     """
 
-    def __init__(self, config: HardwareInterfaceConfig | None = None, *,
+    def __init__(self, config: HardwareInterfaceConfig | None = None, *, period: float,
                  layout: ProtocolLayout | None = None, transport: Transport | None = None,
                  joint_limits: tuple[np.ndarray, np.ndarray] | None = None):
-        """transport: default a UdpTransport bound to config.local_host:local_port that
+        """period [s]: the control period (one receive and one command per period).
+        transport: default a UdpTransport bound to config.local_host:local_port that
         accepts datagrams only from config.robot_address. joint_limits: (lower, upper) (nj,)
         [rad], default jvrc1.joint_limits()."""
         super().__init__()
         self.config = config or HardwareInterfaceConfig()
+        if not (np.isfinite(period) and period > 0.0):
+            raise ConfigError(f"RobotHardwareInterface period = {period!r}: must be > 0 s")
+        if not self.config.send_delay < period:
+            raise ConfigError(f"HardwareInterfaceConfig.send_delay = {self.config.send_delay}: "
+                              f"must be below the control period ({period} s)")
+        self.period = float(period)
         self.layout = layout or ProtocolLayout.default()
         self.session = protocol.new_session_id()
         robot = parse_udp_address(self.config.robot_address)
@@ -156,8 +161,8 @@ class RobotHardwareInterface(LeafSystem):
         nj, cfg = self.layout.num_joints, self.config
         self._link_index = self.DeclareAbstractState(AbstractValue.Make(Link()))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._connect)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(cfg.control_period, 0.0, self._receive)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(cfg.control_period, cfg.send_delay,
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self.period, 0.0, self._receive)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self.period, cfg.send_delay,
                                                     self._send)
         self.joint_position_command_port = self.DeclareVectorInputPort(
             "joint_position_command", nj)
