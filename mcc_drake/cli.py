@@ -81,17 +81,37 @@ def _cmd_run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, overrides)
     out_dir = prepare_out_dir(args.out or f"runs/{scenario.name}")
     if args.hardware:
-        from mcc_drake.hardware.transport import parse_udp_address
         from mcc_drake.run import run_hardware
 
-        parse_udp_address(args.hardware)  # a bad address fails before anything starts
+        interface_config = _hardware_config(args)  # bad addresses and keys fail first
         result = run_hardware(scenario, args.hardware, out_dir, progress=not args.quiet,
-                              record_html=not args.no_html)
+                              record_html=not args.no_html, interface_config=interface_config)
     else:
         result = run_scenario(scenario, out_dir, progress=not args.quiet,
                               record_html=not args.no_html)
     _print_summary(result.summary, out_dir)
     return 1 if result.summary["fell"] or result.summary.get("stopped_reason") else 0
+
+
+def _hardware_config(args: argparse.Namespace):
+    """HardwareInterfaceConfig of `run --hardware` (address, --bind, --key-file, --insecure)."""
+    from mcc_drake.hardware import security
+    from mcc_drake.hardware.interface import HardwareInterfaceConfig
+    from mcc_drake.hardware.transport import parse_udp_address
+
+    host, port = parse_udp_address(args.hardware)
+    local = security.parse_bind(args.bind) if args.bind else (None, 0)
+    security.link_key("controller", [host], args.key_file, args.insecure)
+    return HardwareInterfaceConfig(robot_address=args.hardware, local_host=local[0],
+                                   local_port=local[1], key_file=args.key_file,
+                                   insecure=args.insecure)
+
+
+def _add_link_options(parser: argparse.ArgumentParser, bind_help: str) -> None:
+    parser.add_argument("--bind", default=None, metavar="HOST[:PORT]", help=bind_help)
+    parser.add_argument("--key-file", default=None, metavar="FILE",
+                        help="shared key of the link (one line of hex, mode 600); packets "
+                        "are authenticated with HMAC-SHA256 under it")
 
 
 def _cmd_robot_emulator(args: argparse.Namespace) -> int:
@@ -102,12 +122,19 @@ def _cmd_robot_emulator(args: argparse.Namespace) -> int:
     from mcc_drake.hardware.emulator import EmulatorConfig, RobotEmulator
     from mcc_drake.sim.mujoco_robot import MujocoRobot
 
+    from mcc_drake.hardware import security
+
     scenario = load_scenario(args.scenario, list(args.set or []))
-    config = EmulatorConfig(host=args.host, port=args.port, allow_from=args.allow_from,
+    host, port = security.parse_bind(args.bind, args.port) if args.bind else (args.host,
+                                                                            args.port)
+    config = EmulatorConfig(host=host, port=port, allow_from=args.allow_from,
                             state_rate=args.state_rate, hold_timeout=args.hold_timeout,
                             damp_timeout=args.damp_timeout, max_step=args.max_step,
                             duration=args.duration if args.duration else float("inf"),
-                            lockstep=args.lockstep)
+                            lockstep=args.lockstep, key_file=args.key_file,
+                            insecure=args.insecure, max_gain_ratio=args.max_gain_ratio)
+    security.link_key("robot-emulator", [host, args.allow_from], args.key_file,
+                      args.insecure)  # a bad key fails before the model loads
     robot_config = dataclasses.replace(mujoco_robot_config(scenario),
                                        control_period=1.0 / config.state_rate)
     robot = MujocoRobot(scenario.scene, scene_params=dict(scenario.scene_params),
@@ -122,6 +149,7 @@ def _cmd_robot_emulator(args: argparse.Namespace) -> int:
 def _cmd_fault_relay(args: argparse.Namespace) -> int:
     import signal
 
+    from mcc_drake.hardware import security
     from mcc_drake.hardware.relay import FaultConfig, FaultRelay
     from mcc_drake.hardware.transport import parse_udp_address
 
@@ -133,7 +161,9 @@ def _cmd_fault_relay(args: argparse.Namespace) -> int:
         parse_udp_address(args.robot), listen=parse_udp_address(args.listen),
         to_robot=faults if args.direction in ("both", "to-robot") else none,
         to_controller=faults if args.direction in ("both", "to-controller") else none,
-        seed=args.seed, intruder_rate=args.intruder_rate, intruder_host=args.intruder_host)
+        seed=args.seed, intruder_rate=args.intruder_rate, intruder_host=args.intruder_host,
+        bind=security.parse_bind(args.bind) if args.bind else None,
+        key=security.load_key(args.key_file) if args.key_file else None)
     for sig in (signal.SIGINT, signal.SIGTERM):  # stop, then print the counters
         signal.signal(sig, lambda *_: relay.stop())
     print(json.dumps({"event": "ready", "listen": list(relay.address), "robot": args.robot,
@@ -253,6 +283,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="override a scenario value, e.g. controller.planner=preview")
     run.add_argument("--hardware", default=None, metavar="udp://HOST:PORT",
                      help="run in real time against a robot (or `mcc-drake robot-emulator`)")
+    _add_link_options(run, "with --hardware: local address to bind (default: the address of "
+                      "the interface that routes to the robot, any port)")
+    run.add_argument("--insecure", action="store_true", help="with --hardware: allow a "
+                     "non-loopback robot address without --key-file (unauthenticated)")
     run.add_argument("--out", default=None, help="output folder (default runs/SCENARIO)")
     run.add_argument("--no-html", action="store_true", help="skip the Meshcat recording")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -265,6 +299,11 @@ def build_parser() -> argparse.ArgumentParser:
     emu.add_argument("--port", type=int, default=15000, help="UDP port (default 15000)")
     emu.add_argument("--allow-from", default="127.0.0.1",
                      help="accept commands only from this host")
+    _add_link_options(emu, "address to listen on (overrides --host and --port)")
+    emu.add_argument("--insecure", action="store_true", help="allow a non-loopback "
+                     "address without --key-file (unauthenticated)")
+    emu.add_argument("--max-gain-ratio", type=float, default=2.0,
+                     help="refuse commanded servo gains beyond this times the robot's own")
     emu.add_argument("--state-rate", type=float, default=200.0, help="state rate [Hz]")
     emu.add_argument("--hold-timeout", type=float, default=0.05,
                      help="no command for this long: hold [s]")
@@ -285,6 +324,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="the robot (or robot-emulator) address")
     rly.add_argument("--listen", default="udp://127.0.0.1:15001", metavar="udp://HOST:PORT",
                      help="where the controller sends (its --hardware address)")
+    _add_link_options(rly, "local address toward the robot (default: the address of the "
+                      "interface that routes to it); --key-file lets the relay verify the "
+                      "commands it checks")
     for name, what in (("loss", "fraction of packets dropped"),
                        ("delay", "fixed delay of every packet [s]"),
                        ("jitter", "extra uniform delay in [0, JITTER] [s]"),

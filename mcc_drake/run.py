@@ -348,7 +348,10 @@ def run_hardware(
     `hardware_status` (hardware/interface.py STATUS_FIELDS). The summary adds `hardware`:
     link counters, rejected packets by reason, link events, round trip and loop timing. A
     latched safety stop of the interface (hardware/link.py: stale state beyond damp_timeout,
-    a restarted robot, a robot damping on its own) ends the run: `stopped_reason` says why.
+    a restarted robot, a robot damping on its own, implausible states, commands that cannot be
+    sent) ends the run: `stopped_reason` says why. `hardware` also has the local address
+    bound, whether the link is authenticated, and failed sends by errno with the newest
+    failure's message (`send_errors_by_errno`, `last_send_error`).
     At the end HOLD (DAMP after a fall, the stop's mode after a safety stop) is sent.
     """
     from mcc_drake.diagrams.hardware import MakeHardwareDiagram
@@ -370,6 +373,7 @@ def run_hardware(
     fell, fall_time, reason, late, stopped = False, None, None, 0, None
     bar = _progress_bar(steps, progress)
     interface = diagram.robot
+    local = getattr(interface.transport, "local_address", None)
     # As in run_scenario, the recorder samples inside the controller's update at each t_k
     # (SampleClock), sharing the values the controller computes: sampling after AdvanceTo
     # would recompute them (the interface's send, an unrestricted update, invalidates them)
@@ -431,6 +435,8 @@ def run_hardware(
         "scenario": scenario.name,
         "backend": "hardware",
         "hardware_address": address,
+        "hardware_local_address": None if local is None else "{}:{}".format(*local),
+        "hardware_authenticated": interface.key.keyed,
         "options": asdict(scenario.controller),
         "scene": scenario.scene,
         "scene_params": dict(scenario.scene_params),

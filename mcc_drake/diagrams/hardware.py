@@ -30,8 +30,9 @@ def MakeHardwareDiagram(
     meshcat=None,
 ) -> ClosedLoopDiagram:
     """Controller + RobotHardwareInterface talking to the robot at `address`
-    (udp://HOST:PORT); the interface binds 127.0.0.1:local_port (0: any free port) unless
-    interface_config says otherwise. Exports the interface's `hardware_status` and
+    (udp://HOST:PORT); the interface binds the address that routes to the robot, port
+    local_port (0: any free port), unless interface_config says otherwise (its local_host,
+    key_file, insecure: hardware/security.py). Exports the interface's `hardware_status` and
     `debug_base_pose` besides the usual ports. `diagram.robot` is the interface (close it
     with `diagram.robot.close()` when done)."""
     config = interface_config or HardwareInterfaceConfig(local_port=local_port)

@@ -7,8 +7,15 @@ steps computed in one burst of ~1 ms CPU). Each tick: timeouts, the newest servo
 physics; then, until the tick's deadline, the emulator waits on its socket and takes in every
 command the moment it arrives (checked, acknowledged in the next state, its target in force
 from the next tick); at the deadline it publishes the state to the address the current
-controller session commands from. A command arriving during the physics burst waits at most
-that burst.
+controller session's newest applied command came from. A command arriving during the physics
+burst waits at most that burst.
+
+Commands are authenticated under the link's key (`key_file`; without one only loopback
+addresses, unless `insecure`: security.py). A controller that is not in command (a session
+request, a command addressed to the robot's previous life) is answered with one state
+addressed to it (at most one per period), from which it learns this robot's session; so a
+controller whose robot restarted finds out at once. A send that fails is printed as a
+`send_error` event (errno, addresses) and counted in the `stopped` event.
 
 State timestamps are the emulator's wall clock (time.monotonic() since start, as a real
 robot's clock), so the controller's staleness check sees real ages; the physics time is
@@ -33,9 +40,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from mcc_drake.errors import ConfigError
-from mcc_drake.hardware import protocol
+from mcc_drake.hardware import protocol, security
 from mcc_drake.hardware.low_level import LowLevelController
-from mcc_drake.hardware.protocol import PacketError, ProtocolLayout, RobotState
+from mcc_drake.hardware.protocol import Key, PacketError, ProtocolLayout, RobotState
 from mcc_drake.hardware.transport import UdpTransport
 
 __all__ = ["EmulatorConfig", "LowLevelController", "RobotEmulator"]
@@ -56,6 +63,14 @@ class EmulatorConfig:
     port: int = 15000
     # Only commands from this host are accepted.
     allow_from: str = "127.0.0.1"
+    # Shared key file of the link (security.load_key); None: no authentication, allowed only
+    # on loopback addresses unless `insecure`.
+    key_file: str | None = None
+    insecure: bool = False
+    # Commanded servo gains beyond this times the robot's own (jvrc1.SERVO_GAINS) are
+    # refused [-], > 0: a joint controller has a stability-limited gain range, and the
+    # emulation (low_level.py) shifts the target once per tick over 5 physics steps.
+    max_gain_ratio: float = 2.0
     # State publication rate = robot tick rate [Hz], > 0; 1 / state_rate must be a multiple
     # of the 1 ms physics step.
     state_rate: float = 200.0
@@ -76,7 +91,7 @@ class EmulatorConfig:
     lockstep: bool = False
 
     def __post_init__(self) -> None:
-        for name in ("state_rate", "hold_timeout", "max_step", "duration"):
+        for name in ("state_rate", "hold_timeout", "max_step", "duration", "max_gain_ratio"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"EmulatorConfig.{name} = {getattr(self, name)}: must be > 0")
         if not self.damp_timeout > self.hold_timeout:
@@ -96,8 +111,10 @@ class RobotEmulator:
     """A MujocoRobot stepped in real time behind a UDP endpoint (see the module docstring)."""
 
     def __init__(self, robot, config: EmulatorConfig | None = None, *,
-                 layout: ProtocolLayout | None = None, out=sys.stdout):
-        """robot: a MujocoRobot whose control_period is 1 / config.state_rate."""
+                 layout: ProtocolLayout | None = None, out=sys.stdout,
+                 key: Key | None = None):
+        """robot: a MujocoRobot whose control_period is 1 / config.state_rate. key: the
+        link's key (default from config.key_file, security.link_key)."""
         from pydrake.systems.analysis import Simulator
 
         from mcc_drake.models import jvrc1
@@ -116,15 +133,20 @@ class RobotEmulator:
         self._sim.Initialize()
         limits = jvrc1.joint_limits()
         gains = np.array([jvrc1.SERVO_GAINS[n] for n in self.layout.joint_names])
+        cfg = self.config
+        self.key = key or security.link_key("robot-emulator", [cfg.host, cfg.allow_from],
+                                            cfg.key_file, cfg.insecure)
+        self.session = protocol.new_session_id()
         self.controller = LowLevelController(
             q_lower=np.array([limits[n][0] for n in self.layout.joint_names]),
             q_upper=np.array([limits[n][1] for n in self.layout.joint_names]),
             q_target=jvrc1.initial_joint_vector(), kp=gains[:, 0], kd=gains[:, 1],
-            hold_timeout=self.config.hold_timeout, damp_timeout=self.config.damp_timeout,
-            max_step=self.config.max_step, period=self.period)
-        self.transport = UdpTransport((self.config.host, self.config.port),
-                                      accept_from=(self.config.allow_from, 0))
-        self.session = protocol.new_session_id()
+            hold_timeout=cfg.hold_timeout, damp_timeout=cfg.damp_timeout,
+            max_step=cfg.max_step, period=self.period, robot_session=self.session,
+            kp_max=cfg.max_gain_ratio * gains[:, 0], kd_max=cfg.max_gain_ratio * gains[:, 1])
+        self.transport = UdpTransport((cfg.host, cfg.port),
+                                      accept_from=(security.resolve_host(cfg.allow_from), 0))
+        self._answered = -math.inf  # robot clock of the last state to a controller not in command
         self._out = out
         self._stop_requested = False
         self._seq = 0
@@ -134,7 +156,7 @@ class RobotEmulator:
         self._round_trip: list[float] = []
         self._state_to_command: list[float] = []
         self.stats = {"ticks": 0, "overruns": 0, "resyncs": 0, "commands": 0,
-                      "malformed": 0, "tick_compute_max_s": 0.0}
+                      "malformed": 0, "answers": 0, "send_errors": 0, "tick_compute_max_s": 0.0}
 
     def clock(self) -> float:
         """The robot's clock [s]: wall time since the emulator started."""
@@ -160,7 +182,7 @@ class RobotEmulator:
         for d in datagrams:
             now = self.clock()
             try:
-                command = protocol.decode_command(self.layout, d.data)
+                command = protocol.decode_command(self.layout, d.data, self.key)
             except PacketError as e:
                 self.stats["malformed"] += 1
                 self.controller.on_malformed(now, e)
@@ -169,8 +191,13 @@ class RobotEmulator:
             if self.controller.on_command(command, now, q):
                 self._command_time = now
                 self._measure_round_trip(command, now)
-            if command.session == self.controller.session:
-                self.transport.set_peer(d.source)  # publish to the controller in command
+                # Publish to the controller in command, where its newest applied command came
+                # from (a replayed packet from elsewhere never redirects the state).
+                self.transport.set_peer(d.source)
+            elif self.controller.needs_answer and now - self._answered >= self.period:
+                self._answered = now
+                self.stats["answers"] += 1
+                self._send_state(d.source, command.session, answer=True)
 
     def _measure_round_trip(self, command, now: float) -> None:
         sent = self._sent.get(command.state_seq)
@@ -181,7 +208,13 @@ class RobotEmulator:
             self._round_trip.append(max(now - sent - command.state_age, 0.0))
 
     def _publish(self) -> None:
-        self._seq = (self._seq + 1) & 0xFFFFFFFF or 1
+        if self.transport.peer is not None:
+            self._send_state(self.transport.peer, self.controller.session or 0)
+
+    def _send_state(self, destination, peer_session: int, answer: bool = False) -> None:
+        """The state now, addressed to controller session `peer_session` at `destination`
+        (answer: to a controller not in command; it acknowledges none of its commands)."""
+        self._seq += 1
         now = self.clock()
         pose = (self._measured("true_base_pose") if self.config.publish_debug_pose
                 else np.full(7, np.nan))
@@ -190,13 +223,21 @@ class RobotEmulator:
             joint_velocities=self._measured("joint_velocities"), imu=self._measured("imu"),
             foot_wrenches=self._measured("foot_wrenches"),
             tactile={n: self._measured(f"tactile_{n}") for n in self.layout.sheet_cells},
-            robot_mode=self.controller.mode, last_command_seq=self.controller.last_seq,
+            robot_mode=self.controller.mode,
+            last_command_seq=0 if answer else self.controller.last_seq,
             commands_rejected=self.controller.rejected,
-            command_age=self.clock() - self._command_time, debug_base_pose=pose,
-            session=self.session)
-        data = protocol.encode_state(self.layout, state)
+            command_age=math.nan if answer else self.clock() - self._command_time,
+            debug_base_pose=pose, session=self.session, peer_session=peer_session)
+        data = protocol.encode_state(self.layout, state, self.key)
         self._sent[self._seq] = self.clock()
-        self.transport.send(data)
+        peer = self.transport.peer
+        self.transport.set_peer(destination)
+        if not self.transport.send(data):
+            self.stats["send_errors"] += 1
+            if math.log10(self.stats["send_errors"]).is_integer():  # 1st, 10th, 100th, ...
+                self._event(event="send_error", count=self.stats["send_errors"],
+                            error=self.transport.stats.last_error)
+        self.transport.set_peer(peer)
         if len(self._sent) > _SENT_KEPT:
             for seq in list(self._sent)[: len(self._sent) - _SENT_KEPT]:
                 del self._sent[seq]
@@ -292,6 +333,9 @@ class RobotEmulator:
                       physics_time_s=round(self._context.get_time(), 4),
                       base_pose=base.round(4).tolist(), states_sent=self.transport.stats.sent,
                       wrong_source=self.transport.stats.wrong_source,
+                      send_errors_by_errno=dict(self.transport.stats.errors_by_errno),
+                      last_send_error=self.transport.stats.last_error or None,
+                      authenticated=self.key.keyed,
                       round_trip=_percentiles_ms(self._round_trip),
                       state_to_command=_percentiles_ms(self._state_to_command))
         self._event(event="stopped", **result)

@@ -19,9 +19,17 @@ control period:
   on its own -> a latched safety stop (DAMP / HOLD until the run ends), logged and on
   `hardware_status`.
 
-Before the first tick an initialization event waits (sending HOLD so that the robot learns
-where to publish) for the first valid state, up to `connect_timeout`, so every stage
-initializes from real measurements.
+Before the first tick an initialization event starts the session (protocol v3, low_level.py):
+it sends HOLD with the session-start flag, addressed to robot session 0 (unknown) until the
+robot answers with a state naming its session, then to that session, until the robot
+acknowledges one of them (its state's last_command_seq), up to `connect_timeout`, so every
+stage initializes from real measurements of a robot that takes this controller's commands.
+
+Addresses and keys (security.py): the interface binds the local address that routes to the
+robot (config.local_host None) or the given one; packets are authenticated under the key of
+config.key_file; without one only a loopback robot address is allowed (with a warning) unless
+config.insecure. A send that fails (errno) is an error at connect and a `send_error` event,
+counted by errno in summary.json, during a run (link.py latches a stop if it persists).
 
 The transport (a socket) lives on self: an I/O resource cannot be in a Context, so one
 interface serves one Context. Everything else is in the Context (abstract state `link`).
@@ -40,9 +48,10 @@ from pydrake.systems.framework import LeafSystem
 
 from mcc_drake.errors import ConfigError, ProtocolError
 from mcc_drake.hardware import link as links
-from mcc_drake.hardware import protocol
+from mcc_drake.hardware import protocol, security
 from mcc_drake.hardware.link import Link
-from mcc_drake.hardware.protocol import JointCommand, Mode, PacketError, ProtocolLayout
+from mcc_drake.hardware.plausibility import IMPLAUSIBLE_REASONS, PlausibilityLimits
+from mcc_drake.hardware.protocol import JointCommand, Key, Mode, PacketError, ProtocolLayout
 from mcc_drake.hardware.transport import Transport, UdpTransport, parse_udp_address
 
 #: Entries of the `hardware_status` output port, in order.
@@ -54,7 +63,7 @@ STATUS_FIELDS = (
     "state_seq",  # sequence number of the newest state
     "robot_time_s",  # robot clock of the newest state [s]
     "states_received",  # valid state packets accepted
-    "packets_rejected",  # malformed packets (PacketError) dropped
+    "packets_rejected",  # malformed, unauthenticated or wrong-session packets dropped
     "packets_out_of_order",  # valid but old or duplicate state packets dropped
     "packets_wrong_source",  # datagrams from another address dropped by the transport
     "commands_sent",
@@ -67,9 +76,11 @@ STATUS_FIELDS = (
     "state_delay_s",  # newest state's arrival after the least delayed packet's [s]
     "loop_delay_s",  # running mean of state sample -> its command at the robot (link.py) [s]
     "schedule_lag_s",  # this tick's start behind the real-time schedule [s]
+    "packets_implausible",  # authentic states with implausible values dropped
 )
 STATUS_INDEX = {name: i for i, name in enumerate(STATUS_FIELDS)}
 _DUPLICATE_REASONS = ("duplicate", "out_of_order")
+_NOT_MALFORMED = _DUPLICATE_REASONS + IMPLAUSIBLE_REASONS
 
 
 @dataclass
@@ -78,9 +89,14 @@ class HardwareInterfaceConfig:
 
     # Robot address, udp://HOST:PORT.
     robot_address: str = "udp://127.0.0.1:15000"
-    # Local address the interface binds (loopback by default; port 0: any free port).
-    local_host: str = "127.0.0.1"
+    # Local address the interface binds (None: the address of the interface that routes to
+    # the robot, security.route_source; port 0: any free port).
+    local_host: str | None = None
     local_port: int = 0
+    # Shared key file of the link (security.load_key); None: no authentication, allowed only
+    # for a loopback robot address unless `insecure`.
+    key_file: str | None = None
+    insecure: bool = False
     # Control period [s], > 0 (one command per period).
     control_period: float = 0.005
     # Delay of the send after the receive within a period [s], in (0, control_period).
@@ -98,6 +114,18 @@ class HardwareInterfaceConfig:
     max_step: float = 0.05
     # Targets are clipped to the joint limits shrunk by this margin [rad], >= 0.
     joint_limit_margin: float = 0.01
+    # Plausibility of received states (plausibility.py): joint positions up to this far
+    # outside the limits [rad], >= 0; |quaternion norm - 1| up to this, > 0; joint speeds
+    # [rad/s] and body rates [rad/s] up to these, > 0.
+    plausible_joint_margin: float = 0.1
+    quaternion_tolerance: float = 0.01
+    max_joint_velocity: float = 50.0
+    max_gyro: float = 35.0
+    # Only implausible states for this long: a latched safety stop in HOLD [s], > 0.
+    implausible_timeout: float = 0.25
+    # Servo gains a command may carry: at most this times the robot's nominal gains
+    # (jvrc1.SERVO_GAINS), > 0; the emulator has the same bound (EmulatorConfig).
+    max_gain_ratio: float = 2.0
 
     def __post_init__(self) -> None:
         parse_udp_address(self.robot_address)
@@ -110,9 +138,16 @@ class HardwareInterfaceConfig:
             "sync_timeout": self.sync_timeout >= 0,
             "max_step": self.max_step > 0,
             "joint_limit_margin": self.joint_limit_margin >= 0,
+            "plausible_joint_margin": self.plausible_joint_margin >= 0,
+            "quaternion_tolerance": self.quaternion_tolerance > 0,
+            "max_joint_velocity": self.max_joint_velocity > 0,
+            "max_gyro": self.max_gyro > 0,
+            "implausible_timeout": self.implausible_timeout > 0,
+            "max_gain_ratio": self.max_gain_ratio > 0,
         }
         ranges = {"send_delay": "in (0, control_period)", "damp_timeout": "> stale_timeout",
-                  "joint_limit_margin": ">= 0", "sync_timeout": ">= 0"}
+                  "joint_limit_margin": ">= 0", "sync_timeout": ">= 0",
+                  "plausible_joint_margin": ">= 0"}
         for name, ok in checks.items():
             if not ok:
                 raise ConfigError(f"HardwareInterfaceConfig.{name} = {getattr(self, name)}: "
@@ -130,26 +165,40 @@ class RobotHardwareInterface(LeafSystem):
 
     def __init__(self, config: HardwareInterfaceConfig | None = None, *,
                  layout: ProtocolLayout | None = None, transport: Transport | None = None,
-                 joint_limits: tuple[np.ndarray, np.ndarray] | None = None):
+                 joint_limits: tuple[np.ndarray, np.ndarray] | None = None,
+                 key: Key | None = None,
+                 gains: tuple[np.ndarray, np.ndarray] | None = None):
         """transport: default a UdpTransport bound to config.local_host:local_port that
         accepts datagrams only from config.robot_address. joint_limits: (lower, upper) (nj,)
-        [rad], default jvrc1.joint_limits()."""
+        [rad], default jvrc1.joint_limits(). key: the link's key (default from
+        config.key_file, security.link_key). gains: (kp, kd) (nj,) every command carries
+        (None: the robot's own), within config.max_gain_ratio of the nominal gains."""
+        from mcc_drake.models import jvrc1
+
         super().__init__()
-        self.config = config or HardwareInterfaceConfig()
+        self.config = cfg = config or HardwareInterfaceConfig()
         self.layout = layout or ProtocolLayout.default()
         self.session = protocol.new_session_id()
-        robot = parse_udp_address(self.config.robot_address)
-        self.transport = transport or UdpTransport(
-            (self.config.local_host, self.config.local_port), peer=robot, accept_from=robot)
+        robot = parse_udp_address(cfg.robot_address)
+        self.key = key or security.link_key("controller", [robot[0]], cfg.key_file,
+                                            cfg.insecure)
+        if transport is None:
+            host = cfg.local_host or security.route_source(*robot)
+            transport = UdpTransport((host, cfg.local_port), peer=robot, accept_from=robot)
+        self.transport = transport
         if joint_limits is None:
-            from mcc_drake.models import jvrc1
-
             limits = jvrc1.joint_limits()
             joint_limits = (np.array([limits[n][0] for n in self.layout.joint_names]),
                             np.array([limits[n][1] for n in self.layout.joint_names]))
-        margin = self.config.joint_limit_margin
-        self._q_lower = np.asarray(joint_limits[0], float) + margin
-        self._q_upper = np.asarray(joint_limits[1], float) - margin
+        lower, upper = (np.asarray(a, float) for a in joint_limits)
+        margin = cfg.joint_limit_margin
+        self._q_lower, self._q_upper = lower + margin, upper - margin
+        self.plausibility = PlausibilityLimits(
+            lower, upper, joint_margin=cfg.plausible_joint_margin,
+            quaternion_tolerance=cfg.quaternion_tolerance,
+            max_joint_velocity=cfg.max_joint_velocity, max_gyro=cfg.max_gyro)
+        self.gains = None if gains is None else check_gains(
+            gains, cfg.max_gain_ratio, self.layout.joint_names)
         self._declare_ports()
 
     def _declare_ports(self) -> None:
@@ -228,7 +277,7 @@ class RobotHardwareInterface(LeafSystem):
             "state_seq": math.nan if s is None else s.seq,
             "robot_time_s": math.nan if s is None else s.t_robot,
             "packets_rejected": sum(n for r, n in link.rejected.items()
-                                    if r not in _DUPLICATE_REASONS),
+                                    if r not in _NOT_MALFORMED),
             "packets_out_of_order": sum(link.rejected.get(r, 0) for r in _DUPLICATE_REASONS),
             "packets_wrong_source": self.transport.stats.wrong_source,
             "robot_commands_rejected": math.nan if s is None else s.commands_rejected,
@@ -238,24 +287,26 @@ class RobotHardwareInterface(LeafSystem):
             "state_delay_s": links.state_delay(link),
             "loop_delay_s": link.loop_delay_s,
             "schedule_lag_s": link.schedule_lag_s,
+            "packets_implausible": sum(link.rejected.get(r, 0) for r in IMPLAUSIBLE_REASONS),
         }
         return np.array([values[name] for name in STATUS_FIELDS], dtype=float)
 
     def link_report(self, context) -> dict:
         """Counters (rejections by reason), the latched safety stop and the link's events,
         for summary.json (link.report)."""
-        return links.report(self._link(context), self.transport.stats.wrong_source)
+        return links.report(self._link(context), self.transport.stats)
 
     # ---- receive ----------------------------------------------------------------------
     def _accept_packets(self, link: Link) -> None:
         """Decode every waiting datagram into `link` (newest valid state wins)."""
         for datagram in self.transport.receive_timed():
             try:
-                s = protocol.decode_state(self.layout, datagram.data)
+                s = protocol.decode_state(self.layout, datagram.data, self.key)
             except PacketError as e:
                 links.count_rejected(link, e.reason, str(e))
                 continue
-            links.accept_state(link, s, datagram.arrival)
+            links.accept_state(link, s, datagram.arrival, session=self.session,
+                               limits=self.plausibility, joint_names=self.layout.joint_names)
 
     def _receive(self, context, state) -> None:
         link = self._link(context).copy()
@@ -268,23 +319,35 @@ class RobotHardwareInterface(LeafSystem):
         cfg = self.config
         now = time.monotonic()
         links.update_schedule_lag(link, now, context.get_time())
-        link.mode = links.decide_mode(link, now, cfg.stale_timeout, cfg.damp_timeout)
+        link.mode = links.decide_mode(link, now, cfg.stale_timeout, cfg.damp_timeout,
+                                      cfg.implausible_timeout)
         state.get_mutable_abstract_state(self._link_index).set_value(link)
 
     def _connect(self, context, state) -> None:
+        """Start this controller's session on the robot (the module docstring)."""
         link = self._link(context).copy()
         link.t0 = time.monotonic()
         deadline = link.t0 + self.config.connect_timeout
-        while link.state is None and time.monotonic() < deadline:
-            self._transmit(link, Mode.HOLD, self._hold_target(link))
+        while not link.established and time.monotonic() < deadline:
+            if not self._transmit(link, Mode.HOLD, self._hold_target(link)):
+                raise ProtocolError(f"cannot reach the robot at {self.config.robot_address}: "
+                                    f"{self.transport.stats.last_error} (check the address, "
+                                    "or bind the interface that routes to it with --bind)")
             self.transport.wait_readable(0.01)
             self._accept_packets(link)
-        if link.state is None:
-            raise ProtocolError(
-                f"no valid state from the robot at {self.config.robot_address} within "
-                f"{self.config.connect_timeout} s (accepted from {self.transport.stats.received}"
-                f" datagrams, {sum(link.rejected.values())} rejected"
-                + (f": {link.last_error}" if link.last_error else "") + ")")
+        if not link.established:
+            stats = self.transport.stats
+            if link.state is None:
+                what = (f"no valid state from the robot at {self.config.robot_address} within "
+                        f"{self.config.connect_timeout} s (accepted from {stats.received} "
+                        f"datagrams, {sum(link.rejected.values())} rejected")
+            else:
+                what = (f"the robot at {self.config.robot_address} answers but did not accept "
+                        f"this controller's session start within {self.config.connect_timeout}"
+                        f" s (another controller in command? it reports "
+                        f"{link.state.commands_rejected} commands rejected")
+            detail = link.last_error or stats.last_error
+            raise ProtocolError(what + (f": {detail}" if detail else "") + ")")
         state.get_mutable_abstract_state(self._link_index).set_value(link)
 
     # ---- send -------------------------------------------------------------------------
@@ -320,16 +383,21 @@ class RobotHardwareInterface(LeafSystem):
         self._transmit(link, mode, q)
         state.get_mutable_abstract_state(self._link_index).set_value(link)
 
-    def _transmit(self, link: Link, mode: Mode, q: np.ndarray) -> None:
-        link.command_seq = (link.command_seq + 1) & 0xFFFFFFFF or 1
+    def _transmit(self, link: Link, mode: Mode, q: np.ndarray) -> bool:
+        """Send one command; False when the send failed (link.record_send)."""
+        link.command_seq += 1
         now = time.monotonic()
         s = link.state
+        kp, kd = self.gains if self.gains is not None else (None, None)
         command = JointCommand(seq=link.command_seq, state_seq=0 if s is None else s.seq,
-                               t_controller=now, mode=mode, q_target=q,
+                               t_controller=now, mode=mode, q_target=q, kp=kp, kd=kd,
                                state_age=math.nan if s is None else now - link.arrival,
-                               session=self.session)
-        data = protocol.encode_command(self.layout, command)
-        if self.transport.send(data):
+                               session=self.session, peer_session=link.robot_session or 0,
+                               session_start=not link.established)
+        data = protocol.encode_command(self.layout, command, self.key)
+        sent = self.transport.send(data)
+        links.record_send(link, now, sent, self.transport.stats.last_error)
+        if sent:
             link.counts["commands_sent"] += 1
             # Kept 0.25 s (50 commands): an acknowledgement comes within a few periods.
             link.send_wall = {k: v for k, v in link.send_wall.items() if now - v < 0.25}
@@ -340,6 +408,7 @@ class RobotHardwareInterface(LeafSystem):
         if mode == Mode.RUN and not link.first_run_seq:
             link.first_run_seq = link.command_seq
         link.mode_sent = mode
+        return sent
 
     def send_final(self, context, mode: Mode = Mode.HOLD) -> None:
         """Send one last HOLD (or DAMP) command at the end of a run (a few copies, against
@@ -351,3 +420,25 @@ class RobotHardwareInterface(LeafSystem):
 
     def close(self) -> None:
         self.transport.close()
+
+
+def check_gains(gains, max_ratio: float, joint_names: tuple[str, ...]
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """(kp, kd) as arrays, each within [0, max_ratio x jvrc1.SERVO_GAINS]; ConfigError naming
+    the first joint outside."""
+    from mcc_drake.models import jvrc1
+
+    nominal = np.array([jvrc1.SERVO_GAINS[n] for n in joint_names])
+    out = []
+    for k, (name, value) in enumerate(zip(("kp", "kd"), gains, strict=True)):
+        a = np.asarray(value, float)
+        if a.shape != (len(joint_names),):
+            raise ConfigError(f"gains {name}: expected {len(joint_names)} values")
+        bound = max_ratio * nominal[:, k]
+        bad = np.flatnonzero(~np.isfinite(a) | (a < 0) | (a > bound))
+        if bad.size:
+            i = int(bad[0])
+            raise ConfigError(f"gains {name} of {joint_names[i]} = {a[i]:g}: must be in [0, "
+                              f"{bound[i]:g}] (max_gain_ratio {max_ratio} x nominal)")
+        out.append(a)
+    return out[0], out[1]

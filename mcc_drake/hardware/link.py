@@ -22,6 +22,17 @@ Safety behaviour (what a field engineer expects; docs/hardware_protocol.md):
 - a robot whose session id changed (its software restarted) or that damps on its own while
   commanded -> safety stop latched too (HOLD to a restarted robot, DAMP to a damping one):
   the controller's picture of the robot is no longer valid.
+
+Acceptance of a state (accept_state), after its tag was verified (protocol.py): addressed to
+this controller session (else `wrong_session`), not from a robot session seen before the
+current one (`wrong_session`: a replay from the robot's previous life), newer than the newest
+accepted one (`duplicate` / `out_of_order`: also every replay), and plausible
+(plausibility.py). An implausible state is dropped, the last good one stays (so the state
+ages), and implausible states only for `implausible_timeout` latch a safety stop in HOLD:
+the robot's own joint servos keep the last commanded posture, which needs no state from the
+controller, whereas damping a standing position-controlled humanoid would drop it. Commands
+that cannot be sent (a local send error) for stale_timeout latch a stop too (its message,
+with the errno and the addresses, is the stop's reason in summary.json).
 """
 
 from __future__ import annotations
@@ -31,6 +42,7 @@ import logging
 import math
 from dataclasses import dataclass, field
 
+from mcc_drake.hardware.plausibility import PlausibilityLimits, check_state
 from mcc_drake.hardware.protocol import Mode, RobotState
 
 _log = logging.getLogger("mcc_drake.hardware.interface")
@@ -44,11 +56,6 @@ COUNTS = ("states_received", "commands_sent", "commands_sanitized", "stale_event
           "robot_restarts")
 
 
-def newer(seq: int, than: int) -> bool:
-    """seq is after `than` in wrapping 32-bit sequence arithmetic."""
-    return 0 < ((seq - than) & 0xFFFFFFFF) < 0x80000000
-
-
 @dataclass
 class Link:
     """Everything the interface remembers between ticks (one abstract state value)."""
@@ -60,8 +67,19 @@ class Link:
     clock_offset: float = math.nan
     offset_time: float = -math.inf
     robot_session: int | None = None
+    # Robot sessions before the current one (their packets are replays or strays).
+    old_robot_sessions: frozenset = frozenset()
+    # When the states became implausible (NaN: the newest packet was plausible) and why.
+    implausible_since: float = math.nan
+    implausible_error: str = ""
+    # The robot applied a command of this session (its session start was accepted).
+    established: bool = False
+    # When sends started failing (NaN: the last send went out) and the newest failure.
+    send_failing_since: float = math.nan
+    send_error: str = ""
     counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(COUNTS, 0))
-    # Rejected packets by reason: PacketError reasons, "duplicate", "out_of_order".
+    # Rejected packets by reason: PacketError reasons, "duplicate", "out_of_order",
+    # "wrong_session", plausibility.IMPLAUSIBLE_REASONS.
     rejected: dict[str, int] = field(default_factory=dict)
     last_error: str = ""
     command_seq: int = 0
@@ -145,19 +163,41 @@ def _latch(link: Link, now: float, mode: Mode, reason: str) -> None:
                      "run ends (motion does not resume by itself)")
 
 
-def accept_state(link: Link, s: RobotState, arrival: float) -> bool:
-    """Take one decoded state into `link`; False (and counted) when it is a duplicate or older
-    than the newest one. A new robot session is accepted and latches a safety stop."""
-    if link.robot_session is not None and s.session != link.robot_session:
+def accept_state(link: Link, s: RobotState, arrival: float, *, session: int,
+                 limits: PlausibilityLimits | None = None, joint_names: tuple = ()) -> bool:
+    """Take one authenticated state into `link` (see the module docstring); False, and
+    counted by reason, when it is dropped. session: this controller's session id. A new
+    robot session is accepted and latches a safety stop once motion was commanded."""
+    if s.peer_session != session:
+        count_rejected(link, "wrong_session", f"state seq {s.seq}: addressed to controller "
+                       f"session {s.peer_session:#x}, this is {session:#x}")
+        return False
+    if s.session in link.old_robot_sessions:
+        count_rejected(link, "wrong_session", f"state seq {s.seq}: from an earlier robot "
+                       f"session {s.session:#x}")
+        return False
+    restarted = link.robot_session is not None and s.session != link.robot_session
+    newest = None if restarted else link.state
+    if newest is not None and s.seq <= newest.seq:
+        reason = "duplicate" if s.seq == newest.seq else "out_of_order"
+        count_rejected(link, reason)
+        return False
+    if limits is not None:
+        error = check_state(limits, s, newest, joint_names)
+        if error is not None:
+            count_rejected(link, error.reason, str(error))
+            if math.isnan(link.implausible_since):
+                link.implausible_since = arrival
+            link.implausible_error = str(error)
+            return False
+    link.implausible_since = math.nan
+    if restarted:
         link.counts["robot_restarts"] += 1
+        link.old_robot_sessions |= {link.robot_session}
         if link.mode_sent == Mode.RUN or link.first_run_seq:
             _latch(link, arrival, Mode.HOLD, f"robot restarted (session {link.robot_session:#x}"
                    f" -> {s.session:#x})")
         link.state = None  # its numbering and clock start again
-    elif link.state is not None and not newer(s.seq, link.state.seq):
-        reason = "duplicate" if s.seq == link.state.seq else "out_of_order"
-        count_rejected(link, reason)
-        return False
     if link.state is None or math.isnan(link.clock_offset):
         offset = arrival - s.t_robot
     else:
@@ -179,8 +219,10 @@ def accept_state(link: Link, s: RobotState, arrival: float) -> bool:
             link.loop_delay_s = (loop if math.isnan(link.loop_delay_s) else
                                  link.loop_delay_s + LOOP_DELAY_SMOOTHING
                                  * (loop - link.loop_delay_s))
+    if s.last_command_seq and not restarted:
+        link.established = True
     if (s.robot_mode == Mode.DAMP and link.first_run_seq and link.mode_sent == Mode.RUN
-            and not newer(link.first_run_seq, s.last_command_seq)):
+            and s.last_command_seq >= link.first_run_seq):
         _latch(link, arrival, Mode.DAMP, "the robot damps on its own while commanded")
     return True
 
@@ -193,8 +235,26 @@ def update_schedule_lag(link: Link, now: float, t_controller: float) -> None:
     link.schedule_lag_s = max((now - link.schedule[0]) - (t_controller - link.schedule[1]), 0.0)
 
 
-def decide_mode(link: Link, now: float, stale_timeout: float, damp_timeout: float) -> Mode:
+def record_send(link: Link, now: float, ok: bool, error: str) -> None:
+    """Note one send's outcome; a failure is logged as a `send_error` event (the first of a
+    run of failures)."""
+    if ok:
+        link.send_failing_since = math.nan
+        return
+    if math.isnan(link.send_failing_since):
+        link.send_failing_since = now
+        record_event(link, now, "send_error", error)
+    link.send_error = error
+
+
+def decide_mode(link: Link, now: float, stale_timeout: float, damp_timeout: float,
+                implausible_timeout: float = math.inf) -> Mode:
     """The mode to command now (HOLD / DAMP when stale or stopped), recording transitions."""
+    if now - link.implausible_since > implausible_timeout:
+        _latch(link, now, Mode.HOLD, f"implausible states for {implausible_timeout} s "
+               f"(last: {link.implausible_error})")
+    if now - link.send_failing_since > stale_timeout:
+        _latch(link, now, Mode.HOLD, f"commands cannot be sent: {link.send_error}")
     age = state_age(link, now)
     if age > stale_timeout and math.isnan(link.stale_since):
         link.stale_since = now
@@ -215,11 +275,12 @@ def decide_mode(link: Link, now: float, stale_timeout: float, damp_timeout: floa
     return Mode.RUN
 
 
-def report(link: Link, wrong_source: int) -> dict:
-    """The link's counters and events for summary.json."""
+def report(link: Link, stats) -> dict:
+    """The link's counters and events for summary.json (stats: the transport's
+    TransportStats)."""
     rejected = dict(sorted(link.rejected.items()))
-    if wrong_source:
-        rejected["wrong_source"] = wrong_source
+    if stats.wrong_source:
+        rejected["wrong_source"] = stats.wrong_source
     return {
         "rejected_by_reason": rejected,
         "rejected_total": sum(rejected.values()),
@@ -227,5 +288,9 @@ def report(link: Link, wrong_source: int) -> dict:
                          "t_s": round(link.safety_time - link.t0, 4)}
                         if link.safety_stop else None),
         "events": [list(e) for e in link.events],
+        "send_errors": stats.send_errors,
+        "icmp_errors": stats.icmp_errors,
+        "send_errors_by_errno": dict(stats.errors_by_errno),
+        "last_send_error": stats.last_error or None,
         **{k: v for k, v in link.counts.items()},
     }

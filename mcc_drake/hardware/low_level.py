@@ -2,9 +2,18 @@
 the robot emulator runs it and as a real robot's joint-level controller behaves:
 
 - it starts in HOLD (servoing the initial posture) and waits for a controller;
-- one controller session at a time: a command carrying another session id is accepted only
-  when the current controller has been silent for `hold_timeout` (a restarted controller takes
-  over cleanly; a second one cannot fight the first); its numbering starts afresh;
+- every command it is given has been authenticated (protocol.py, under the link's key) and
+  must be addressed to this robot session (else `wrong_session`: meant for the robot's
+  previous life, or a session request that does not know the session yet, `needs_answer`);
+- one controller session at a time, taken over only by a session start: a HOLD command with
+  the session-start flag, addressed to this robot session, from a controller session never
+  seen before (a replayed start of an ended session is `replay`), accepted when no controller
+  is in command or the current one has been silent for `hold_timeout` (a restarted controller
+  takes over cleanly; a second one cannot fight the first: `foreign session`). A command of
+  an unknown session without the flag is `wrong_session`;
+- within the session, a command whose sequence number is not newer than the newest one is
+  dropped and counted (`duplicate`, `out_of_order`: network copies and replays alike);
+- gains in a command beyond `kp_max` / `kd_max` are refused (`gains`), the robot holds;
 - RUN commands are applied only inside the joint limits and within `max_step` per command
   `period` of the current target (a joint speed limit: after lost or late commands the
   allowed step grows with the time since the last applied one, up to hold_timeout's worth);
@@ -40,16 +49,27 @@ class LowLevelController:
     max_step: float = 0.1
     # Nominal command period [s]: max_step is allowed per period since the last applied RUN.
     period: float = 0.005
+    # Largest gains a command may carry (nj,) (None: any); EmulatorConfig.max_gain_ratio.
+    kp_max: np.ndarray | None = None
+    kd_max: np.ndarray | None = None
+    # This robot's session id (commands must be addressed to it).
+    robot_session: int = 0
     mode: Mode = Mode.HOLD
     # Session id of the controller in command (None: none yet) and its newest sequence number.
     session: int | None = None
+    # Every controller session taken over so far (their starts are not accepted again).
+    used_sessions: set = field(default_factory=set)
+    # Set by on_command: the sender should be told this robot's session (a state addressed
+    # to it), because it does not know it or is not in command.
+    needs_answer: bool = False
     sessions: int = 0  # controller sessions accepted so far
     last_seq: int = 0
     last_command_time: float = -math.inf  # when the newest valid command arrived
     last_applied_time: float = -math.inf  # when the last RUN target was applied
     rejected: int = 0
-    # Rejections by reason: "joint limit", "step", "damping", "foreign session",
-    # "malformed_<PacketError reason>".
+    # Rejections by reason: "joint limit", "step", "damping", "gains", "foreign session",
+    # "wrong_session", "replay", "session start", "duplicate", "out_of_order",
+    # "malformed_<PacketError reason>" (e.g. malformed_bad_tag).
     reject_reasons: dict[str, int] = field(default_factory=dict)
     events: list[tuple[float, str, str]] = field(default_factory=list)  # (t, mode, reason)
     session_events: list[tuple[float, int]] = field(default_factory=list)  # (t, session id)
@@ -74,23 +94,43 @@ class LowLevelController:
         self._count(f"malformed_{getattr(error, 'reason', 'unknown')}")
 
     def _take_session(self, command: JointCommand, now: float) -> bool:
-        """False when the command belongs to another controller than the one in command."""
+        """False (counted) when the command does not belong to the session in command and
+        does not start one (see the module docstring)."""
+        self.needs_answer = False
+        if command.peer_session != self.robot_session:
+            self.needs_answer = True
+            if not (command.peer_session == 0 and command.session_start):  # not a request
+                self._count("wrong_session")
+            return False
         if command.session == self.session:
             return True
+        self.needs_answer = True
+        if not command.session_start:
+            self._count("wrong_session")
+            return False
+        if command.session in self.used_sessions:
+            self._count("replay")
+            return False
         if now - self.last_command_time <= self.hold_timeout:
             self._count("foreign session")
             return False
+        if command.mode != Mode.HOLD:
+            self._count("session start")  # a session starts holding, then moves
+            return False
+        self.needs_answer = False
         self.session, self.last_seq = command.session, 0
+        self.used_sessions.add(command.session)
         self.sessions += 1
         self.session_events.append((now, command.session))
         return True
 
     def on_command(self, command: JointCommand, now: float, q_measured: np.ndarray) -> bool:
-        """Apply one decoded command; False when it was rejected or is old."""
+        """Apply one authenticated, decoded command; False when it was rejected or is old."""
         if not self._take_session(command, now):
             return False
-        if self.last_seq and not 0 < ((command.seq - self.last_seq) & 0xFFFFFFFF) < 0x80000000:
-            return False  # duplicate or reordered: not an error, just old news
+        if command.seq <= self.last_seq:  # a network copy, reordered, or replayed
+            self._count("duplicate" if command.seq == self.last_seq else "out_of_order")
+            return False
         self.last_seq, self.last_command_time = command.seq, now
         if command.mode == Mode.DAMP:
             self._set_mode(Mode.DAMP, now, "DAMP commanded")
@@ -107,6 +147,13 @@ class LowLevelController:
         outside = np.flatnonzero((q < self.q_lower) | (q > self.q_upper))
         if outside.size:
             self._reject(now, f"joint limit: joint index {int(outside[0])} at {q[outside[0]]:.3f}")
+            return False
+        if command.kp is not None and self.kp_max is not None and (
+                np.any(command.kp > self.kp_max) or np.any(command.kd > self.kd_max)):
+            over = np.flatnonzero((command.kp > self.kp_max) | (command.kd > self.kd_max))
+            i = int(over[0])
+            self._reject(now, f"gains: joint index {i} kp {command.kp[i]:g} / kd "
+                         f"{command.kd[i]:g} beyond {self.kp_max[i]:g} / {self.kd_max[i]:g}")
             return False
         step = np.abs(q - self.q_target)
         allowed = self.allowed_step(now)

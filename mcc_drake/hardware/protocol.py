@@ -1,4 +1,4 @@
-"""The wire protocol between the controller and the robot's low-level computer (version 2).
+"""The wire protocol between the controller and the robot's low-level computer (version 3).
 
 Two fixed-size datagrams, every field little-endian, documented in docs/hardware_protocol.md:
 
@@ -8,23 +8,31 @@ Two fixed-size datagrams, every field little-endian, documented in docs/hardware
 Sizes follow from the robot description (`ProtocolLayout`: jvrc1.JOINT_NAMES and the cells of
 every sheet of tactile_layout.TACTILE_SHEETS). The header carries a 32-bit layout id (CRC32 of
 the joint names and the sheet names and sizes), so two programs built from different robot
-descriptions reject each other's packets instead of misreading them, and a 32-bit session id
-(random per process start), so either end can tell a restarted peer from reordered packets.
-Every packet ends with the CRC32 (zlib) of all preceding bytes.
+descriptions reject each other's packets instead of misreading them; the sender's session id
+(random per process start) and the peer session id the packet is addressed to (the receiver's
+session; 0 when not known yet), so either end tells a restarted peer, and packets of another
+session, from its own; and a 64-bit sequence number that starts at 1 and never wraps.
 
-Version 2 (after 1) added the session id and the command's `state_age`, the controller's
-counterpart of the state's `command_age`: with both, either end measures the link's round
-trip without the other's deliberate waits (see docs/hardware_protocol.md "Timing").
+Version 3 (after 2): every packet ends with an HMAC-SHA256 tag (RFC 2104, truncated to 128
+bits as HMAC-SHA-256-128 of RFC 4868, so that a state still fits one Ethernet frame) over
+everything before it, under a key shared by both ends (`Key`); the peer session field; 64-bit
+sequence numbers; the command's session-start flag; the debug base pose as float32. Without a
+key (simulation on loopback, security.py) the tag is computed with the empty key and the
+KEYED flag is clear: an integrity check, not authentication.
 
 `encode_*` / `decode_*` are pure functions. A malformed packet (length, magic, version, layout,
-CRC, a non-finite value where one is not allowed, an unknown mode) raises PacketError (a
+tag, a non-finite value where one is not allowed, an unknown mode) raises PacketError (a
 ProtocolError) with a message naming what is wrong and a short `reason` code (REJECT_REASONS)
-by which receivers count the packets they drop.
+by which receivers count the packets they drop. Sequence numbers, sessions and the
+plausibility of the values are the receivers' business (link.py, low_level.py,
+plausibility.py).
 """
 
 from __future__ import annotations
 
 import enum
+import hashlib
+import hmac
 import secrets
 import struct
 import zlib
@@ -36,29 +44,35 @@ import numpy as np
 
 from mcc_drake.errors import ProtocolError
 
-VERSION = 2
+VERSION = 3
 STATE_MAGIC = b"MCST"
 COMMAND_MAGIC = b"MCCM"
 
-# magic, version, flags, layout id, session, sequence.
-_HEADER = struct.Struct("<4sHHIII")
+# magic, version, flags, layout id, session, peer session, sequence number.
+_HEADER = struct.Struct("<4sHHIIIQ")
 #: Byte offset of the u16 version field (a relay rewrites it to test the version check).
 VERSION_OFFSET = 4
-_CRC = struct.Struct("<I")
+#: Bytes of the HMAC-SHA256 tag at the end of every packet (HMAC-SHA-256-128, RFC 4868).
+TAG_SIZE = 16
 
+# Flags of both packets: the tag is keyed (clear: computed with the empty key).
+FLAG_KEYED = 0x8000
 # State flags.
 STATE_HAS_DEBUG_POSE = 0x1
 # Command flags.
 COMMAND_HAS_GAINS = 0x1
+# The command asks the robot to start a controller session (low_level.py).
+COMMAND_SESSION_START = 0x2
 
 
 #: Reason codes of PacketError, the keys under which receivers count rejected packets.
-REJECT_REASONS = ("truncated", "length", "magic", "version", "layout", "crc", "non_finite",
-                  "mode", "gains")
+REJECT_REASONS = ("truncated", "length", "magic", "version", "layout", "bad_tag",
+                  "non_finite", "mode", "gains")
 
 
 class PacketError(ProtocolError):
-    """A received packet is malformed; `reason` is one of REJECT_REASONS."""
+    """A received packet is malformed; `reason` is one of REJECT_REASONS (or, for the
+    receivers' own checks, a reason of link.py / plausibility.py / low_level.py)."""
 
     def __init__(self, reason: str, message: str):
         super().__init__(message)
@@ -68,6 +82,39 @@ class PacketError(ProtocolError):
 def new_session_id() -> int:
     """A random non-zero 32-bit session id (one per process start of either end)."""
     return secrets.randbits(32) or 1
+
+
+class Key:
+    """The shared secret of a link (security.load_key reads it from a key file), or none.
+
+    `Key(None)`: no key (simulation on loopback): tags use the empty key and the KEYED flag
+    is clear, so a keyed receiver refuses them and says why."""
+
+    def __init__(self, secret: bytes | None):
+        self._secret = secret or b""
+        self.keyed = secret is not None
+
+    def __repr__(self) -> str:  # never print the secret
+        return f"Key({'keyed' if self.keyed else 'none'})"
+
+    def tag(self, data: bytes) -> bytes:
+        return hmac.new(self._secret, data, hashlib.sha256).digest()[:TAG_SIZE]
+
+    def verify(self, data: bytes, kind: str, flags: int, seq: int) -> None:
+        """PacketError("bad_tag") unless the packet's trailing tag is right for this key."""
+        if bool(flags & FLAG_KEYED) != self.keyed:
+            why = ("unauthenticated packet: the sender has no key (give both ends the same "
+                   "--key-file)" if self.keyed else
+                   "authenticated packet, but this end has no key (--key-file)")
+            raise PacketError("bad_tag", f"{kind} packet seq {seq}: {why}")
+        body, tag = data[:-TAG_SIZE], data[-TAG_SIZE:]
+        if not hmac.compare_digest(self.tag(body), tag):
+            raise PacketError("bad_tag", f"{kind} packet seq {seq}: bad authentication tag "
+                              "(corrupted, forged, or another key)")
+
+
+#: No key: the tag is an integrity check only (loopback simulation).
+NO_KEY = Key(None)
 
 
 class Mode(enum.IntEnum):
@@ -86,7 +133,7 @@ class RobotState:
     """One robot -> controller packet. Arrays in the robot-side port conventions of
     docs/INTERFACES.md (SI units, JOINT_NAMES order)."""
 
-    # Packet sequence number, +1 per packet (wraps at 2^32).
+    # Packet sequence number: 1, 2, ... within the robot's session (never wraps).
     seq: int
     # Robot clock [s] at the measurement (monotonic while the robot runs).
     t_robot: float
@@ -99,7 +146,7 @@ class RobotState:
     robot_mode: Mode = Mode.HOLD
     # Sequence number of the last command the robot applied (0: none yet).
     last_command_seq: int = 0
-    # Commands the robot rejected since it started (limits, step, malformed).
+    # Commands the robot rejected since it started (limits, step, malformed, replays).
     commands_rejected: int = 0
     # Time from the robot's receipt of command `last_command_seq` to this packet [s] (NaN:
     # unknown): subtracted from the controller's send -> acknowledge time, it gives the
@@ -110,13 +157,15 @@ class RobotState:
     debug_base_pose: np.ndarray = field(default_factory=lambda: np.full(7, np.nan))
     # The robot process's session id (new at each start of the robot's software).
     session: int = 0
+    # The controller session this state is addressed to (0: none).
+    peer_session: int = 0
 
 
 @dataclass
 class JointCommand:
     """One controller -> robot packet."""
 
-    # Packet sequence number, +1 per packet (wraps at 2^32).
+    # Packet sequence number: 1, 2, ... within the controller's session (never wraps).
     seq: int
     # Sequence number of the state packet this command was computed from (0: none).
     state_seq: int
@@ -133,6 +182,10 @@ class JointCommand:
     state_age: float = float("nan")
     # The controller process's session id (new at each start of the controller).
     session: int = 0
+    # The robot session this command is addressed to (0: not known yet, a session request).
+    peer_session: int = 0
+    # Asks the robot to make this the controller session in command (low_level.py).
+    session_start: bool = False
 
 
 def _layout_id(joint_names, sheet_cells) -> int:
@@ -149,16 +202,17 @@ class ProtocolLayout:
         self.num_joints = len(self.joint_names)
         self.layout_id = _layout_id(self.joint_names, self.sheet_cells)
         nj, nt = self.num_joints, sum(self.sheet_cells.values())
-        # After the header: t_robot, mode (u8), 3 pad bytes, last_command_seq, rejected,
-        # command_age (float32).
-        self._state_meta = struct.Struct("<dB3xIIf")
-        self.num_state_floats = 2 * nj + 10 + 12 + 7  # q, v, imu, F/T, debug pose (float64)
+        # After the header: t_robot, mode (u8), 3 pad bytes, commands rejected (u32),
+        # last_command_seq (u64), command_age (float32).
+        self._state_meta = struct.Struct("<dB3xIQf")
+        self.num_state_floats = 2 * nj + 10 + 12  # q, v, imu, F/T (float64)
         self.num_tactile = nt  # float32
+        # debug base pose: 7 float32
         self.state_size = (_HEADER.size + self._state_meta.size + 8 * self.num_state_floats
-                           + 4 * nt + _CRC.size)
-        # After the header: state_seq, t_controller, mode (u8), 3 pad bytes, state_age (f32).
-        self._command_meta = struct.Struct("<IdB3xf")
-        self.command_size = _HEADER.size + self._command_meta.size + 8 * 3 * nj + _CRC.size
+                           + 4 * 7 + 4 * nt + TAG_SIZE)
+        # After the header: state_seq (u64), t_controller, mode (u8), 3 pad bytes, state_age.
+        self._command_meta = struct.Struct("<QdB3xf")
+        self.command_size = _HEADER.size + self._command_meta.size + 8 * 3 * nj + TAG_SIZE
 
     @classmethod
     def default(cls) -> ProtocolLayout:
@@ -173,7 +227,7 @@ class ProtocolLayout:
         """Name -> slice of the float64 block of a state packet."""
         nj, out, start = self.num_joints, {}, 0
         for name, size in (("joint_positions", nj), ("joint_velocities", nj), ("imu", 10),
-                           ("foot_wrenches", 12), ("debug_base_pose", 7)):
+                           ("foot_wrenches", 12)):
             out[name] = slice(start, start + size)
             start += size
         return out
@@ -198,15 +252,16 @@ def _vector(name: str, value, size: int, *, finite: bool = True) -> np.ndarray:
     return a
 
 
-def _check_frame(data: bytes, kind: str, magic: bytes, size: int, layout: ProtocolLayout
-                 ) -> tuple[int, int, int]:
-    """Length, magic, version, layout id and CRC of a packet -> (flags, session, seq)."""
+def _check_frame(data: bytes, kind: str, magic: bytes, size: int, layout: ProtocolLayout,
+                 key: Key | None) -> tuple[int, int, int, int]:
+    """Length, magic, version, layout id and tag of a packet -> (flags, session, peer, seq).
+    key None: the tag is not checked (a passive observer such as the fault relay)."""
     if not isinstance(data, (bytes, bytearray, memoryview)):
         raise PacketError("length", f"{kind} packet: expected bytes, got {type(data).__name__}")
     data = bytes(data)
     if len(data) < _HEADER.size:
         raise PacketError("truncated", f"{kind} packet: truncated header ({len(data)} bytes)")
-    got_magic, version, flags, layout_id, session, seq = _HEADER.unpack_from(data)
+    got_magic, version, flags, layout_id, session, peer, seq = _HEADER.unpack_from(data)
     if got_magic != magic:
         raise PacketError("magic", f"{kind} packet: bad magic {got_magic!r} (expected "
                           f"{magic!r})")
@@ -219,10 +274,9 @@ def _check_frame(data: bytes, kind: str, magic: bytes, size: int, layout: Protoc
     if layout_id != layout.layout_id:
         raise PacketError("layout", f"{kind} packet: robot description mismatch (layout id "
                           f"{layout_id:#010x}, expected {layout.layout_id:#010x})")
-    (crc,) = _CRC.unpack_from(data, size - _CRC.size)
-    if crc != zlib.crc32(data[: size - _CRC.size]):
-        raise PacketError("crc", f"{kind} packet seq {seq}: CRC mismatch (corrupted)")
-    return flags, session, seq
+    if key is not None:
+        key.verify(data, kind, flags, seq)
+    return flags, session, peer, seq
 
 
 def _mode(value: int, kind: str) -> Mode:
@@ -233,18 +287,28 @@ def _mode(value: int, kind: str) -> Mode:
                           f"{', '.join(f'{m.value}={m.name}' for m in Mode)})") from None
 
 
-def reseal(data: bytes) -> bytes:
-    """The packet with its trailing CRC recomputed (for tools that edit a field on purpose)."""
-    return _seal(bytearray(data[: len(data) - _CRC.size]))
+def _header(magic: bytes, flags: int, layout: ProtocolLayout, key: Key, session: int,
+            peer: int, seq: int) -> bytearray:
+    if not 0 < seq < 2**64:
+        raise ProtocolError(f"sequence number {seq}: must be in 1 .. 2^64 - 1")
+    return bytearray(_HEADER.pack(magic, VERSION, flags | (FLAG_KEYED if key.keyed else 0),
+                                  layout.layout_id, session & 0xFFFFFFFF, peer & 0xFFFFFFFF,
+                                  seq))
 
 
-def _seal(header_and_body: bytearray) -> bytes:
-    header_and_body += _CRC.pack(zlib.crc32(header_and_body))
+def seal(data: bytes, key: Key) -> bytes:
+    """The packet with its trailing tag recomputed under `key` (for tools and tests that edit
+    a field on purpose: only the edited field is then wrong)."""
+    return _seal(bytearray(data[: len(data) - TAG_SIZE]), key)
+
+
+def _seal(header_and_body: bytearray, key: Key) -> bytes:
+    header_and_body += key.tag(bytes(header_and_body))
     return bytes(header_and_body)
 
 
 # ---- state ------------------------------------------------------------------------------
-def encode_state(layout: ProtocolLayout, state: RobotState) -> bytes:
+def encode_state(layout: ProtocolLayout, state: RobotState, key: Key) -> bytes:
     """RobotState -> bytes (layout.state_size). Raises ProtocolError on wrong sizes or NaN."""
     S = layout.state_slices
     floats = np.empty(layout.num_state_floats)
@@ -252,33 +316,36 @@ def encode_state(layout: ProtocolLayout, state: RobotState) -> bytes:
         floats[S[name]] = _vector(name, getattr(state, name), S[name].stop - S[name].start)
     pose = _vector("debug_base_pose", state.debug_base_pose, 7, finite=False)
     has_pose = bool(np.isfinite(pose).all())
-    floats[S["debug_base_pose"]] = pose if has_pose else np.nan
     if set(state.tactile) != set(layout.sheet_cells):
         raise ProtocolError(f"tactile: sheets {sorted(state.tactile)} do not match the layout's "
                             f"{sorted(layout.sheet_cells)}")
     cells = np.empty(layout.num_tactile, dtype="<f4")
     for name, rows in layout.tactile_slices.items():
         cells[rows] = _vector(f"tactile_{name}", state.tactile[name], rows.stop - rows.start)
-    out = bytearray(_HEADER.pack(STATE_MAGIC, VERSION, STATE_HAS_DEBUG_POSE if has_pose else 0,
-                                 layout.layout_id, state.session & 0xFFFFFFFF,
-                                 state.seq & 0xFFFFFFFF))
+    out = _header(STATE_MAGIC, STATE_HAS_DEBUG_POSE if has_pose else 0, layout, key,
+                  state.session, state.peer_session, state.seq)
     out += layout._state_meta.pack(float(state.t_robot), int(state.robot_mode),
-                                   state.last_command_seq & 0xFFFFFFFF,
                                    state.commands_rejected & 0xFFFFFFFF,
-                                   float(state.command_age))
+                                   int(state.last_command_seq), float(state.command_age))
     out += floats.astype("<f8").tobytes()
+    out += (pose if has_pose else np.full(7, np.nan)).astype("<f4").tobytes()
     out += cells.tobytes()
-    return _seal(out)
+    return _seal(out, key)
 
 
-def decode_state(layout: ProtocolLayout, data: bytes) -> RobotState:
-    """bytes -> RobotState; PacketError naming what is wrong with a malformed packet."""
-    flags, session, seq = _check_frame(data, "state", STATE_MAGIC, layout.state_size, layout)
+def decode_state(layout: ProtocolLayout, data: bytes, key: Key | None) -> RobotState:
+    """bytes -> RobotState; PacketError naming what is wrong with a malformed packet (key None:
+    the tag is not checked, for a passive observer only)."""
+    flags, session, peer, seq = _check_frame(data, "state", STATE_MAGIC, layout.state_size,
+                                             layout, key)
     offset = _HEADER.size
-    t_robot, mode, last_cmd, rejected, command_age = layout._state_meta.unpack_from(data, offset)
+    t_robot, mode, rejected, last_cmd, command_age = layout._state_meta.unpack_from(data,
+                                                                                    offset)
     offset += layout._state_meta.size
     floats = np.frombuffer(data, "<f8", layout.num_state_floats, offset).astype(float)
     offset += 8 * layout.num_state_floats
+    pose = np.frombuffer(data, "<f4", 7, offset).astype(float)
+    offset += 4 * 7
     cells = np.frombuffer(data, "<f4", layout.num_tactile, offset).astype(float)
     if not np.isfinite(t_robot):
         raise PacketError("non_finite", f"state packet seq {seq}: non-finite robot timestamp")
@@ -295,16 +362,17 @@ def decode_state(layout: ProtocolLayout, data: bytes) -> RobotState:
         sheet = next(n for n, r in layout.tactile_slices.items() if r.start <= bad[0] < r.stop)
         raise PacketError("non_finite", f"state packet seq {seq}: non-finite tactile cell in "
                           f"sheet {sheet}")
-    pose = floats[S["debug_base_pose"]] if flags & STATE_HAS_DEBUG_POSE else np.full(7, np.nan)
+    if not flags & STATE_HAS_DEBUG_POSE:
+        pose = np.full(7, np.nan)
     return RobotState(
         seq=seq, t_robot=t_robot, robot_mode=_mode(mode, "state"), last_command_seq=last_cmd,
         commands_rejected=rejected, command_age=command_age, debug_base_pose=pose,
-        session=session,
+        session=session, peer_session=peer,
         tactile={n: cells[r] for n, r in layout.tactile_slices.items()}, **arrays)
 
 
 # ---- command ----------------------------------------------------------------------------
-def encode_command(layout: ProtocolLayout, command: JointCommand) -> bytes:
+def encode_command(layout: ProtocolLayout, command: JointCommand, key: Key) -> bytes:
     """JointCommand -> bytes (layout.command_size). Raises ProtocolError on NaN targets,
     wrong sizes, or gains given for only one of kp / kd."""
     nj = layout.num_joints
@@ -318,20 +386,21 @@ def encode_command(layout: ProtocolLayout, command: JointCommand) -> bytes:
             raise ProtocolError("gains: kp and kd must be >= 0")
     else:
         kp = kd = np.zeros(nj)
-    out = bytearray(_HEADER.pack(COMMAND_MAGIC, VERSION, COMMAND_HAS_GAINS if has_gains else 0,
-                                 layout.layout_id, command.session & 0xFFFFFFFF,
-                                 command.seq & 0xFFFFFFFF))
-    out += layout._command_meta.pack(command.state_seq & 0xFFFFFFFF,
-                                     float(command.t_controller), int(Mode(command.mode)),
-                                     float(command.state_age))
+    flags = ((COMMAND_HAS_GAINS if has_gains else 0)
+             | (COMMAND_SESSION_START if command.session_start else 0))
+    out = _header(COMMAND_MAGIC, flags, layout, key, command.session, command.peer_session,
+                  command.seq)
+    out += layout._command_meta.pack(int(command.state_seq), float(command.t_controller),
+                                     int(Mode(command.mode)), float(command.state_age))
     out += np.concatenate([q, kp, kd]).astype("<f8").tobytes()
-    return _seal(out)
+    return _seal(out, key)
 
 
-def decode_command(layout: ProtocolLayout, data: bytes) -> JointCommand:
-    """bytes -> JointCommand; PacketError naming what is wrong with a malformed packet."""
-    flags, session, seq = _check_frame(data, "command", COMMAND_MAGIC, layout.command_size,
-                                       layout)
+def decode_command(layout: ProtocolLayout, data: bytes, key: Key | None) -> JointCommand:
+    """bytes -> JointCommand; PacketError naming what is wrong with a malformed packet (key
+    None: the tag is not checked, for a passive observer only)."""
+    flags, session, peer, seq = _check_frame(data, "command", COMMAND_MAGIC,
+                                             layout.command_size, layout, key)
     offset = _HEADER.size
     state_seq, t_controller, mode, state_age = layout._command_meta.unpack_from(data, offset)
     offset += layout._command_meta.size
@@ -348,4 +417,5 @@ def decode_command(layout: ProtocolLayout, data: bytes) -> JointCommand:
     return JointCommand(seq=seq, state_seq=state_seq, t_controller=t_controller,
                         mode=_mode(mode, "command"), q_target=q,
                         kp=kp if has_gains else None, kd=kd if has_gains else None,
-                        state_age=state_age, session=session)
+                        state_age=state_age, session=session, peer_session=peer,
+                        session_start=bool(flags & COMMAND_SESSION_START))

@@ -9,14 +9,20 @@ relay's back socket as its controller. Each direction has its own `FaultConfig` 
 `FaultInjector`, a pure function of the packets' order and a seed: the same seed and the
 same packet sequence give the same drops, damage, copies and delays (wall-clock scheduling
 aside). Per packet, in order: loss; at most one kind of damage (a flipped bit, truncation,
-a rewritten protocol version with the CRC recomputed so that only the version is wrong);
+a rewritten protocol version, which receivers check before the tag, so that the version is
+what they report);
 duplication; explicit reordering (held back and released after the next packet);
 delay + uniform jitter (jitter larger than the packet period reorders packets by itself).
 
 An optional intruder socket, bound to another port (and host, e.g. 127.0.0.2), sends copies
 of the robot's newest valid state to the controller: a receiver must drop them by source.
 The relay also decodes every command the controller sends (before any fault) and checks it
-is finite and inside the joint limits, so a test can tell what the controller commanded.
+is finite and inside the joint limits, so a test can tell what the controller commanded
+(with the link's key it verifies their tags too; without, it only reads them: the relay is
+a passive part of the network, not an end of the link).
+
+Addresses: the front socket binds `listen`; the back socket binds `bind` (default: the
+address of the interface that routes to the robot, security.route_source).
 
 `mcc-drake fault-relay` runs it as a process (JSON lines on stdout: `ready`, `stopped`).
 """
@@ -34,7 +40,8 @@ from dataclasses import asdict, dataclass, fields
 import numpy as np
 
 from mcc_drake.errors import ConfigError, ProtocolError
-from mcc_drake.hardware import protocol
+from mcc_drake.hardware import protocol, security
+from mcc_drake.hardware.transport import describe_os_error
 
 #: A packet held back for reordering is released after this long without a next packet [s].
 REORDER_HOLD = 0.05
@@ -107,7 +114,7 @@ class FaultInjector:
             out = bytearray(data)
             out[protocol.VERSION_OFFSET: protocol.VERSION_OFFSET + 2] = version.to_bytes(2,
                                                                                        "little")
-            return protocol.reseal(bytes(out)), "wrong_version"
+            return bytes(out), "wrong_version"
         return data, None
 
     def process(self, data: bytes, now: float) -> list[tuple[float, bytes]]:
@@ -147,9 +154,11 @@ class FaultInjector:
 class CommandChecker:
     """Decodes the controller's commands and checks them: finite, inside the joint limits."""
 
-    def __init__(self, *, record: bool = False):
+    def __init__(self, *, record: bool = False, key: protocol.Key | None = None):
+        """key: the link's key, to verify the commands' tags (None: read them unverified)."""
         from mcc_drake.models import jvrc1
 
+        self.key = key
         self.layout = protocol.ProtocolLayout.default()
         limits = jvrc1.joint_limits()
         self.lower = np.array([limits[n][0] for n in self.layout.joint_names])
@@ -160,7 +169,7 @@ class CommandChecker:
 
     def __call__(self, data: bytes) -> None:
         try:
-            command = protocol.decode_command(self.layout, data)  # NaN targets fail here
+            command = protocol.decode_command(self.layout, data, self.key)  # NaN targets fail
         except ProtocolError:
             self.counts["undecodable"] += 1
             return
@@ -178,21 +187,25 @@ class FaultRelay:
     def __init__(self, robot: tuple[str, int], *, listen: tuple[str, int] = ("127.0.0.1", 0),
                  to_robot: FaultConfig | None = None, to_controller: FaultConfig | None = None,
                  seed: int = 0, intruder_rate: float = 0.0, intruder_host: str = "127.0.0.1",
-                 record_commands: bool = False):
+                 record_commands: bool = False, bind: tuple[str, int] | None = None,
+                 key: protocol.Key | None = None):
+        """bind: the back socket's address (default: the one routing to the robot, any
+        port). key: the link's key for the command check (None: unverified)."""
         if not 0.0 <= intruder_rate <= 1000.0:
             raise ConfigError(f"intruder_rate = {intruder_rate}: must be in [0, 1000] Hz")
-        self.robot = (socket.gethostbyname(robot[0]), int(robot[1]))
+        self.robot = (security.resolve_host(robot[0]), int(robot[1]))
         self._front = self._bind(listen)
-        self._back = self._bind(("127.0.0.1", 0))
+        self._back = self._bind(bind or (security.route_source(*self.robot), 0))
         self._intruder = self._bind((intruder_host, 0)) if intruder_rate > 0 else None
         self.intruder_period = 1.0 / intruder_rate if intruder_rate > 0 else float("inf")
         self.injectors = {
             "to_robot": FaultInjector(to_robot or FaultConfig(), seed=seed, stream=0),
             "to_controller": FaultInjector(to_controller or FaultConfig(), seed=seed, stream=1)}
-        self.checker = CommandChecker(record=record_commands)
+        self.checker = CommandChecker(record=record_commands, key=key)
         self.controller: tuple[str, int] | None = None
         self.counts = {"wrong_source": 0, "no_controller": 0, "send_errors": 0,
                        "intruder_sent": 0}
+        self.last_send_error = ""
         self._queue: list = []
         self._order = itertools.count()
         self._latest_state: bytes | None = None
@@ -261,8 +274,11 @@ class FaultRelay:
     def _send(self, sock: socket.socket, data: bytes, dest) -> None:
         try:
             sock.sendto(data, dest)
-        except OSError:
+        except OSError as e:
             self.counts["send_errors"] += 1
+            self.last_send_error = describe_os_error(
+                f"send from {sock.getsockname()[0]}:{sock.getsockname()[1]} to "
+                f"{dest[0]}:{dest[1]} failed", e)
 
     def _release(self, now: float) -> None:
         for direction, injector in self.injectors.items():
@@ -323,5 +339,6 @@ class FaultRelay:
     def stats(self) -> dict:
         """Counters per direction, of the relay itself and of the command check."""
         return {**{d: dict(i.counts) for d, i in self.injectors.items()},
-                **self.counts, "commands": dict(self.checker.counts),
+                **self.counts, "last_send_error": self.last_send_error or None,
+                "commands": dict(self.checker.counts),
                 "faults": {d: asdict(i.config) for d, i in self.injectors.items()}}

@@ -13,12 +13,13 @@ buffer for the receiver's next tick is known; elsewhere it is the time of the re
 from __future__ import annotations
 
 import abc
+import errno
 import select
 import socket
 import struct
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 from urllib.parse import urlparse
 
@@ -52,13 +53,26 @@ class TransportStats:
     received: int = 0
     # Datagrams dropped because they came from another address.
     wrong_source: int = 0
-    # Send calls that failed (e.g. no listener: ICMP port unreachable, buffer full).
+    # Send calls that failed (e.g. EINVAL: a loopback socket sending to the LAN; ENETUNREACH;
+    # ENOBUFS), and ICMP errors of earlier sends reported at a receive (ECONNREFUSED: no
+    # listener on the peer's port).
     send_errors: int = 0
+    icmp_errors: int = 0
+    # Failures by errno name, e.g. {"EINVAL": 3}, and the newest failure's message (errno,
+    # local and peer address).
+    errors_by_errno: dict = field(default_factory=dict)
+    last_error: str = ""
+
+
+def describe_os_error(what: str, e: OSError) -> str:
+    """'<what>: [Errno 22 EINVAL] Invalid argument' (the errno's number and name)."""
+    name = errno.errorcode.get(e.errno, "?") if e.errno is not None else "?"
+    return f"{what}: [Errno {e.errno} {name}] {e.strerror or e}"
 
 
 class Transport(abc.ABC):
     """Moves datagrams to and from one peer. Never blocks; never raises on network errors
-    (they are counted in `stats`)."""
+    (they are counted in `stats`, with the errno and the addresses of the newest)."""
 
     stats: TransportStats
 
@@ -105,7 +119,8 @@ def _resolve(address: tuple[str, int]) -> tuple[str, int]:
 
 
 class UdpTransport(Transport):
-    """A non-blocking UDP endpoint bound to `local` (default 127.0.0.1, any free port).
+    """A non-blocking UDP endpoint bound to `local` (default 127.0.0.1, any free port;
+    security.route_source gives the address that routes to a remote peer).
 
     peer: where `send` goes (None: nowhere until `set_peer`). accept_from: the only source
     (host, port) whose datagrams are received; a port of 0 accepts any port of that host;
@@ -137,6 +152,18 @@ class UdpTransport(Transport):
     def local_address(self) -> tuple[str, int]:
         return self._sock.getsockname()
 
+    def _name(self) -> str:
+        try:
+            host, port = self._sock.getsockname()
+        except OSError:
+            return "a closed socket"
+        return f"{host}:{port}"
+
+    def _record(self, e: OSError, what: str) -> None:
+        name = errno.errorcode.get(e.errno, "unknown") if e.errno is not None else "unknown"
+        self.stats.errors_by_errno[name] = self.stats.errors_by_errno.get(name, 0) + 1
+        self.stats.last_error = describe_os_error(what, e)
+
     def set_peer(self, peer: tuple[str, int] | None) -> None:
         self.peer = peer
 
@@ -151,8 +178,10 @@ class UdpTransport(Transport):
             return False
         try:
             self._sock.sendto(data, self.peer)
-        except OSError:
+        except OSError as e:
             self.stats.send_errors += 1
+            self._record(e, f"send from {self._name()} to {self.peer[0]}:{self.peer[1]} "
+                         "failed")
             return False
         self.stats.sent += 1
         return True
@@ -175,8 +204,10 @@ class UdpTransport(Transport):
                 data, ancillary, _, source = self._sock.recvmsg(_RECV_BUFFER, 64)
             except (BlockingIOError, InterruptedError):
                 break
-            except OSError:  # ICMP errors of earlier sends surface here on Linux
-                self.stats.send_errors += 1
+            except OSError as e:  # ICMP errors of earlier sends surface here on Linux
+                self.stats.icmp_errors += 1
+                peer = f"{self.peer[0]}:{self.peer[1]}" if self.peer else "the peer"
+                self._record(e, f"an earlier send from {self._name()} to {peer} failed")
                 continue
             if not self.accepts(source):
                 self.stats.wrong_source += 1
