@@ -1,8 +1,9 @@
-"""RobotHardwareInterface against a fake robot thread on loopback: the newest state on the
-ports, commands sent and made safe, malformed / old / foreign packets counted by reason and
-dropped, stale state -> HOLD (resuming when fresh) then a latched DAMP, late state judged by
-the robot's timestamps, a restarted robot stops the run, and a clear error when no robot
-answers."""
+"""RobotHardwareInterface against a fake robot thread on loopback: the session handshake,
+the newest state on the ports, commands sent and made safe, malformed / old / foreign /
+unauthenticated packets counted by reason and dropped, implausible states held over and a
+HOLD stop, stale state -> HOLD (resuming when fresh) then a latched DAMP, late state judged by
+the robot's timestamps, a restarted robot stops the run, gains within bounds, and clear
+errors when no robot answers, a key differs or a send fails."""
 
 import threading
 import time
@@ -11,14 +12,14 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from mcc_drake.errors import ProtocolError
+from mcc_drake.errors import ConfigError, ProtocolError
 from mcc_drake.hardware import protocol
 from mcc_drake.hardware.interface import (
     STATUS_INDEX,
     HardwareInterfaceConfig,
     RobotHardwareInterface,
 )
-from mcc_drake.hardware.protocol import Mode, ProtocolLayout, RobotState
+from mcc_drake.hardware.protocol import NO_KEY, Key, Mode, ProtocolLayout, RobotState
 from mcc_drake.hardware.transport import UdpTransport
 from mcc_drake.models import jvrc1
 
@@ -27,10 +28,13 @@ Q0 = jvrc1.initial_joint_vector()
 
 
 class FakeRobot(threading.Thread):
-    """Publishes a state every 5 ms to whoever commands it; records the commands."""
+    """Publishes a state every 5 ms to whoever commands it, addressed to its session, and
+    acknowledges the commands addressed to its own session; records the commands."""
 
-    def __init__(self):
+    def __init__(self, key: Key = NO_KEY):
         super().__init__(daemon=True)
+        self.key = key
+        self.edit = None  # callable(RobotState) -> None applied to each published state
         self.transport = UdpTransport()
         self.commands: list[protocol.JointCommand] = []
         self.publishing = threading.Event()
@@ -49,19 +53,26 @@ class FakeRobot(threading.Thread):
 
     def state(self) -> bytes:
         self.seq += 1
-        last = self.commands[-1].seq if self.commands else 0
+        c = self.commands[-1] if self.commands else None
+        last = c.seq if c is not None and c.peer_session == self.session else 0
         s = RobotState(seq=self.seq, t_robot=time.monotonic() - self.t0 - self.clock_lag,
-                       joint_positions=self.q, session=self.session,
+                       joint_positions=self.q.copy(), session=self.session,
+                       peer_session=0 if c is None else c.session,
                        joint_velocities=np.zeros(32), imu=np.r_[1, 0, 0, 0, 0, 0, 0, 0, 0, 9.81],
                        foot_wrenches=np.r_[0, 0, 0, 0, 0, 300.0, 0, 0, 0, 0, 0, 300.0],
                        tactile={n: np.full(c, 0.5) for n, c in LAYOUT.sheet_cells.items()},
                        robot_mode=Mode.RUN, last_command_seq=last, command_age=0.001)
-        return protocol.encode_state(LAYOUT, s)
+        if self.edit is not None:
+            self.edit(s)
+        return protocol.encode_state(LAYOUT, s, self.key)
 
     def run(self):
         while not self.stop.is_set():
             for data, source in self.transport.receive_from():
-                self.commands.append(protocol.decode_command(LAYOUT, data))
+                try:
+                    self.commands.append(protocol.decode_command(LAYOUT, data, self.key))
+                except protocol.PacketError:
+                    continue
                 self.transport.set_peer(source)
             while self.extra:
                 self.transport.send(self.extra.pop(0))
@@ -80,9 +91,9 @@ def robot():
     r.join(1.0)
 
 
-def _loop(address, **config):
+def _loop(address, key=None, gains=None, **config):
     interface = RobotHardwareInterface(HardwareInterfaceConfig(robot_address=address,
-                                                               **config))
+                                                               **config), key=key, gains=gains)
     context = interface.CreateDefaultContext()
     command = interface.joint_position_command_port.FixValue(context, Q0)
     simulator = Simulator(interface, context)
@@ -120,7 +131,15 @@ def test_newest_state_on_the_ports_and_commands_sent(robot):
         np.testing.assert_allclose(run[-1].q_target, Q0)
         assert run[-1].state_seq > 0
         seqs = [c.seq for c in robot.commands]
-        assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+        assert seqs == list(range(1, len(seqs) + 1))
+        # The handshake: session starts (HOLD) first to robot session 0, then to the robot's
+        # session once a state named it, until one was acknowledged; no start after that.
+        starts = [c for c in robot.commands if c.session_start]
+        assert starts[0].peer_session == 0 and starts[-1].peer_session == robot.session
+        assert all(c.mode == Mode.HOLD for c in starts)
+        assert all(c.peer_session == robot.session for c in robot.commands[len(starts):])
+        assert not any(c.session_start for c in robot.commands[len(starts):])
+        assert {c.session for c in robot.commands} == {interface.session}
     finally:
         interface.close()
 
@@ -146,8 +165,9 @@ def test_bad_packets_are_counted_and_dropped(robot):
         assert st["packets_wrong_source"] == 1
         assert st["stale"] == 0
         report = interface.link_report(context)
-        assert report["rejected_by_reason"] == {"crc": 1, "duplicate": 1, "out_of_order": 1,
-                                                "truncated": 1, "wrong_source": 1}
+        assert report["rejected_by_reason"] == {"bad_tag": 1, "duplicate": 1,
+                                                "out_of_order": 1, "truncated": 1,
+                                                "wrong_source": 1}
         assert report["rejected_total"] == 5
     finally:
         interface.close()
@@ -297,3 +317,127 @@ def test_hardware_diagram_feeds_the_robot_clock_to_the_estimator():
         assert not diagram.HasInputPort("robot_time")  # connected inside, to the interface
     finally:
         diagram.robot.close()
+
+
+def test_an_authenticated_link_works_and_a_wrong_key_is_a_clear_error():
+    key = Key(bytes(range(32)))
+    robot = FakeRobot(key)
+    robot.start()
+    try:
+        interface, context, _, simulator = _loop(robot.address, key=key)
+        try:
+            simulator.Initialize()
+            simulator.AdvanceTo(0.3)
+            assert _status(interface, context)["states_received"] > 5
+            assert interface.link_report(context)["rejected_total"] == 0
+            assert robot.commands[-1].mode == Mode.RUN
+        finally:
+            interface.close()
+        # A controller with another key: the robot ignores its commands, so it hears nothing
+        # and says what to check.
+        interface, _, _, simulator = _loop(robot.address, key=Key(bytes(32)),
+                                           connect_timeout=0.3)
+        try:
+            with pytest.raises(ProtocolError, match="no valid state .* 0 datagrams.*same "
+                               "--key-file"):
+                simulator.Initialize()
+        finally:
+            interface.close()
+        # States that do reach it under another key, or keyed ones at a keyless controller,
+        # are refused as bad_tag, named in the error.
+        for other, needle in ((Key(bytes(32)), "state packet seq [0-9]+: bad authentication "
+                               "tag"), (None, "state packet seq [0-9]+: authenticated packet, but this end has "
+                               "no key")):
+            interface, _, _, simulator = _loop(robot.address, key=other, connect_timeout=0.3)
+            robot.transport.set_peer(interface.transport.local_address)
+            try:
+                with pytest.raises(ProtocolError, match=f"no valid state .* rejected: {needle}"):
+                    simulator.Initialize()
+            finally:
+                interface.close()
+    finally:
+        robot.stop.set()
+        robot.join(1.0)
+
+
+def test_implausible_states_are_dropped_the_last_good_one_held_then_a_hold_stop(robot):
+    """q = 1e6 rad, then a zero quaternion: authentic packets with absurd values. The ports
+    keep the last good state, the controller holds (its last target, never DAMP), and after
+    implausible_timeout the HOLD stop is latched: the run ends with the robot's servos
+    keeping the last commanded posture."""
+    interface, context, command, simulator = _loop(robot.address, implausible_timeout=0.15)
+    try:
+        simulator.Initialize()
+        command.GetMutableData().set_value(Q0 + 0.02)
+        simulator.AdvanceTo(0.2)
+        good = interface.GetOutputPort("joint_positions").Eval(context).copy()
+        last_run = [c for c in robot.commands if c.mode == Mode.RUN][-1].q_target
+        t_bad = time.monotonic()
+
+        def absurd(s):
+            s.joint_positions[2] = 1e6 if s.seq % 2 else s.joint_positions[2]
+            if not s.seq % 2:
+                s.imu = np.zeros(10)
+
+        robot.edit = absurd
+        simulator.AdvanceTo(0.6)
+        np.testing.assert_array_equal(
+            interface.GetOutputPort("joint_positions").Eval(context), good)
+        after = [c for c in robot.commands if c.t_controller > t_bad + 0.08]
+        assert after and all(c.mode == Mode.HOLD for c in after)
+        assert all(np.array_equal(c.q_target, last_run) for c in after)  # held in place
+        assert not any(c.mode == Mode.DAMP for c in robot.commands)
+        report = interface.link_report(context)
+        assert set(report["rejected_by_reason"]) == {"joint_range", "quaternion"}
+        assert report["safety_stop"]["mode"] == "HOLD"
+        assert report["safety_stop"]["reason"].startswith("implausible states for 0.15 s")
+        st = _status(interface, context)
+        assert st["packets_implausible"] == report["rejected_total"] > 40
+        assert st["packets_rejected"] == 0 and st["safety_stop"] == 1
+        robot.edit = None  # plausible again: the stop stays latched
+        simulator.AdvanceTo(0.8)
+        assert robot.commands[-1].mode == Mode.HOLD
+    finally:
+        interface.close()
+
+
+def test_commanded_gains_are_bounded(robot):
+    kp = np.array([jvrc1.SERVO_GAINS[n][0] for n in jvrc1.JOINT_NAMES])
+    kd = np.array([jvrc1.SERVO_GAINS[n][1] for n in jvrc1.JOINT_NAMES])
+    for bad, needle in ((kp * 2.5, "gains kp of R_HIP_P = 12500: must be in \\[0, 10000\\]"),
+                        (np.where(np.arange(32) == 3, 1e9, kp), "= 1e\\+09"),
+                        (np.where(np.arange(32) == 0, -1.0, kp), "= -1")):
+        with pytest.raises(ConfigError, match=needle):
+            _loop(robot.address, gains=(bad, kd))
+    interface, context, _, simulator = _loop(robot.address, gains=(1.5 * kp, kd))
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(0.05)
+        np.testing.assert_array_equal(robot.commands[-1].kp, 1.5 * kp)
+        np.testing.assert_array_equal(robot.commands[-1].kd, kd)
+    finally:
+        interface.close()
+
+
+def test_a_failed_send_is_an_error_with_errno_and_addresses():
+    """The issue's case: bound to loopback, the robot on the LAN: EINVAL at once, not a
+    10 s wait for state."""
+    interface, _, _, simulator = _loop("udp://192.0.2.1:15000", local_host="127.0.0.1",
+                                       insecure=True)
+    try:
+        start = time.monotonic()
+        with pytest.raises(ProtocolError, match=r"cannot reach the robot at udp://192.0.2.1:"
+                           r"15000: send from 127.0.0.1:\d+ to 192.0.2.1:15000 failed: "
+                           r"\[Errno 22 EINVAL\] Invalid argument \(.*--bind\)"):
+            simulator.Initialize()
+        assert time.monotonic() - start < 1.0
+    finally:
+        interface.close()
+
+
+def test_the_default_bind_is_the_address_that_routes_to_the_robot(robot):
+    interface, _, _, _ = _loop(robot.address)
+    try:
+        assert interface.transport.local_address[0] == "127.0.0.1"
+    finally:
+        interface.close()

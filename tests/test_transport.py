@@ -65,6 +65,18 @@ def test_send_without_peer_or_listener_does_not_raise():
             time.sleep(0.01)
             a.receive_all()
         assert a.stats.sent + a.stats.send_errors >= 3
+        if a.stats.icmp_errors:  # port unreachable, reported at a receive, with its errno
+            assert "ECONNREFUSED" in a.stats.last_error
+
+
+def test_a_failed_send_is_recorded_with_errno_and_addresses():
+    """The issue's case: a socket bound to loopback cannot send to a LAN address (EINVAL)."""
+    with UdpTransport(peer=("192.0.2.1", 15000)) as a:
+        assert not a.send(b"x")
+        assert a.stats.send_errors == 1 and a.stats.errors_by_errno == {"EINVAL": 1}
+        port = a.local_address[1]
+        assert a.stats.last_error == (f"send from 127.0.0.1:{port} to 192.0.2.1:15000 failed: "
+                                      "[Errno 22 EINVAL] Invalid argument")
 
 
 def test_bind_failure_is_a_config_error():

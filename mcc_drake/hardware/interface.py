@@ -347,6 +347,9 @@ class RobotHardwareInterface(LeafSystem):
                         f" s (another controller in command? it reports "
                         f"{link.state.commands_rejected} commands rejected")
             detail = link.last_error or stats.last_error
+            if not stats.received and not detail:
+                detail = ("no answer: the robot answers authenticated commands only; check the "
+                          "address, that it runs, and that both ends use the same --key-file")
             raise ProtocolError(what + (f": {detail}" if detail else "") + ")")
         state.get_mutable_abstract_state(self._link_index).set_value(link)
 
