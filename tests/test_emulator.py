@@ -28,19 +28,26 @@ KP = np.full(32, 100.0)
 KD = np.full(32, 2.0)
 
 
-def _llc(**kw) -> LowLevelController:
-    return LowLevelController(LOWER, UPPER, Q0.copy(), KP, KD, **kw)
+ROBOT = 0xB0B  # the robot's session id
 
 
-def _cmd(seq, q, mode=Mode.RUN, session=1, **kw) -> JointCommand:
+def _llc(session: int | None = 1, t: float = 0.0, **kw) -> LowLevelController:
+    """A low-level controller; with `session`, that controller session started at time t."""
+    c = LowLevelController(LOWER, UPPER, Q0.copy(), KP, KD, robot_session=ROBOT, **kw)
+    if session is not None:
+        assert c.on_command(_cmd(1, Q0, Mode.HOLD, session=session, session_start=True), t, Q0)
+    return c
+
+
+def _cmd(seq, q, mode=Mode.RUN, session=1, peer=ROBOT, **kw) -> JointCommand:
     return JointCommand(seq=seq, state_seq=0, t_controller=0.0, mode=mode, q_target=q,
-                        session=session, **kw)
+                        session=session, peer_session=peer, **kw)
 
 
 def test_run_within_limits_and_step_is_applied():
     c = _llc(max_step=0.1)
     q = Q0 + 0.05
-    assert c.on_command(_cmd(1, q), 0.0, Q0)
+    assert c.on_command(_cmd(2, q), 0.0, Q0)
     assert c.mode == Mode.RUN
     np.testing.assert_array_equal(c.tick(0.001, Q0, np.zeros(32)), q)
 
@@ -51,11 +58,11 @@ def test_run_within_limits_and_step_is_applied():
 ])
 def test_unsafe_commands_are_rejected_and_the_robot_holds(edit, reason):
     c = _llc(max_step=0.1)
-    assert c.on_command(_cmd(1, Q0 + 0.01), 0.0, Q0)
-    assert not c.on_command(_cmd(2, edit(Q0 + 0.01)), 0.005, Q0)
+    assert c.on_command(_cmd(2, Q0 + 0.01), 0.0, Q0)
+    assert not c.on_command(_cmd(3, edit(Q0 + 0.01)), 0.005, Q0)
     assert c.mode == Mode.HOLD and c.rejected == 1 and c.reject_reasons == {reason: 1}
     np.testing.assert_array_equal(c.tick(0.006, Q0, np.zeros(32)), Q0 + 0.01)
-    assert c.on_command(_cmd(3, Q0 + 0.02), 0.01, Q0)  # a valid command resumes
+    assert c.on_command(_cmd(4, Q0 + 0.02), 0.01, Q0)  # a valid command resumes
     assert c.mode == Mode.RUN
 
 
@@ -68,23 +75,24 @@ def test_the_step_limit_is_a_speed_limit_after_lost_commands():
         return q
 
     c = _llc(max_step=0.1, period=0.005, hold_timeout=0.05)
-    assert c.on_command(_cmd(1, Q0), 0.0, Q0)
-    assert not c.on_command(_cmd(2, moved(0.15)), 0.005, Q0)  # 0.15 rad in one period
+    assert c.on_command(_cmd(2, Q0), 0.0, Q0)
+    assert not c.on_command(_cmd(3, moved(0.15)), 0.005, Q0)  # 0.15 rad in one period
     c = _llc(max_step=0.1, period=0.005, hold_timeout=0.05)
-    assert c.on_command(_cmd(1, Q0), 0.0, Q0)
+    assert c.on_command(_cmd(2, Q0), 0.0, Q0)
     # Three commands lost: 0.25 rad after four periods is within 0.1 rad per period ...
-    assert c.on_command(_cmd(5, moved(0.25)), 0.020, Q0)
+    assert c.on_command(_cmd(6, moved(0.25)), 0.020, Q0)
     # ... 0.45 rad more after four more periods is not; the allowance stops at hold_timeout's.
-    assert not c.on_command(_cmd(9, moved(0.7)), 0.040, Q0)
+    assert not c.on_command(_cmd(10, moved(0.7)), 0.040, Q0)
     assert c.reject_reasons == {"step": 1}
     assert c.allowed_step(10.0) == pytest.approx(1.0)
 
 
 def test_silence_holds_then_damps_and_damping_latches():
-    c = _llc(hold_timeout=0.05, damp_timeout=1.0)
+    c = _llc(session=None, hold_timeout=0.05, damp_timeout=1.0)
     c.tick(10.0, Q0, np.zeros(32))
     assert c.mode == Mode.HOLD  # no controller yet: stand, never damp
-    c.on_command(_cmd(1, Q0), 10.0, Q0)
+    c.on_command(_cmd(1, Q0, Mode.HOLD, session_start=True), 10.0, Q0)
+    c.on_command(_cmd(2, Q0), 10.0, Q0)
     c.tick(10.04, Q0, np.zeros(32))
     assert c.mode == Mode.RUN
     c.tick(10.06, Q0, np.zeros(32))
@@ -94,19 +102,20 @@ def test_silence_holds_then_damps_and_damping_latches():
     np.testing.assert_array_equal(c.tick(11.01, q_sag, np.ones(32)), q_sag)  # no stiffness
     assert c.mode == Mode.DAMP
     assert [m for _, m, _ in c.events] == ["RUN", "HOLD", "DAMP"]
-    assert not c.on_command(_cmd(2, q_sag), 11.02, q_sag)  # RUN refused while damping
-    assert c.on_command(_cmd(3, q_sag, Mode.HOLD), 11.03, q_sag)  # HOLD re-arms ...
+    assert not c.on_command(_cmd(3, q_sag), 11.02, q_sag)  # RUN refused while damping
+    assert c.on_command(_cmd(4, q_sag, Mode.HOLD), 11.03, q_sag)  # HOLD re-arms ...
     np.testing.assert_array_equal(c.tick(11.04, q_sag, np.zeros(32)), q_sag)  # ... in place
-    assert c.on_command(_cmd(4, q_sag + 0.05), 11.05, q_sag)
+    assert c.on_command(_cmd(5, q_sag + 0.05), 11.05, q_sag)
     assert c.mode == Mode.RUN
 
 
-def test_duplicates_are_ignored_and_gains_are_emulated():
+def test_duplicates_and_replays_are_counted_and_gains_are_emulated():
     c = _llc()
     assert c.on_command(_cmd(5, Q0), 0.0, Q0)
-    assert not c.on_command(_cmd(5, Q0 + 0.05), 0.001, Q0)
-    assert not c.on_command(_cmd(4, Q0 + 0.05), 0.002, Q0)
-    assert c.rejected == 0
+    assert not c.on_command(_cmd(5, Q0 + 0.05), 0.001, Q0)  # same number: a copy or replay
+    assert not c.on_command(_cmd(4, Q0 + 0.05), 0.002, Q0)  # older
+    assert c.reject_reasons == {"duplicate": 1, "out_of_order": 1}
+    np.testing.assert_array_equal(c.q_target, Q0)  # the robot did not move
     kp_c, kd_c = np.full(32, 50.0), np.full(32, 5.0)
     q_c = Q0 + 0.05
     assert c.on_command(_cmd(6, q_c, kp=kp_c, kd=kd_c), 0.003, Q0)
@@ -115,26 +124,73 @@ def test_duplicates_are_ignored_and_gains_are_emulated():
     np.testing.assert_allclose(KP * (q_t - q) - KD * qd, kp_c * (q_c - q) - kd_c * qd)
 
 
-def test_one_controller_session_at_a_time():
-    c = _llc(hold_timeout=0.05)
+def test_gains_beyond_the_bounds_are_refused_and_the_robot_holds():
+    c = _llc(kp_max=2 * KP, kd_max=2 * KD)
+    assert c.on_command(_cmd(2, Q0 + 0.01, kp=2 * KP, kd=KD), 0.0, Q0)  # at the bound
+    kp = KP.copy()
+    kp[5] = 1e9  # the issue's kp = 1e9
+    assert not c.on_command(_cmd(3, Q0 + 0.02, kp=kp, kd=KD), 0.005, Q0)
+    assert not c.on_command(_cmd(4, Q0 + 0.02, kp=KP, kd=2.5 * KD), 0.01, Q0)
+    assert c.reject_reasons == {"gains": 2} and c.mode == Mode.HOLD
+    np.testing.assert_array_equal(c.q_target, Q0 + 0.01)
+
+
+def test_one_controller_session_at_a_time_taken_over_only_by_a_session_start():
+    c = _llc(session=7, hold_timeout=0.05)
     assert c.on_command(_cmd(100, Q0, session=7), 0.0, Q0)
-    # A second controller while the first one commands: refused, counted.
-    assert not c.on_command(_cmd(1, Q0 + 0.01, session=8), 0.01, Q0)
-    assert c.reject_reasons == {"foreign session": 1} and c.session == 7
+    # A second controller's session start while the first one commands: refused, counted.
+    assert not c.on_command(_cmd(1, Q0, Mode.HOLD, session=8, session_start=True), 0.01, Q0)
+    assert c.reject_reasons == {"foreign session": 1} and c.session == 7 and c.needs_answer
     assert c.on_command(_cmd(101, Q0 + 0.01, session=7), 0.02, Q0)
-    # The first one goes silent: a restarted controller takes over with its own numbering.
+    # The first one goes silent: a command of another session without a start is refused ...
     c.tick(0.1, Q0, np.zeros(32))
     assert c.mode == Mode.HOLD
-    assert c.on_command(_cmd(1, Q0, Mode.HOLD, session=9), 0.2, Q0)
-    assert c.on_command(_cmd(2, Q0 + 0.02, session=9), 0.205, Q0)
+    assert not c.on_command(_cmd(1, Q0 + 0.02, session=9), 0.2, Q0)
+    assert c.reject_reasons["wrong_session"] == 1
+    # ... a session start in RUN too; a HOLD start takes over with its own numbering.
+    assert not c.on_command(_cmd(1, Q0, session=9, session_start=True), 0.2, Q0)
+    assert c.reject_reasons["session start"] == 1
+    assert c.on_command(_cmd(2, Q0, Mode.HOLD, session=9, session_start=True), 0.2, Q0)
+    assert c.on_command(_cmd(3, Q0 + 0.02, session=9), 0.205, Q0)
     assert c.mode == Mode.RUN and c.session == 9 and c.sessions == 2
     assert [s for _, s in c.session_events] == [7, 9]
-    assert not c.on_command(_cmd(101, Q0, session=7), 0.21, Q0)  # the old one is foreign now
+    assert not c.on_command(_cmd(102, Q0, session=7), 0.21, Q0)  # the old one is foreign now
+    assert c.reject_reasons["foreign session"] == 2
+
+
+def test_a_replayed_session_start_never_takes_over():
+    """An intruder who captured the first controller's (authentic) session start replays it
+    once that controller has gone silent: refused, the robot stays put."""
+    c = _llc(session=7)
+    assert c.on_command(_cmd(2, Q0 + 0.01, session=7), 0.0, Q0)
+    c.tick(2.0, Q0, np.zeros(32))  # silent: the robot holds, then damps
+    assert not c.on_command(_cmd(1, Q0, Mode.HOLD, session=7, session_start=True), 2.1, Q0)
+    assert c.reject_reasons == {"out_of_order": 1}  # still session 7: old news
+    c.on_command(_cmd(1, Q0, Mode.HOLD, session=8, session_start=True), 2.2, Q0)  # a new one
+    assert c.session == 8
+    c.tick(5.0, Q0, np.zeros(32))
+    assert not c.on_command(_cmd(1, Q0, Mode.HOLD, session=7, session_start=True), 5.1, Q0)
+    assert c.reject_reasons["replay"] == 1 and c.session == 8
+
+
+def test_commands_for_another_robot_session_are_refused_and_answered():
+    """A command addressed to the robot's previous life (before a restart) is refused; a
+    session request (robot session 0) is not a rejection; both want an answering state."""
+    c = _llc(session=None)
+    assert not c.on_command(_cmd(1, Q0, Mode.HOLD, peer=0, session_start=True), 0.0, Q0)
+    assert c.rejected == 0 and c.needs_answer
+    assert not c.on_command(_cmd(2, Q0, Mode.HOLD, peer=0xDEAD, session_start=True), 0.0, Q0)
+    assert not c.on_command(_cmd(3, Q0, peer=0xDEAD), 0.0, Q0)
+    assert c.reject_reasons == {"wrong_session": 2} and c.needs_answer and c.session is None
+    assert c.on_command(_cmd(4, Q0, Mode.HOLD, session_start=True), 0.0, Q0)
+    assert not c.needs_answer and c.session == 1
 
 
 def test_config_is_validated():
     with pytest.raises(Exception, match="damp_timeout"):
         EmulatorConfig(hold_timeout=1.0, damp_timeout=0.5)
+    with pytest.raises(Exception, match="max_gain_ratio"):
+        EmulatorConfig(max_gain_ratio=0.0)
 
 
 # ---- two processes ---------------------------------------------------------------------
@@ -195,7 +251,7 @@ def test_controller_balances_the_emulated_robot_then_silence_holds_and_damps(tmp
     emulator = _Emulator(port, "--lockstep")
     try:
         ready = emulator.wait_for("ready", 60)
-        assert ready["state_bytes"] == 1464 and ready["command_bytes"] == 812
+        assert ready["state_bytes"] == 1460 and ready["command_bytes"] == 836
         # Lockstep keeps the physics in step with a controller slower than real time (a
         # loaded 2-core CI machine); the link, the protocol and the processes are the real ones.
         result = run_hardware(
@@ -257,13 +313,16 @@ def test_emulator_takes_commands_in_between_its_ticks():
         emulator.wait_for("ready", 60)
         with UdpTransport(peer=("127.0.0.1", port), accept_from=("127.0.0.1", port)) as link:
             session, seq = protocol.new_session_id(), 0
+            robot_session, established = 0, False  # the session handshake (low_level.py)
             deadline = time.monotonic() + 2.0
             while time.monotonic() < deadline:
                 if not link.wait_readable(0.05):
                     state = None
                 else:
                     d = link.receive_timed()[-1]
-                    state = protocol.decode_state(layout, d.data)
+                    state = protocol.decode_state(layout, d.data, protocol.NO_KEY)
+                    robot_session = state.session
+                    established = established or state.last_command_seq > 0
                     if state.last_command_seq in sent and math.isfinite(state.command_age):
                         client_rtt.append(d.arrival - sent.pop(state.last_command_seq)
                                           - state.command_age)
@@ -272,8 +331,9 @@ def test_emulator_takes_commands_in_between_its_ticks():
                 now = time.monotonic()
                 link.send(protocol.encode_command(layout, JointCommand(
                     seq=seq, state_seq=0 if state is None else state.seq, t_controller=now,
-                    mode=Mode.HOLD, q_target=Q0, session=session,
-                    state_age=math.nan if state is None else now - d.arrival)))
+                    mode=Mode.HOLD, q_target=Q0, session=session, peer_session=robot_session,
+                    session_start=not established,
+                    state_age=math.nan if state is None else now - d.arrival), protocol.NO_KEY))
                 sent[seq] = now
     finally:
         stats = emulator.stop()

@@ -23,7 +23,8 @@ from mcc_drake.hardware.interface import HardwareInterfaceConfig, RobotHardwareI
 from mcc_drake.run import run_hardware
 from mcc_drake.scenario import load_scenario
 
-UNSAFE_REASONS = {"joint limit", "step", "damping", "foreign session"}
+UNSAFE_REASONS = {"joint limit", "step", "damping", "gains", "foreign session", "wrong_session",
+                  "replay", "session start"}
 pytestmark = pytest.mark.slow
 
 

@@ -32,7 +32,8 @@ from mcc_drake.hardware.relay import FaultConfig, FaultRelay
 from mcc_drake.models import jvrc1
 
 Q0 = jvrc1.initial_joint_vector()
-UNSAFE_REASONS = {"joint limit", "step", "damping", "foreign session"}
+UNSAFE_REASONS = {"joint limit", "step", "damping", "gains", "foreign session", "wrong_session",
+                  "replay", "session start"}
 
 
 # ---- processes (also used by test_fault_closed_loop.py) ---------------------------------
@@ -167,7 +168,8 @@ def test_duplicates_are_dropped_and_counted():
     assert run.report["rejected_by_reason"] == {
         "duplicate": run.relay["to_controller"]["duplicate"]}
     assert run.relay["to_controller"]["duplicate"] > 30
-    assert run.robot["rejected"] == 0  # old news to the robot, not an error
+    # The robot drops the copies of commands by sequence number too (as it drops replays).
+    assert run.robot["reject_reasons"] == {"duplicate": run.relay["to_robot"]["duplicate"]}
     assert run.report["safety_stop"] is None
     assert_safe(run)
 
@@ -179,12 +181,14 @@ def test_reordered_packets_are_dropped_and_counted():
     # Each held packet arrives after a newer one; the very last may instead be flushed alone.
     assert held - 1 <= run.report["rejected_by_reason"].get("out_of_order", 0) <= held
     assert set(run.report["rejected_by_reason"]) == {"out_of_order"} and held > 20
-    assert run.robot["rejected"] == 0
+    held = run.relay["to_robot"]["reorder"]
+    assert held - 1 <= run.robot["reject_reasons"].get("out_of_order", 0) <= held
+    assert set(run.robot["reject_reasons"]) == {"out_of_order"}
     assert_safe(run)
 
 
 @pytest.mark.parametrize("kind, reasons", [
-    ("corrupt", {"crc", "version", "magic", "layout"}),
+    ("corrupt", {"bad_tag", "version", "magic", "layout"}),
     ("truncate", {"truncated", "length"}),
     ("wrong_version", {"version"}),
 ])
@@ -277,7 +281,7 @@ def test_commands_from_another_host_never_reach_the_robot():
         for seq in range(1, 21):
             intruder.sendto(protocol.encode_command(layout, JointCommand(
                 seq=seq, state_seq=0, t_controller=0.0, mode=Mode.DAMP, q_target=Q0,
-                session=77)), ("127.0.0.1", port))
+                session=77, session_start=True), protocol.NO_KEY), ("127.0.0.1", port))
             time.sleep(0.005)
         time.sleep(0.05)
     finally:

@@ -22,7 +22,7 @@ def _state(seq: int) -> bytes:
         seq=seq, t_robot=0.005 * seq, joint_positions=jvrc1.initial_joint_vector(),
         joint_velocities=np.zeros(32), imu=np.r_[1, 0, 0, 0, 0, 0, 0, 0, 0, 9.81],
         foot_wrenches=np.zeros(12), tactile={n: np.zeros(c) for n, c in LAYOUT.sheet_cells.items()},
-        session=5))
+        session=5), protocol.NO_KEY)
 
 
 def _run(config: FaultConfig, n: int = 400, seed: int = 0):
@@ -32,7 +32,7 @@ def _run(config: FaultConfig, n: int = 400, seed: int = 0):
     for k in range(1, n + 1):
         for release, data in injector.process(_state(k), 0.005 * k):
             try:
-                out.append((release, protocol.decode_state(LAYOUT, data).seq))
+                out.append((release, protocol.decode_state(LAYOUT, data, protocol.NO_KEY).seq))
             except PacketError as e:
                 out.append((release, e.reason))
     return out, injector.counts
@@ -60,7 +60,7 @@ def test_loss_fraction_and_jitter_bounds():
 
 
 @pytest.mark.parametrize("kind, reasons", [
-    ("corrupt", {"crc", "version", "magic", "layout"}),
+    ("corrupt", {"bad_tag", "version", "magic", "layout"}),
     ("truncate", {"truncated", "length"}),
     ("wrong_version", {"version"}),
 ])
@@ -118,7 +118,8 @@ def test_relay_forwards_both_ways_and_its_intruder_sends_from_another_port():
         with FaultRelay(robot.getsockname(), intruder_rate=200.0, record_commands=True) as relay:
             q = jvrc1.initial_joint_vector()
             command = protocol.encode_command(LAYOUT, JointCommand(
-                seq=1, state_seq=0, t_controller=0.0, mode=Mode.HOLD, q_target=q))
+                seq=1, state_seq=0, t_controller=0.0, mode=Mode.HOLD, q_target=q),
+                protocol.NO_KEY)
             controller.sendto(command, relay.address)
             ((data, back),) = _wait_receive(robot, 1)
             assert data == command and back != relay.address

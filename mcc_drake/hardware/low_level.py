@@ -10,7 +10,8 @@ the robot emulator runs it and as a real robot's joint-level controller behaves:
   seen before (a replayed start of an ended session is `replay`), accepted when no controller
   is in command or the current one has been silent for `hold_timeout` (a restarted controller
   takes over cleanly; a second one cannot fight the first: `foreign session`). A command of
-  an unknown session without the flag is `wrong_session`;
+  another session without the flag is `foreign session` while a controller is in command,
+  else `wrong_session`;
 - within the session, a command whose sequence number is not newer than the newest one is
   dropped and counted (`duplicate`, `out_of_order`: network copies and replays alike);
 - gains in a command beyond `kp_max` / `kd_max` are refused (`gains`), the robot holds;
@@ -105,13 +106,14 @@ class LowLevelController:
         if command.session == self.session:
             return True
         self.needs_answer = True
+        active = now - self.last_command_time <= self.hold_timeout
         if not command.session_start:
-            self._count("wrong_session")
+            self._count("foreign session" if active else "wrong_session")
             return False
         if command.session in self.used_sessions:
             self._count("replay")
             return False
-        if now - self.last_command_time <= self.hold_timeout:
+        if active:
             self._count("foreign session")
             return False
         if command.mode != Mode.HOLD:
