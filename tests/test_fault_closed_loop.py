@@ -122,11 +122,12 @@ def test_emulator_killed_and_restarted(tmp_path, damp_timeout, stop_reason):
     assert hw["stale_events"] == 1 and [e[1] for e in hw["events"]][:1] == ["stale"]
     # It stopped at the kill: the run lasted from RUN to the kill plus the stop's timeout.
     assert summary["simulated_s"] < 1.0 + 1.5 + damp_timeout + 1.0
-    # The restarted robot was never commanded to move.
+    # The restarted robot was never commanded to move: the old controller's commands are
+    # addressed to its previous life and refused (answered with states naming its session).
     new = restarted[0]
     assert "RUN" not in [m for m, _ in _modes(new)]
     stats = new.stop()
-    assert stats["rejected"] == 0
+    assert set(stats["reject_reasons"]) <= {"wrong_session"} and stats["sessions"] == 0
     assert result.summary["hardware"]["robot_restarts"] == (1 if damp_timeout > 5 else 0)
 
 

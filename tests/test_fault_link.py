@@ -46,8 +46,9 @@ def free_port() -> int:
 class Process:
     """An `mcc-drake` subprocess whose JSON lines on stdout are collected as events."""
 
-    def __init__(self, *args: str):
-        self.proc = subprocess.Popen([sys.executable, "-m", "mcc_drake.cli", *args],
+    def __init__(self, *args: str, prefix: tuple[str, ...] = ()):
+        """prefix: a command to run it under, e.g. ("ip", "netns", "exec", NAME)."""
+        self.proc = subprocess.Popen([*prefix, sys.executable, "-m", "mcc_drake.cli", *args],
                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         self.events: list[dict] = []
         self._reader = threading.Thread(target=self._read, daemon=True)
