@@ -119,10 +119,9 @@ def _cmd_robot_emulator(args: argparse.Namespace) -> int:
     import signal
 
     from mcc_drake.diagrams.simulation import mujoco_robot_config
+    from mcc_drake.hardware import security
     from mcc_drake.hardware.emulator import EmulatorConfig, RobotEmulator
     from mcc_drake.sim.mujoco_robot import MujocoRobot
-
-    from mcc_drake.hardware import security
 
     scenario = load_scenario(args.scenario, list(args.set or []))
     host, port = security.parse_bind(args.bind, args.port) if args.bind else (args.host,

@@ -345,9 +345,9 @@ def test_an_authenticated_link_works_and_a_wrong_key_is_a_clear_error():
             interface.close()
         # States that do reach it under another key, or keyed ones at a keyless controller,
         # are refused as bad_tag, named in the error.
-        for other, needle in ((Key(bytes(32)), "state packet seq [0-9]+: bad authentication "
-                               "tag"), (None, "state packet seq [0-9]+: authenticated packet, but this end has "
-                               "no key")):
+        for other, needle in (
+                (Key(bytes(32)), "state packet seq [0-9]+: bad authentication tag"),
+                (None, "state packet seq [0-9]+: authenticated packet, but this end has no key")):
             interface, _, _, simulator = _loop(robot.address, key=other, connect_timeout=0.3)
             robot.transport.set_peer(interface.transport.local_address)
             try:

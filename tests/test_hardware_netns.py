@@ -25,7 +25,6 @@ import json
 import math
 import os
 import socket
-import struct
 import subprocess
 import threading
 import time
@@ -346,7 +345,7 @@ def test_knee_motion_between_two_hosts_with_an_intruder(lan, key_file, tmp_path)
         ready = emulator.wait_for("ready", 60)
         assert ready["state_bytes"] == 1460 and ready["command_bytes"] == 836
         intruder.start()  # it captures the first 200 packets each way, then attacks
-        result = lan.run_in(
+        lan.run_in(
             "controller", run_hardware, load_scenario("knee-contact"),
             f"udp://{ADDRESS['robot']}:{PORT}", tmp_path / "hw", record_html=False,
             plots=False, interface_config=HardwareInterfaceConfig(

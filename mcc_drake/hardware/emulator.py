@@ -88,6 +88,10 @@ class EmulatorConfig:
     # Test mode, not real time: while commands arrive, advance one tick per command and
     # publish at once (the robot keeps pace with a controller slower than real time, e.g. on
     # a loaded CI machine); when commands stop for hold_timeout, step in real time again.
+    # The states are then stamped with the physics time (the robot's time runs with its
+    # physics, 5 ms per tick, however slow the controller), so that what the controller
+    # integrates over robot time (estimator, damping) matches the motion; the controller
+    # judges staleness by arrival then (HardwareInterfaceConfig.sync_timeout > 0).
     lockstep: bool = False
 
     def __post_init__(self) -> None:
@@ -151,7 +155,7 @@ class RobotEmulator:
         self._stop_requested = False
         self._seq = 0
         self._t0 = time.monotonic()
-        self._command_time = math.nan  # robot clock when the newest command was taken in
+        self._command_time = math.nan  # stamp() when the newest command was taken in
         self._sent: dict[int, float] = {}  # state seq -> robot clock when sent
         self._round_trip: list[float] = []
         self._state_to_command: list[float] = []
@@ -161,6 +165,11 @@ class RobotEmulator:
     def clock(self) -> float:
         """The robot's clock [s]: wall time since the emulator started."""
         return time.monotonic() - self._t0
+
+    def stamp(self) -> float:
+        """The time stamped on states [s]: clock(), or the physics time in lockstep mode
+        (EmulatorConfig.lockstep; physics time follows the wall clock until lockstep ticks)."""
+        return self._context.get_time() if self.config.lockstep else self.clock()
 
     def _measured(self, name: str) -> np.ndarray:
         return self.robot.output_ports[name].Eval(self._context).copy()
@@ -189,7 +198,7 @@ class RobotEmulator:
                 continue
             self.stats["commands"] += 1
             if self.controller.on_command(command, now, q):
-                self._command_time = now
+                self._command_time = self.stamp()
                 self._measure_round_trip(command, now)
                 # Publish to the controller in command, where its newest applied command came
                 # from (a replayed packet from elsewhere never redirects the state).
@@ -215,7 +224,7 @@ class RobotEmulator:
         """The state now, addressed to controller session `peer_session` at `destination`
         (answer: to a controller not in command; it acknowledges none of its commands)."""
         self._seq += 1
-        now = self.clock()
+        now = self.stamp()
         pose = (self._measured("true_base_pose") if self.config.publish_debug_pose
                 else np.full(7, np.nan))
         state = RobotState(
@@ -226,7 +235,7 @@ class RobotEmulator:
             robot_mode=self.controller.mode,
             last_command_seq=0 if answer else self.controller.last_seq,
             commands_rejected=self.controller.rejected,
-            command_age=math.nan if answer else self.clock() - self._command_time,
+            command_age=math.nan if answer else self.stamp() - self._command_time,
             debug_base_pose=pose, session=self.session, peer_session=peer_session)
         data = protocol.encode_state(self.layout, state, self.key)
         self._sent[self._seq] = self.clock()

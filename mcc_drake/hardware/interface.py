@@ -108,7 +108,8 @@ class HardwareInterfaceConfig:
     # Time to wait for the first state before the run starts [s], > 0.
     connect_timeout: float = 10.0
     # At each receive, wait up to this long for the state acknowledging the last command
-    # [s], >= 0 (0: never wait). For a robot in lockstep (the emulator's test mode).
+    # [s], >= 0 (0: never wait). For a robot in lockstep (the emulator's test mode), whose
+    # clock is its physics time: with sync_timeout > 0 state age is judged by arrival.
     sync_timeout: float = 0.0
     # Largest change of a joint target between two commands [rad], > 0.
     max_step: float = 0.05
@@ -203,7 +204,8 @@ class RobotHardwareInterface(LeafSystem):
 
     def _declare_ports(self) -> None:
         nj, cfg = self.layout.num_joints, self.config
-        self._link_index = self.DeclareAbstractState(AbstractValue.Make(Link()))
+        self._link_index = self.DeclareAbstractState(AbstractValue.Make(
+            Link(robot_clock_ages=cfg.sync_timeout == 0)))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._connect)
         self.DeclarePeriodicUnrestrictedUpdateEvent(cfg.control_period, 0.0, self._receive)
         self.DeclarePeriodicUnrestrictedUpdateEvent(cfg.control_period, cfg.send_delay,

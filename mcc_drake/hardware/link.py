@@ -102,6 +102,9 @@ class Link:
     safety_mode: Mode = Mode.HOLD
     safety_time: float = math.nan
     t0: float = 0.0  # monotonic time of the link's start (event times are relative to it)
+    # Judge the state's age by the robot's clock (False: by its arrival only, for a robot in
+    # lockstep whose clock is its physics time, not real time).
+    robot_clock_ages: bool = True
     # Real-time schedule of the control ticks: (monotonic time, controller time) of the first
     # periodic receive, and how far the latest tick started behind that schedule [s].
     schedule: tuple[float, float] | None = None
@@ -146,6 +149,8 @@ def state_age(link: Link, now: float) -> float:
     """Age of the newest state [s] by the robot's clock (inf: none yet)."""
     if link.state is None:
         return math.inf
+    if not link.robot_clock_ages:
+        return now - link.arrival
     return max(now - (link.state.t_robot + link.clock_offset), now - link.arrival)
 
 
