@@ -1,7 +1,8 @@
 """The robot emulator: its low-level command logic (limits, step, timeouts, damping latch,
-gains, controller sessions), the emulator process answering promptly between its ticks, and
-(slow) the two-process loop: the controller balances the emulated robot over UDP for 3 s real
-time, then commands stopping make the robot hold, then damp."""
+gains and their bounds, controller sessions taken over only by a session start, replays and
+commands for another robot session refused), and the emulator process answering promptly
+between its ticks. The closed loop through the emulator (lockstep) runs between two network
+namespaces in tests/test_hardware_netns.py; in real time, tests/test_fault_closed_loop.py."""
 
 import json
 import math
@@ -15,7 +16,6 @@ import time
 import numpy as np
 import pytest
 
-from mcc_drake.analysis.log_format import load_log
 from mcc_drake.hardware.emulator import EmulatorConfig, LowLevelController
 from mcc_drake.hardware.protocol import JointCommand, Mode
 from mcc_drake.models import jvrc1
@@ -237,63 +237,6 @@ class _Emulator:
             self.proc.kill()
         self._reader.join(2)
         return next((e for e in self.events if e["event"] == "stopped"), {})
-
-
-@pytest.mark.slow
-def test_controller_balances_the_emulated_robot_then_silence_holds_and_damps(tmp_path):
-    from pydrake.systems.analysis import Simulator
-
-    from mcc_drake.hardware.interface import HardwareInterfaceConfig, RobotHardwareInterface
-    from mcc_drake.run import run_hardware
-    from mcc_drake.scenario import load_scenario
-
-    port = _free_port()
-    emulator = _Emulator(port, "--lockstep")
-    try:
-        ready = emulator.wait_for("ready", 60)
-        assert ready["state_bytes"] == 1460 and ready["command_bytes"] == 836
-        # Lockstep keeps the physics in step with a controller slower than real time (a
-        # loaded 2-core CI machine); the link, the protocol and the processes are the real ones.
-        result = run_hardware(
-            load_scenario("knee-contact", ["duration=3.0"]), f"udp://127.0.0.1:{port}",
-            tmp_path / "hw", record_html=False,
-            interface_config=HardwareInterfaceConfig(sync_timeout=0.05))
-        out = result.out_dir
-        summary = json.loads((out / "summary.json").read_text())
-        assert summary["backend"] == "hardware" and summary["completed"]
-        hw = summary["hardware"]
-        assert hw["packets_rejected"] == 0 and hw["robot_commands_rejected"] == 0
-        assert hw["states_received"] > 300
-        log = load_log(out / "log.npz")
-        # The emulator's true base pose (debug field): upright at standing height throughout.
-        assert np.all(np.isfinite(log["base_position"]))
-        assert log["base_position"][:, 2].min() > 0.75
-        assert np.abs(log["base_rpy"][:, :2]).max() < math.radians(10)
-        assert np.all(np.isnan(log["com_true"]))
-        emulator.wait_for("mode", 5, mode="HOLD", reason="HOLD commanded")
-
-        # A controller that stops without a word: the robot holds, then damps.
-        since = len(emulator.events)
-        interface = RobotHardwareInterface(HardwareInterfaceConfig(
-            robot_address=f"udp://127.0.0.1:{port}"))
-        context = interface.CreateDefaultContext()
-        interface.joint_position_command_port.FixValue(context, Q0)
-        simulator = Simulator(interface, context)
-        simulator.set_target_realtime_rate(1.0)
-        simulator.Initialize()
-        simulator.AdvanceTo(0.3)
-        interface.close()
-        t_stop = time.monotonic()
-        emulator.wait_for("mode", 3, since, mode="DAMP")
-        modes = [e for e in emulator.events[since:] if e["event"] == "mode"]
-        assert [e["mode"] for e in modes[-3:]] == ["RUN", "HOLD", "DAMP"]
-        hold, damp = modes[-2], modes[-1]
-        assert hold["reason"].startswith("no command for")
-        assert 0.9 < damp["t"] - hold["t"] < 1.1
-        assert time.monotonic() - t_stop < 2.5
-    finally:
-        stats = emulator.stop()
-    assert stats.get("rejected") == 0, stats
 
 
 def test_emulator_takes_commands_in_between_its_ticks():
