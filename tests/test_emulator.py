@@ -272,15 +272,23 @@ def test_emulator_takes_commands_in_between_its_ticks():
                     time.sleep(rng.uniform(0.0, 0.004))  # the controller's tick and compute
                 seq += 1
                 now = time.monotonic()
-                link.send(protocol.encode_command(layout, JointCommand(
+                data = protocol.encode_command(layout, JointCommand(
                     seq=seq, state_seq=0 if state is None else state.seq, t_controller=now,
                     mode=Mode.HOLD, q_target=Q0, session=session, peer_session=robot_session,
                     session_start=not established,
-                    state_age=math.nan if state is None else now - d.arrival), protocol.NO_KEY))
+                    state_age=math.nan if state is None else now - d.arrival), protocol.NO_KEY)
+                link.send(data)
                 sent[seq] = now
+            # The newest command replayed from another port of the allowed host: old news,
+            # counted, and the robot keeps publishing to its controller, not to the sender.
+            with UdpTransport(peer=("127.0.0.1", port)) as stranger:
+                stranger.send(data)
+                time.sleep(0.1)
+                assert stranger.receive_all() == []
+                assert link.receive_all()
     finally:
         stats = emulator.stop()
-    assert stats["sessions"] == 1 and stats["rejected"] == 0
+    assert stats["sessions"] == 1 and stats["reject_reasons"] == {"duplicate": 1}
     robot = stats["round_trip"]
     assert robot["n"] > 200 and robot["median_ms"] < 1.0, robot
     # The full loop includes the client's 0..4 ms hold: it is what the round trip subtracts.
