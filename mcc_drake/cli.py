@@ -79,11 +79,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
     for push in args.push or []:
         overrides += _parse_push(push)
     scenario = load_scenario(args.scenario, overrides)
+    # Bad hardware addresses and keys fail before anything is written.
+    interface_config = _hardware_config(args) if args.hardware else None
     out_dir = prepare_out_dir(args.out or f"runs/{scenario.name}")
     if args.hardware:
         from mcc_drake.run import run_hardware
 
-        interface_config = _hardware_config(args)  # bad addresses and keys fail first
         result = run_hardware(scenario, args.hardware, out_dir, progress=not args.quiet,
                               record_html=not args.no_html, interface_config=interface_config)
     else:

@@ -99,7 +99,7 @@ def test_the_cli_refuses_a_lan_robot_without_a_key_before_anything_runs(tmp_path
 
     code = cli.main(["run", "knee-contact", "--hardware", "udp://192.0.2.1:15000", "--out",
                      str(tmp_path / "out"), "--quiet", "--no-html"])
-    assert code == 2
+    assert code == 2 and not (tmp_path / "out").exists()
     err = capsys.readouterr().err
     assert "192.0.2.1 is not a loopback address" in err and "--key-file" in err
     path = _key_file(tmp_path, mode=0o644)
