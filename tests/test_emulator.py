@@ -286,9 +286,18 @@ def test_emulator_takes_commands_in_between_its_ticks():
                 time.sleep(0.1)
                 assert stranger.receive_all() == []
                 assert link.receive_all()
+            # Gains beyond --max-gain-ratio (2) times the servos' own: refused.
+            kp = np.array([jvrc1.SERVO_GAINS[n][0] for n in jvrc1.JOINT_NAMES])
+            kp[0] = 1e9
+            link.send(protocol.encode_command(layout, JointCommand(
+                seq=seq + 1, state_seq=0, t_controller=0.0, mode=Mode.RUN, q_target=Q0,
+                kp=kp, kd=np.ones(32), session=session, peer_session=robot_session),
+                protocol.NO_KEY))
+            time.sleep(0.05)
     finally:
         stats = emulator.stop()
-    assert stats["sessions"] == 1 and stats["reject_reasons"] == {"duplicate": 1}
+    assert stats["sessions"] == 1
+    assert stats["reject_reasons"] == {"duplicate": 1, "gains": 1}, stats["reject_reasons"]
     robot = stats["round_trip"]
     assert robot["n"] > 200 and robot["median_ms"] < 1.0, robot
     # The full loop includes the client's 0..4 ms hold: it is what the round trip subtracts.

@@ -300,7 +300,8 @@ class RobotEmulator:
         cfg, period = self.config, self.period
         self._event(event="ready", host=cfg.host, port=self.transport.local_address[1],
                     state_rate=cfg.state_rate, state_bytes=self.layout.state_size,
-                    command_bytes=self.layout.command_size, session=self.session)
+                    command_bytes=self.layout.command_size, session=self.session,
+                    authenticated=self.key.keyed, allow_from=cfg.allow_from)
         deadline = self.clock()
         reported = (0, 0)
         try:
