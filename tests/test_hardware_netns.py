@@ -156,7 +156,7 @@ def test_namespaces_are_separate_hosts(lan):
 class Intruder(threading.Thread):
     """Captures the link's frames on the hub, then attacks (the module docstring)."""
 
-    def __init__(self, lan: Lan, *, capture: int, rounds: int, period: float = 0.004):
+    def __init__(self, lan: Lan, *, capture: int, rounds: int, period: float = 0.01):
         super().__init__(daemon=True, name="intruder")
         self.lan, self.capture, self.rounds, self.period = lan, capture, rounds, period
         self.commands: list[bytes] = []  # captured command frames
@@ -284,7 +284,7 @@ def test_an_intruder_on_the_robots_network_cannot_command_it(lan, key_file):
     from mcc_drake.hardware.interface import HardwareInterfaceConfig, RobotHardwareInterface
 
     emulator = _emulator(lan, key_file)
-    intruder = Intruder(lan, capture=30, rounds=60)
+    intruder = Intruder(lan, capture=30, rounds=60, period=0.01)
     try:
         emulator.wait_for("ready", 60)
 
