@@ -184,6 +184,9 @@ def test_commands_for_another_robot_session_are_refused_and_answered():
     assert c.reject_reasons == {"wrong_session": 2} and c.needs_answer and c.session is None
     assert c.on_command(_cmd(4, Q0, Mode.HOLD, session_start=True), 0.0, Q0)
     assert not c.needs_answer and c.session == 1
+    # A late copy of the request, from the controller now in command: old news, no answer.
+    assert not c.on_command(_cmd(1, Q0, Mode.HOLD, peer=0, session_start=True), 0.0, Q0)
+    assert c.reject_reasons == {"wrong_session": 2, "out_of_order": 1} and not c.needs_answer
 
 
 def test_config_is_validated():

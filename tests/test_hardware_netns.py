@@ -210,10 +210,7 @@ class Intruder(threading.Thread):
                     continue
                 magic = split[1][:4]
                 if magic == protocol.COMMAND_MAGIC and len(self.commands) < self.capture:
-                    # Not the session requests to robot session 0 (the robot answers those
-                    # with a state, rejecting nothing); the session start after them is kept.
-                    if protocol.decode_command(LAYOUT, split[1], None).peer_session:
-                        self.commands.append(frame)
+                    self.commands.append(frame)  # from the first: the session handshake
                 elif magic == protocol.STATE_MAGIC and len(self.states) < self.capture:
                     self.states.append(frame)
             stranger = Key(os.urandom(32))

@@ -13,7 +13,8 @@ the robot emulator runs it and as a real robot's joint-level controller behaves:
   another session without the flag is `foreign session` while a controller is in command,
   else `wrong_session`;
 - within the session, a command whose sequence number is not newer than the newest one is
-  dropped and counted (`duplicate`, `out_of_order`: network copies and replays alike);
+  dropped and counted (`duplicate`, `out_of_order`: network copies and replays alike; also a
+  late session request of the controller in command);
 - gains in a command beyond `kp_max` / `kd_max` are refused (`gains`), the robot holds;
 - RUN commands are applied only inside the joint limits and within `max_step` per command
   `period` of the current target (a joint speed limit: after lost or late commands the
@@ -90,6 +91,9 @@ class LowLevelController:
         if self.mode == Mode.RUN:
             self._set_mode(Mode.HOLD, now, f"rejected command: {reason}")
 
+    def _count_old(self, seq: int) -> None:
+        self._count("duplicate" if seq == self.last_seq else "out_of_order")
+
     def on_malformed(self, now: float, error: PacketError) -> None:
         """A packet that failed to decode (counted as a rejection; the mode is unchanged)."""
         self._count(f"malformed_{getattr(error, 'reason', 'unknown')}")
@@ -99,9 +103,14 @@ class LowLevelController:
         does not start one (see the module docstring)."""
         self.needs_answer = False
         if command.peer_session != self.robot_session:
+            if command.peer_session == 0 and command.session_start:  # a session request
+                if command.session == self.session and command.seq <= self.last_seq:
+                    self._count_old(command.seq)  # the one in command asked before: old news
+                else:
+                    self.needs_answer = True
+                return False
             self.needs_answer = True
-            if not (command.peer_session == 0 and command.session_start):  # not a request
-                self._count("wrong_session")
+            self._count("wrong_session")
             return False
         if command.session == self.session:
             return True
@@ -131,7 +140,7 @@ class LowLevelController:
         if not self._take_session(command, now):
             return False
         if command.seq <= self.last_seq:  # a network copy, reordered, or replayed
-            self._count("duplicate" if command.seq == self.last_seq else "out_of_order")
+            self._count_old(command.seq)
             return False
         self.last_seq, self.last_command_time = command.seq, now
         if command.mode == Mode.DAMP:
