@@ -35,6 +35,7 @@ class FakeRobot(threading.Thread):
         super().__init__(daemon=True)
         self.key = key
         self.edit = None  # callable(RobotState) -> None applied to each published state
+        self.accepts = True  # False: it answers, but takes no command (another in command)
         self.transport = UdpTransport()
         self.commands: list[protocol.JointCommand] = []
         self.publishing = threading.Event()
@@ -54,7 +55,7 @@ class FakeRobot(threading.Thread):
     def state(self) -> bytes:
         self.seq += 1
         c = self.commands[-1] if self.commands else None
-        last = c.seq if c is not None and c.peer_session == self.session else 0
+        last = c.seq if c is not None and c.peer_session == self.session and self.accepts else 0
         s = RobotState(seq=self.seq, t_robot=time.monotonic() - self.t0 - self.clock_lag,
                        joint_positions=self.q.copy(), session=self.session,
                        peer_session=0 if c is None else c.session,
@@ -439,5 +440,19 @@ def test_the_default_bind_is_the_address_that_routes_to_the_robot(robot):
     interface, _, _, _ = _loop(robot.address)
     try:
         assert interface.transport.local_address[0] == "127.0.0.1"
+    finally:
+        interface.close()
+
+
+def test_a_robot_that_answers_but_refuses_the_session_start_is_a_clear_error(robot):
+    robot.accepts = False
+    interface, _, _, simulator = _loop(robot.address, connect_timeout=0.3)
+    try:
+        with pytest.raises(ProtocolError, match="answers but did not accept this controller's "
+                           "session start within 0.3 s \\(another controller in command"):
+            simulator.Initialize()
+        assert robot.commands and all(c.session_start and c.mode == Mode.HOLD
+                                      for c in robot.commands)
+        assert robot.commands[-1].peer_session == robot.session
     finally:
         interface.close()
