@@ -331,7 +331,10 @@ class RobotEmulator:
         except KeyboardInterrupt:
             pass
         finally:
-            self.transport.close()
+            try:  # what arrived before the stop is taken in and counted (a loaded machine
+                self._handle_commands()  # may have left it in the socket)
+            finally:
+                self.transport.close()
         return self._stopped()
 
     def _stopped(self) -> dict:
