@@ -4,7 +4,6 @@ commands for another robot session refused), and the emulator process answering 
 between its ticks. The closed loop through the emulator (lockstep) runs between two network
 namespaces in tests/test_hardware_netns.py; in real time, tests/test_fault_closed_loop.py."""
 
-import json
 import math
 import time
 
