@@ -21,6 +21,7 @@ from mcc_drake.control.distribution import WrenchDistributorConfig
 from mcc_drake.control.ik import WholeBodyIkConfig
 from mcc_drake.control.stabilizer import StabilizerConfig
 from mcc_drake.errors import ConfigError
+from mcc_drake.validation import check_finite
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 MOTION_DIR = Path(__file__).resolve().parent / "models" / "motions"
@@ -186,20 +187,20 @@ class Scenario:
         return p.start if p.start >= 0.0 else self.balance_phase_start
 
 
-def validate(s: Scenario) -> Scenario:
-    """Check every field's range; raise ConfigError naming the key."""
+def validate(s: Scenario, origin=None) -> Scenario:
+    """Check every field's range; raise ConfigError naming the key and, through
+    `origin(key)`, where its value came from (default: the scenario's name)."""
+    from mcc_drake.validation import check_scenario, located
+
+    origin = origin or (lambda key: f"scenario {s.name!r}")
 
     def need(ok: bool, key: str, allowed: str, value: object) -> None:
         if not ok:
-            raise ConfigError(f"scenario {s.name!r}: {key}={value!r} is invalid ({allowed})")
+            raise ConfigError(f"{located(origin, key, value)}: allowed {allowed}")
 
-    need(s.duration > 0, "duration", "> 0 s", s.duration)
+    check_scenario(s, origin)  # finite everywhere, times, pushes, sensors, cells
     need(s.sim.backend in BACKENDS, "sim.backend", f"one of {BACKENDS}", s.sim.backend)
     need(0 < s.sim.timestep <= 0.01, "sim.timestep", "in (0, 0.01] s", s.sim.timestep)
-    need(s.sim.gyro_noise >= 0, "sim.gyro_noise", ">= 0", s.sim.gyro_noise)
-    need(s.sim.accel_noise >= 0, "sim.accel_noise", ">= 0", s.sim.accel_noise)
-    need(s.sim.tactile_noise >= 0, "sim.tactile_noise", ">= 0", s.sim.tactile_noise)
-    need(len(s.sim.gyro_bias) == 3, "sim.gyro_bias", "3 values", s.sim.gyro_bias)
     c = s.controller
     need(c.region_update in REGION_UPDATE_MODES, "controller.region_update",
          f"one of {REGION_UPDATE_MODES}", c.region_update)
@@ -208,13 +209,25 @@ def validate(s: Scenario) -> Scenario:
     ratio = c.control_period / s.sim.timestep
     need(abs(ratio - round(ratio)) < 1e-9, "controller.control_period",
          "a multiple of sim.timestep", c.control_period)
-    for i, p in enumerate(s.pushes):
-        need(p.duration > 0, f"pushes[{i}].duration", "> 0 s", p.duration)
-        need(len(p.force) == 3, f"pushes[{i}].force", "3 values [N]", p.force)
-        need(len(p.point) == 3, f"pushes[{i}].point", "3 values [m]", p.point)
     if s.motion:
         need(s.motion_path().is_file(), "motion", "an existing motion file", s.motion)
     return s
+
+
+class _Origin:
+    """Where a key's value came from: the `--set` argument that set it (or its label, e.g.
+    `--push`), else the scenario file."""
+
+    def __init__(self, source: str, overridden: dict[str, str]) -> None:
+        self.source = source
+        self.overridden = overridden  # dotted key -> label
+
+    def __call__(self, key: str) -> str:
+        plain = key.replace("[", ".[")
+        for k, label in self.overridden.items():
+            if plain == k or plain.startswith(k + ".") or k.startswith(plain + "."):
+                return label
+        return self.source
 
 
 def available_scenarios() -> dict[str, Path]:
@@ -264,9 +277,13 @@ def apply_override(data: dict, key: str, text: str) -> None:
 SCENARIO_ALIASES = {"elbow-wall-walk": "elbow-wall"}
 
 
-def load_scenario(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
+def load_scenario(name_or_path: str, overrides: list[str] | tuple[str, ...] = (), *,
+                  labels: dict[str, str] | None = None) -> Scenario:
     """Load a scenario by name (see available_scenarios) or path, apply `key=value` overrides,
-    and validate. Raises ConfigError with the file and key on any problem."""
+    and validate. Raises ConfigError with the key and where its value came from (the file or
+    the `--set` argument; `labels`: dotted key -> the name shown for an override made by
+    another option, e.g. {"pushes": "--push"}) on any problem. An empty file or one without
+    a motion is refused."""
     name_or_path = SCENARIO_ALIASES.get(name_or_path, name_or_path)
     path = Path(name_or_path)
     if not path.suffix:
@@ -283,7 +300,11 @@ def load_scenario(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()
         raise ConfigError(f"{path}: not valid YAML: {e}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: the top level must be a mapping")
+    if not data:
+        raise ConfigError(f"{path}: the scenario file is empty (it needs at least a motion, "
+                          "e.g. `motion: knee_contact.yaml`)")
     data.setdefault("name", path.stem)
+    overridden: dict[str, str] = {}
     for item in overrides:
         if "=" not in item:
             raise ConfigError(f"--set {item!r}: expected key=value")
@@ -292,14 +313,21 @@ def load_scenario(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()
             table = "scene_vectors" if text.startswith("[") else "scene_params"
             key = f"{table}.{key[len('scene.'):]}"
         apply_override(data, key, text)
-    return scenario_from_dict(data, source=str(path))
+        overridden[key] = (labels or {}).get(key, "--set")
+    if not data.get("motion"):
+        raise ConfigError(f"{path}: no motion (add e.g. `motion: knee_contact.yaml`; the "
+                          f"motion files are in {MOTION_DIR})")
+    return scenario_from_dict(data, source=str(path), origin=_Origin(str(path), overridden))
 
 
-def _check_types(value: object, tp: object, key: str, source: str) -> None:
-    """Walk the raw data against the schema so that a wrong type names its key."""
+def _check_types(value: object, tp: object, key: str, source) -> None:
+    """Walk the raw data against the schema so that a wrong type names its key; `source`:
+    key -> where the value came from."""
 
     def fail(expected: str) -> None:
-        raise ConfigError(f"{source}: {key or 'top level'}={value!r} is not {expected}")
+        where = source(key)
+        raise ConfigError(f"{where}{' ' if where.startswith('--') else ': '}"
+                          f"{key or 'top level'}={value!r}: not {expected}")
 
     origin = typing.get_origin(tp)
     if dataclasses.is_dataclass(tp):
@@ -308,7 +336,9 @@ def _check_types(value: object, tp: object, key: str, source: str) -> None:
         hints = typing.get_type_hints(tp)
         for k, v in value.items():
             if k not in hints:
-                raise ConfigError(f"{source}: unknown key {(key + '.' if key else '') + k!r} "
+                where = source(f"{key}.{k}" if key else k)
+                raise ConfigError(f"{where}{' ' if where.startswith('--') else ': '}unknown key "
+                                  f"{(key + '.' if key else '') + k!r} "
                                   f"(known: {', '.join(hints)})")
             _check_types(v, hints[k], f"{key}.{k}" if key else k, source)
     elif origin is list:
@@ -331,18 +361,21 @@ def _check_types(value: object, tp: object, key: str, source: str) -> None:
         fail("a string")
 
 
-def scenario_from_dict(data: dict, *, source: str = "<dict>") -> Scenario:
-    """Typed load of a raw dict: our own type walk names the key, then yaml_load_typed."""
-    _check_types(data, Scenario, "", source)
+def scenario_from_dict(data: dict, *, source: str = "<dict>", origin=None) -> Scenario:
+    """Typed load of a raw dict: our own type walk names the key, then yaml_load_typed, then
+    validate(). origin: key -> where its value came from (default: `source` for every key)."""
+    origin = origin or (lambda key: source)
+    _check_types(data, Scenario, "", origin)
     try:
         scenario = yaml_load_typed(schema=Scenario, data=yaml.safe_dump(data))
     except (RuntimeError, ValueError, TypeError) as e:
         raise ConfigError(f"{source}: {e}") from None
-    _revalidate(scenario, "", source)
-    return validate(scenario)
+    check_finite(scenario, origin)  # before the stages' own checks, which compare numbers
+    _revalidate(scenario, "", origin)
+    return validate(scenario, origin)
 
 
-def _revalidate(obj: object, key: str, source: str) -> None:
+def _revalidate(obj: object, key: str, source) -> None:
     """Run every nested dataclass's own __post_init__ validation on the loaded values
     (yaml_load_typed assigns fields after construction, so it never runs them)."""
     if not dataclasses.is_dataclass(obj):
@@ -358,4 +391,4 @@ def _revalidate(obj: object, key: str, source: str) -> None:
         try:
             post_init()
         except ConfigError as e:
-            raise ConfigError(f"{source}: {key or 'scenario'}: {e}") from None
+            raise ConfigError(f"{source(key)}: {key or 'scenario'}: {e}") from None
