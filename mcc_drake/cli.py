@@ -1,7 +1,9 @@
 """`mcc-drake`: the command-line entry point.
 
-Exit codes: 0 success, 1 a run that completed but failed its check (e.g. engines disagree),
-2 bad usage or bad input (unknown scenario, bad --set value, unwritable output folder).
+Exit codes: 0 success, 1 a run that completed but failed its check (the robot fell, engines
+disagree) or a report without enough data (missing runs), 2 bad usage or bad input (unknown
+scenario, bad --set value, unwritable output folder, an existing run folder without
+--overwrite), 130 interrupted.
 """
 
 from __future__ import annotations
@@ -19,7 +21,38 @@ def _cmd_models(args: argparse.Namespace) -> int:
 
     if args.models_command == "check":
         return check.run_check()
+    if args.html is not None:
+        _check_writable_file(args.html, "--html")
     return check.run_show(args.scene, args.html)
+
+
+def _check_writable_file(path: str, option: str) -> None:
+    """A file the command will write: refuse an empty name, a folder, or a parent folder that
+    does not exist or cannot be written (ConfigError, before anything runs)."""
+    import os
+    from pathlib import Path
+
+    if not path.strip():
+        raise ConfigError(f"{option} '': an empty file name")
+    p = Path(path)
+    parent = p.parent if str(p.parent) else Path(".")
+    if p.is_dir():
+        raise ConfigError(f"{option} {path}: is a folder, expected a file name")
+    if not parent.is_dir():
+        raise ConfigError(f"{option} {path}: the folder {parent} does not exist")
+    if not os.access(parent, os.W_OK) or (p.exists() and not os.access(p, os.W_OK)):
+        raise ConfigError(f"{option} {path}: cannot write there (permission denied)")
+
+
+def _port(text: str) -> int:
+    """argparse type of a UDP port: an integer in 1..65535."""
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if not 1 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"{port} is outside 1..65535")
+    return port
 
 
 def _parse_push(text: str) -> list[str]:
@@ -43,19 +76,9 @@ def _parse_push(text: str) -> list[str]:
 
 
 def _print_summary(summary: dict, out_dir) -> None:
-    status = "FELL" if summary["fell"] else ("completed" if summary["completed"] else "stopped")
-    print(f"{summary['scenario']} on {summary['backend']}: {status}")
-    if summary["fell"]:
-        print(f"  fell at t = {summary['fall_time_s']:.3f} s: {summary['fall_reason']}")
-    if summary.get("stopped_reason"):
-        print(f"  {summary['stopped_reason']}")
-    print(f"  simulated {summary['simulated_s']:.2f} s in {summary['wall_s']:.1f} s "
-          f"(real-time factor {summary['real_time_factor']:.2f})")
-    for p in summary["pushes"]:
-        print(f"  push {p['force_N']} N on {p['body']} from {p['start_s']:.2f} s "
-              f"to {p['end_s']:.2f} s")
-    for key, value in summary["margins"].items():
-        print(f"  {key}: {value}")
+    from mcc_drake.run_summary import summary_text
+
+    print(summary_text(summary))
     if "hardware" in summary:
         hw = summary["hardware"]
         print(f"  hardware link: {hw['states_received']:.0f} states, "
@@ -67,19 +90,42 @@ def _print_summary(summary: dict, out_dir) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from mcc_drake.run import prepare_out_dir, run_scenario
+    from mcc_drake.run import run_scenario
+    from mcc_drake.run_output import check_out_dir
 
     overrides = list(args.set or [])
+    labels = {}
     if args.sim:
         overrides.append(f"sim.backend={args.sim}")
+        labels["sim.backend"] = "--sim"
     if args.no_tactile_feedback:
         overrides.append("controller.tactile_feedback=false")
+        labels["controller.tactile_feedback"] = "--no-tactile-feedback"
     if args.no_region_update:
-        overrides.append("controller.region_update=off")
+        overrides.append("controller.region_update='off'")  # quoted: YAML reads off as false
+        labels["controller.region_update"] = "--no-region-update"
     for push in args.push or []:
         overrides += _parse_push(push)
-    scenario = load_scenario(args.scenario, overrides)
-    out_dir = prepare_out_dir(args.out or f"runs/{scenario.name}")
+        labels["pushes"] = "--push"
+    scenario = load_scenario(args.scenario, overrides, labels=labels)
+    if args.out is not None and not args.out.strip():
+        raise ConfigError("--out '': an empty folder name (leave --out out for "
+                          f"runs/{scenario.name})")
+    out = args.out or f"runs/{scenario.name}"
+    out_dir = check_out_dir(out)
+    if args.dry_run:
+        from mcc_drake.models.scenes import make_scene
+
+        make_scene(scenario.scene, scenario.scene_parameters())  # unknown scene parameters
+        if args.hardware:
+            from mcc_drake.hardware.transport import parse_udp_address
+
+            parse_udp_address(args.hardware)
+        print(f"{scenario.name}: valid; would run {scenario.duration:g} s on "
+              f"{'hardware ' + args.hardware if args.hardware else scenario.sim.backend} "
+              f"into {out} (nothing written)")
+        return 0
+    meshcat = _live_meshcat() if args.meshcat else None
     if args.hardware:
         from mcc_drake.hardware.transport import parse_udp_address
         from mcc_drake.run import run_hardware
@@ -89,9 +135,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
                               record_html=not args.no_html)
     else:
         result = run_scenario(scenario, out_dir, progress=not args.quiet,
-                              record_html=not args.no_html)
-    _print_summary(result.summary, out_dir)
+                              record_html=not args.no_html, live_meshcat=meshcat)
+    _print_summary(result.summary, result.out_dir)
     return 1 if result.summary["fell"] or result.summary.get("stopped_reason") else 0
+
+
+def _live_meshcat():
+    """Drake's Meshcat server for `run --meshcat`; prints where to open it."""
+    from pydrake.geometry import Meshcat
+
+    meshcat = Meshcat()
+    print(f"live view: {meshcat.web_url()} (open it in a browser; it follows the run)",
+          flush=True)
+    return meshcat
 
 
 def _cmd_robot_emulator(args: argparse.Namespace) -> int:
@@ -170,6 +226,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     out_dir = args.out or f"runs/sweep-{args.scenario}"
     n = len(spec.runs())
     spec.validate()  # every run's scenario loads: bad keys and values fail before anything runs
+    if args.dry_run:
+        print(f"sweep {args.scenario}: valid; would run {n} runs into {out_dir} "
+              "(nothing written)")
+        return 0
     print(f"sweep {args.scenario}: {n} runs -> {out_dir}")
     outcome = execute(spec, out_dir, scheduler=args.scheduler, workers=args.workers,
                       progress=not args.quiet, retry_errors=args.retry_errors,
@@ -178,7 +238,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     print(f"  ran {outcome.ran}, already done {outcome.skipped}; "
           + ", ".join(f"{k} {v}" for k, v in rep["counts"].items() if v))
     for name, iv in rep["intervals"].items():
-        print(f"  {name}: robust {iv.text()}")
+        if not rep["counts"]["missing"]:
+            print(f"  {name}: robust {iv.text()}")
     print(f"  output: {out_dir} (results.csv, success.png, summary.md, runs/)")
     if outcome.interrupted:
         print("  interrupted: run the same command again to finish the missing runs")
@@ -192,8 +253,14 @@ def _cmd_report(args: argparse.Namespace) -> int:
     rep = write_report(args.dir)
     print(", ".join(f"{k} {v}" for k, v in rep["counts"].items() if v))
     for name, iv in rep["intervals"].items():
-        print(f"  {name}: robust {iv.text()}")
+        if not rep["counts"]["missing"]:
+            print(f"  {name}: robust {iv.text()}")
     print(f"  output: {args.dir} (results.csv, success.png, summary.md)")
+    missing, total = rep["counts"]["missing"], len(rep["rows"])
+    if missing:
+        print(f"mcc-drake: {args.dir}: {missing} of {total} runs missing: no robust interval "
+              "is concluded; run the sweep command again to finish them", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -213,8 +280,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
-    for name in available_scenarios():
-        print(f"{name:16s} {load_scenario(name).description}")
+    names = list(available_scenarios())
+    width = max(len(n) for n in names) + 2
+    for name in names:
+        print(f"{name:{width}s}{load_scenario(name).description}")
     return 0
 
 
@@ -237,10 +306,21 @@ def build_parser() -> argparse.ArgumentParser:
     models_sub.add_parser("check", help="cross-check MuJoCo, Drake and Pinocchio models")
     show = models_sub.add_parser("show", help="show the robot in a scene in Meshcat")
     show.add_argument("--scene", default="flat", help="scene name (default: flat)")
-    show.add_argument("--html", default=None, help="write a static HTML snapshot to FILE")
+    show.add_argument("--html", default=None, metavar="FILE",
+                      help="write a static HTML snapshot to FILE (and do not wait)")
     models.set_defaults(func=_cmd_models)
 
-    run = sub.add_parser("run", help="run a scenario in closed loop")
+    run = sub.add_parser(
+        "run", help="run a scenario in closed loop", formatter_class=_Formatter,
+        epilog=_examples(
+            "mcc-drake run knee-contact --set duration=3",
+            "mcc-drake run knee-contact --push=-40,0,0@8.5:0.5 --set controller.mpc.planner=preview",
+            "mcc-drake run knee-contact --meshcat",
+            "mcc-drake run knee-contact --dry-run --set sim.gyro_noise=0.01",
+        ) + "\n\nThe output folder is written whole when the run ends (completed or fell): an "
+        "existing run\nfolder is replaced whole then, a failed or interrupted run leaves it "
+        "as it was.\nExit codes: 0 completed, 1 fell or stopped, 2 bad input, 130 "
+        "interrupted.")
     run.add_argument("scenario", help="scenario name (see `mcc-drake list`) or YAML file")
     run.add_argument("--sim", choices=BACKENDS, default=None, help="physics backend")
     run.add_argument("--no-tactile-feedback", action="store_true",
@@ -248,13 +328,19 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-region-update", action="store_true",
                      help="keep the planned contact polygons (no tactile region update)")
     run.add_argument("--push", action="append", metavar="FX,FY,FZ[@T:DURATION]",
-                     help="push the base [N] (default: at the final balancing phase, 1 s)")
+                     help="push the base [N] (default: at the final balancing phase, 1 s; "
+                     "at most 2000 N)")
     run.add_argument("--set", action="append", metavar="KEY=VALUE",
-                     help="override a scenario value, e.g. controller.planner=preview")
+                     help="override a scenario value, e.g. controller.mpc.planner=preview")
     run.add_argument("--hardware", default=None, metavar="udp://HOST:PORT",
                      help="run in real time against a robot (or `mcc-drake robot-emulator`)")
     run.add_argument("--out", default=None, help="output folder (default runs/SCENARIO)")
     run.add_argument("--no-html", action="store_true", help="skip the Meshcat recording")
+    run.add_argument("--meshcat", action="store_true",
+                     help="live view: robot, scene, contact forces and tactile cells in "
+                     "Drake's Meshcat while the run goes (prints the URL)")
+    run.add_argument("--dry-run", action="store_true",
+                     help="check the scenario, options and output folder; run nothing")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)
 
@@ -262,7 +348,8 @@ def build_parser() -> argparse.ArgumentParser:
                          help="emulate the robot (MuJoCo in real time) on a UDP port")
     emu.add_argument("--scenario", default="knee-contact", help="scene and sensor options")
     emu.add_argument("--host", default="127.0.0.1", help="address to listen on")
-    emu.add_argument("--port", type=int, default=15000, help="UDP port (default 15000)")
+    emu.add_argument("--port", type=_port, default=15000,
+                     help="UDP port, 1-65535 (default 15000)")
     emu.add_argument("--allow-from", default="127.0.0.1",
                      help="accept commands only from this host")
     emu.add_argument("--state-rate", type=float, default=200.0, help="state rate [Hz]")
@@ -317,9 +404,14 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.set_defaults(func=_cmd_compare)
 
     xb = sub.add_parser("compare-backends",
-                        help="run a scenario on MuJoCo and on Drake, print a side-by-side table")
-    xb.add_argument("scenario", nargs="?", default="knee-contact")
-    xb.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+                        help="run a scenario on MuJoCo and on Drake, print a side-by-side table",
+                        description="Run a scenario on MuJoCo and on Drake with the same "
+                        "controller and print a side-by-side table (knee CoP error, forces, "
+                        "falls); exit 1 when the engines disagree.")
+    xb.add_argument("scenario", nargs="?", default="knee-contact",
+                    help="scenario name or YAML file (default knee-contact)")
+    xb.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a scenario value in both runs, e.g. duration=3")
     xb.add_argument("--out", default=None, help="write both runs and the table here")
     xb.set_defaults(func=_cmd_compare_backends)
 
@@ -340,10 +432,15 @@ def build_parser() -> argparse.ArgumentParser:
     swp.add_argument("--retry-errors", action="store_true",
                      help="also re-run runs recorded as errors")
     swp.add_argument("--out", default=None, help="output folder (default runs/sweep-SCENARIO)")
+    swp.add_argument("--dry-run", action="store_true",
+                     help="check every run's scenario and print the number of runs; run nothing")
     swp.add_argument("--quiet", action="store_true", help="no progress bar")
     swp.set_defaults(func=_cmd_sweep)
 
-    rep = sub.add_parser("report", help="redraw a sweep folder's results.csv and plots")
+    rep = sub.add_parser("report", help="redraw a sweep folder's results.csv and plots",
+                         description="Redraw a sweep folder's results.csv, success.png and "
+                         "summary.md. With runs missing no robust interval is concluded and "
+                         "the exit code is 1.")
     rep.add_argument("dir", help="sweep output folder")
     rep.set_defaults(func=_cmd_report)
 
@@ -364,14 +461,42 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _Formatter(argparse.RawDescriptionHelpFormatter):
+    """Keeps the examples' line breaks."""
+
+
+def _examples(*lines: str) -> str:
+    return "examples:\n" + "\n".join(f"  {line}" for line in lines)
+
+
+def _join_negative_values(argv: list[str]) -> list[str]:
+    """`--push -40,0,0@8.5:0.5` -> `--push=-40,0,0@8.5:0.5`: argparse takes a value that
+    starts with '-' (and is not a plain number) for an option and refuses it."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        value = argv[i + 1] if i + 1 < len(argv) else ""
+        if argv[i] == "--push" and value[:1] == "-" and value[1:2] in set("0123456789."):
+            out.append(f"--push={value}")
+            i += 2
+            continue
+        out.append(argv[i])
+        i += 1
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = parser.parse_args(_join_negative_values(argv))
     try:
         return int(args.func(args))
     except MccError as e:
         print(f"mcc-drake: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("mcc-drake: interrupted (an unfinished run writes nothing)", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -1,8 +1,9 @@
 """Run one scenario in closed loop: simulate, detect falls, log, and write the output folder.
 
 The output folder holds `summary.json`, `log.npz` (format: analysis/log_format.py), PNG plots
-and `recording.html` (a self-contained Meshcat replay). Files are written atomically, the
-summary last, so a folder with a summary.json is complete.
+and `recording.html` (a self-contained Meshcat replay). It is written whole: into a staging
+folder renamed into place when the run ends (run_output.py), the summary last, so a folder
+with a summary.json is complete and a failed run leaves an old folder as it was.
 """
 
 import gc
@@ -26,6 +27,7 @@ from mcc_drake.control.so3 import matrix_to_rpy
 from mcc_drake.errors import ConfigError
 from mcc_drake.models import jvrc1
 from mcc_drake.models.tactile_layout import TACTILE_SHEETS
+from mcc_drake.run_output import staged_output
 from mcc_drake.scenario import Scenario
 from mcc_drake.systems.foot_wrench_converter import FOOT_SENSORS
 
@@ -205,32 +207,65 @@ def _feet_quantities(log: dict) -> None:
     log["foot_active"] = np.column_stack([log[f"active_{f}"] for f in FEET])
 
 
-def _margins(log: dict, tactile_limbs) -> dict:
-    """Key margins of a run for the summary: CoP margins in the contact regions, feet ZMP."""
+#: Feet-only ZMP margins count only while the feet carry this much of the robot's weight
+#: together: the ZMP of feet that carry little (a foot lifting, the robot falling) is the
+#: ratio of two small numbers and says nothing about balance.
+FEET_ZMP_MIN_LOAD = 0.2
+
+
+def _margins(log: dict, tactile_limbs, phases=(), zmp_at: dict | None = None) -> dict:
+    """Key margins of a run for the summary: CoP margins in the contact regions (with the time
+    and phase of the minimum), feet ZMP (its time and phase into `zmp_at`)."""
+    from mcc_drake.analysis.phases import phase_at
+
     out = {}
+    t = log["t"]
     for limb in tactile_limbs:
         active = log[f"active_{limb}"]
         cop, region = log[f"cop_{limb}"], log[f"region_{limb}"]
-        m = [polygon_margin(cop[k], region[k]) for k in np.flatnonzero(active)
+        m = [(polygon_margin(cop[k], region[k]), k) for k in np.flatnonzero(active)
              if np.all(np.isfinite(cop[k])) and np.all(np.isfinite(region[k]))]
         f = -log[f"wrench_measured_{limb}"][active, 5]
+        worst = min(m) if m else None
         out[limb] = {
-            "min_cop_margin_m": float(min(m)) if m else None,
+            "min_cop_margin_m": float(worst[0]) if m else None,
             "mean_normal_force_N": float(np.nanmean(f)) if f.size else None,
+            "min_cop_margin_t_s": float(t[worst[1]]) if m else None,
+            "min_cop_margin_phase": phase_at(list(phases), float(t[worst[1]])) if m else None,
+            "contact_s": float(np.count_nonzero(active) * (t[1] - t[0])) if len(t) > 1 else 0.0,
         }
     margins = []
-    for k in range(len(log["t"])):
+    weight = jvrc1.TOTAL_MASS * 9.81
+    feet_load = np.linalg.norm(log["foot_wrenches"][:, 3:6], axis=1) + np.linalg.norm(
+        log["foot_wrenches"][:, 9:12], axis=1)
+    for k in range(len(t)):
         corners = [log["foot_support_W"][k, i] for i in range(2) if log["foot_active"][k, i]]
-        if corners and np.all(np.isfinite(log["feet_zmp"][k])):
-            margins.append(polygon_margin(log["feet_zmp"][k], np.vstack(corners)))
-    out["feet_zmp_min_margin_m"] = float(min(margins)) if margins else None
+        if (corners and np.all(np.isfinite(log["feet_zmp"][k]))
+                and feet_load[k] >= FEET_ZMP_MIN_LOAD * weight):
+            margins.append((polygon_margin(log["feet_zmp"][k], np.vstack(corners)), k))
+    out["feet_zmp_min_margin_m"] = float(min(margins)[0]) if margins else None
+    if zmp_at is not None and margins:
+        k = min(margins)[1]
+        zmp_at.update(t_s=float(t[k]), phase=phase_at(list(phases), float(t[k])))
     return out
+
+
+def _phases(scenario: Scenario) -> list[dict]:
+    """The motion's phases (analysis/phases.py) of `scenario`."""
+    from mcc_drake.analysis.phases import motion_phases
+    from mcc_drake.control.motion import load_motion
+
+    return motion_phases(load_motion(scenario.motion_path()).spec, duration=scenario.duration,
+                         controller_start=scenario.controller_start,
+                         balance_phase_start=scenario.balance_phase_start,
+                         push_times=scenario.push_times())
 
 
 def _planned_bodies(plan) -> set[str]:
     return {jvrc1.LIMB_FRAMES[c.limb][0] for c in plan.contacts}
 
 
+@staged_output
 def run_scenario(
     scenario: Scenario,
     out_dir: str | Path | None = None,
@@ -238,8 +273,11 @@ def run_scenario(
     record_html: bool = True,
     progress: bool = False,
     plots: bool = True,
+    live_meshcat=None,
 ) -> RunResult:
-    """Simulate `scenario` in closed loop and (if out_dir) write the output folder."""
+    """Simulate `scenario` in closed loop and (if out_dir) write the output folder.
+    live_meshcat: a Meshcat to draw the run into as it goes (robot, scene, contact forces,
+    tactile cells; LIVE_PERIOD of sim time and LIVE_WALL_PERIOD of wall time apart at least)."""
     from mcc_drake.diagrams.simulation import MakeDrakeSimDiagram, MakeMujocoSimDiagram
 
     builders = {"mujoco": MakeMujocoSimDiagram, "drake": MakeDrakeSimDiagram}
@@ -257,6 +295,8 @@ def run_scenario(
     recorder = _Recorder(diagram, context, limbs)
     recording = _make_recording(scenario) if (record_html and path is not None) else None
     recording_next = [0.0]
+    live = _make_recording(scenario, live_meshcat) if live_meshcat is not None else None
+    live_wall = -np.inf
     arrow_maker = _ContactArrows()
     period = scenario.controller.control_period
     steps = int(round(scenario.duration / period))
@@ -273,7 +313,7 @@ def run_scenario(
     # what the controller saw and decided then, reusing the values the controller computes.
     diagram.sample_clock.set_hook(lambda t: recorder.sample(push_at(t)))
     fell, fall_time, reason = False, None, None
-    bar = _progress_bar(steps, progress)
+    bar = _progress_bar(steps + 1, scenario.duration, progress)
     simulator.Initialize()
     wall1 = time.perf_counter()
     for k in range(steps + 1):
@@ -291,10 +331,14 @@ def run_scenario(
             if recording.maybe_add_frame(t, q_now, _tactile_of(recorder), arrows,
                                          regions=_regions_of(recorder)):
                 recording_next[0] = t + recording.frame_period
-        if bar is not None and k % 20 == 0:
-            elapsed = time.perf_counter() - wall1
-            bar.set_postfix_str(f"t={t:5.2f}s rtf={t / max(elapsed, 1e-9):.2f}")
-            bar.update(20)
+        if live is not None and time.perf_counter() - live_wall >= LIVE_WALL_PERIOD:
+            q_now = recorder.rows["q"][-1]
+            if live.maybe_add_frame(t, q_now, _tactile_of(recorder),
+                                    arrow_maker(q_now, recorder.last["true_contact_wrenches"]),
+                                    regions=_regions_of(recorder)):
+                live_wall = time.perf_counter()
+        if bar is not None and (k % 20 == 0 or k == steps):
+            bar.tick(k + 1, t, t / max(time.perf_counter() - wall1, 1e-9))
         if reason is not None:
             fell, fall_time = True, t
             break
@@ -305,6 +349,8 @@ def run_scenario(
     log = recorder.arrays()
     _feet_quantities(log)
     sim_time = float(log["t"][-1])
+    phases = _phases(scenario)
+    zmp_at: dict = {}
     summary = {
         "scenario": scenario.name,
         "backend": scenario.sim.backend,
@@ -321,13 +367,22 @@ def run_scenario(
         "wall_s": sim_wall,
         "build_s": build_s,
         "real_time_factor": sim_time / max(sim_wall, 1e-9),
-        "margins": _margins(log, diagram.controller.parts.tactile_limbs),
+        "margins": _margins(log, diagram.controller.parts.tactile_limbs, phases, zmp_at),
+        "feet_zmp_min_margin_at": zmp_at or None,
+        "phases": phases,
     }
+    if fell:
+        from mcc_drake.analysis.phases import phase_at
+
+        summary["fall_phase"] = phase_at(phases, fall_time)
+        summary["fall_base_position_m"] = [float(v) for v in log["base_position"][-1]]
+        summary["fall_contacts"] = sorted(recorder.last.get("true_contact_bodies", ()))
     if path is not None:
         _write_outputs(path, scenario, log, summary, recording, plots)
     return RunResult(summary, log, path)
 
 
+@staged_output
 def run_hardware(
     scenario: Scenario,
     address: str,
@@ -368,7 +423,7 @@ def run_hardware(
     period = scenario.controller.control_period
     steps = int(round(scenario.duration / period))
     fell, fall_time, reason, late, stopped = False, None, None, 0, None
-    bar = _progress_bar(steps, progress)
+    bar = _progress_bar(steps + 1, scenario.duration, progress)
     interface = diagram.robot
     # As in run_scenario, the recorder samples inside the controller's update at each t_k
     # (SampleClock), sharing the values the controller computes: sampling after AdvanceTo
@@ -399,8 +454,8 @@ def run_hardware(
             if recording is not None:
                 recording.maybe_add_frame(t, recorder.rows["q"][-1], _tactile_of(recorder), {},
                                           regions=_regions_of(recorder))
-            if bar is not None and k % 20 == 0:
-                bar.update(20)
+            if bar is not None and (k % 20 == 0 or k == steps):
+                bar.tick(k + 1, t)
             if reason is not None:
                 fell, fall_time = True, t
                 break
@@ -490,18 +545,52 @@ def _tactile_of(recorder: _Recorder) -> dict[str, np.ndarray]:
     return {s: recorder.rows[f"tactile_{s}"][-1] for s in TACTILE_SHEETS}
 
 
-def _make_recording(scenario: Scenario):
+#: Live view (run --meshcat): frames at least this far apart in sim time and in wall time [s].
+LIVE_PERIOD = 0.05
+LIVE_WALL_PERIOD = 0.1
+
+
+def _make_recording(scenario: Scenario, live_meshcat=None):
+    """The run's recorder (its own Meshcat, not announced: it serves no live view), or with
+    live_meshcat the live view drawn into that Meshcat."""
+    import logging
+
     from mcc_drake.analysis.recording import MeshcatRecorder
 
-    return MeshcatRecorder(scenario.scene, scenario.scene_parameters())
+    focus = _focus_of(scenario)
+    if live_meshcat is not None:
+        return MeshcatRecorder(scenario.scene, scenario.scene_parameters(), meshcat=live_meshcat,
+                               frame_period=LIVE_PERIOD, focus_W=focus, live=True)
+    drake_log = logging.getLogger("drake")
+    level = drake_log.level
+    drake_log.setLevel(logging.WARNING)  # "Meshcat listening at ...": not for this one
+    try:
+        return MeshcatRecorder(scenario.scene, scenario.scene_parameters(), focus_W=focus)
+    finally:
+        drake_log.setLevel(level)
 
 
-def _progress_bar(steps: int, enabled: bool):
-    if not enabled:
-        return None
-    from tqdm import tqdm
+def _focus_of(scenario: Scenario) -> np.ndarray | None:
+    """The planned position [m] in W of the motion's first contact on a tactile limb (the
+    limb a recording is about), None when the motion has none."""
+    from mcc_drake.control.motion import load_motion
 
-    return tqdm(total=steps, unit="tick", leave=False, dynamic_ncols=True)
+    spec = load_motion(scenario.motion_path()).spec
+    for limb, ls in spec.limbs.items():
+        if limb not in TACTILE_SHEETS:
+            continue
+        contacts = [ls.initial_contact] + [c.contact for c in ls.commands if c.action == "add"]
+        for contact in contacts:
+            if contact is not None:
+                return np.asarray(contact.position, dtype=float)
+    return None
+
+
+def _progress_bar(ticks: int, duration: float, enabled: bool):
+    """run_output.Progress over `ticks` control ticks (steps + 1: both ends), or None."""
+    from mcc_drake.run_output import Progress
+
+    return Progress(ticks, duration) if enabled else None
 
 
 def _write_outputs(path: Path, scenario: Scenario, log: dict, summary: dict, recording,

@@ -41,19 +41,26 @@ from mcc_drake.models.tactile_layout import TACTILE_SHEETS, TactileSheet
 
 #: Number of distinct cell colours between "no force" and "max_cell_force".
 COLOR_LEVELS = 16
+#: Cell force [N] drawn fully red (the legend's top).
+MAX_CELL_FORCE = 10.0
 _NO_FORCE_RGB = np.array([0.1, 0.75, 0.2])
 _MID_RGB = np.array([1.0, 0.85, 0.0])
 _HIGH_RGB = np.array([0.9, 0.05, 0.05])
 _ARROW_RGBA = Rgba(0.1, 0.3, 1.0, 1.0)
-_ARROW_HEAD = 0.04  # [m] length of the arrow head
+_ARROW_HEAD = 0.05  # [m] length of the arrow head
+_ARROW_RADIUS = 0.012  # [m] shaft radius: thick enough to see beside a leg
+_ARROW_MAX = 0.6  # [m] longest arrow (a foot's 600 N would otherwise cross the robot)
 _CELL_THICKNESS = 0.002  # [m]
 _MIN_ARROW_FORCE = 1.0  # [N] below this an arrow is hidden
 _REGION_RGBA = {"planned": Rgba(1.0, 1.0, 1.0, 1.0), "used": Rgba(1.0, 0.0, 0.85, 1.0)}
 _REGION_LIFT = {"planned": 0.004, "used": 0.006}  # [m] above the skin, over the cells
 _REGION_RESOLUTION = 1e-3  # [m] polygon changes smaller than this are not redrawn
-# Initial camera: in front of the robot, to its right, looking at the pelvis.
+# Initial camera: in front of the robot, to its right, looking at the pelvis; with a focus
+# point (the contact limb's planned contact) in front of the robot on that point's side,
+# slightly above it, so that the limb, its cells and its force arrow are in view.
 _CAMERA_POSITION_W = np.array([2.2, -1.8, 1.4])
 _CAMERA_TARGET_W = np.array([0.2, 0.0, 0.6])
+_CAMERA_OFFSET_FOCUS = np.array([1.3, 1.1, 0.55])  # [m], y mirrored to the focus's side
 
 
 def force_color(force: float, max_force: float) -> np.ndarray:
@@ -82,6 +89,9 @@ class MeshcatRecorder:
     force_scale: arrow length per newton [m/N] (1 mm/N).
     max_cell_force: cell force [N] drawn fully red.
     sheets: tactile sheets to draw (default: every sheet of TACTILE_SHEETS).
+    focus_W: point the camera looks at (the contact limb's contact, e.g.), None: the pelvis.
+    live: draw each frame into the Meshcat as it comes (a live view, run --meshcat) instead
+        of recording an animation (no save_html then).
     """
 
     def __init__(
@@ -91,15 +101,18 @@ class MeshcatRecorder:
         *,
         meshcat: Meshcat | None = None,
         frame_period: float = 1.0 / 30.0,
-        force_scale: float = 0.001,
-        max_cell_force: float = 10.0,
+        force_scale: float = 0.0015,
+        max_cell_force: float = MAX_CELL_FORCE,
         sheets: dict[str, TactileSheet] | None = None,
+        focus_W: np.ndarray | None = None,
+        live: bool = False,
     ) -> None:
         if not 1e-3 <= frame_period <= 1.0:
             raise ConfigError(f"frame_period = {frame_period}: allowed range [0.001, 1] s")
         if not force_scale > 0.0 or not max_cell_force > 0.0:
             raise ConfigError("force_scale [m/N] and max_cell_force [N] must be > 0")
         self.frame_period = frame_period
+        self.live = live
         self.force_scale = force_scale
         self.max_cell_force = max_cell_force
         self.sheets = dict(TACTILE_SHEETS if sheets is None else sheets)
@@ -116,7 +129,7 @@ class MeshcatRecorder:
             for name, sheet in self.sheets.items()
         }
         self._diagram.ForcedPublish(self._context)  # the initial pose, outside the animation
-        self.meshcat.SetCameraPose(_CAMERA_POSITION_W, _CAMERA_TARGET_W)
+        self.meshcat.SetCameraPose(*camera_pose(focus_W))
         self._add_cells()
         self._arrows: set[str] = set()
         self._cell_level: dict[str, np.ndarray] = {}
@@ -127,8 +140,9 @@ class MeshcatRecorder:
         self._last_time: float | None = None
         self._next_time = -np.inf
         self.num_frames = 0
-        self.meshcat.StartRecording(frames_per_second=1.0 / frame_period,
-                                    set_visualizations_while_recording=False)  # fmt: skip
+        if not live:
+            self.meshcat.StartRecording(frames_per_second=1.0 / frame_period,
+                                        set_visualizations_while_recording=False)  # fmt: skip
 
     # ---- scene set-up -------------------------------------------------------------------------
 
@@ -148,9 +162,11 @@ class MeshcatRecorder:
         """An arrow along +z of /forces/<limb> (shaft of unit length scaled along z, head at
         its end), hidden outside the animation and before its first frame t [s]."""
         base = f"forces/{limb}"
-        self.meshcat.SetObject(f"{base}/shaft/geometry", Cylinder(0.006, 1.0), _ARROW_RGBA)
+        self.meshcat.SetObject(f"{base}/shaft/geometry", Cylinder(_ARROW_RADIUS, 1.0),
+                               _ARROW_RGBA)
         self.meshcat.SetTransform(f"{base}/shaft/geometry", RigidTransform([0.0, 0.0, 0.5]))
-        self.meshcat.SetObject(f"{base}/head", MeshcatCone(_ARROW_HEAD, 0.015, 0.015), _ARROW_RGBA)
+        self.meshcat.SetObject(f"{base}/head", MeshcatCone(_ARROW_HEAD, 2.5 * _ARROW_RADIUS,
+                                                           2.5 * _ARROW_RADIUS), _ARROW_RGBA)
         self.meshcat.SetProperty(base, "visible", False)
         if t > 0.0:
             self.meshcat.SetProperty(base, "visible", False, 0.0)
@@ -231,6 +247,11 @@ class MeshcatRecorder:
         previous = self._cell_level.get(sheet)
         changed = np.arange(n) if previous is None else np.flatnonzero(level != previous)
         for i in changed:
+            if self.live:  # Meshcat's "color" property: live, not animatable
+                rgba = force_color(level[i] / (COLOR_LEVELS - 1) * self.max_cell_force,
+                                   self.max_cell_force)
+                self.meshcat.SetProperty(f"tactile/{sheet}/c{i}", "color", list(rgba))
+                continue
             path = f"tactile/{sheet}/c{i}/<object>"
             if previous is not None:  # hold the old colour until the previous frame
                 self._key_color(path, previous[i], self._last_time)
@@ -257,8 +278,9 @@ class MeshcatRecorder:
                 self._arrow_visible[limb] = visible
             if not visible:
                 continue
-            # Arrow from the application point along the force, shaft + head = |f| force_scale.
-            shaft = max(magnitude * self.force_scale - _ARROW_HEAD, 1e-3)
+            # Arrow from the application point along the force, shaft + head = |f| force_scale
+            # (at most _ARROW_MAX).
+            shaft = max(min(magnitude * self.force_scale, _ARROW_MAX) - _ARROW_HEAD, 1e-3)
             R_WA = RotationMatrix.MakeFromOneVector(f_W, 2)
             self.meshcat.SetTransform(base, RigidTransform(R_WA, np.asarray(p_W, dtype=float)), t)
             self.meshcat.SetProperty(f"{base}/shaft", "scale", [1.0, 1.0, shaft], t)
@@ -306,16 +328,56 @@ class MeshcatRecorder:
     def save_html(self, path: str | Path) -> Path:
         """Publish the animation and write the self-contained HTML file; returns the path.
         Recording continues afterwards (a later save includes later frames)."""
+        if self.live:
+            raise ConfigError("save_html: a live MeshcatRecorder records no animation")
         path = Path(path)
         self.meshcat.StopRecording()
         self.meshcat.PublishRecording()
-        html = self.meshcat.StaticHtml()
+        html = _with_legend(self.meshcat.StaticHtml(), self.max_cell_force, self.force_scale)
         tmp = path.with_name(path.name + ".tmp")
         tmp.write_text(html, encoding="utf-8")
         tmp.replace(path)
         self.meshcat.StartRecording(frames_per_second=1.0 / self.frame_period,
                                     set_visualizations_while_recording=False)  # fmt: skip
         return path
+
+
+def camera_pose(focus_W: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """(camera position, target) [m] in W: the default view, or one framing focus_W."""
+    if focus_W is None:
+        return _CAMERA_POSITION_W, _CAMERA_TARGET_W
+    focus = np.asarray(focus_W, dtype=float)
+    side = 1.0 if focus[1] >= 0.0 else -1.0
+    return focus + _CAMERA_OFFSET_FOCUS * np.array([1.0, side, 1.0]), focus
+
+
+def legend_html(max_cell_force: float, force_scale: float) -> str:
+    """A fixed overlay: the cell colour scale, the arrow scale and the region lines."""
+
+    def css(force: float) -> str:
+        r, g, b, _ = (255 * force_color(force, max_cell_force)).astype(int)
+        return f"rgb({r},{g},{b})"
+
+    stops = ", ".join(css(max_cell_force * k / 4) for k in range(5))
+    return (
+        '<div id="mcc-legend" style="position:fixed;left:8px;bottom:8px;z-index:10;'
+        "background:rgba(255,255,255,0.85);padding:6px 8px;font:12px sans-serif;"
+        'border-radius:4px;color:#222">'
+        "<div>tactile cell force</div>"
+        f'<div style="width:160px;height:10px;background:linear-gradient(to right, {stops})">'
+        "</div>"
+        f'<div style="display:flex;justify-content:space-between;width:160px"><span>0 N</span>'
+        f"<span>{max_cell_force / 2:g} N</span><span>&ge; {max_cell_force:g} N</span></div>"
+        f'<div style="margin-top:4px"><span style="color:rgb(26,77,255)">&#9632;</span> contact '
+        f"force on the robot: 10 cm = {0.1 / force_scale:.0f} N</div>"
+        "<div>region: <b>white</b> planned, <b style=\"color:#d0a\">magenta</b> used</div>"
+        "</div>")
+
+
+def _with_legend(html: str, max_cell_force: float, force_scale: float) -> str:
+    at = html.rfind("</body>")
+    legend = legend_html(max_cell_force, force_scale)
+    return html + legend if at < 0 else html[:at] + legend + html[at:]
 
 
 def demo_recording(duration: float = 1.0, scene: str = "knee-contact", dt: float = 0.005,
