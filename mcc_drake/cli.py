@@ -314,7 +314,8 @@ def build_parser() -> argparse.ArgumentParser:
         "run", help="run a scenario in closed loop", formatter_class=_Formatter,
         epilog=_examples(
             "mcc-drake run knee-contact --set duration=3",
-            "mcc-drake run knee-contact --push=-40,0,0@8.5:0.5 --set controller.mpc.planner=preview",
+            "mcc-drake run knee-contact --push -40,0,0@8.5:0.5",
+            "mcc-drake run knee-contact --set controller.mpc.planner=preview",
             "mcc-drake run knee-contact --meshcat",
             "mcc-drake run knee-contact --dry-run --set sim.gyro_noise=0.01",
         ) + "\n\nThe output folder is written whole when the run ends (completed or fell): an "

@@ -7,9 +7,9 @@ first problem, one line naming the key and where its value came from (`origin(ke
 1. A generic walk over the whole dataclass tree (every section, also keys added later): every
    float is finite, element-wise in lists and in the values of mappings (scene_params).
 2. Range checks of the top-level, `sim` and `pushes` keys, with the bounds below (times
-   >= 0, an explicit push start within the run, forces within PUSH_MAX_FORCE, noise within the sensor's plausible range,
-   tactile cells against their sheet). Controller stages validate their own ranges in their
-   config dataclasses (run by scenario._revalidate).
+   >= 0, an explicit push start within the run, forces within PUSH_MAX_FORCE, noise within
+   the sensor's plausible range, tactile cells against their sheet). Controller stages
+   validate their own ranges in their config dataclasses (run by scenario._revalidate).
 """
 
 from __future__ import annotations

@@ -264,7 +264,13 @@ def write_report(out_dir: str | Path) -> dict:
         lines += ["Command: `" + manifest["command"] + "`", ""]
     lines += ["| variant | result |", "|---|---|"]
     for v in spec.variants:
-        text = ivs[v.name].text() if v.name in ivs else outcome_text(spec, rows, v.name)
+        missing = sum(r["variant"] == v.name and r["status"] == "missing" for r in rows)
+        if missing:  # no conclusion from missing data
+            total = sum(r["variant"] == v.name for r in rows)
+            text = (f"incomplete: {missing} of {total} runs missing (run the sweep command "
+                    "again to finish them)")
+        else:
+            text = ivs[v.name].text() if v.name in ivs else outcome_text(spec, rows, v.name)
         lines.append(f"| {v.name} | {text} |")
     (out_dir / "summary.md").write_text("\n".join(lines) + "\n")
     return {"spec": spec, "rows": rows, "intervals": ivs, "counts": counts,

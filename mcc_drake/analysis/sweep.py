@@ -30,6 +30,7 @@ import hashlib
 import itertools
 import json
 import logging
+import math
 import os
 import platform
 import time
@@ -158,6 +159,8 @@ def _number(text: str, what: str) -> int | float:
         value = None
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(f"--grid {what}: {text!r} is not a number")
+    if not math.isfinite(value):
+        raise ConfigError(f"--grid {what}: {text!r} is not a finite number")
     return value
 
 

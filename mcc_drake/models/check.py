@@ -7,6 +7,7 @@ total mass and centre of mass.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass, field
 
 import mujoco
@@ -232,7 +233,7 @@ def run_show(scene: str = "flat", html: str | None = None, block: bool | None = 
     try:
         model = drake_model.build_plant(scene)
     except ConfigError as exc:
-        print(f"error: {exc}")
+        print(f"mcc-drake: error: {exc}", file=sys.stderr)
         return 2
     meshcat = StartMeshcat()
     MeshcatVisualizer.AddToBuilder(model.builder, model.scene_graph, meshcat)
@@ -241,8 +242,13 @@ def run_show(scene: str = "flat", html: str | None = None, block: bool | None = 
     diagram.ForcedPublish(context)
     print(f"Meshcat: {meshcat.web_url()}  (JVRC1 in scene '{scene}')")
     if html:
-        with open(html, "w") as f:
-            f.write(meshcat.StaticHtml())
+        try:
+            with open(html, "w") as f:
+                f.write(meshcat.StaticHtml())
+        except OSError as exc:
+            print(f"mcc-drake: error: --html {html}: cannot write: {exc.strerror}",
+                  file=sys.stderr)
+            return 2
         print(f"wrote {html}")
     if block if block is not None else html is None:
         _wait_for_interrupt()
