@@ -602,7 +602,8 @@ def _write_outputs(path: Path, scenario: Scenario, log: dict, summary: dict, rec
     if plots:
         from mcc_drake.analysis.plots import plot_all
 
-        files += [Path(p).name for p in plot_all(log, path, scenario.push_times())]
+        files += [Path(p).name for p in plot_all(log, path, scenario.push_times(),
+                                                 summary.get("phases"))]
     if recording is not None:
         recording.save_html(path / "recording.html")
         files.append("recording.html")

@@ -78,3 +78,28 @@ def test_plots_survive_nan_and_missing_limbs(tmp_path):
     _assert_png(plots.plot_cop_vs_region(log, "left_knee", tmp_path / "cop_nan.png"))
     _assert_png(plots.plot_force_tracking(log, tmp_path / "force_nan.png"))
     _assert_png(plots.plot_base_pitch(log, tmp_path / "pitch.png"))
+
+
+def test_plots_mark_the_motions_phases(tmp_path, monkeypatch):
+    """Every time axis shades swing, lift-off, balancing and marks touch-downs by limb."""
+    figures = []
+    real_save = plots._save
+
+    def keep(fig, path):
+        figures.append([(ax.get_legend_handles_labels()[1], [t.get_text() for t in ax.texts])
+                        for ax in fig.axes])
+        return real_save(fig, path)
+
+    monkeypatch.setattr(plots, "_save", keep)
+    phases = [{"start_s": 0.0, "end_s": 0.3, "kind": "settling", "label": "settling"},
+              {"start_s": 0.4, "end_s": 1.0, "kind": "swing", "label": "left_knee swing"},
+              {"start_s": 1.0, "end_s": 1.0, "kind": "touch-down",
+               "label": "left_knee touch-down"},
+              {"start_s": 1.2, "end_s": 2.0, "kind": "balancing", "label": "final balancing"}]
+    log = synthetic_log(duration=2.0, limbs=("left_knee", "right_foot"))
+    plots.plot_all(log, tmp_path, phases=phases)
+    assert len(figures) == 4
+    for axes in figures:
+        labels = set().union(*(set(lab) for lab, _ in axes))
+        assert {"swing", "touch-down", "balancing", "settling"} <= labels, labels
+        assert any(" left_knee" in texts for _, texts in axes)

@@ -3,7 +3,9 @@
 Each function takes the log dict, writes one PNG and returns its path. None of them raises on
 NaN samples (non-contact phases) or on a missing limb: the panel shows a note instead.
 The figures follow the paper: Fig. 6 (feet-only ZMP vs the feet support region), Fig. 7 (CoP
-at the knee vs the contact region), Fig. 8 top (base pitch).
+at the knee vs the contact region), Fig. 8 top (base pitch). With `phases` (the motion's
+phases, analysis/phases.py) every time axis marks them: settling grey, swings cyan, lift-offs
+violet, the final balancing green, touch-downs as dashed red lines named by limb, pushes gold.
 """
 
 from __future__ import annotations
@@ -42,6 +44,29 @@ def _shade_pushes(ax, push_times) -> None:
         ax.axvspan(t0, t1, color=_PUSH_COLOR, alpha=0.3, lw=0, label="push" if i == 0 else None)
 
 
+_PHASE_STYLE = {"settling": ("0.5", 0.12), "swing": ("tab:cyan", 0.15),
+                "lift-off": ("tab:purple", 0.10), "balancing": ("tab:green", 0.10)}
+
+
+def _shade_phases(ax, phases, names: bool = True) -> None:
+    """Mark the motion's phases on a time axis (module docstring); pushes are left to
+    _shade_pushes. names: write each touch-down's limb at the top of the axis."""
+    seen = set()
+    for p in phases or []:
+        kind = p["kind"]
+        label = None if kind in seen else kind
+        seen.add(kind)
+        if kind in _PHASE_STYLE:
+            color, alpha = _PHASE_STYLE[kind]
+            ax.axvspan(p["start_s"], p["end_s"], color=color, alpha=alpha, lw=0, label=label)
+        elif kind == "touch-down":
+            ax.axvline(p["start_s"], color="tab:red", ls="--", lw=0.9, label=label)
+            if names:
+                ax.text(p["start_s"], 0.98, " " + p["label"].replace(" touch-down", ""),
+                        transform=ax.get_xaxis_transform(), fontsize=6, va="top",
+                        color="tab:red")
+
+
 def push_intervals(log) -> list[tuple[float, float]]:
     """(start, end) [s] of every interval with a non-zero push force in the log."""
     if "push_force_W" not in log:
@@ -69,7 +94,8 @@ def _masked(values: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
     return out
 
 
-def plot_cop_vs_region(log, limb: str, path: str | Path, push_times=None) -> Path:
+def plot_cop_vs_region(log, limb: str, path: str | Path, push_times=None,
+                       phases=None) -> Path:
     """Paper Fig. 7: CoP x and y of `limb` in its contact frame vs the bounds of the contact
     region the controller uses (and the planned one, dashed), push periods shaded yellow.
     `push_times`: list of (start, end) [s]; None = taken from the log's push force."""
@@ -88,6 +114,7 @@ def plot_cop_vs_region(log, limb: str, path: str | Path, push_times=None) -> Pat
     planned = log.get(limb_key("region_planned_", limb))
     for i, (ax, axis) in enumerate(zip(axes, "xy", strict=True)):
         _shade_pushes(ax, push_times)
+        _shade_phases(ax, phases, names=i == 0)
         ax.plot(t, cop[:, i] * 1e3, "k", lw=1.2, label="CoP (measured)")
         lo, hi = _nan_bounds(region[:, :, i])
         ax.plot(t, lo * 1e3, "b", lw=1.0, label="region (used)")
@@ -107,7 +134,7 @@ def plot_cop_vs_region(log, limb: str, path: str | Path, push_times=None) -> Pat
     return _save(fig, path)
 
 
-def plot_force_tracking(log, path: str | Path) -> Path:
+def plot_force_tracking(log, path: str | Path, phases=None) -> Path:
     """Measured vs desired normal force of every contact limb (pressing force = -f_z in the
     contact frame, positive), and its measured CoP (x, y)."""
     limbs = [lb for lb in limbs_of(log) if limb_key("wrench_measured_", lb) in log]
@@ -120,6 +147,8 @@ def plot_force_tracking(log, path: str | Path) -> Path:
             _note(ax, "no contact limbs in the log")
         return _save(fig, path)
     for row, limb in zip(axes, limbs, strict=True):
+        for ax in row:
+            _shade_phases(ax, phases, names=limb == limbs[0])
         f_meas = -np.asarray(log[limb_key("wrench_measured_", limb)], dtype=float)[:, 5]
         row[0].plot(t, f_meas, "k", lw=1.0, label="measured")
         if limb_key("wrench_desired_", limb) in log:
@@ -154,7 +183,7 @@ def _support_bounds(log) -> tuple[np.ndarray, np.ndarray]:
     return _nan_bounds(flat)
 
 
-def plot_feet_zmp(log, path: str | Path, push_times=None) -> Path:
+def plot_feet_zmp(log, path: str | Path, push_times=None, phases=None) -> Path:
     """Paper Fig. 6: feet-only ZMP x and y vs the feet support region (bounds of the active
     soles) over time; samples within NEAR_EDGE_MARGIN of an edge are marked."""
     if push_times is None:
@@ -167,6 +196,7 @@ def plot_feet_zmp(log, path: str | Path, push_times=None) -> Path:
     fig, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 5))
     for i, (ax, axis) in enumerate(zip(axes, "xy", strict=True)):
         _shade_pushes(ax, push_times)
+        _shade_phases(ax, phases, names=i == 0)
         ax.fill_between(
             t, lo[:, i], hi[:, i], color="tab:blue", alpha=0.15, lw=0, label="support region"
         )
@@ -184,13 +214,14 @@ def plot_feet_zmp(log, path: str | Path, push_times=None) -> Path:
     return _save(fig, path)
 
 
-def plot_base_pitch(log, path: str | Path, push_times=None) -> Path:
+def plot_base_pitch(log, path: str | Path, push_times=None, phases=None) -> Path:
     """Paper Fig. 8 top: base pitch [deg] over time (ground truth), push periods shaded."""
     if push_times is None:
         push_times = push_intervals(log)
     t = np.asarray(log["t"])
     fig, ax = plt.subplots(figsize=(8, 3))
     _shade_pushes(ax, push_times)
+    _shade_phases(ax, phases)
     ax.plot(
         t, np.rad2deg(np.asarray(log["base_rpy"], dtype=float)[:, 1]), "k", lw=1.0, label="pitch"
     )
@@ -202,16 +233,18 @@ def plot_base_pitch(log, path: str | Path, push_times=None) -> Path:
     return _save(fig, path)
 
 
-def plot_all(log, out_dir: str | Path, push_times=None) -> list[Path]:
+def plot_all(log, out_dir: str | Path, push_times=None, phases=None) -> list[Path]:
     """Every figure of a run into `out_dir`: feet_zmp.png, force_tracking.png, base_pitch.png
-    and cop_<limb>.png for each non-foot contact limb. Returns the paths."""
+    and cop_<limb>.png for each non-foot contact limb, the motion's phases marked. Returns
+    the paths."""
     out = Path(out_dir)
     paths = [
-        plot_feet_zmp(log, out / "feet_zmp.png", push_times),
-        plot_force_tracking(log, out / "force_tracking.png"),
-        plot_base_pitch(log, out / "base_pitch.png", push_times),
+        plot_feet_zmp(log, out / "feet_zmp.png", push_times, phases),
+        plot_force_tracking(log, out / "force_tracking.png", phases),
+        plot_base_pitch(log, out / "base_pitch.png", push_times, phases),
     ]
     for limb in limbs_of(log):
         if not limb.endswith("_foot"):
-            paths.append(plot_cop_vs_region(log, limb, out / f"cop_{limb}.png", push_times))
+            paths.append(plot_cop_vs_region(log, limb, out / f"cop_{limb}.png", push_times,
+                                            phases))
     return paths
