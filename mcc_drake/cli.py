@@ -142,9 +142,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _live_meshcat():
     """Drake's Meshcat server for `run --meshcat`; prints where to open it."""
+    import logging
+
     from pydrake.geometry import Meshcat
 
-    meshcat = Meshcat()
+    drake_log = logging.getLogger("drake")
+    level = drake_log.level
+    drake_log.setLevel(logging.WARNING)  # our own line below says what the server is for
+    try:
+        meshcat = Meshcat()
+    finally:
+        drake_log.setLevel(level)
     print(f"live view: {meshcat.web_url()} (open it in a browser; it follows the run)",
           flush=True)
     return meshcat

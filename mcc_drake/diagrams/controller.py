@@ -67,8 +67,8 @@ def MakeControllerDiagram(
     robot_clock: bool = False,
 ) -> ControllerDiagram:
     """The controller of METHOD.md for `scenario` (tactile feedback and region update as its
-    `controller` options say). `meshcat` is accepted for symmetry with the other builders;
-    the controller draws nothing itself. robot_clock: add the input `robot_time` (1,) [s],
+    `controller` options say). `meshcat`: draw the robot as the controller estimates it
+    and its tactile cells into that Meshcat while it runs (systems/meshcat_view.py). robot_clock: add the input `robot_time` (1,) [s],
     the robot's timestamp of the sensor sample, over which the state estimator and the damping
     control integrate (a real robot's link; the simulated robots step exactly one period per
     tick; systems/robot_clock.py), the input `loop_delay` (1,) [s] over which it predicts
@@ -145,10 +145,11 @@ def MakeControllerDiagram(
             builder.Connect(feet.measured_wrench_outputs[limb],
                             damping.measured_wrench_inputs[limb])
         builder.ExportOutput(feet.measured_wrench_outputs[limb], f"measured_wrench_{limb}")
+    arrays = {}
     for name, sheet in TACTILE_SHEETS.items():
         # Sheets no contact of the motion uses are only calibrated on demand (for the log).
         stage = TactileArray(sheet) if name in tactile_limbs else TactileCalibrator(sheet)
-        array = builder.AddNamedSystem(f"tactile_array_{name}", stage)
+        array = arrays[name] = builder.AddNamedSystem(f"tactile_array_{name}", stage)
         builder.ExportInput(array.GetInputPort("raw"), f"tactile_{name}")
         builder.ExportOutput(array.GetOutputPort("cell_forces"), f"cell_forces_{name}")
         if name not in tactile_limbs:
@@ -161,6 +162,16 @@ def MakeControllerDiagram(
         builder.Connect(estimator_i.measured_wrench_output,
                         damping.measured_wrench_inputs[name])
         builder.ExportOutput(estimator_i.measured_wrench_output, f"measured_wrench_{name}")
+
+    if meshcat is not None:
+        from mcc_drake.systems.meshcat_view import MeshcatRobotView
+
+        view = builder.AddNamedSystem("meshcat_view", MeshcatRobotView(
+            meshcat, scenario.scene, scenario.scene_parameters()))
+        builder.Connect(estimator.GetOutputPort("estimated_configuration"),
+                        view.configuration_input)
+        for name, port in view.cell_force_inputs.items():
+            builder.Connect(arrays[name].GetOutputPort("cell_forces"), port)
 
     # Robot-side output and the signals a run logs.
     builder.ExportOutput(ik.GetOutputPort("joint_position_command"), "joint_position_command")
