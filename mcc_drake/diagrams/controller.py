@@ -70,8 +70,9 @@ def MakeControllerDiagram(
     `controller` options say). `meshcat`: draw the robot as the controller estimates it
     and its tactile cells into that Meshcat while it runs (systems/meshcat_view.py).
     robot_clock: add the input `robot_time` (1,) [s], the robot's timestamp of the sensor
-    sample, over which the state estimator and the damping control integrate (a real robot's link; the simulated robots step exactly one period per
-    tick; systems/robot_clock.py), the input `loop_delay` (1,) [s] over which it predicts
+    sample, over which the state estimator and the damping control integrate (a real robot's
+    link; the simulated robots step exactly one period per tick; systems/robot_clock.py),
+    the input `loop_delay` (1,) [s] over which it predicts
     its estimate (StateEstimator), and the input `schedule_lag` (1,) [s], the tick's lag
     behind real time, on which the MPC sheds every other DDP iteration
     (CentroidalMpcSystem)."""
