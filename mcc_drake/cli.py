@@ -213,6 +213,12 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     load_scenario(args.scenario, list(args.set or []))  # bad names and values fail first
     variants = PAPER_VARIANTS + ((REGION_ONLY,) if args.all else ())
     out_dir = args.out or f"runs/compare-{args.scenario}"
+    if args.dry_run:
+        for variant in variants:
+            load_scenario(args.scenario, list(args.set or []) + variant.overrides())
+        print(f"compare {args.scenario}: valid; would run {len(variants)} variants into "
+              f"{out_dir} (nothing written)")
+        return 0
     rows = compare(args.scenario, out_dir, list(args.set or []), variants,
                    progress=None if args.quiet else print)
     for row in rows:
@@ -276,6 +282,16 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from mcc_drake.analysis.report import command_line, reproduce
 
     out_dir = args.out or ("runs/reproduce-quick" if args.quick else "runs/reproduce")
+    if args.dry_run:
+        from mcc_drake.analysis.report import reproduce_sweeps
+
+        sweeps = reproduce_sweeps(args.quick)
+        for _, spec in sweeps.values():
+            spec.validate()
+        n = sum(len(spec.runs()) for _, spec in sweeps.values())
+        print(f"reproduce{' --quick' if args.quick else ''}: valid; would run {n} runs in "
+              f"{len(sweeps)} sweeps into {out_dir} and write {args.doc} (nothing written)")
+        return 0
     try:
         doc = reproduce(out_dir, quick=args.quick, doc_path=args.doc,
                         scheduler=args.scheduler, workers=args.workers,
@@ -298,6 +314,12 @@ def _cmd_list(args: argparse.Namespace) -> int:
 def _cmd_compare_backends(args: argparse.Namespace) -> int:
     from mcc_drake.analysis import cross_check
 
+    if args.dry_run:
+        for backend in BACKENDS:
+            load_scenario(args.scenario, list(args.set) + [f"sim.backend={backend}"])
+        print(f"compare-backends {args.scenario}: valid; would run it on "
+              f"{' and '.join(BACKENDS)} (nothing written)")
+        return 0
     argv = [args.scenario] + [f"--set={kv}" for kv in args.set]
     return cross_check.main(argv + (["--out", args.out] if args.out else []))
 
@@ -409,6 +431,8 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--all", action="store_true",
                       help="add the fourth combination (region update without tactile feedback)")
     cmp_.add_argument("--out", default=None, help="output folder (default runs/compare-SCENARIO)")
+    cmp_.add_argument("--dry-run", action="store_true",
+                      help="check every variant's scenario; run nothing")
     cmp_.add_argument("--quiet", action="store_true", help="no progress lines")
     cmp_.set_defaults(func=_cmd_compare)
 
@@ -422,6 +446,8 @@ def build_parser() -> argparse.ArgumentParser:
     xb.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a scenario value in both runs, e.g. duration=3")
     xb.add_argument("--out", default=None, help="write both runs and the table here")
+    xb.add_argument("--dry-run", action="store_true",
+                    help="check the scenario on both backends; run nothing")
     xb.set_defaults(func=_cmd_compare_backends)
 
     swp = sub.add_parser("sweep", help="run a grid of a scenario's runs on dask (resumable)")
@@ -462,6 +488,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="an existing dask scheduler (default: a local cluster)")
     rpr.add_argument("--workers", type=int, default=None,
                      help="local cluster worker processes (default: one per core)")
+    rpr.add_argument("--dry-run", action="store_true",
+                     help="check every sweep and print the number of runs; run nothing")
     rpr.add_argument("--quiet", action="store_true", help="no progress bar")
     rpr.set_defaults(func=_cmd_reproduce)
 
