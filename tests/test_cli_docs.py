@@ -105,8 +105,10 @@ def _argv(command: str, tmp_path: Path, sweep_dir: Path) -> list[str]:
     """The command's argv with placeholders and example ports replaced (module docstring)."""
     ports = {"15000": str(_free_port()), "15001": str(_free_port())}
     for old, new in ports.items():
-        command = command.replace(f":{old}", f":{new}").replace(f"--port {old}", f"--port {new}")
-    command = command.replace(" FILE", f" {tmp_path / 'view.html'}").replace(" DIR", f" {sweep_dir}")
+        command = command.replace(f":{old}", f":{new}")
+        command = command.replace(f"--port {old}", f"--port {new}")
+    command = command.replace(" FILE", f" {tmp_path / 'view.html'}")
+    command = command.replace(" DIR", f" {sweep_dir}")
     command = re.sub(r"--workers N\b", "--workers 1", command)
     argv = shlex.split(command)[1:]
     sub = argv[0]

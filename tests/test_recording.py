@@ -98,3 +98,32 @@ def test_contact_regions_are_drawn_while_in_contact_and_redrawn_when_they_change
         assert any(path in c for c in commands), path
     with pytest.raises(SensorError, match="region"):
         rec.add_frame(2.0, q, regions={"left_knee": (np.zeros((2, 2)), full, True)})
+
+
+def test_recording_has_a_legend_and_frames_the_contact_limb(html):
+    from mcc_drake.analysis.recording import camera_pose
+
+    assert 'id="mcc-legend"' in html and "tactile cell force" in html
+    assert "10 cm = 67 N" in html  # the arrow scale of the default 1.5 mm/N
+    knee = np.array([0.25, 0.096, 0.35])
+    position, target = camera_pose(knee)
+    np.testing.assert_allclose(target, knee)
+    assert position[1] > knee[1] and position[0] > knee[0]  # in front, on the knee's side
+    assert np.linalg.norm(position - knee) < 2.0  # close enough to see the cells
+    _, default_target = camera_pose(None)
+    assert default_target[2] > 0.5  # the pelvis without a focus
+
+
+def test_live_mode_draws_immediately_and_records_nothing():
+    from pydrake.geometry import Meshcat
+
+    meshcat = Meshcat()
+    live = MeshcatRecorder("knee-contact", {}, meshcat=meshcat, live=True)
+    q = jvrc1.initial_configuration()
+    sheet = live.sheets["left_knee"]
+    forces = {"left_knee": np.full(sheet.num_cells, 10.0)}
+    live.add_frame(0.1, q, forces, {"left_knee": (np.array([0.25, 0.1, 0.35]),
+                                                  np.array([0.0, 0.0, 150.0]))})
+    assert meshcat.HasPath("/drake/forces/left_knee/shaft")
+    with pytest.raises(ConfigError, match="live"):
+        live.save_html("never.html")
