@@ -12,6 +12,15 @@ import argparse
 import json
 import sys
 
+from mcc_drake.cli_args import (
+    Formatter,
+    check_writable_file,
+    examples,
+    join_negative_values,
+    live_meshcat,
+    parse_push,
+    port,
+)
 from mcc_drake.errors import ConfigError, MccError
 from mcc_drake.scenario import BACKENDS, available_scenarios, load_scenario
 
@@ -22,57 +31,8 @@ def _cmd_models(args: argparse.Namespace) -> int:
     if args.models_command == "check":
         return check.run_check()
     if args.html is not None:
-        _check_writable_file(args.html, "--html")
+        check_writable_file(args.html, "--html")
     return check.run_show(args.scene, args.html)
-
-
-def _check_writable_file(path: str, option: str) -> None:
-    """A file the command will write: refuse an empty name, a folder, or a parent folder that
-    does not exist or cannot be written (ConfigError, before anything runs)."""
-    import os
-    from pathlib import Path
-
-    if not path.strip():
-        raise ConfigError(f"{option} '': an empty file name")
-    p = Path(path)
-    parent = p.parent if str(p.parent) else Path(".")
-    if p.is_dir():
-        raise ConfigError(f"{option} {path}: is a folder, expected a file name")
-    if not parent.is_dir():
-        raise ConfigError(f"{option} {path}: the folder {parent} does not exist")
-    if not os.access(parent, os.W_OK) or (p.exists() and not os.access(p, os.W_OK)):
-        raise ConfigError(f"{option} {path}: cannot write there (permission denied)")
-
-
-def _port(text: str) -> int:
-    """argparse type of a UDP port: an integer in 1..65535."""
-    try:
-        port = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if not 1 <= port <= 65535:
-        raise argparse.ArgumentTypeError(f"{port} is outside 1..65535")
-    return port
-
-
-def _parse_push(text: str) -> list[str]:
-    """--push FX,FY,FZ[@T:DURATION] -> scenario overrides for one push on the base."""
-    force_text, _, when = text.partition("@")
-    try:
-        force = [float(v) for v in force_text.split(",")]
-    except ValueError:
-        raise ConfigError(
-            f"--push {text!r}: forces must be numbers (FX,FY,FZ[@T:DURATION])") from None
-    if len(force) != 3:
-        raise ConfigError(f"--push {text!r}: expected 3 force components FX,FY,FZ [N]")
-    push = {"body": "PELVIS_S", "force": force}
-    if when:
-        try:
-            start, duration = (float(v) for v in when.split(":"))
-        except ValueError:
-            raise ConfigError(f"--push {text!r}: expected @T:DURATION with numbers [s]") from None
-        push.update(start=start, duration=duration)
-    return [f"pushes=[{json.dumps(push)}]"]
 
 
 def _print_summary(summary: dict, out_dir) -> None:
@@ -105,7 +65,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         overrides.append("controller.region_update='off'")  # quoted: YAML reads off as false
         labels["controller.region_update"] = "--no-region-update"
     for push in args.push or []:
-        overrides += _parse_push(push)
+        overrides += parse_push(push)
         labels["pushes"] = "--push"
     scenario = load_scenario(args.scenario, overrides, labels=labels)
     if args.out is not None and not args.out.strip():
@@ -125,7 +85,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
               f"{'hardware ' + args.hardware if args.hardware else scenario.sim.backend} "
               f"into {out} (nothing written)")
         return 0
-    meshcat = _live_meshcat() if args.meshcat else None
+    meshcat = live_meshcat() if args.meshcat else None
     if args.hardware:
         from mcc_drake.hardware.transport import parse_udp_address
         from mcc_drake.run import run_hardware
@@ -138,24 +98,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
                               record_html=not args.no_html, live_meshcat=meshcat)
     _print_summary(result.summary, result.out_dir)
     return 1 if result.summary["fell"] or result.summary.get("stopped_reason") else 0
-
-
-def _live_meshcat():
-    """Drake's Meshcat server for `run --meshcat`; prints where to open it."""
-    import logging
-
-    from pydrake.geometry import Meshcat
-
-    drake_log = logging.getLogger("drake")
-    level = drake_log.level
-    drake_log.setLevel(logging.WARNING)  # our own line below says what the server is for
-    try:
-        meshcat = Meshcat()
-    finally:
-        drake_log.setLevel(level)
-    print(f"live view: {meshcat.web_url()} (open it in a browser; it follows the run)",
-          flush=True)
-    return meshcat
 
 
 def _cmd_robot_emulator(args: argparse.Namespace) -> int:
@@ -341,8 +283,8 @@ def build_parser() -> argparse.ArgumentParser:
     models.set_defaults(func=_cmd_models)
 
     run = sub.add_parser(
-        "run", help="run a scenario in closed loop", formatter_class=_Formatter,
-        epilog=_examples(
+        "run", help="run a scenario in closed loop", formatter_class=Formatter,
+        epilog=examples(
             "mcc-drake run knee-contact --set duration=3",
             "mcc-drake run knee-contact --push -40,0,0@8.5:0.5",
             "mcc-drake run knee-contact --set controller.mpc.planner=preview",
@@ -379,7 +321,7 @@ def build_parser() -> argparse.ArgumentParser:
                          help="emulate the robot (MuJoCo in real time) on a UDP port")
     emu.add_argument("--scenario", default="knee-contact", help="scene and sensor options")
     emu.add_argument("--host", default="127.0.0.1", help="address to listen on")
-    emu.add_argument("--port", type=_port, default=15000,
+    emu.add_argument("--port", type=port, default=15000,
                      help="UDP port, 1-65535 (default 15000)")
     emu.add_argument("--allow-from", default="127.0.0.1",
                      help="accept commands only from this host")
@@ -498,34 +440,10 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-class _Formatter(argparse.RawDescriptionHelpFormatter):
-    """Keeps the examples' line breaks."""
-
-
-def _examples(*lines: str) -> str:
-    return "examples:\n" + "\n".join(f"  {line}" for line in lines)
-
-
-def _join_negative_values(argv: list[str]) -> list[str]:
-    """`--push -40,0,0@8.5:0.5` -> `--push=-40,0,0@8.5:0.5`: argparse takes a value that
-    starts with '-' (and is not a plain number) for an option and refuses it."""
-    out: list[str] = []
-    i = 0
-    while i < len(argv):
-        value = argv[i + 1] if i + 1 < len(argv) else ""
-        if argv[i] == "--push" and value[:1] == "-" and value[1:2] in set("0123456789."):
-            out.append(f"--push={value}")
-            i += 2
-            continue
-        out.append(argv[i])
-        i += 1
-    return out
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = parser.parse_args(_join_negative_values(argv))
+    args = parser.parse_args(join_negative_values(argv))
     try:
         return int(args.func(args))
     except MccError as e:

@@ -20,18 +20,19 @@ from mcc_drake.analysis.jsonio import write_json_atomic
 from mcc_drake.analysis.metrics import (
     cop_from_wrench,
     fall_reason,
-    feet_only_zmp,
-    polygon_margin,
 )
 from mcc_drake.control.so3 import matrix_to_rpy
 from mcc_drake.errors import ConfigError
 from mcc_drake.models import jvrc1
 from mcc_drake.models.tactile_layout import TACTILE_SHEETS
-from mcc_drake.run_output import staged_output
+from mcc_drake.run_output import (
+    LIVE_WALL_PERIOD,
+    make_recording,
+    progress_bar,
+    staged_output,
+)
+from mcc_drake.run_summary import feet_quantities, run_margins, scenario_phases
 from mcc_drake.scenario import Scenario
-from mcc_drake.systems.foot_wrench_converter import FOOT_SENSORS
-
-FEET = ("left_foot", "right_foot")
 
 
 @dataclass
@@ -176,91 +177,6 @@ def _planned_region_C(contact) -> np.ndarray:
     return V_C[:, :2]
 
 
-def _feet_quantities(log: dict) -> None:
-    """Feet-only ZMP and the soles' support corners in W, from the logged configuration and
-    F/T readings (computed after the run with Pinocchio, off the control loop)."""
-    model, data = jvrc1.load_pinocchio()
-    sensor_ids = [model.getFrameId(s) for _, s in FOOT_SENSORS]
-    sole = {limb: (model.getFrameId(jvrc1.LIMB_FRAMES[limb][0]),
-                   pin.SE3(np.asarray(jvrc1.LIMB_FRAMES[limb][1]))) for limb in FEET}
-    half = np.array([[0.1, 0.04], [-0.1, 0.04], [-0.1, -0.04], [0.1, -0.04]])
-    T = len(log["t"])
-    zmp = np.full((T, 2), np.nan)
-    support = np.zeros((T, 2, 4, 2))
-    for k in range(T):
-        pin.framesForwardKinematics(model, data, log["q"][k])
-        feet = []
-        for i, (limb, _) in enumerate(FOOT_SENSORS):
-            X_WS = data.oMf[sensor_ids[i]]
-            w_S = log["foot_wrenches"][k, 6 * i: 6 * i + 6]
-            w_W = np.concatenate([X_WS.rotation @ w_S[:3], X_WS.rotation @ w_S[3:]])
-            feet.append((X_WS.translation, w_W))
-            fid, X_LC = sole[limb]
-            X_WC = data.oMf[fid] * X_LC
-            corners = np.column_stack([half, np.zeros(4)]) @ X_WC.rotation.T
-            support[k, i] = (corners + X_WC.translation)[:, :2]
-        z = feet_only_zmp(feet)
-        if z is not None:
-            zmp[k] = z
-    log["feet_zmp"] = zmp
-    log["foot_support_W"] = support
-    log["foot_active"] = np.column_stack([log[f"active_{f}"] for f in FEET])
-
-
-#: Feet-only ZMP margins count only while the feet carry this much of the robot's weight
-#: together: the ZMP of feet that carry little (a foot lifting, the robot falling) is the
-#: ratio of two small numbers and says nothing about balance.
-FEET_ZMP_MIN_LOAD = 0.2
-
-
-def _margins(log: dict, tactile_limbs, phases=(), zmp_at: dict | None = None) -> dict:
-    """Key margins of a run for the summary: CoP margins in the contact regions (with the time
-    and phase of the minimum), feet ZMP (its time and phase into `zmp_at`)."""
-    from mcc_drake.analysis.phases import phase_at
-
-    out = {}
-    t = log["t"]
-    for limb in tactile_limbs:
-        active = log[f"active_{limb}"]
-        cop, region = log[f"cop_{limb}"], log[f"region_{limb}"]
-        m = [(polygon_margin(cop[k], region[k]), k) for k in np.flatnonzero(active)
-             if np.all(np.isfinite(cop[k])) and np.all(np.isfinite(region[k]))]
-        f = -log[f"wrench_measured_{limb}"][active, 5]
-        worst = min(m) if m else None
-        out[limb] = {
-            "min_cop_margin_m": float(worst[0]) if m else None,
-            "mean_normal_force_N": float(np.nanmean(f)) if f.size else None,
-            "min_cop_margin_t_s": float(t[worst[1]]) if m else None,
-            "min_cop_margin_phase": phase_at(list(phases), float(t[worst[1]])) if m else None,
-            "contact_s": float(np.count_nonzero(active) * (t[1] - t[0])) if len(t) > 1 else 0.0,
-        }
-    margins = []
-    weight = jvrc1.TOTAL_MASS * 9.81
-    feet_load = np.linalg.norm(log["foot_wrenches"][:, 3:6], axis=1) + np.linalg.norm(
-        log["foot_wrenches"][:, 9:12], axis=1)
-    for k in range(len(t)):
-        corners = [log["foot_support_W"][k, i] for i in range(2) if log["foot_active"][k, i]]
-        if (corners and np.all(np.isfinite(log["feet_zmp"][k]))
-                and feet_load[k] >= FEET_ZMP_MIN_LOAD * weight):
-            margins.append((polygon_margin(log["feet_zmp"][k], np.vstack(corners)), k))
-    out["feet_zmp_min_margin_m"] = float(min(margins)[0]) if margins else None
-    if zmp_at is not None and margins:
-        k = min(margins)[1]
-        zmp_at.update(t_s=float(t[k]), phase=phase_at(list(phases), float(t[k])))
-    return out
-
-
-def _phases(scenario: Scenario) -> list[dict]:
-    """The motion's phases (analysis/phases.py) of `scenario`."""
-    from mcc_drake.analysis.phases import motion_phases
-    from mcc_drake.control.motion import load_motion
-
-    return motion_phases(load_motion(scenario.motion_path()).spec, duration=scenario.duration,
-                         controller_start=scenario.controller_start,
-                         balance_phase_start=scenario.balance_phase_start,
-                         push_times=scenario.push_times())
-
-
 def _planned_bodies(plan) -> set[str]:
     return {jvrc1.LIMB_FRAMES[c.limb][0] for c in plan.contacts}
 
@@ -293,10 +209,10 @@ def run_scenario(
     limbs = diagram.controller.parts.contact_limbs
     allowed_links = {jvrc1.LIMB_FRAMES[limb][0] for limb in limbs}
     recorder = _Recorder(diagram, context, limbs)
-    recording = _make_recording(scenario) if (record_html and path is not None) else None
+    recording = make_recording(scenario) if (record_html and path is not None) else None
     recording_next = [0.0]
-    live = _make_recording(scenario, live_meshcat) if live_meshcat is not None else None
-    live_wall = -np.inf
+    live = make_recording(scenario, live_meshcat) if live_meshcat is not None else None
+    live_wall, live_cost = -np.inf, 0.0
     arrow_maker = _ContactArrows()
     period = scenario.controller.control_period
     steps = int(round(scenario.duration / period))
@@ -313,7 +229,7 @@ def run_scenario(
     # what the controller saw and decided then, reusing the values the controller computes.
     diagram.sample_clock.set_hook(lambda t: recorder.sample(push_at(t)))
     fell, fall_time, reason = False, None, None
-    bar = _progress_bar(steps + 1, scenario.duration, progress)
+    bar = progress_bar(steps + 1, scenario.duration, progress)
     simulator.Initialize()
     wall1 = time.perf_counter()
     for k in range(steps + 1):
@@ -332,11 +248,13 @@ def run_scenario(
                                          regions=_regions_of(recorder)):
                 recording_next[0] = t + recording.frame_period
         if live is not None and time.perf_counter() - live_wall >= LIVE_WALL_PERIOD:
+            live_t0 = time.perf_counter()
             q_now = recorder.rows["q"][-1]
             if live.maybe_add_frame(t, q_now, _tactile_of(recorder),
                                     arrow_maker(q_now, recorder.last["true_contact_wrenches"]),
                                     regions=_regions_of(recorder)):
                 live_wall = time.perf_counter()
+            live_cost += time.perf_counter() - live_t0
         if bar is not None and (k % 20 == 0 or k == steps):
             bar.tick(k + 1, t, t / max(time.perf_counter() - wall1, 1e-9))
         if reason is not None:
@@ -347,9 +265,9 @@ def run_scenario(
     if bar is not None:
         bar.close()
     log = recorder.arrays()
-    _feet_quantities(log)
+    feet_quantities(log)
     sim_time = float(log["t"][-1])
-    phases = _phases(scenario)
+    phases = scenario_phases(scenario)
     zmp_at: dict = {}
     summary = {
         "scenario": scenario.name,
@@ -367,10 +285,13 @@ def run_scenario(
         "wall_s": sim_wall,
         "build_s": build_s,
         "real_time_factor": sim_time / max(sim_wall, 1e-9),
-        "margins": _margins(log, diagram.controller.parts.tactile_limbs, phases, zmp_at),
+        "margins": run_margins(log, diagram.controller.parts.tactile_limbs, phases, zmp_at),
         "feet_zmp_min_margin_at": zmp_at or None,
         "phases": phases,
     }
+    if live is not None:  # wall time spent drawing the live view (run --meshcat)
+        summary["live_view_s"] = live_cost
+        summary["live_view_frames"] = live.num_frames
     if fell:
         from mcc_drake.analysis.phases import phase_at
 
@@ -419,11 +340,11 @@ def run_hardware(
     context = simulator.get_mutable_context()
     limbs = diagram.controller.parts.contact_limbs
     recorder = _Recorder(diagram, context, limbs)
-    recording = _make_recording(scenario) if (record_html and path is not None) else None
+    recording = make_recording(scenario) if (record_html and path is not None) else None
     period = scenario.controller.control_period
     steps = int(round(scenario.duration / period))
     fell, fall_time, reason, late, stopped = False, None, None, 0, None
-    bar = _progress_bar(steps + 1, scenario.duration, progress)
+    bar = progress_bar(steps + 1, scenario.duration, progress)
     interface = diagram.robot
     # As in run_scenario, the recorder samples inside the controller's update at each t_k
     # (SampleClock), sharing the values the controller computes: sampling after AdvanceTo
@@ -476,7 +397,7 @@ def run_hardware(
         if bar is not None:
             bar.close()
     log = recorder.arrays()
-    _feet_quantities(log)
+    feet_quantities(log)
     sim_time = float(log["t"][-1])
     status = log["hardware_status"]
     rtt = status[:, STATUS_INDEX["round_trip_s"]]
@@ -500,7 +421,7 @@ def run_hardware(
         "wall_s": sim_wall,
         "build_s": build_s,
         "real_time_factor": sim_time / max(sim_wall, 1e-9),
-        "margins": _margins(log, diagram.controller.parts.tactile_limbs),
+        "margins": run_margins(log, diagram.controller.parts.tactile_limbs),
         "hardware": final | link_report | {
             "ticks": len(log["t"]),
             "missed_deadline_fraction": late / max(len(log["t"]), 1),
@@ -543,54 +464,6 @@ def _regions_of(recorder: _Recorder) -> dict[str, tuple[np.ndarray, np.ndarray, 
 
 def _tactile_of(recorder: _Recorder) -> dict[str, np.ndarray]:
     return {s: recorder.rows[f"tactile_{s}"][-1] for s in TACTILE_SHEETS}
-
-
-#: Live view (run --meshcat): frames at least this far apart in sim time and in wall time [s].
-LIVE_PERIOD = 0.05
-LIVE_WALL_PERIOD = 0.1
-
-
-def _make_recording(scenario: Scenario, live_meshcat=None):
-    """The run's recorder (its own Meshcat, not announced: it serves no live view), or with
-    live_meshcat the live view drawn into that Meshcat."""
-    import logging
-
-    from mcc_drake.analysis.recording import MeshcatRecorder
-
-    focus = _focus_of(scenario)
-    if live_meshcat is not None:
-        return MeshcatRecorder(scenario.scene, scenario.scene_parameters(), meshcat=live_meshcat,
-                               frame_period=LIVE_PERIOD, focus_W=focus, live=True)
-    drake_log = logging.getLogger("drake")
-    level = drake_log.level
-    drake_log.setLevel(logging.WARNING)  # "Meshcat listening at ...": not for this one
-    try:
-        return MeshcatRecorder(scenario.scene, scenario.scene_parameters(), focus_W=focus)
-    finally:
-        drake_log.setLevel(level)
-
-
-def _focus_of(scenario: Scenario) -> np.ndarray | None:
-    """The planned position [m] in W of the motion's first contact on a tactile limb (the
-    limb a recording is about), None when the motion has none."""
-    from mcc_drake.control.motion import load_motion
-
-    spec = load_motion(scenario.motion_path()).spec
-    for limb, ls in spec.limbs.items():
-        if limb not in TACTILE_SHEETS:
-            continue
-        contacts = [ls.initial_contact] + [c.contact for c in ls.commands if c.action == "add"]
-        for contact in contacts:
-            if contact is not None:
-                return np.asarray(contact.position, dtype=float)
-    return None
-
-
-def _progress_bar(ticks: int, duration: float, enabled: bool):
-    """run_output.Progress over `ticks` control ticks (steps + 1: both ends), or None."""
-    from mcc_drake.run_output import Progress
-
-    return Progress(ticks, duration) if enabled else None
 
 
 def _write_outputs(path: Path, scenario: Scenario, log: dict, summary: dict, recording,

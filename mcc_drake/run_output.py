@@ -17,7 +17,10 @@ import shutil
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 from mcc_drake.errors import ConfigError
+from mcc_drake.models.tactile_layout import TACTILE_SHEETS
 
 #: Names a run writes: a folder with nothing else in it is a run folder (replaceable).
 RUN_SUFFIXES = (".json", ".npz", ".png", ".html", ".tmp")
@@ -138,3 +141,51 @@ class Progress:
     def close(self) -> None:
         if self._bar is not None:
             self._bar.close()
+
+
+#: Live view (run --meshcat): frames at least this far apart in sim time and in wall time [s].
+LIVE_PERIOD = 0.05
+LIVE_WALL_PERIOD = 0.1
+
+
+def make_recording(scenario, live_meshcat=None):
+    """The run's recorder (its own Meshcat, not announced: it serves no live view), or with
+    live_meshcat the live view drawn into that Meshcat."""
+    import logging
+
+    from mcc_drake.analysis.recording import MeshcatRecorder
+
+    focus = focus_of(scenario)
+    if live_meshcat is not None:
+        return MeshcatRecorder(scenario.scene, scenario.scene_parameters(), meshcat=live_meshcat,
+                               frame_period=LIVE_PERIOD, focus_W=focus, live=True)
+    drake_log = logging.getLogger("drake")
+    level = drake_log.level
+    drake_log.setLevel(logging.WARNING)  # "Meshcat listening at ...": not for this one
+    try:
+        return MeshcatRecorder(scenario.scene, scenario.scene_parameters(), focus_W=focus)
+    finally:
+        drake_log.setLevel(level)
+
+
+def focus_of(scenario) -> np.ndarray | None:
+    """The planned position [m] in W of the motion's first contact on a tactile limb (the
+    limb a recording is about), None when the motion has none."""
+    from mcc_drake.control.motion import load_motion
+
+    spec = load_motion(scenario.motion_path()).spec
+    for limb, ls in spec.limbs.items():
+        if limb not in TACTILE_SHEETS:
+            continue
+        contacts = [ls.initial_contact] + [c.contact for c in ls.commands if c.action == "add"]
+        for contact in contacts:
+            if contact is not None:
+                return np.asarray(contact.position, dtype=float)
+    return None
+
+
+def progress_bar(ticks: int, duration: float, enabled: bool):
+    """run_output.Progress over `ticks` control ticks (steps + 1: both ends), or None."""
+    from mcc_drake.run_output import Progress
+
+    return Progress(ticks, duration) if enabled else None

@@ -1,8 +1,103 @@
-"""The printed summary of a run: a small table with units, margins in millimetres with the time,
-phase and limb of each minimum and what a negative one means, and for a fallen run when, why
-and where it fell."""
+"""A run's summary quantities and its printed form: the feet-only ZMP and the support corners
+from the log, the margins with the time and motion phase of each minimum, and the small table
+`mcc-drake run` prints (units, millimetres, what a negative margin means, for a fallen run
+when, why and where it fell)."""
 
 from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from mcc_drake.analysis.metrics import feet_only_zmp, polygon_margin
+from mcc_drake.models import jvrc1
+from mcc_drake.systems.foot_wrench_converter import FOOT_SENSORS
+
+FEET = ("left_foot", "right_foot")
+
+
+def feet_quantities(log: dict) -> None:
+    """Feet-only ZMP and the soles' support corners in W, from the logged configuration and
+    F/T readings (computed after the run with Pinocchio, off the control loop)."""
+    model, data = jvrc1.load_pinocchio()
+    sensor_ids = [model.getFrameId(s) for _, s in FOOT_SENSORS]
+    sole = {limb: (model.getFrameId(jvrc1.LIMB_FRAMES[limb][0]),
+                   pin.SE3(np.asarray(jvrc1.LIMB_FRAMES[limb][1]))) for limb in FEET}
+    half = np.array([[0.1, 0.04], [-0.1, 0.04], [-0.1, -0.04], [0.1, -0.04]])
+    T = len(log["t"])
+    zmp = np.full((T, 2), np.nan)
+    support = np.zeros((T, 2, 4, 2))
+    for k in range(T):
+        pin.framesForwardKinematics(model, data, log["q"][k])
+        feet = []
+        for i, (limb, _) in enumerate(FOOT_SENSORS):
+            X_WS = data.oMf[sensor_ids[i]]
+            w_S = log["foot_wrenches"][k, 6 * i: 6 * i + 6]
+            w_W = np.concatenate([X_WS.rotation @ w_S[:3], X_WS.rotation @ w_S[3:]])
+            feet.append((X_WS.translation, w_W))
+            fid, X_LC = sole[limb]
+            X_WC = data.oMf[fid] * X_LC
+            corners = np.column_stack([half, np.zeros(4)]) @ X_WC.rotation.T
+            support[k, i] = (corners + X_WC.translation)[:, :2]
+        z = feet_only_zmp(feet)
+        if z is not None:
+            zmp[k] = z
+    log["feet_zmp"] = zmp
+    log["foot_support_W"] = support
+    log["foot_active"] = np.column_stack([log[f"active_{f}"] for f in FEET])
+
+
+#: Feet-only ZMP margins count only while the feet carry this much of the robot's weight
+#: together: the ZMP of feet that carry little (a foot lifting, the robot falling) is the
+#: ratio of two small numbers and says nothing about balance.
+FEET_ZMP_MIN_LOAD = 0.2
+
+
+def run_margins(log: dict, tactile_limbs, phases=(), zmp_at: dict | None = None) -> dict:
+    """Key margins of a run for the summary: CoP margins in the contact regions (with the time
+    and phase of the minimum), feet ZMP (its time and phase into `zmp_at`)."""
+    from mcc_drake.analysis.phases import phase_at
+
+    out = {}
+    t = log["t"]
+    for limb in tactile_limbs:
+        active = log[f"active_{limb}"]
+        cop, region = log[f"cop_{limb}"], log[f"region_{limb}"]
+        m = [(polygon_margin(cop[k], region[k]), k) for k in np.flatnonzero(active)
+             if np.all(np.isfinite(cop[k])) and np.all(np.isfinite(region[k]))]
+        f = -log[f"wrench_measured_{limb}"][active, 5]
+        worst = min(m) if m else None
+        out[limb] = {
+            "min_cop_margin_m": float(worst[0]) if m else None,
+            "mean_normal_force_N": float(np.nanmean(f)) if f.size else None,
+            "min_cop_margin_t_s": float(t[worst[1]]) if m else None,
+            "min_cop_margin_phase": phase_at(list(phases), float(t[worst[1]])) if m else None,
+            "contact_s": float(np.count_nonzero(active) * (t[1] - t[0])) if len(t) > 1 else 0.0,
+        }
+    margins = []
+    weight = jvrc1.TOTAL_MASS * 9.81
+    feet_load = np.linalg.norm(log["foot_wrenches"][:, 3:6], axis=1) + np.linalg.norm(
+        log["foot_wrenches"][:, 9:12], axis=1)
+    for k in range(len(t)):
+        corners = [log["foot_support_W"][k, i] for i in range(2) if log["foot_active"][k, i]]
+        if (corners and np.all(np.isfinite(log["feet_zmp"][k]))
+                and feet_load[k] >= FEET_ZMP_MIN_LOAD * weight):
+            margins.append((polygon_margin(log["feet_zmp"][k], np.vstack(corners)), k))
+    out["feet_zmp_min_margin_m"] = float(min(margins)[0]) if margins else None
+    if zmp_at is not None and margins:
+        k = min(margins)[1]
+        zmp_at.update(t_s=float(t[k]), phase=phase_at(list(phases), float(t[k])))
+    return out
+
+
+def scenario_phases(scenario) -> list[dict]:
+    """The motion's phases (analysis/phases.py) of `scenario`."""
+    from mcc_drake.analysis.phases import motion_phases
+    from mcc_drake.control.motion import load_motion
+
+    return motion_phases(load_motion(scenario.motion_path()).spec, duration=scenario.duration,
+                         controller_start=scenario.controller_start,
+                         balance_phase_start=scenario.balance_phase_start,
+                         push_times=scenario.push_times())
 
 
 def _mm(value_m) -> str:

@@ -5,7 +5,7 @@ Fast: each command as written, in the cheapest form that still runs its whole in
 `--dry-run` (scenario, overrides, scene, output folder, addresses checked; nothing run) for
 the simulations and sweeps, short `--duration` for the emulator and the relay (free ports in
 place of the example ports, which another program may hold), `models show` until it serves,
-`models check`, `list` and `report` for real. Slow: the simulations themselves with
+`models check`, `list` and `report` for real. Slow: the README's simulations themselves with
 `--set duration=1.2` (knee-contact's motion is still settling then: the run checks the
 command, not the motion).
 Bracketed options (`[--html FILE]`, `[--workers N | --scheduler URL]`) are run without and with
@@ -174,7 +174,7 @@ def _serves_until_interrupted(argv: list[str]) -> None:
 def test_documented_simulations_run(tmp_path):
     """`run` and `compare` as documented, shortened; a push or a start after the end of the
     shortened run is checked by the fast dry run only."""
-    commands = [c for c in documented_commands() + help_examples()
+    commands = [c for c in documented_commands()  # --help examples: the dry runs above
                 if c.split()[1] in ("run", "compare") and "--hardware" not in c
                 and "@" not in c and "--meshcat" not in c and "--dry-run" not in c
                 and "--sim drake" not in c]  # Drake: tests/test_browser_live.py runs it

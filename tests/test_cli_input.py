@@ -8,7 +8,8 @@ import pytest
 
 from mcc_drake.analysis.jsonio import write_json_atomic
 from mcc_drake.analysis.sweep import SWEEP_FILE, Axis, SweepSpec, Variant
-from mcc_drake.cli import _join_negative_values, build_parser, main
+from mcc_drake.cli import build_parser, main
+from mcc_drake.cli_args import join_negative_values
 from mcc_drake.errors import ConfigError
 from mcc_drake.scenario import load_scenario
 
@@ -104,7 +105,7 @@ def test_a_folder_with_foreign_files_is_never_replaced(tmp_path, capsys):
 
 def test_the_readme_push_with_a_negative_force_parses(capsys):
     argv = ["run", "knee-contact", "--push", "-40,0,0@8.5:0.5", "--dry-run"]
-    assert _join_negative_values(argv)[2] == "--push=-40,0,0@8.5:0.5"
+    assert join_negative_values(argv)[2] == "--push=-40,0,0@8.5:0.5"
     assert main(argv) == 0
     assert "valid" in capsys.readouterr().out
     assert main(["run", "knee-contact", "--push", "-5000,0,0", "--dry-run"]) == 2

@@ -5,12 +5,11 @@ import io
 
 import pytest
 
-from mcc_drake import run as run_module
 from mcc_drake.analysis.phases import motion_phases, phase_at
 from mcc_drake.control.motion import load_motion
 from mcc_drake.errors import ConfigError
 from mcc_drake.run import RunResult, run_scenario
-from mcc_drake.run_output import Progress, StagedOutput, check_out_dir, staged_output
+from mcc_drake.run_output import Progress, StagedOutput, check_out_dir, focus_of, staged_output
 from mcc_drake.run_summary import summary_text
 from mcc_drake.scenario import load_scenario
 
@@ -167,4 +166,4 @@ def test_knee_motion_phases():
     assert phase_at(phases, 4.0) == "left_foot lift-off, left_knee swing"  # both move
     assert phase_at(phases, 5.2).startswith("left_knee touch-down (+0.20 s)")
     assert phase_at(phases, 9.5) == "final balancing"
-    assert run_module._focus_of(s)[2] == pytest.approx(0.35)
+    assert focus_of(s)[2] == pytest.approx(0.35)
