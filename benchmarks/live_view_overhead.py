@@ -3,8 +3,9 @@ back-to-back pairs in one interpreter, each pair one run without and one with th
 (order alternating), DURATION s each, no recording, no plots; the ratio of the simulation
 loop's wall times (summary wall_s), and the share of the loop's wall time spent drawing the
 live view (summary live_view_s; robust to the machine's load, which the ratio is not). With
-`--browser`, a headless Chromium (tests/test_browser_live.py) is connected to the live view during the runs with it (its rendering
-then competes for the same cores, which is not the run's own cost).
+`--browser`, a headless Chromium (tests/test_browser_live.py) is connected to the live view
+during the runs with it (its rendering then competes for the same cores, which is not the
+run's own cost).
 
     PYTHONPATH=. python -m benchmarks.live_view_overhead [--browser]
 
