@@ -172,13 +172,16 @@ def _serves_until_interrupted(argv: list[str]) -> None:
 
 @pytest.mark.slow
 def test_documented_simulations_run(tmp_path):
-    """`run` and `compare` as documented, shortened; a push or a start after the end of the
-    shortened run is checked by the fast dry run only."""
+    """`run` and `compare` as documented, shortened: `run knee-contact` (every output file),
+    `--no-region-update`, `compare knee-contact` (its three variants); the other `run` lines
+    differ in values the fast dry runs check."""
     commands = [c for c in documented_commands()  # --help examples: the dry runs above
                 if c.split()[1] in ("run", "compare") and "--hardware" not in c
                 and "@" not in c and "--meshcat" not in c and "--dry-run" not in c
-                and "--sim drake" not in c]  # Drake: tests/test_browser_live.py runs it
-    assert len(commands) >= 4, commands
+                and "--sim drake" not in c  # Drake: tests/test_browser_live.py runs it
+                # --push and --no-tactile-feedback only change values the dry run checks
+                and "--push" not in c and "--no-tactile-feedback" not in c]
+    assert len(commands) >= 3, commands
     for i, command in enumerate(commands):
         argv = shlex.split(command)[1:] + ["--set", f"duration={SHORT}", "--out",
                                            str(tmp_path / f"r{i}")]
