@@ -8,8 +8,9 @@ first problem, one line naming the key and where its value came from (`origin(ke
    float is finite, element-wise in lists and in the values of mappings (scene_params).
 2. Range checks of the top-level, `sim` and `pushes` keys, with the bounds below (times
    >= 0, an explicit push start within the run, forces within PUSH_MAX_FORCE, noise within
-   the sensor's plausible range, tactile cells against their sheet). Controller stages
-   validate their own ranges in their config dataclasses (run by scenario._revalidate).
+   the sensor's plausible range, tactile cells against their sheet). No controller key is
+   checked by name here: the controller's sections validate their own ranges in their
+   config dataclasses (run by scenario._revalidate), pass 1 checks their numbers.
 """
 
 from __future__ import annotations
@@ -82,8 +83,6 @@ def check_scenario(s, origin: Origin) -> None:
          f"allowed (0, {MAX_DURATION:g}] s")
     need(s.balance_phase_start >= 0, "balance_phase_start", s.balance_phase_start, "allowed >= 0 s")
     need(s.controller_start >= 0, "controller_start", s.controller_start, "allowed >= 0 s")
-    need(s.controller.region_update_time >= 0, "controller.region_update_time",
-         s.controller.region_update_time, "allowed >= 0 s")
     _check_sim(s.sim, need)
     for i, p in enumerate(s.pushes):
         _check_push(s, i, p, need)
