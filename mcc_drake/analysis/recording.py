@@ -60,7 +60,7 @@ _REGION_RESOLUTION = 1e-3  # [m] polygon changes smaller than this are not redra
 # slightly above it, so that the limb, its cells and its force arrow are in view.
 _CAMERA_POSITION_W = np.array([2.2, -1.8, 1.4])
 _CAMERA_TARGET_W = np.array([0.2, 0.0, 0.6])
-_CAMERA_OFFSET_FOCUS = np.array([1.3, 1.1, 0.55])  # [m], y mirrored to the focus's side
+_CAMERA_OFFSET_FOCUS = np.array([1.0, 0.85, 0.45])  # [m], y mirrored to the focus's side
 
 
 def force_color(force: float, max_force: float) -> np.ndarray:
