@@ -150,8 +150,8 @@ def summary_text(summary: dict) -> str:
         rows.append([f"{limb} CoP", contact, force, _mm(m.get("min_cop_margin_m")), at, phase])
         if (m.get("min_cop_margin_m") or 0.0) < 0:
             negative.append(f"{limb}: the measured CoP left the contact region the controller "
-                            f"used by {-m['min_cop_margin_m'] * 1e3:.1f} mm at its worst (the "
-                            "contact rolls on its edge there)")
+                            f"used by {-m['min_cop_margin_m'] * 1e3:.1f} mm at its worst: the "
+                            f"contact is not held as planned there (cop_{limb}.png)")
     zmp = margins.get("feet_zmp_min_margin_m")
     zmp_at = s.get("feet_zmp_min_margin_at") or {}
     rows.append(["feet-only ZMP", "-", "-", _mm(zmp),

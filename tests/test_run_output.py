@@ -166,4 +166,5 @@ def test_knee_motion_phases():
     assert phase_at(phases, 4.0) == "left_foot lift-off, left_knee swing"  # both move
     assert phase_at(phases, 5.2).startswith("left_knee touch-down (+0.20 s)")
     assert phase_at(phases, 9.5) == "final balancing"
+    assert phase_at(phases, 6.59) == "after the left_knee touch-down (+1.59 s)"
     assert focus_of(s)[2] == pytest.approx(0.35)

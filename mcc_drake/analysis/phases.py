@@ -38,8 +38,9 @@ def motion_phases(motion_spec, *, duration: float, controller_start: float,
 
 
 def phase_at(phases: list[dict], t: float) -> str:
-    """A label of what the motion does at t [s]: the moving limbs (swing / lift-off), else
-    the final balancing phase, else settling, else "support" (no limb moving)."""
+    """A label of what the motion does at t [s]: the moving limbs (swing / lift-off), else a
+    touch-down of the last 0.5 s, else the final balancing phase, else settling, else the time
+    since the last touch-down, else "support" (no limb moving)."""
     moving = [p["label"] for p in phases
               if p["kind"] in ("swing", "lift-off") and p["start_s"] <= t <= p["end_s"]]
     if moving:
@@ -51,4 +52,7 @@ def phase_at(phases: list[dict], t: float) -> str:
         for p in phases:
             if p["kind"] == kind and p["start_s"] <= t <= p["end_s"]:
                 return p["label"]
+    before = [p for p in phases if p["kind"] == "touch-down" and p["start_s"] <= t]
+    if before:
+        return f"after the {before[-1]['label']} (+{t - before[-1]['start_s']:.2f} s)"
     return "support"
