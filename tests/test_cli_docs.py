@@ -107,6 +107,15 @@ def _argv(command: str, tmp_path: Path, sweep_dir: Path) -> list[str]:
     for old, new in ports.items():
         command = command.replace(f":{old}", f":{new}")
         command = command.replace(f"--port {old}", f"--port {new}")
+    # The robot-at-another-address example: this machine owns neither example address, so
+    # both ends run on loopback; the key file is made as the README makes it (mode 600).
+    if "~/.config/mcc_drake/robot.key" in command:
+        key = tmp_path / "robot.key"
+        key.write_text("ab" * 32 + "\n")
+        key.chmod(0o600)
+        command = command.replace("~/.config/mcc_drake/robot.key", str(key))
+    for example_host in ("192.168.1.20", "192.168.1.10"):
+        command = command.replace(example_host, "127.0.0.1")
     command = command.replace(" FILE", f" {tmp_path / 'view.html'}")
     command = command.replace(" DIR", f" {sweep_dir}")
     command = re.sub(r"--workers N\b", "--workers 1", command)
