@@ -1,10 +1,13 @@
-"""`python -m benchmarks`: run every bench_*.py module's run() and print one table."""
+"""`python -m benchmarks [bench_x ...]`: run every (or the named) bench_*.py module's run(),
+print its figures, and at the end the ratio table: every figure of this run divided by the
+warm DDP iteration (ddp_warm_iter_n40_nu48) measured in the same run, with the targets."""
 
 import importlib
 import pkgutil
 import sys
 
 from benchmarks.harness import RESULTS_PATH, print_table, record
+from benchmarks.report import YARDSTICK, ratio_table
 
 
 def main() -> int:
@@ -21,6 +24,10 @@ def main() -> int:
         record(figures)
         all_figures.update(figures)
     print(f"wrote {RESULTS_PATH}")
+    if YARDSTICK not in all_figures:
+        print(f"{YARDSTICK} was not measured in this run (bench_mpc): no ratio table")
+    else:
+        print(ratio_table(all_figures))
     return 0
 
 

@@ -2,9 +2,12 @@
 
 - `ik_tick`: one WholeBodyIk.solve (pure): CoM + base orientation + 3 contact limbs (both feet,
   right elbow) + 1 swing limb (left hand) + posture, 38 variables, targets off the current pose.
-- `stage_whole_body_ik`: the WholeBodyIK LeafSystem's periodic update plus its output.
-- `stage_estimator`: the StateEstimator LeafSystem's periodic update (EKF predict + update,
-  anchor placement) plus the evaluation of its outputs.
+- `ik_system_alone`: the WholeBodyIK LeafSystem's periodic update plus its output, the system
+  alone on fixed inputs.
+- `estimator_system_alone`: the StateEstimator LeafSystem's periodic update (EKF predict +
+  update, anchor placement) plus the evaluation of its outputs, alone on fixed inputs.
+(bench_controller's `stage_ik` and `stage_estimator` are the same stages inside the replayed
+knee controller.)
 """
 
 from __future__ import annotations
@@ -131,6 +134,6 @@ def _bench_estimator() -> dict:
 def run() -> dict:
     return {
         "ik_tick": _bench_pure_ik(),
-        "stage_whole_body_ik": _bench_ik_system(),
-        "stage_estimator": _bench_estimator(),
+        "ik_system_alone": _bench_ik_system(),
+        "estimator_system_alone": _bench_estimator(),
     }

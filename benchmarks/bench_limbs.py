@@ -1,11 +1,14 @@
 """Per-tick cost of the limb stages: tactile processing (eq. 11) and damping control (eq. 9-10).
 
-`stage_tactile`: every sheet of TACTILE_SHEETS through calibration + fault masking, monitor
-update, wrench and contact rectangle (the pure functions the TactileArray and ContactEstimator
-systems call). `stage_damping`: one DampingController update for four limbs (two feet, the
-right elbow, the left knee) plus their compliance poses. `*_system` figures time the same work
-through the Drake systems (FixValue inputs, a Simulator advanced by one 5 ms period, which
-runs the periodic updates, then one Eval of each output; Simulator overhead included).
+`tactile_pure_5_sheets`: every sheet of TACTILE_SHEETS through calibration + fault masking,
+monitor update, wrench and contact rectangle (the pure functions the TactileArray and
+ContactEstimator systems call). `damping_pure_4_limbs`: one DampingController update for four
+limbs (two feet, the right elbow, the left knee) plus their compliance poses.
+`tactile_systems_5_sheets` and `damping_system_4_limbs` time the same work through the Drake
+systems alone (FixValue inputs, a Simulator advanced by one 5 ms period, which runs the
+periodic updates, then one Eval of each output; Simulator overhead included). (The
+`stage_tactile` and `stage_damping` of bench_controller are the stages inside the replayed
+knee controller, a different measurement: these names must not collide with them.)
 """
 
 from types import SimpleNamespace
@@ -140,10 +143,10 @@ def _damping_system():
 
 def run() -> dict[str, dict]:
     return {
-        "stage_tactile": time_call(_tactile_pure(), runs=1000),
-        "stage_damping": time_call(_damping_pure(), runs=1000),
-        "stage_tactile_system": time_call(_tactile_system(), runs=1000),
-        "stage_damping_system": time_call(_damping_system(), runs=1000),
+        "tactile_pure_5_sheets": time_call(_tactile_pure(), runs=1000),
+        "damping_pure_4_limbs": time_call(_damping_pure(), runs=1000),
+        "tactile_systems_5_sheets": time_call(_tactile_system(), runs=1000),
+        "damping_system_4_limbs": time_call(_damping_system(), runs=1000),
     }
 
 

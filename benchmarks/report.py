@@ -48,6 +48,56 @@ ROWS = {
 }
 
 
+YARDSTICK = "ddp_warm_iter_n40_nu48"
+# figure -> (statistic, bound, "<=" or ">=") of the issue-15 targets, in warm DDP iterations
+# (N=40) of the same run; closed_loop_rtf_* are turned into wall time per 5 ms control period.
+RATIO_TARGETS = {
+    "controller_tick": [("median_ms", 2.0), ("p99_ms", 3.0)],
+    "stage_tactile": [("median_ms", 0.05)],
+    "mujoco_robot_tick": [("median_ms", 0.5)],
+    "closed_loop_rtf_mujoco": [("value", 2.5)],
+}
+STAGE_BOUND = 0.25  # every stage_* other than the MPC
+CONTROL_PERIOD_MS = 5.0
+
+
+def _ratios(name: str, fig: dict, ddp_ms: float) -> tuple[list[str], str]:
+    """The figure's values in DDP iterations and whether its targets are met."""
+    if "median_ms" in fig:
+        values = {"median_ms": fig["median_ms"] / ddp_ms, "p99_ms": fig["p99_ms"] / ddp_ms}
+    elif name.startswith("closed_loop_rtf_") and fig["value"] > 0:
+        values = {"value": CONTROL_PERIOD_MS / fig["value"] / ddp_ms}
+    else:
+        return [], ""
+    targets = RATIO_TARGETS.get(name)
+    if targets is None and name.startswith("stage_") and name != "stage_mpc":
+        targets = [("median_ms", STAGE_BOUND)]
+    verdict = ", ".join(
+        f"{'ok' if values[k] <= b else 'MISSED'} ({'wall/period' if k == 'value' else k[:-3]}"
+        f" <= {b})" for k, b in targets or [])
+    return [f"{v:6.2f}" for v in values.values()], verdict
+
+
+def ratio_table(results: dict) -> str:
+    """Every timed figure / the warm DDP iteration of the same results (issue-15 targets)."""
+    ddp = results.get(YARDSTICK)
+    if ddp is None:
+        return f"(no {YARDSTICK} in these results: no ratio table)"
+    ddp_ms = ddp["median_ms"]
+    lines = [f"ratios to {YARDSTICK} = {ddp_ms:.3f} ms (median) of the same run",
+             f"  {'figure':36s} {'median':>6s} {'p99':>6s}  target"]
+    for name in sorted(results):
+        values, verdict = _ratios(name, results[name], ddp_ms)
+        if values:
+            cells = " ".join(values) if len(values) == 2 else f"{values[0]} {'':6s}"
+            lines.append(f"  {name:36s} {cells}  {verdict}")
+    if "closed_loop_rtf_drake" in results:
+        rtf = results["closed_loop_rtf_drake"]["value"]
+        lines.append(f"  closed_loop_rtf_drake = {rtf:.2f}  ({'ok' if rtf >= 1.0 else 'MISSED'}"
+                     " (>= 1.0 real time))")
+    return "\n".join(lines)
+
+
 def table(results: dict) -> str:
     lines = ["| figure | what | median | p99 | target / reference |", "|---|---|---|---|---|"]
     names = [n for n in ROWS if n in results]
