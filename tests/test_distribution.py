@@ -215,3 +215,64 @@ def test_lawson_hanson_does_not_cycle_on_a_rounding_size_kkt_violation():
 
     assert objective(x) <= objective(ref.x) * (1 + 1e-12)
     assert np.all(x >= lo) and np.all(x <= hi)
+
+
+def _warm_and_cold_problems():
+    """(A, b, lo, hi, reg, x0) of random distribution problems, cold and warm-started, with
+    ramping contacts (zero-width bounds) among them, plus the logged cycling case."""
+    from pathlib import Path
+
+    rng = np.random.default_rng(7)
+    config = WrenchDistributorConfig()
+    problems = []
+    for _ in range(40):
+        contacts, w, c = _random_problem(rng)
+        weights = rng.choice([0.0, 0.3, 1.0], size=3)
+        lo, hi = ridge_force_bounds(contacts, weights, config)
+        G = resultant_wrench_matrix(contacts, c)
+        x0 = rng.uniform(lo, hi) if rng.random() < 0.5 else None
+        problems.append((G, w, lo, hi, 1e-8, x0))
+    case = np.load(Path(__file__).parent / "data" / "bvls_cycling_case.npz")
+    problems.append(tuple(case[k] for k in ("A", "b", "lo", "hi")) + (float(case["reg"]),
+                                                                     case["x0"]))
+    return problems
+
+
+def test_compiled_bvls_matches_the_numpy_reference():
+    """The numba solver is the reference algorithm: it converges where the reference does, to
+    the same objective and bounds; G^T W G + reg I has a condition of ~1e13 (reg 1e-8), so the
+    two roundings may differ by a pivot and the ridge forces by ~1e-5 of their size (the
+    objective is flat in those directions; the wrench is the same to ~1e-8)."""
+    from mcc_drake.control import bvls_reference
+
+    for A, b, lo, hi, reg, x0 in _warm_and_cold_problems():
+        x, converged, iterations = bounded_least_squares(A, b, lo, hi, reg, x0)
+        x_ref, converged_ref, iterations_ref = bvls_reference.bounded_least_squares(
+            A, b, lo, hi, reg, x0)
+
+        def objective(z, A=A, b=b, reg=reg):
+            return np.sum((A @ z - b) ** 2) + reg * z @ z
+
+        assert converged and converged_ref and abs(iterations - iterations_ref) <= 1
+        assert np.all(x >= lo) and np.all(x <= hi)
+        assert abs(objective(x) - objective(x_ref)) <= 1e-9 * (1.0 + objective(x_ref))
+        np.testing.assert_allclose(A @ x, A @ x_ref, rtol=0.0, atol=1e-7 * (1.0 + np.abs(b).max()))
+        np.testing.assert_allclose(x, x_ref, rtol=0.0, atol=1e-4 * (1.0 + np.abs(x_ref).max()))
+
+
+def test_cached_distribution_rows_equal_the_contact_model():
+    from mcc_drake.control.distribution import ContactGeometryCache, distribution_rows
+
+    rng = np.random.default_rng(3)
+    config, cache = WrenchDistributorConfig(), ContactGeometryCache(size=2)
+    contacts, _ = _feet_and_elbow()
+    sets = [contacts, contacts[:2], contacts[1:]]
+    for k in range(9):  # revisits every set, through evictions of the 2-entry cache
+        subset = sets[k % 3]
+        c = rng.normal(0.0, 0.5, 3)
+        weights = rng.uniform(0.0, 1.0, len(subset))
+        G, lo, hi = distribution_rows(subset, c, weights, config, cache)
+        np.testing.assert_array_equal(G, resultant_wrench_matrix(subset, c))
+        lo_ref, hi_ref = ridge_force_bounds(subset, weights, config)
+        np.testing.assert_array_equal(lo, lo_ref)
+        np.testing.assert_array_equal(hi, hi_ref)

@@ -39,10 +39,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mcc_drake.control.contact import (
-    ContactConstraint,
-    resultant_wrench_matrix,
-)
+from mcc_drake.control.bvls import bvls_kernel
+from mcc_drake.control.contact import ContactConstraint
 from mcc_drake.control.so3 import cross
 from mcc_drake.errors import ConfigError, SensorError
 
@@ -141,14 +139,49 @@ def ridge_force_bounds(
     return np.repeat(lower, counts), np.repeat(upper, counts)
 
 
-def _free_set_solution(A: np.ndarray, r: np.ndarray, reg: float, free: np.ndarray) -> np.ndarray:
-    """argmin_z ||A_F z - r||^2 + reg ||z||^2 = A_F^T (A_F A_F^T + reg I)^-1 r, scattered into
-    an (n,) vector that is 0 off the free set F (A has 6 rows, so this is a 6 x 6 solve)."""
-    A_F = A * free
-    M = A_F @ A.T
-    # A floor keeps the 6 x 6 system solvable when reg = 0 and A_F is rank deficient.
-    M.flat[:: M.shape[0] + 1] += max(reg, 1e-13 * (1.0 + M.trace()))
-    return np.linalg.solve(M, r) @ A_F
+class ContactGeometryCache:
+    """Stacked per-input vertices P (n, 3) [m] and ridges Rho (n, 3), input counts and contact
+    upper bounds of a contact set, kept per set identity (the plan hands the same
+    ContactConstraint objects tick after tick; each entry holds its contacts, so an id is never
+    reused while cached). Only the CoM-dependent moment rows of G are computed per tick."""
+
+    def __init__(self, size: int = 16) -> None:
+        self._size = int(size)
+        self._entries: dict[tuple, tuple] = {}
+
+    def get(self, contacts: Sequence[ContactConstraint]) -> tuple:
+        key = tuple(map(id, contacts))
+        entry = self._entries.get(key)
+        if entry is None:
+            if len(self._entries) >= self._size:
+                self._entries.pop(next(iter(self._entries)))
+            P = np.concatenate([c.points_per_input for c in contacts])
+            Rho = np.concatenate([c.ridges_per_input for c in contacts])
+            counts = [c.num_inputs for c in contacts]
+            contact_max = np.array([c.max_ridge_force for c in contacts])
+            entry = (tuple(contacts), P, Rho, np.ascontiguousarray(Rho.T), counts, contact_max)
+            self._entries[key] = entry
+        return entry[1:]
+
+
+def distribution_rows(
+    contacts: Sequence[ContactConstraint],
+    c: np.ndarray,
+    weights: np.ndarray,
+    config: WrenchDistributorConfig,
+    cache: ContactGeometryCache | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The data of eq. 7 for one tick: G (6, n) [moment about c (N m); force (N)] per unit
+    ridge force (eq. 1, as `resultant_wrench_matrix`) and the ridge bounds lo, hi (n,) [N]
+    (as `ridge_force_bounds`). contacts non-empty, weights (len(contacts),) in [0, 1]."""
+    P, Rho, Rho_T, counts, contact_max = (cache or ContactGeometryCache(1)).get(contacts)
+    G = np.vstack([cross(P - c, Rho).T, Rho_T])
+    s = np.clip(weights, 0.0, 1.0)
+    if s.shape != (len(contacts),):
+        raise ConfigError(f"one weight per contact expected, got {s.shape} for {len(contacts)}")
+    upper = s * np.minimum(config.max_ridge_force, contact_max)
+    lower = np.minimum(s * config.min_ridge_force, upper)
+    return G, np.repeat(lower, counts), np.repeat(upper, counts)
 
 
 def bounded_least_squares(
@@ -166,86 +199,18 @@ def bounded_least_squares(
     A few primal-dual active-set steps (block pivoting: fast, but they may cycle) from the
     warm start x0 (or from all variables free); if they do not settle, Lawson-Hanson pivoting
     from the warm start (or the lower bounds), which keeps x feasible, never increases the
-    objective and stops at the KKT point. Returns (x, converged, iterations).
+    objective and stops at the KKT point. Returns (x, converged, iterations). Compiled
+    (mcc_drake.control.bvls); the numpy reference is mcc_drake.control.bvls_reference.
     """
-    movable = hi > lo
-    tol = 1e-10 * (1.0 + np.abs(A.T @ b).max(initial=0.0))
-    if x0 is None:
-        x, free = lo.copy(), movable.copy()
-    else:
-        x = np.clip(np.asarray(x0, dtype=float), lo, hi)
-        free = movable & (x > lo) & (x < hi)
-    x_pdas, converged, iterations = _block_pivoting(A, b, lo, hi, reg, x, free, movable, tol,
-                                                    block_pivoting_steps)
-    if converged:
-        return x_pdas, True, iterations
-    # Restart from the feasible warm start (or the lower bounds): its free set is small, so
-    # the pivots below are few; PDAS's last iterate may have most variables free.
-    free = movable & (x > lo) & (x < hi)
-    # Anti-cycling: a variable freed for a KKT violation of rounding size goes straight back
-    # to its bound with x unchanged, and would be freed again forever (seen under noisy
-    # inputs: 500 pivots, ~50 ms). Such a variable is set aside until x moves.
-    stalled = np.zeros_like(movable)
-    x_before = x.copy()
-    j = -1  # the variable freed by the last pivot
-    for pivots in range(max_iterations):
-        _minimize_on_free_set(A, b, lo, hi, reg, x, free)
-        if pivots > 0:
-            if np.abs(x - x_before).max(initial=0.0) <= 1e-12 * (1.0 + np.abs(x).max()):
-                stalled[j] = True
-            else:
-                stalled[:] = False
-        x_before[:] = x
-        grad = A.T @ (A @ x - b) + reg * x
-        candidate = movable & ~free & ~stalled
-        violation = np.where(candidate & (x <= lo), -grad, 0.0)
-        violation = np.where(candidate & (x >= hi), grad, violation)
-        j = int(np.argmax(violation)) if x.size else 0
-        if x.size == 0 or violation[j] <= tol:
-            return x, True, iterations + pivots
-        free[j] = True
-    return x, False, iterations + max_iterations
-
-
-def _block_pivoting(A, b, lo, hi, reg, x, free, movable, tol, max_steps):
-    """Primal-dual active set: solve on the free set, then swap every KKT violator at once."""
-    at_hi = ~free & (x >= hi) & movable
-    for step in range(max_steps):
-        x_bound = np.where(free, 0.0, np.where(at_hi, hi, lo))
-        x = x_bound + _free_set_solution(A, b - A @ x_bound, reg, free)
-        grad = A.T @ (A @ x - b) + reg * x
-        below, above = free & (x < lo), free & (x > hi)
-        release = movable & ~free & np.where(at_hi, grad > tol, grad < -tol)
-        if not (below.any() or above.any() or release.any()):
-            return x, True, step + 1
-        free = (free & ~below & ~above) | release
-        at_hi = (at_hi & ~release) | above
-    return np.clip(x, lo, hi), False, max_steps
-
-
-def _minimize_on_free_set(A, b, lo, hi, reg, x, free) -> None:
-    """Move x (in place) to the optimum over the free variables, dropping those that hit a bound.
-
-    Every step goes from the feasible x toward the free-set optimum z until the first bound
-    (the objective is convex, so it never increases); the blocking variables leave the free set.
-    """
-    while free.any():
-        F = np.flatnonzero(free)
-        x_bound = np.where(free, 0.0, x)
-        z = _free_set_solution(A, b - A @ x_bound, reg, free)[F]
-        lo_F, hi_F, x_F = lo[F], hi[F], x[F]
-        if ((z > lo_F) & (z < hi_F)).all():
-            x[F] = z
-            return
-        d = z - x_F
-        with np.errstate(divide="ignore", invalid="ignore"):
-            step = np.where(z <= lo_F, (lo_F - x_F) / d, np.where(z >= hi_F, (hi_F - x_F) / d, 1.0))
-        step = np.where(np.isfinite(step), np.clip(step, 0.0, 1.0), 0.0)
-        k = int(np.argmin(step))
-        x[F] = np.clip(x_F + step[k] * d, lo_F, hi_F)
-        x[F[k]] = lo_F[k] if z[k] <= lo_F[k] else hi_F[k]
-        at_bound = (x[F] <= lo_F) | (x[F] >= hi_F)
-        free[F[at_bound]] = False
+    A = np.ascontiguousarray(A, dtype=float)
+    b = np.ascontiguousarray(b, dtype=float)
+    lo = np.ascontiguousarray(lo, dtype=float)
+    hi = np.ascontiguousarray(hi, dtype=float)
+    has_x0 = x0 is not None
+    x0 = np.ascontiguousarray(x0, dtype=float) if has_x0 else lo
+    x, converged, iterations = bvls_kernel(A, b, lo, hi, float(reg), x0, has_x0,
+                                           int(max_iterations), int(block_pivoting_steps))
+    return x, bool(converged), int(iterations)
 
 
 class _OsqpProgram:
@@ -311,14 +276,16 @@ class _OsqpProgram:
 class WrenchDistributor:
     """Distributes a desired resultant wrench over the contacts' ridge forces (eq. 7-8).
 
-    Holds only a solver workspace (the OSQP program): every solve() sets all its coefficients,
-    and the warm start / last good solution is passed in by the caller, so one distributor can
-    serve any number of Drake Contexts.
+    Holds only a solver workspace (the OSQP program) and the contact-geometry cache (a pure
+    function of the contact objects): every solve() sets all its coefficients, and the warm
+    start / last good solution is passed in by the caller, so one distributor can serve any
+    number of Drake Contexts.
     """
 
     def __init__(self, config: WrenchDistributorConfig | None = None) -> None:
         self.config = config or WrenchDistributorConfig()
         self._sqrt_W = np.sqrt(np.asarray(self.config.wrench_weight, dtype=float))
+        self._geometry = ContactGeometryCache()
         self._osqp: _OsqpProgram | None = None
         if self.config.solver == "osqp":
             self._osqp = _OsqpProgram(int(self.config.max_variables), self.config)
@@ -348,8 +315,7 @@ class WrenchDistributor:
             return DistributionResult(np.zeros(0), [], np.zeros(6), True, 0,
                                       time.perf_counter() - t0, no_contact=True)
         weights = np.ones(len(contacts)) if weights is None else np.asarray(weights, float)
-        G = resultant_wrench_matrix(contacts, c)
-        lo, hi = ridge_force_bounds(contacts, weights, self.config)
+        G, lo, hi = distribution_rows(contacts, c, weights, self.config, self._geometry)
         n = G.shape[1]
         x0 = None
         if warm_start is not None and np.shape(warm_start) == (n,):
