@@ -188,6 +188,28 @@ def pack_horizon(contacts_per_knot: Sequence[Sequence[ContactConstraint]], n_max
     )
 
 
+class HorizonLayoutCache:
+    """pack_horizon results kept per contact-plan identity: the key is the ids of every knot's
+    ContactConstraint objects (the motion plan hands the same objects tick after tick, so a
+    plan repacks only when its horizon changes). Each entry holds its contacts, so no id is
+    reused while cached. Callers must not modify a returned layout (nothing does: the kernels
+    read it)."""
+
+    def __init__(self, size: int = 8) -> None:
+        self._size = int(size)
+        self._entries: dict[tuple, tuple] = {}
+
+    def get(self, mpc: "CentroidalMpc", contacts_per_knot) -> HorizonLayout:
+        key = tuple(tuple(map(id, knot)) for knot in contacts_per_knot)
+        entry = self._entries.get(key)
+        if entry is None:
+            if len(self._entries) >= self._size:
+                self._entries.pop(next(iter(self._entries)))
+            entry = (mpc.pack(contacts_per_knot), [tuple(knot) for knot in contacts_per_knot])
+            self._entries[key] = entry
+        return entry[0]
+
+
 def _read_only(a: np.ndarray) -> np.ndarray:
     """A read-only view of a. The previous solution reaches the kernels read-only or not
     depending on who kept it, and numba compiles a kernel again for each combination (0.5 s

@@ -9,7 +9,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import EventStatus, LeafSystem
 
 from mcc_drake.control.centroidal_model import GRAVITY_W
-from mcc_drake.control.centroidal_mpc import CentroidalMpc, CentroidalMpcConfig
+from mcc_drake.control.centroidal_mpc import CentroidalMpc, CentroidalMpcConfig, HorizonLayoutCache
 from mcc_drake.control.preview_control import PreviewPlanner
 from mcc_drake.errors import ConfigError, MccError
 
@@ -50,6 +50,7 @@ class CentroidalMpcSystem(LeafSystem):
     State (numeric discrete, padded; no state on self): the previous plan's inputs (N, n_max),
     states (N+1, 12), layout counts and signatures (N,) x 2, the preview state (6, 3), the
     outputs, and meta data. A failed tick keeps the last good plan and counts the failure.
+    (self holds only a memo of packed horizons, a pure function of the plan's contacts.)
     """
 
     def __init__(
@@ -67,6 +68,8 @@ class CentroidalMpcSystem(LeafSystem):
         self._period = float(period)
         self._feedback = bool(feedback)
         self._mpc = CentroidalMpc(self.config)
+        # Packed horizons per contact-plan identity (a pure function of the plan's contacts).
+        self._layouts = HorizonLayoutCache()
         self._preview = None
         if self.config.planner == "preview":
             self._preview = PreviewPlanner(
@@ -145,7 +148,7 @@ class CentroidalMpcSystem(LeafSystem):
 
     def _update_ddp(self, context, discrete_state, plan, meta, t) -> bool:
         mpc, n_max = self._mpc, self._mpc.n_max
-        layout = mpc.pack(plan.horizon_contacts)
+        layout = self._layouts.get(mpc, plan.horizon_contacts)
         warm = meta[_INIT] > 0.0
         x0 = (
             self._initial_state(context)
