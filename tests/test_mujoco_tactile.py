@@ -173,3 +173,36 @@ def test_affine_pressure_matches_total_and_cop_and_clips_outside_the_hull():
 def test_bad_config_is_a_config_error(kwargs):
     with pytest.raises(ConfigError):
         TactileSimConfig(**kwargs)
+
+
+@pytest.mark.parametrize("geom_type", [mujoco.mjtGeom.mjGEOM_PLANE, mujoco.mjtGeom.mjGEOM_BOX])
+@pytest.mark.parametrize("size", [(0.0, 0.0, 0.05), (0.3, 0.2, 0.1)])
+def test_compiled_rays_match_mujoco_ray_geom(geom_type, size):
+    """The compiled plane/box rays give mju_rayGeom's distance (or its miss) for every ray:
+    starts around and inside the geom, directions of every orientation and length."""
+    from mcc_drake.control.so3 import rpy_to_matrix
+    from mcc_drake.sim.mujoco_rays import ray_distances
+
+    rng = np.random.default_rng(int(geom_type) * 10 + int(size[0] > 0))
+    size = np.array(size) if geom_type == mujoco.mjtGeom.mjGEOM_PLANE else np.array([0.1, 0.2, 0.3])
+    hits = 0
+    for _ in range(20):
+        pos = rng.uniform(-0.5, 0.5, 3)
+        mat = rpy_to_matrix(rng.uniform(-np.pi, np.pi, 3)).ravel()
+        starts = pos + rng.uniform(-0.6, 0.6, (200, 3))
+        # Aimed at points in and around the geom (1.2 x its extent; an infinite plane: 0.5 m)
+        # with half of the rays in random directions, of random lengths.
+        extent = np.where(size[:3] > 0.0, 1.2 * size[:3], 0.5)
+        if geom_type == mujoco.mjtGeom.mjGEOM_PLANE:
+            extent[2] = 0.0
+        targets = pos + rng.uniform(-extent, extent, (200, 3)) @ mat.reshape(3, 3).T
+        directions = np.where(rng.random((200, 1)) < 0.5, targets - starts,
+                              rng.normal(size=(200, 3))) * rng.uniform(0.1, 3.0, (200, 1))
+        got = np.empty(200)
+        ray_distances(int(geom_type), pos, mat, size, starts, directions, got)
+        want = np.array([mujoco.mju_rayGeom(pos, mat, size, p, v, geom_type)
+                         for p, v in zip(starts, directions, strict=True)])
+        np.testing.assert_array_equal(got < 0.0, want < 0.0)
+        np.testing.assert_allclose(got[want >= 0.0], want[want >= 0.0], rtol=1e-12, atol=1e-14)
+        hits += int((want >= 0.0).sum())
+    assert hits > 500  # of 4000 rays: the comparison covers hits, not only misses

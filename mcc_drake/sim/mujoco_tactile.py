@@ -6,7 +6,8 @@ Here each sheet gets a distributed reading in two steps, once per controller per
 
 1. Footprint: for every cell, a ray from `ray_start_depth` inside the skin along the cell's
    outward normal n_s is intersected with the environment geoms that touch the sheet's link
-   (`mju_rayGeom` on exactly those geoms, so the robot's own geoms never occlude it). The
+   (MuJoCo's ray-geom distance on exactly those geoms, so the robot's own geoms never occlude
+   it; planes and boxes in one compiled call per geom, `mcc_drake.sim.mujoco_rays`). The
    signed overlap d_s = ray_start_depth - hit distance [m] is > 0 where the environment
    penetrates the skin; a cell is in the footprint when d_s > -skin_thickness (the soft skin
    is compressed before the rigid collision geometry touches).
@@ -42,6 +43,7 @@ from mcc_drake.control.tactile import (
     simulate_raw_intensities,
 )
 from mcc_drake.errors import ConfigError, ModelError
+from mcc_drake.sim import mujoco_rays
 
 _PRESSURE_MODELS = ("affine", "penetration")
 
@@ -162,28 +164,29 @@ def ray_overlaps(
     ray_start_depth - hit distance (> 0: penetration, < 0: gap), -inf when no geom is hit.
     """
     overlap = np.full(len(p_W), -np.inf)
-    starts = p_W - ray_start_depth * n_W
+    starts = np.ascontiguousarray(p_W - ray_start_depth * n_W)
+    n_W = np.ascontiguousarray(n_W, dtype=float)
+    x = np.empty(len(p_W))
     for g in geom_ids:
-        geom_type = model.geom_type[g]
-        if geom_type == mujoco.mjtGeom.mjGEOM_MESH:
-
-            def cast(pnt, vec, g=g):
-                return mujoco.mj_rayMesh(model, data, g, pnt, vec)
-        elif geom_type == mujoco.mjtGeom.mjGEOM_HFIELD:
-
-            def cast(pnt, vec, g=g):
-                return mujoco.mj_rayHfield(model, data, g, pnt, vec)
+        geom_type = int(model.geom_type[g])
+        if geom_type in (mujoco_rays.PLANE, mujoco_rays.BOX):  # all rays in one compiled call
+            mujoco_rays.ray_distances(geom_type, data.geom_xpos[g], data.geom_xmat[g],
+                                      model.geom_size[g], starts, n_W, x)
         else:
-            pos, mat, size = data.geom_xpos[g], data.geom_xmat[g], model.geom_size[g]
-
-            def cast(pnt, vec, pos=pos, mat=mat, size=size, geom_type=geom_type):
-                return mujoco.mju_rayGeom(pos, mat, size, pnt, vec, geom_type)
-
-        for s in range(len(p_W)):
-            x = cast(starts[s], n_W[s])
-            if x >= 0.0:
-                overlap[s] = max(overlap[s], ray_start_depth - x)
+            x[:] = [_cast(model, data, g, geom_type, starts[s], n_W[s]) for s in range(len(x))]
+        hit = x >= 0.0
+        overlap[hit] = np.maximum(overlap[hit], ray_start_depth - x[hit])
     return overlap
+
+
+def _cast(model, data, g: int, geom_type: int, pnt: np.ndarray, vec: np.ndarray) -> float:
+    """One ray against geom g by MuJoCo (meshes, height fields and the other primitives)."""
+    if geom_type == mujoco.mjtGeom.mjGEOM_MESH:
+        return mujoco.mj_rayMesh(model, data, g, pnt, vec)
+    if geom_type == mujoco.mjtGeom.mjGEOM_HFIELD:
+        return mujoco.mj_rayHfield(model, data, g, pnt, vec)
+    return mujoco.mju_rayGeom(data.geom_xpos[g], data.geom_xmat[g], model.geom_size[g], pnt, vec,
+                              geom_type)
 
 
 def _pinv_2x2(S: np.ndarray) -> np.ndarray:
