@@ -244,3 +244,47 @@ def test_contact_without_planned_pose_uses_the_frame_origin(kin):
     np.testing.assert_allclose(p_WA, planned_anchor(points), atol=1e-12)
     _, R_WB = kin.base_pose(q)
     np.testing.assert_allclose(pin.XYZQUATToSE3(q[:7]).rotation, R_WB)
+
+
+def _numpy_predict(R, b, P, gyro, dt, c):
+    """The EKF steps written with numpy and Pinocchio (the compiled kernels must agree)."""
+    dR = pin.exp3((gyro - b) * dt)
+    F = np.eye(6)
+    F[:3, :3], F[:3, 3:] = dR.T, -dt * np.eye(3)
+    Q = np.diag([c.gyro_noise_density**2 * dt] * 3 + [c.gyro_bias_random_walk**2 * dt] * 3)
+    return R @ dR, b, F @ P @ F.T + Q
+
+
+def _numpy_update(R, b, P, accel, sigma):
+    z_meas, z_pred = accel / np.linalg.norm(accel), R.T @ np.array([0.0, 0.0, 1.0])
+    H = np.zeros((3, 6))
+    H[:, :3] = [[0, -z_pred[2], z_pred[1]], [z_pred[2], 0, -z_pred[0]],
+                [-z_pred[1], z_pred[0], 0]]
+    K = np.linalg.solve(H @ P @ H.T + sigma**2 * np.eye(3), H @ P).T
+    dx = K @ (z_meas - z_pred)
+    R = R @ pin.exp3(dx[:3])
+    I_KH = np.eye(6) - K @ H
+    P = I_KH @ P @ I_KH.T + sigma**2 * K @ K.T
+    return 0.5 * R @ (3.0 * np.eye(3) - R.T @ R), b + dx[3:], P
+
+
+def test_compiled_ekf_steps_equal_the_numpy_formulation():
+    rng = np.random.default_rng(5)
+    ekf = ImuOrientationEkf()
+    c = ekf.config
+    ekf.reset(rpy_to_matrix(np.array([0.1, -0.05, 0.7])), np.array([0.01, -0.02, 0.005]))
+    R, b, P = ekf.R_WI.copy(), ekf.gyro_bias.copy(), ekf.P.copy()
+    for k in range(300):
+        # rates from still (series branch of exp3) to fast turns; a few gated readings
+        gyro = rng.normal(0.0, 10.0 ** rng.uniform(-6, 0.5), 3)
+        accel = R.T @ [0, 0, GRAVITY] + rng.normal(0.0, 4.0 if k % 7 == 0 else 0.3, 3)
+        ekf.predict(gyro, 0.005)
+        R, b, P = _numpy_predict(R, b, P, gyro, 0.005, c)
+        sigma = c.accel_noise / GRAVITY
+        applied = ekf.update(accel)
+        assert applied == (abs(np.linalg.norm(accel) - GRAVITY) <= c.accel_magnitude_gate)
+        if applied:
+            R, b, P = _numpy_update(R, b, P, accel, sigma)
+        np.testing.assert_allclose(ekf.R_WI, R, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(ekf.gyro_bias, b, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(ekf.P, P, rtol=1e-10, atol=1e-18)

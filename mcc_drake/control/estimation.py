@@ -23,16 +23,13 @@ See https://scaron.info/robotics/floating-base-estimation.html.
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
+from mcc_drake.control import ekf_kernels
 from mcc_drake.control.kinematics import RobotKinematics
 from mcc_drake.control.so3 import exp_so3, matrix_to_rpy, skew
 from mcc_drake.errors import ConfigError
 
-_I3, _I6 = np.eye(3), np.eye(6)  # identities, read-only
-_I3.flags.writeable = _I6.flags.writeable = False
-
-GRAVITY = 9.81
+GRAVITY = ekf_kernels.GRAVITY
 E_Z = np.array([0.0, 0.0, 1.0])
 
 
@@ -115,7 +112,7 @@ class ImuOrientationEkf:
         return np.diag([c.initial_orientation_std**2] * 3 + [c.initial_bias_std**2] * 3)
 
     def reset(self, R_WI: np.ndarray, gyro_bias: np.ndarray | None = None) -> None:
-        self.R_WI = np.array(R_WI, dtype=float)
+        self.R_WI = np.array(R_WI, dtype=float, order="C")
         self.gyro_bias = np.zeros(3) if gyro_bias is None else np.array(gyro_bias, float)
         self.P = self.initial_covariance()
 
@@ -132,45 +129,26 @@ class ImuOrientationEkf:
         return np.asarray(gyro_I, float) - self.gyro_bias
 
     def predict(self, gyro_I: np.ndarray, dt: float) -> None:
-        """Propagate over dt [s] with the gyro reading gyro_I (3,) [rad/s], IMU frame."""
+        """Propagate over dt [s] with the gyro reading gyro_I (3,) [rad/s], IMU frame.
+
+        Error dynamics: d_theta' = -[omega]x d_theta - d_b - n_g,  d_b' = n_b, i.e.
+        F = [[exp(omega dt)^T, -dt I], [0, I]], P' = F P F^T + Q (compiled: ekf_kernels)."""
         c = self.config
-        dR = pin.exp3(self.angular_velocity_I(gyro_I) * dt)
-        self.R_WI = self.R_WI @ dR
-        # Error dynamics: d_theta' = -[omega]x d_theta - d_b - n_g,  d_b' = n_b.
-        F = np.eye(6)
-        F[:3, :3] = dR.T
-        F[:3, 3:] = -dt * _I3
-        Q = np.diag([c.gyro_noise_density**2 * dt] * 3 + [c.gyro_bias_random_walk**2 * dt] * 3)
-        self.P = F @ self.P @ F.T + Q
+        ekf_kernels.predict(self.R_WI, self.gyro_bias, self.P, np.asarray(gyro_I, float),
+                            float(dt), c.gyro_noise_density**2, c.gyro_bias_random_walk**2)
 
     def update(self, accel_I: np.ndarray, accel_noise: float | None = None) -> bool:
         """Gravity-direction update with the specific force accel_I (3,) [m/s^2], IMU frame.
 
-        accel_noise [m/s^2] overrides config.accel_noise (e.g. while the robot stands still).
-        Returns False (no update) when the magnitude is too far from g to be gravity."""
-        a = np.asarray(accel_I, float)
-        norm = float(np.linalg.norm(a))
-        if abs(norm - GRAVITY) > self.config.accel_magnitude_gate:
-            return False
-        z_meas = a / norm
-        z_pred = self.R_WI.T @ E_Z  # world up in the IMU frame
-        # R^T e_z with R = R_hat exp(d_theta) is z_pred + [z_pred]x d_theta to first order.
-        H = np.zeros((3, 6))
-        H[:, :3] = skew(z_pred)
+        R^T e_z with R = R_hat exp(d_theta) is z_pred + [z_pred]x d_theta to first order, so
+        H = [[z_pred]x, 0]; the Joseph form keeps P symmetric; one Newton step re-orthonormalizes
+        R (compiled: ekf_kernels). accel_noise [m/s^2] overrides config.accel_noise (e.g. while
+        the robot stands still). Returns False (no update) when the magnitude is too far from g
+        to be gravity."""
         sigma = (self.config.accel_noise if accel_noise is None else accel_noise) / GRAVITY
-        S = H @ self.P @ H.T + sigma**2 * _I3
-        K = np.linalg.solve(S, H @ self.P).T
-        dx = K @ (z_meas - z_pred)
-        self.R_WI = self.R_WI @ pin.exp3(dx[:3])
-        self.gyro_bias = self.gyro_bias + dx[3:]
-        I_KH = _I6 - K @ H
-        self.P = I_KH @ self.P @ I_KH.T + sigma**2 * K @ K.T  # Joseph form keeps P symmetric
-        self._orthonormalize()
-        return True
-
-    def _orthonormalize(self) -> None:
-        # One Newton step toward the nearest rotation: enough for the 1e-16 drift per tick.
-        self.R_WI = 0.5 * self.R_WI @ (3.0 * _I3 - self.R_WI.T @ self.R_WI)
+        return bool(ekf_kernels.update(self.R_WI, self.gyro_bias, self.P,
+                                       np.asarray(accel_I, float),
+                                       float(self.config.accel_magnitude_gate), float(sigma)))
 
 
 # -- anchor point ---------------------------------------------------------------------------
