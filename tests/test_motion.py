@@ -301,3 +301,18 @@ def test_plan_at_cost(capsys):
     assert isinstance(plan, ContactPlan)
     with capsys.disabled():
         print(f"\nplan_at(N=40): {cost * 1e6:.0f} us per call over {len(times)} ticks")
+
+
+def test_memoized_horizons_equal_the_timeline_segments():
+    motion = load_motion("knee_contact")
+    tl = motion.timeline(None)
+    previous = None
+    for t in np.arange(0.0, 9.0, 0.005):
+        plan = plan_at(motion, float(t), 40, 0.05)
+        knots = t + 0.05 * np.arange(40)
+        segments = np.searchsorted(tl.events, knots, side="right")
+        for knot, s in zip(plan.horizon_contacts, segments, strict=True):
+            assert knot == list(tl.segment_constraints[s])
+        if previous is not None and previous[1].tobytes() == segments.tobytes():
+            assert plan.horizon_contacts is previous[0]  # shared, not rebuilt, between events
+        previous = (plan.horizon_contacts, segments)

@@ -569,6 +569,20 @@ class _Timeline:
             self.limbs[limb] = self._build_limb(limb, ls, touchdowns, initial_poses.get(limb))
         self._build_com(spec)
         self._build_segments()
+        self._horizons: dict[bytes, list[list[ContactConstraint]]] = {}
+
+    def horizon_contacts(self, segments: np.ndarray) -> list[list[ContactConstraint]]:
+        """The contacts of each knot of a horizon from its segment indices (N,), memoized per
+        segment sequence: between contact events the plan shares one list of lists (read
+        only), which keeps the MPC's layout cache keys cheap and the lists unallocated."""
+        key = segments.tobytes()
+        horizon = self._horizons.get(key)
+        if horizon is None:
+            if len(self._horizons) >= 256:  # a long motion: keep the memo bounded
+                self._horizons.clear()
+            horizon = [list(self.segment_constraints[s]) for s in segments.tolist()]
+            self._horizons[key] = horizon
+        return horizon
 
     def _build_limb(self, limb, ls, touchdowns, X_init) -> _LimbTimeline:
         key = f"limbs.{limb}"
@@ -783,7 +797,7 @@ def plan_at(
     ]
     knot_times = t + dt * np.arange(horizon + 1)
     segments = np.searchsorted(tl.events, knot_times[:horizon], side="right")
-    horizon_contacts = [list(tl.segment_constraints[s]) for s in segments.tolist()]
+    horizon_contacts = tl.horizon_contacts(segments)
     com_index = np.maximum(np.searchsorted(tl.com_times, knot_times, side="right") - 1, 0)
     x_ref = tl.com_rows[com_index]
     limb_targets = {limb: line.target(t) for limb, line in tl.limbs.items()}
