@@ -207,3 +207,27 @@ def test_config_validation_names_the_field():
         WholeBodyIkConfig(com_gain=1.5)
     with pytest.raises(ConfigError, match="period"):
         WholeBodyIkConfig(period=-1.0)
+
+
+def test_compiled_log3_and_limb_rows_equal_pinocchio_and_numpy():
+    from mcc_drake.control import ik_kernels
+
+    rng = np.random.default_rng(11)
+    for k in range(300):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        # near identity (series branch), generic, and near pi (the axis branch)
+        angle = [1e-8, 1e-3, rng.uniform(0.0, np.pi), np.pi - 1e-6][k % 4]
+        R = exp_so3(angle * axis)
+        np.testing.assert_allclose(ik_kernels.log3(R), pin.log3(R), rtol=0, atol=1e-9)
+    X_t, X = np.eye(4), np.eye(4)
+    X_t[:3, :3], X_t[:3, 3] = exp_so3(rng.normal(size=3)), rng.normal(size=3)
+    X[:3, :3], X[:3, 3] = exp_so3(rng.normal(size=3)), rng.normal(size=3)
+    J, V = np.asfortranarray(rng.normal(size=(6, 38))), rng.normal(size=6)
+    A, b = np.zeros((6, 38)), np.zeros(6)
+    e = ik_kernels.limb_task_rows(X_t, X, J, 100.0, V, 4.0, 9.0, A, b)
+    e_ref = np.concatenate([pin.log3(X_t[:3, :3] @ X[:3, :3].T), X_t[:3, 3] - X[:3, 3]])
+    np.testing.assert_allclose(e, e_ref, rtol=0, atol=1e-12)
+    target = 100.0 * e_ref + V
+    np.testing.assert_allclose(b, np.r_[3.0 * target[3:], 2.0 * target[:3]], atol=1e-10)
+    np.testing.assert_array_equal(A, J * np.r_[3.0, 3.0, 3.0, 2.0, 2.0, 2.0][:, None])

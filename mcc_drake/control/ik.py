@@ -24,8 +24,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from mcc_drake.control import ik_kernels
 from mcc_drake.control.kinematics import RobotKinematics
 from mcc_drake.errors import ConfigError
+
+_ZERO6 = np.zeros(6)  # no feed-forward (read only by the kernel; writeable: one numba type)
 
 
 @dataclass
@@ -186,8 +189,7 @@ def solve_box_qp(
 
 def pose_error(X_target: np.ndarray, X: np.ndarray) -> np.ndarray:
     """[log(R_t R^T); p_t - p] (6,) in world axes [rad; m]."""
-    rotation = pin.log3(X_target[:3, :3] @ X[:3, :3].T)
-    return np.concatenate((rotation, X_target[:3, 3] - X[:3, 3]))
+    return ik_kernels.pose_error(np.asarray(X_target, float), np.asarray(X, float))
 
 
 class WholeBodyIk:
@@ -238,42 +240,33 @@ class WholeBodyIk:
         dt = c.period
         A = np.zeros((6 + 6 * len(targets.limbs), kin.model.nv))
         b = np.zeros(A.shape[0])
-        sqrt_w = np.zeros(A.shape[0])
         com_error = np.zeros(3)
         if targets.com_W is not None:
             com_error = np.asarray(targets.com_W, float) - kin.com()
-            A[0:3] = kin.com_jacobian()
-            b[0:3] = targets.com_velocity_W + c.com_gain / dt * com_error
-            sqrt_w[0:3] = np.sqrt(c.com_weight)
+            w = np.sqrt(c.com_weight)
+            A[0:3] = kin.com_jacobian() * w
+            b[0:3] = (targets.com_velocity_W + c.com_gain / dt * com_error) * w
         base_error = np.zeros(3)
         if targets.R_WB is not None:
             _, R_WB = kin.base_pose(q)
-            base_error = pin.log3(np.asarray(targets.R_WB, float) @ R_WB.T)
-            A[3:6, 3:6] = R_WB  # omega_W = R_WB omega_B
-            b[3:6] = targets.omega_W + c.base_orientation_gain / dt * base_error
-            sqrt_w[3:6] = np.sqrt(c.base_orientation_weight)
+            base_error = ik_kernels.log3(np.asarray(targets.R_WB, float) @ R_WB.T)
+            w = np.sqrt(c.base_orientation_weight)
+            A[3:6, 3:6] = R_WB * w  # omega_W = R_WB omega_B
+            b[3:6] = (targets.omega_W + c.base_orientation_gain / dt * base_error) * w
         limb_errors = {}
         r = 6
         for limb, task in targets.limbs.items():
-            error = pose_error(np.asarray(task.X_WC, float), kin.limb_pose(limb))
-            limb_errors[limb] = error
             if task.in_contact:
                 w_rot, w_pos = c.contact_rotation_weight, c.contact_position_weight
                 gain = c.contact_gain
             else:
                 w_rot, w_pos, gain = c.swing_rotation_weight, c.swing_position_weight, c.swing_gain
-            target = gain / dt * error
-            if task.V_WC is not None:
-                target = target + task.V_WC
-            # Pinocchio's frame Jacobian rows are [v; omega]: swap the Drake-ordered target.
-            A[r : r + 6] = kin.frame_jacobian_pinocchio_order(limb)
-            b[r : r + 3], b[r + 3 : r + 6] = target[3:], target[:3]
-            if not task.track_position:
-                w_pos = 0.0
-            sqrt_w[r : r + 3], sqrt_w[r + 3 : r + 6] = np.sqrt(w_pos), np.sqrt(w_rot)
+            V_ff = _ZERO6 if task.V_WC is None else np.asarray(task.V_WC, float)
+            limb_errors[limb] = ik_kernels.limb_task_rows(
+                np.asarray(task.X_WC, float), kin.limb_pose(limb),
+                kin.frame_jacobian_pinocchio_order(limb), gain / dt, V_ff, w_rot,
+                w_pos if task.track_position else 0.0, A[r : r + 6], b[r : r + 6])
             r += 6
-        A *= sqrt_w[:, None]
-        b *= sqrt_w
         return A, b, com_error, base_error, limb_errors
 
     def _bounds(self, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
