@@ -40,8 +40,9 @@ SCENARIO = "knee-contact"
 # [s] end of the recorded closed loop: past the knee touch-down (~6.3 s), into the balance.
 END_TIME = 7.5
 
-# Stage name of each controller LeafSystem class (TactileArray and ContactEstimator are the
-# tactile pipeline of every sheet; the F/T converter is reported on its own).
+# Stage name of each controller LeafSystem class (TactileArray, ContactEstimator and
+# TactileCalibrator are the tactile pipeline of every sheet: a sheet without a contact
+# estimator has only its calibrator; the F/T converter is reported on its own).
 STAGES = {
     "ContactSequence": "contact_sequence",
     "ContactRegionUpdate": "region_update",
@@ -52,6 +53,7 @@ STAGES = {
     "DampingController": "damping",
     "TactileArray": "tactile",
     "ContactEstimator": "tactile",
+    "TactileCalibrator": "tactile",
     "WholeBodyIK": "ik",
     "FootWrenchConverter": "foot_wrench_converter",
 }

@@ -1,13 +1,37 @@
 """MuJoCo robot costs: one 1 ms physics step of the standing JVRC1, and one 5 ms controller
-period of the MujocoRobot system (5 steps + one mj_forward + sensors, F/T, tactile sheets)."""
+period of the MujocoRobot system (5 steps + one mj_forward + sensors, F/T, tactile sheets).
+
+`tactile_rays_knee_sheet`: the footprint rays of the left-knee sheet pressed on the knee
+block of the knee-contact scene (`ray_overlaps` against the block and the floor, every cell
+of the sheet, the sheet 1 mm into the block top): the part of a tick that the standing
+robot (no sheet in contact) does not show."""
 
 from __future__ import annotations
 
 import mujoco
+import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from benchmarks.harness import time_call
+from mcc_drake.models import mujoco_model
+from mcc_drake.models.tactile_layout import TACTILE_SHEETS
 from mcc_drake.sim.mujoco_robot import MujocoRobot, MujocoRobotConfig, _build_model
+from mcc_drake.sim.mujoco_tactile import ray_overlaps
+
+
+def _knee_rays() -> dict:
+    m = mujoco_model.build_model("knee-contact")
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    block = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "knee_block")
+    floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+    sheet = TACTILE_SHEETS["left_knee"]
+    p_L = sheet.cell_positions_L()
+    top = d.geom_xpos[block] + [0.0, 0.0, m.geom_size[block][2] - 0.001]
+    p_W = top + (p_L - p_L.mean(axis=0)) * [1.0, 1.0, 0.0]  # the sheet flat on the block top
+    n_W = np.tile([0.0, 0.0, -1.0], (len(p_L), 1))  # the skin normal points into the block
+    geoms = np.array([block, floor])
+    return time_call(lambda: ray_overlaps(m, d, geoms, p_W, n_W, 0.02), runs=1000)
 
 
 def run() -> dict[str, dict]:
@@ -26,4 +50,5 @@ def run() -> dict[str, dict]:
     robot._load_state(simulator.get_context())  # the settled state, into the scratch data
     mujoco.mj_copyData(d, m, robot._data)
     step_fig = time_call(lambda: mujoco.mj_step(m, d), runs=1000)
-    return {"mujoco_step_standing": step_fig, "mujoco_robot_tick": tick_fig}
+    return {"mujoco_step_standing": step_fig, "mujoco_robot_tick": tick_fig,
+            "tactile_rays_knee_sheet": _knee_rays()}
