@@ -6,12 +6,13 @@ import importlib
 import pkgutil
 import sys
 
-from benchmarks.harness import RESULTS_PATH, print_table, record
+from benchmarks.harness import CLOCK, RESULTS_PATH, print_table, record
 from benchmarks.report import YARDSTICK, ratio_table
 
 
 def main() -> int:
     only = sys.argv[1:]
+    print(f"clock: {CLOCK} (MCC_BENCH_CLOCK)")
     import benchmarks
 
     all_figures = {}

@@ -25,13 +25,13 @@ dispatch and cache bookkeeping between callbacks; `controller_tick` includes the
 from __future__ import annotations
 
 import contextlib
-import time
 from collections import defaultdict
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import LeafSystem
 
+from benchmarks.harness import clock
 from mcc_drake.diagrams.controller import MakeControllerDiagram
 from mcc_drake.diagrams.simulation import MakeMujocoSimDiagram
 from mcc_drake.scenario import load_scenario
@@ -96,10 +96,10 @@ def replay(scenario, inputs: list[dict], period: float, on_tick=None) -> tuple[n
     for k in range(len(inputs) - 1):
         for port, name in ports:  # the robot's update at t_k runs first (see the docstring)
             port.FixValue(context, inputs[k + 1][name])
-        t0 = time.perf_counter()
+        t0 = clock()
         simulator.AdvanceTo((k + 1) * period)
         command = command_port.Eval(context)
-        times[k] = time.perf_counter() - t0
+        times[k] = clock() - t0
         commands.append(command.copy())
         if on_tick is not None:
             on_tick(k)
@@ -115,12 +115,12 @@ class _StageTimer:
 
     def wrap(self, stage: str, fn):
         def timed(*args, **kwargs):
-            frame = [stage, time.perf_counter(), 0.0]
+            frame = [stage, clock(), 0.0]
             self._stack.append(frame)
             try:
                 return fn(*args, **kwargs)
             finally:
-                elapsed = time.perf_counter() - frame[1]
+                elapsed = clock() - frame[1]
                 self._stack.pop()
                 self.totals[stage] += elapsed - frame[2]
                 if self._stack:

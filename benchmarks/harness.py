@@ -13,16 +13,25 @@ import numpy as np
 
 RESULTS_PATH = Path(__file__).resolve().parent / "results.json"
 
+# MCC_BENCH_CLOCK=cpu times the benchmark thread's CPU time (time.thread_time) instead of
+# wall time: on a machine shared with other jobs (load average far above the core count) the
+# wall time mostly measures the waits for a core. Default "wall" (what a robot's tick sees).
+CLOCK = os.environ.get("MCC_BENCH_CLOCK", "wall")
+if CLOCK not in ("wall", "cpu"):
+    raise SystemExit(f"MCC_BENCH_CLOCK must be 'wall' or 'cpu', got {CLOCK!r}")
+clock = time.thread_time if CLOCK == "cpu" else time.perf_counter
+
 
 def time_call(fn: Callable[[], object], *, runs: int = 200, warmup: int = 10) -> dict:
-    """Median and p99 wall time of fn() in milliseconds over `runs` calls."""
+    """Median and p99 time of fn() (wall, or CPU with MCC_BENCH_CLOCK=cpu) in milliseconds
+    over `runs` calls."""
     for _ in range(warmup):
         fn()
     samples = np.empty(runs)
     for i in range(runs):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        samples[i] = time.perf_counter() - t0
+        samples[i] = clock() - t0
     samples *= 1e3
     return {
         "median_ms": float(np.median(samples)),
