@@ -98,7 +98,7 @@ def test_converged_ddp_matches_bounded_quasi_newton(small):
 
 def test_time_varying_contacts_with_flight_knot():
     mpc = CentroidalMpc(CentroidalMpcConfig(horizon_steps=10))
-    feet, elbow = _feet(), [_elbow()]
+    feet, elbow = _feet(), _elbow()
     knots = [feet + [elbow]] * 3 + [feet] * 3 + [[]] + [feet[:1]] * 3
     x_ref = _reference(10)
     x0 = x_ref[0].copy()
@@ -113,7 +113,7 @@ def test_time_varying_contacts_with_flight_knot():
 
 def test_warm_start_shift_by_one_knot_and_contact_change():
     mpc = CentroidalMpc(CentroidalMpcConfig(horizon_steps=6))
-    feet, elbow = _feet(), [_elbow()]
+    feet, elbow = _feet(), _elbow()
     x_ref = _reference(6)
     sol = mpc.solve(x_ref[0], [feet] * 6, x_ref)
     knots = [feet] * 5 + [feet + [elbow]]
@@ -203,10 +203,10 @@ def test_bad_inputs_raise(small):
 def test_layout_cache_repacks_only_a_changed_horizon(small):
     from mcc_drake.control.centroidal_mpc import HorizonLayoutCache
 
-    feet, elbow = _feet(), [_elbow()]
+    feet, elbow = _feet(), _elbow()
     cache = HorizonLayoutCache(size=2)
-    plans = [[feet] * small.N, [feet + elbow] * small.N,
-             [feet] * (small.N // 2) + [feet + elbow] * (small.N - small.N // 2)]
+    plans = [[feet] * small.N, [feet + [elbow]] * small.N,
+             [feet] * (small.N // 2) + [feet + [elbow]] * (small.N - small.N // 2)]
     for plan in plans + plans:  # revisits every plan through evictions of the 2-entry cache
         got, fresh = cache.get(small, plan), small.pack(plan)
         for name in ("nu", "Rho", "PxR", "umax", "sig"):
