@@ -199,8 +199,11 @@ def bvls_kernel(A, b, lo, hi, reg, x0, has_x0, max_iterations, block_pivoting_st
                                             block_pivoting_steps, x_pdas)
     if converged:
         return x_pdas, True, iterations
+    # Restart from the feasible warm start (or the lower bounds): its free set is small.
     for k in range(n):
         free[k] = movable[k] and x[k] > lo[k] and x[k] < hi[k]
+    # Anti-cycling: a variable freed for a KKT violation of rounding size that goes straight
+    # back to its bound with x unchanged is set aside until x moves.
     stalled = np.zeros(n, dtype=np.bool_)
     x_before = x.copy()
     grad = np.empty(n)
