@@ -80,7 +80,11 @@ def _samples(url: str, proc: subprocess.Popen, seconds: float) -> list[dict]:
 def test_live_view_shows_the_robot_moving_during_a_run(tmp_path, backend, monkeypatch):
     require_chromium()
     monkeypatch.setattr(browser_recording, "CHROMIUM_FLAGS", LIVE_FLAGS)
-    duration = "2.0" if backend == "mujoco" else "1.2"
+    # The knee motion's CoM shift runs from 1.0 s (controller start) to 3.0 s: the MuJoCo run
+    # is fast, so on a loaded machine the page may finish loading the meshes only near its
+    # end; 3.0 s keeps the shift (3 cm by 2.0 s, 10 cm by 3.0 s) inside the sampled window.
+    # Drake runs ~10x slower than MuJoCo here: the page has loaded long before 1.2 s.
+    duration = "3.0" if backend == "mujoco" else "1.2"
     proc = subprocess.Popen(
         [sys.executable, "-m", "mcc_drake.cli", "run", "knee-contact", "--meshcat", "--no-html",
          "--quiet", "--sim", backend, "--set", f"duration={duration}",
