@@ -66,19 +66,26 @@ def _print_summary(summary: dict, out_dir) -> None:
         print(f"  output: {out_dir}")
 
 
-def _cmd_run(args: argparse.Namespace) -> int:
-    from mcc_drake.run import prepare_out_dir, run_scenario
-
+def run_overrides(args: argparse.Namespace) -> list[str]:
+    """The scenario overrides of `mcc-drake run`'s options (--set first, then the flags)."""
     overrides = list(args.set or [])
     if args.sim:
         overrides.append(f"sim.backend={args.sim}")
+    if args.no_tactile:
+        overrides.append("controller.use_tactile=false")
     if args.no_tactile_feedback:
         overrides.append("controller.tactile_feedback=false")
     if args.no_region_update:
-        overrides.append("controller.region_update=off")
+        overrides.append("controller.region_update='off'")  # quoted: YAML reads off as false
     for push in args.push or []:
         overrides += _parse_push(push)
-    scenario = load_scenario(args.scenario, overrides)
+    return overrides
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from mcc_drake.run import prepare_out_dir, run_scenario
+
+    scenario = load_scenario(args.scenario, run_overrides(args))
     out_dir = prepare_out_dir(args.out or f"runs/{scenario.name}")
     if args.hardware:
         from mcc_drake.hardware.transport import parse_udp_address
@@ -144,10 +151,10 @@ def _cmd_fault_relay(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from mcc_drake.analysis.compare import PAPER_VARIANTS, REGION_ONLY, compare
+    from mcc_drake.analysis.compare import ALL_VARIANTS, compare, paper_variants
 
     load_scenario(args.scenario, list(args.set or []))  # bad names and values fail first
-    variants = PAPER_VARIANTS + ((REGION_ONLY,) if args.all else ())
+    variants = ALL_VARIANTS if args.all else paper_variants(args.scenario)
     out_dir = args.out or f"runs/compare-{args.scenario}"
     rows = compare(args.scenario, out_dir, list(args.set or []), variants,
                    progress=None if args.quiet else print)
@@ -243,10 +250,16 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run a scenario in closed loop")
     run.add_argument("scenario", help="scenario name (see `mcc-drake list`) or YAML file")
     run.add_argument("--sim", choices=BACKENDS, default=None, help="physics backend")
+    run.add_argument("--no-tactile", action="store_true",
+                     help="the controller uses no tactile data at all: neither tactile force "
+                     "feedback nor region update nor sheet touch-down detection (the paper's "
+                     "'without tactile feedback'; controller.use_tactile=false)")
     run.add_argument("--no-tactile-feedback", action="store_true",
-                     help="damping control ignores the tactile sheets (paper's ablation)")
+                     help="damping control ignores the sheets' measured wrenches "
+                     "(controller.tactile_feedback=false); the region update stays")
     run.add_argument("--no-region-update", action="store_true",
-                     help="keep the planned contact polygons (no tactile region update)")
+                     help="keep the planned contact polygons, no region update from the "
+                     "sheets (controller.region_update=off); tactile feedback stays")
     run.add_argument("--push", action="append", metavar="FX,FY,FZ[@T:DURATION]",
                      help="push the base [N] (default: at the final balancing phase, 1 s)")
     run.add_argument("--set", action="append", metavar="KEY=VALUE",
@@ -305,13 +318,15 @@ def build_parser() -> argparse.ArgumentParser:
     rly.add_argument("--duration", type=float, default=None, help="stop after [s]")
     rly.set_defaults(func=_cmd_fault_relay)
 
-    cmp_ = sub.add_parser("compare", help="run the tactile / region-update ablation of a "
-                          "scenario and write a table and an overlay plot")
+    cmp_ = sub.add_parser("compare", help="run the paper's variants of a scenario (sitting: "
+                          "no tactile / tactile with the full sheet / tactile with the region "
+                          "update; others: without / with tactile data) and write a table and "
+                          "an overlay plot")
     cmp_.add_argument("scenario", help="scenario name (see `mcc-drake list`) or YAML file")
     cmp_.add_argument("--set", action="append", metavar="KEY=VALUE",
                       help="override a scenario value in every variant")
     cmp_.add_argument("--all", action="store_true",
-                      help="add the fourth combination (region update without tactile feedback)")
+                      help="run every combination of the two switches (four variants)")
     cmp_.add_argument("--out", default=None, help="output folder (default runs/compare-SCENARIO)")
     cmp_.add_argument("--quiet", action="store_true", help="no progress lines")
     cmp_.set_defaults(func=_cmd_compare)

@@ -322,10 +322,16 @@ def run_scenario(
         "build_s": build_s,
         "real_time_factor": sim_time / max(sim_wall, 1e-9),
         "margins": _margins(log, diagram.controller.parts.tactile_limbs),
+        "touch_downs": _touch_downs(diagram, context),
     }
     if path is not None:
         _write_outputs(path, scenario, log, summary, recording, plots)
     return RunResult(summary, log, path)
+
+
+def _touch_downs(diagram, context) -> list[dict]:
+    sequence = diagram.controller.parts.sequence
+    return sequence.touch_down_log(sequence.GetMyContextFromRoot(context))
 
 
 def run_hardware(

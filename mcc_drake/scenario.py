@@ -123,10 +123,15 @@ class ControllerOptions:
     """Controller-side options: the paper's two ablation switches, then one config per stage
     (each validated by its own dataclass; see the stage's module for fields and units)."""
 
-    # Use the tactile sheets' measured wrenches in damping control ("tactile feedback").
+    # Use any tactile data at all (CLI --no-tactile: false). False is the paper's "without
+    # tactile feedback" condition: no tactile force feedback, no contact-region update and no
+    # touch-down detection from the sheets, whatever the two switches below say.
+    use_tactile: bool = True
+    # Use the tactile sheets' measured wrenches in damping control ("tactile feedback"; CLI
+    # --no-tactile-feedback: false).
     tactile_feedback: bool = True
-    # When the contact region estimated from the sheets replaces the planned polygon:
-    # "off", "start" (once per contact phase, from region_update_time on) or "continuous".
+    # When the contact region estimated from the sheets replaces the planned polygon (CLI
+    # --no-region-update: "off"): "off", "start" (once per contact phase, from region_update_time on) or "continuous".
     region_update: str = "start"
     # Controller time from which the region estimate is taken [s].
     region_update_time: float = 2.0

@@ -20,28 +20,45 @@ from mcc_drake.scenario import Scenario, load_scenario
 
 @dataclass(frozen=True)
 class Variant:
-    """One ablation variant: a name and the scenario overrides that make it."""
+    """One ablation variant: a name and the three switches that make it (scenario keys
+    controller.use_tactile, controller.tactile_feedback, controller.region_update)."""
 
     name: str
     tactile_feedback: bool
     region_update: str  # "off" | "start" | "continuous"
+    use_tactile: bool = True
 
     def overrides(self) -> list[str]:
-        return [f"controller.tactile_feedback={'true' if self.tactile_feedback else 'false'}",
+        return [f"controller.use_tactile={'true' if self.use_tactile else 'false'}",
+                f"controller.tactile_feedback={'true' if self.tactile_feedback else 'false'}",
                 f"controller.region_update='{self.region_update}'"]
 
 
-#: The paper's three variants (section IV-C): no tactile feedback; tactile feedback with the
-#: planned (full-sheet) region; tactile feedback with the region updated from the sheets.
+#: No tactile data at all (the paper's "without tactile feedback", all three experiments).
+NO_TACTILE = Variant("no-tactile", False, "off", use_tactile=False)
+#: The paper's sitting variants (section V-B, Fig. 8): no tactile data; tactile feedback with
+#: the planned (full-sheet) region; tactile feedback with the region updated from the sheets.
 PAPER_VARIANTS: tuple[Variant, ...] = (
-    Variant("no-tactile", False, "off"),
+    NO_TACTILE,
     Variant("tactile-full-region", True, "off"),
     Variant("tactile-region-update", True, "start"),
 )
+#: The paper's knee and elbow-wall comparison: without and with tactile data (the latter with
+#: the scenario's region update, "start").
+TACTILE_VARIANTS: tuple[Variant, ...] = (NO_TACTILE, Variant("tactile", True, "start"))
 #: The fourth combination of the two switches (the region update without tactile feedback).
 REGION_ONLY = Variant("region-update-no-tactile", False, "start")
+ALL_VARIANTS: tuple[Variant, ...] = PAPER_VARIANTS + (REGION_ONLY,)
 
-COLUMNS = ("variant", "tactile_feedback", "region_update", "fell", "fall_time_s",
+
+def paper_variants(scenario_name: str) -> tuple[Variant, ...]:
+    """The variants the paper compares for a scenario: the three sitting variants for the
+    sitting scene, without / with tactile data for every other scenario."""
+    scene = load_scenario(scenario_name).scene
+    return PAPER_VARIANTS if scene == "sitting" else TACTILE_VARIANTS
+
+
+COLUMNS = ("variant", "use_tactile", "tactile_feedback", "region_update", "fell", "fall_time_s",
            "fall_reason", "simulated_s", "max_pitch_change_deg", "final_pitch_deg",
            "min_tactile_cop_margin_m", "mean_tactile_normal_force_N", "feet_zmp_min_margin_m")
 
@@ -55,6 +72,7 @@ def _row(variant: Variant, result, tactile_limbs: tuple[str, ...]) -> dict:
               if s["margins"].get(limb, {}).get("mean_normal_force_N") is not None]
     return {
         "variant": variant.name,
+        "use_tactile": variant.use_tactile,
         "tactile_feedback": variant.tactile_feedback,
         "region_update": variant.region_update,
         "fell": s["fell"],
@@ -137,15 +155,17 @@ def compare(
     scenario_name: str,
     out_dir: str | Path,
     overrides: list[str] | tuple[str, ...] = (),
-    variants: tuple[Variant, ...] = PAPER_VARIANTS,
+    variants: tuple[Variant, ...] | None = None,
     *,
     progress=None,
 ) -> list[dict]:
     """Run every variant of `scenario_name` (with `overrides` applied to each), write the
-    table and the overlay plot into out_dir; return the table rows."""
+    table and the overlay plot into out_dir; return the table rows. variants: default the
+    paper's for the scenario (paper_variants)."""
     from mcc_drake.run import prepare_out_dir, run_scenario
 
     out = prepare_out_dir(out_dir)
+    variants = paper_variants(scenario_name) if variants is None else variants
     results, rows = [], []
     tactile_limbs: tuple[str, ...] = ()
     for variant in variants:

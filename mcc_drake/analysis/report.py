@@ -35,6 +35,7 @@ from mcc_drake.analysis.sweep import (
     load_record,
     versions,
 )
+from mcc_drake.analysis.regressions import tactile_regressions
 from mcc_drake.errors import ConfigError
 
 CSV_COLUMNS = ("run_id", "variant", "seed", "status", "success", "fell", "fall_time_s",
@@ -268,15 +269,18 @@ def write_report(out_dir: str | Path) -> dict:
         lines.append(f"| {v.name} | {text} |")
     (out_dir / "summary.md").write_text("\n".join(lines) + "\n")
     return {"spec": spec, "rows": rows, "intervals": ivs, "counts": counts,
-            "manifest": manifest}
+            "manifest": manifest, "out_dir": out_dir}
 
 
 # --------------------------------------------------------------------------- reproduce
 
-TACTILE = (Variant("with tactile feedback", ("controller.tactile_feedback=true",)),
-           Variant("without tactile feedback", ("controller.tactile_feedback=false",)))
-SITTING = (Variant("no tactile feedback", ("controller.tactile_feedback=false",
-                                           "controller.region_update='off'")),
+#: The knee and elbow-wall comparison of the paper: with tactile data (tactile feedback and
+#: the scenario's region update) and without any (controller.use_tactile=false, CLI
+#: --no-tactile: no tactile feedback, no region update, no sheet touch-down detection).
+TACTILE = (Variant("with tactile feedback", ("controller.use_tactile=true",
+                                             "controller.tactile_feedback=true")),
+           Variant("without tactile feedback", ("controller.use_tactile=false",)))
+SITTING = (Variant("no tactile feedback", ("controller.use_tactile=false",)),
            Variant("tactile, full sheet as region", ("controller.tactile_feedback=true",
                                                      "controller.region_update='off'")),
            Variant("tactile, region updated", ("controller.tactile_feedback=true",
@@ -298,26 +302,28 @@ PAPER = {
 
 
 def reproduce_sweeps(quick: bool) -> dict[str, tuple[str, SweepSpec]]:
-    """name -> (what it reproduces, the sweep). Quick: coarse grids, one seed."""
+    """name -> (what it reproduces, the sweep). Full: push every 10 N, wall height error every
+    0.01 m, 3 noise seeds (sim.seed) per value and variant. Quick: coarse grids, one seed."""
     if quick:
         push = tuple(range(-160, 161, 20))
         height = (-0.12, -0.09, -0.06, -0.03, 0.0, 0.03, 0.06, 0.09)
-        seeds_sit = 1
+        seeds = 1
     else:
         push = tuple(range(-150, 151, 10))
         height = tuple(round(-0.14 + 0.01 * i, 10) for i in range(24))  # -0.14..0.09
-        seeds_sit = 3
+        seeds = 3
     return {
         "knee-push": ("(B) knee on a block: 1 s front/back push on the base at the balancing "
                       "phase, with and without tactile feedback",
-                      SweepSpec("knee-contact", [Axis(PUSH_X, push)], list(TACTILE))),
+                      SweepSpec("knee-contact", [Axis(PUSH_X, push)], list(TACTILE),
+                                seeds=seeds)),
         "sitting": ("(C) sitting on the hinged seat board: the three variants",
-                    SweepSpec("sitting", [], list(SITTING), seeds=seeds_sit)),
+                    SweepSpec("sitting", [], list(SITTING), seeds=seeds)),
         "elbow-wall-height": ("(A) elbow on the 45-degree wall, wall height error, with and "
                               "without tactile feedback",
                               SweepSpec("elbow-wall",
                                         [Axis("scene_params.wall_height_error", height)],
-                                        list(TACTILE))),
+                                        list(TACTILE), seeds=seeds)),
     }
 
 
@@ -428,6 +434,7 @@ def results_markdown(sweeps, reports, *, quick, command, elapsed_s, n_workers, o
                   "",
                   "Runs: " + ", ".join(f"{k} {n}" for k, n in c.items() if n) + ".", ""]
         lines += _falls(spec, rep["rows"])
+        lines += tactile_regressions(spec, rep["rows"], rep.get("out_dir"))
         lines += [f"![{name}]({fig_rel}/{name}.png)", ""]
     lines += ["## How to reproduce", "",
               "    " + (command or "mcc-drake reproduce" + (" --quick" if quick else "")), "",

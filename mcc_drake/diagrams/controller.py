@@ -25,6 +25,7 @@ from mcc_drake.systems.centroidal_stabilizer import CentroidalStabilizerSystem
 from mcc_drake.systems.contact_estimator import ContactEstimator
 from mcc_drake.systems.contact_region_update import ContactRegionUpdate
 from mcc_drake.systems.contact_sequence import ContactSequence
+from mcc_drake.systems.contact_wrench_collector import ContactWrenchCollector
 from mcc_drake.systems.damping_controller import DampingController
 from mcc_drake.systems.foot_wrench_converter import FOOT_SENSORS, FootWrenchConverter
 from mcc_drake.systems.state_estimator import StateEstimator
@@ -66,8 +67,10 @@ def MakeControllerDiagram(
     scenario: Scenario, *, meshcat=None, motion: Motion | None = None,
     robot_clock: bool = False,
 ) -> ControllerDiagram:
-    """The controller of METHOD.md for `scenario` (tactile feedback and region update as its
-    `controller` options say). `meshcat` is accepted for symmetry with the other builders;
+    """The controller of METHOD.md for `scenario` (tactile data, tactile feedback and region
+    update as its `controller` options say; the measured contact wrenches of the feet and,
+    with tactile data on, of the tactile limbs drive the contact sequence's touch-down
+    detection). `meshcat` is accepted for symmetry with the other builders;
     the controller draws nothing itself. robot_clock: add the input `robot_time` (1,) [s],
     the robot's timestamp of the sensor sample, over which the state estimator and the damping
     control integrate (a real robot's link; the simulated robots step exactly one period per
@@ -80,13 +83,16 @@ def MakeControllerDiagram(
     motion = motion or _load_motion(scenario)
     contact_limbs = tuple(motion.limbs)
     tactile_limbs = tuple(limb for limb in contact_limbs if limb in TACTILE_SHEETS)
+    # use_tactile = false (the paper's "without tactile feedback"): no stage reads a sheet.
+    tactile_feedback = options.tactile_feedback and options.use_tactile
+    region_mode = _REGION_MODES[options.region_update] if options.use_tactile else "off"
     builder = DiagramBuilder()
 
     sequence = builder.AddNamedSystem("contact_sequence", ContactSequence(
         motion, horizon=options.mpc.horizon_steps, horizon_dt=options.mpc.dt, period=period,
         start_time=scenario.controller_start))
     region = builder.AddNamedSystem("contact_region_update", ContactRegionUpdate(
-        tactile_limbs, RegionUpdateConfig(mode=_REGION_MODES[options.region_update],
+        tactile_limbs, RegionUpdateConfig(mode=region_mode,
                                           start_time=options.region_update_time),
         period=period))
     builder.Connect(sequence.contact_plan_output, region.contact_plan_input)
@@ -104,7 +110,7 @@ def MakeControllerDiagram(
     distributor = builder.AddNamedSystem("wrench_distributor", WrenchDistributorSystem(
         options.distribution, period=period))
     damping = builder.AddNamedSystem("damping_controller", DampingController(
-        contact_limbs, DampingConfig(period=period, tactile_feedback=options.tactile_feedback),
+        contact_limbs, DampingConfig(period=period, tactile_feedback=tactile_feedback),
         measurement_time_input=robot_clock))
     ik = builder.AddNamedSystem("whole_body_ik", WholeBodyIK(
         dataclasses.replace(options.ik, period=period), q_initial=q_initial))
@@ -140,10 +146,22 @@ def MakeControllerDiagram(
         builder.ExportInput(estimator.prediction_horizon_input, "loop_delay")
         builder.ExportInput(mpc.schedule_lag_input, "schedule_lag")
     builder.ExportInput(feet.foot_wrenches_input, "foot_wrenches")
+    # Touch-down detection (METHOD.md §9) reads the feet's F/T sensors and, with tactile data
+    # on, the sheets of the motion's tactile limbs.
+    measured = tuple(limb for limb in contact_limbs
+                     if limb in dict(FOOT_SENSORS) or (options.use_tactile
+                                                       and limb in tactile_limbs))
+    collector = builder.AddNamedSystem("contact_wrench_collector",
+                                       ContactWrenchCollector(measured))
+    builder.Connect(collector.measured_contact_wrenches_output,
+                    sequence.measured_contact_wrenches_input)
     for limb, _ in FOOT_SENSORS:
         if limb in damping.measured_wrench_inputs:
             builder.Connect(feet.measured_wrench_outputs[limb],
                             damping.measured_wrench_inputs[limb])
+        if limb in collector.measured_wrench_inputs:
+            builder.Connect(feet.measured_wrench_outputs[limb],
+                            collector.measured_wrench_inputs[limb])
         builder.ExportOutput(feet.measured_wrench_outputs[limb], f"measured_wrench_{limb}")
     for name, sheet in TACTILE_SHEETS.items():
         # Sheets no contact of the motion uses are only calibrated on demand (for the log).
@@ -160,6 +178,9 @@ def MakeControllerDiagram(
         builder.Connect(estimator_i.contact_region_output, region.region_inputs[name])
         builder.Connect(estimator_i.measured_wrench_output,
                         damping.measured_wrench_inputs[name])
+        if name in collector.measured_wrench_inputs:
+            builder.Connect(estimator_i.measured_wrench_output,
+                            collector.measured_wrench_inputs[name])
         builder.ExportOutput(estimator_i.measured_wrench_output, f"measured_wrench_{name}")
 
     # Robot-side output and the signals a run logs.

@@ -40,6 +40,7 @@ from pydrake.multibody.tree import (
     PdControllerGains,
     RevoluteJoint,
     RevoluteSpring,
+    RotationalInertia,
     SpatialInertia,
 )
 from pydrake.systems.framework import DiagramBuilder
@@ -140,7 +141,16 @@ def _add_board(
     plant: MultibodyPlant, instance: ModelInstanceIndex, board: scenes.HingedBoard
 ) -> None:
     size = 2.0 * np.asarray(board.half_size)
-    M_GGo_G = SpatialInertia.SolidBoxWithMass(board.mass, *size)
+    I = board.inertia_about_com()
+    # The hinge's armature (MuJoCo: a rotor inertia on the joint) as extra inertia of the
+    # board about its y axis, parallel to the hinge axis: for a body whose only freedom is that
+    # hinge the joint-space inertia grows by exactly the armature, as in MuJoCo. Half of it is
+    # also added about x and z (a thin disc's inertia, so the triangle inequality of a
+    # physical rigid body holds); the hinge locks those axes, so they change nothing.
+    a = board.armature
+    M_GGo_G = SpatialInertia.MakeFromCentralInertia(
+        board.mass, np.zeros(3),
+        RotationalInertia(I[0, 0] + 0.5 * a, I[1, 1] + a, I[2, 2] + 0.5 * a))
     body = plant.AddRigidBody(board.name, instance, M_GGo_G)
     _register_box(
         plant, body, RigidTransform(), board.half_size, board.name, board.friction, board.rgba

@@ -263,6 +263,7 @@ def _scene_geoms(world: ET.Element, scene: scenes.FlatScene) -> None:
             springref="0",
             range=_fmt([board.lower, board.upper]),
             limited="true",
+            armature=repr(board.armature),
         )
         I = board.inertia_about_com()
         ET.SubElement(

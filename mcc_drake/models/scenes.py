@@ -57,6 +57,8 @@ class HingedBoard:
     upper: float
     friction: float
     rgba: tuple[float, float, float, float] = (0.8, 0.6, 0.4, 1.0)
+    # [kg m^2] extra rotational inertia about the hinge axis (MuJoCo's joint armature).
+    armature: float = 0.0
 
     def inertia_about_com(self) -> np.ndarray:
         """Solid-box rotational inertia (3,3) [kg m^2] about its centre, box axes."""
@@ -209,22 +211,32 @@ class KneeContactScene(FlatScene):
 
 @dataclass
 class SittingScene(FlatScene):
-    """(C) A seat board behind the robot on a pitch hinge with a spring-damper, on a block."""
+    """(C) A seat board on a pitch hinge with a spring-damper, on a narrow support block.
+
+    Defaults: the reference's seat (METHOD.md §10 C): a 0.10 m deep, 0.50 m wide, 0.02 m thick,
+    10 kg board hinged in pitch through its centre (100 N m/rad, 200 N m s/rad, armature
+    100 kg m^2, +-0.5 rad), top face at z = seat_height. The hinge is at the board's centre
+    (x = hinge_xy[0] + board_offset_x = the board centre when board_offset_x = 0, z =
+    seat_height - thickness / 2). The seat is high enough that the feet of a seated JVRC1 hang
+    free at every hinge angle (see motions/sitting.yaml).
+    """
 
     # Hinge position (x, y) [m]; the board's top surface is at seat_height at angle 0.
-    hinge_xy: list[float] = field(default_factory=lambda: [-0.30, 0.0])
-    seat_height: float = 0.40
+    hinge_xy: list[float] = field(default_factory=lambda: [0.143, 0.0])
+    seat_height: float = 0.735
     # Board size (depth along x, width along y, thickness) [m], mass [kg].
-    board_size: list[float] = field(default_factory=lambda: [0.30, 0.45, 0.03])
-    board_mass: float = 2.0
+    board_size: list[float] = field(default_factory=lambda: [0.10, 0.50, 0.02])
+    board_mass: float = 10.0
     # Board centre offset along x from the hinge [m] (0: hinge under the middle).
     board_offset_x: float = 0.0
-    # Hinge spring stiffness [N m/rad], damping [N m s/rad], angle range +-[rad].
+    # Hinge spring stiffness [N m/rad], damping [N m s/rad], angle range +-[rad], armature
+    # (rotational inertia added about the hinge axis, as the reference scene's) [kg m^2].
     hinge_stiffness: float = 100.0
     hinge_damping: float = 200.0
     hinge_range: float = 0.5
+    hinge_armature: float = 100.0
     # Support block footprint (x, y) [m] under the hinge (its top is just below the board).
-    support_size: list[float] = field(default_factory=lambda: [0.06, 0.30])
+    support_size: list[float] = field(default_factory=lambda: [0.04, 0.30])
     seat_friction: float = 1.0
 
     name = "sitting"
@@ -240,19 +252,27 @@ class SittingScene(FlatScene):
         _check_range(self, "hinge_stiffness", 0.0, 1e6)
         _check_range(self, "hinge_damping", 0.0, 1e6)
         _check_range(self, "hinge_range", 0.0, np.pi / 2, lo_open=True)
+        _check_range(self, "hinge_armature", 0.0, 1e4)
         _check_vector(self, "support_size", 2)
         _check_range(self, "support_size", 0.0, 3.0, lo_open=True)
         _check_range(self, "seat_friction", 0.0, MAX_FRICTION, lo_open=True)
-        if not self.seat_height - self.board_size[2] - self._gap > 0.0:
-            raise ConfigError("SittingScene.seat_height must exceed board_size[2] + 0.02 [m]")
-
-    _gap = 0.02  # [m] between the support block and the board's underside (room to rotate)
+        if not self._support_top() > 0.0:
+            raise ConfigError("SittingScene.seat_height is too low for the board and its "
+                              "support block (need seat_height > board_size[2] + 0.03 m)")
 
     def _hinge_z(self) -> float:
-        return self.seat_height - self.board_size[2]
+        return self.seat_height - 0.5 * self.board_size[2]
+
+    def _support_top(self) -> float:
+        """[m] top of the support block: below the lowest point the board's underside reaches
+        over the support's footprint at the hinge limits, with 5 mm to spare."""
+        x = 0.5 * self.support_size[0] + abs(self.board_offset_x)
+        a = self.hinge_range
+        drop = 0.5 * self.board_size[2] * np.cos(a) + x * np.sin(a)
+        return self._hinge_z() - drop - 0.005
 
     def boxes(self) -> list[SceneBox]:
-        h = self._hinge_z() - self._gap
+        h = self._support_top()
         half = np.array([0.5 * self.support_size[0], 0.5 * self.support_size[1], 0.5 * h])
         p = np.array([*self.hinge_xy, 0.5 * h])
         return [SceneBox("seat_support", half, make_pose(np.eye(3), p), self.seat_friction)]
@@ -260,7 +280,7 @@ class SittingScene(FlatScene):
     def hinged_boards(self) -> list[HingedBoard]:
         half = 0.5 * np.asarray(self.board_size, dtype=float)
         X_WH = make_pose(np.eye(3), np.array([*self.hinge_xy, self._hinge_z()]))
-        X_HG = make_pose(np.eye(3), np.array([self.board_offset_x, 0.0, half[2]]))
+        X_HG = make_pose(np.eye(3), np.array([self.board_offset_x, 0.0, 0.0]))
         return [
             HingedBoard(
                 "seat_board",
@@ -273,6 +293,7 @@ class SittingScene(FlatScene):
                 -self.hinge_range,
                 self.hinge_range,
                 self.seat_friction,
+                armature=self.hinge_armature,
             )
         ]
 

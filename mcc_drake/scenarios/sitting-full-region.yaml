@@ -1,25 +1,16 @@
-# (C) sitting, second variant: see sitting.yaml for the scene and the motion.
+# (C) sitting, second variant (paper Fig. 8): tactile feedback, the full sheet kept as the
+# contact region. Scene, motion and the tipping argument: see sitting.yaml.
 description: Seated on the hinged seat board, tactile feedback, full sheet as region (paper Fig. 8 ablation)
 motion: sitting.yaml
 scene: sitting
-# The motion file's seat (its header): top face centred at (-0.28, 0, 0.42), 0.12 x 0.40 x
-# 0.02 m, hinged under its centre.
-scene_params:
-  seat_height: 0.42
-  board_offset_x: 0.0
-  hinge_stiffness: 100.0
-  hinge_damping: 200.0
-  hinge_range: 0.5
-scene_vectors:
-  hinge_xy: [-0.28, 0.0]
-  board_size: [0.12, 0.40, 0.02]
 duration: 8.0
 controller_start: 2.0
-balance_phase_start: 4.0
+balance_phase_start: 2.0
 controller:
-  # The paper's second variant: tactile feedback, the full sheet kept as the contact region.
   tactile_feedback: true
   region_update: "off"
+  # The region is decided once, at controller start (the reference decides it when the
+  # controller starts, 2.0 s).
   region_update_time: 2.0
   # Same JVRC1 gains as knee-contact.yaml (README "Tuning"): P_L = 750 gives a ZMP feedback
   # gain of ~1 for the light JVRC1.

@@ -1,31 +1,25 @@
-# (C) of the paper (METHOD.md §10, Fig. 8): seated with both thighs on a 0.12 m deep seat board
-# that rotates in pitch on a spring-damper hinge (100 N m/rad, 200 N m s/rad, +-0.5 rad), feet
-# on the ground. The board carries only the rear 2/3 of each thigh sheet, so the planned
-# full-sheet polygon overestimates the real contact. The robot starts seated (the motion's
-# initial_configuration); the controller starts at controller_start. This file is the paper's
-# third variant: tactile feedback with the contact region updated from the sheets at controller
-# start (sitting-no-tactile.yaml and sitting-full-region.yaml are the other two).
-description: Seated on a hinged spring-damper seat board, tactile feedback + region update (paper Fig. 8)
+# (C) of the paper (METHOD.md §10 C, Fig. 5 C, Fig. 8): seated on both thighs only (the feet
+# hang free) on a seat board that rotates in pitch on a spring-damper hinge (100 N m/rad,
+# 200 N m s/rad, armature 100 kg m^2, +-0.5 rad), the reference's seat (models/scenes.py
+# SittingScene defaults; geometry in motions/sitting.yaml). The board (0.10 m deep) supports
+# only the rear 46 % of each thigh sheet, so the planned full-sheet polygon overestimates the
+# real contact. The seated CoM is h = 0.186 m over the hinge: m g h = 62.4 * 9.81 * 0.186 =
+# 114 N m/rad > k = 100 N m/rad, so the board tips unless the thigh CoP is actively controlled.
+# The robot starts seated (the motion's initial_configuration); the controller starts at
+# controller_start. This file is the paper's third variant: tactile feedback with the contact
+# region updated from the sheets when the controller starts (sitting-no-tactile.yaml and
+# sitting-full-region.yaml are the other two; `mcc-drake compare sitting` runs all three).
+description: Seated on thighs only on a hinged spring-damper board, tactile feedback + region update (paper Fig. 8)
 motion: sitting.yaml
 scene: sitting
-# The motion file's seat (its header): top face centred at (-0.28, 0, 0.42), 0.12 x 0.40 x
-# 0.02 m, hinged under its centre.
-scene_params:
-  seat_height: 0.42
-  board_offset_x: 0.0
-  hinge_stiffness: 100.0
-  hinge_damping: 200.0
-  hinge_range: 0.5
-scene_vectors:
-  hinge_xy: [-0.28, 0.0]
-  board_size: [0.12, 0.40, 0.02]
 duration: 8.0
 controller_start: 2.0
-balance_phase_start: 4.0
+balance_phase_start: 2.0
 controller:
   tactile_feedback: true
   region_update: start
-  # At controller start (the reference decides the region once, at 2.0 s).
+  # The region is decided once, at controller start (the reference decides it when the
+  # controller starts, 2.0 s).
   region_update_time: 2.0
   # Same JVRC1 gains as knee-contact.yaml (README "Tuning"): P_L = 750 gives a ZMP feedback
   # gain of ~1 for the light JVRC1.

@@ -100,6 +100,28 @@ class ContactSequence(LeafSystem):
             self._decoded = (key, self._decode(x))
         return self._decoded[1]
 
+    def touch_down_log(self, context: Context) -> list[dict]:
+        """One entry per add-swing of the motion: limb, command index, planned touch-down
+        `planned_s` and detected `detected_s` (simulation clock [s]; None: not detected), and
+        `kind`: "early", "on time", "late", "waiting" (still approaching) or "none" (no
+        decision: no measurement, or the swing has not ended)."""
+        state = self.sequence_state(context)
+        found = {(d.limb, d.command): d.time for d in state.touchdowns}
+        out = []
+        for swing in self._motion.nominal.swings:
+            key = (swing.limb, swing.command)
+            t = found.get(key)
+            if t is not None:
+                kind = ("early" if t < swing.end - 1e-9 else
+                        "late" if t > swing.end + 1e-9 else "on time")
+            else:
+                kind = "waiting" if key in state.pending else "none"
+            out.append({"limb": swing.limb, "command": swing.command,
+                        "planned_s": swing.end + self._start_time,
+                        "detected_s": None if t is None else t + self._start_time,
+                        "kind": kind})
+        return out
+
     def _encode(self, state: SequenceState) -> np.ndarray:
         x = np.full((len(self._swings), _ROW), np.nan)
         x[:, 17] = 0.0

@@ -35,6 +35,19 @@
 name: elbow_wall_walk
 description: Walk forward 0.6 m in 0.2 m steps with the right elbow on a 45-degree wall.
 duration: 33.0
+# Touch-down (METHOD.md §9): early when <= 0.2 s of a swing remain, the swing pose is within
+# 5 cm of its target and the measured normal force is >= 50 N; late: a limb with a force
+# measurement (feet: F/T sensors; tactile limbs: their sheet, when the controller uses tactile
+# data) reading < 20 N at its swing end keeps approaching along its contact normal at 2 cm/s,
+# at most 5 cm, carrying no planned force, until it reads 20 N.
+touch_down:
+  remaining_time: 0.2
+  position_error: 0.05
+  normal_force: 50.0
+  late: all
+  late_normal_force: 20.0
+  approach_speed: 0.02
+  max_approach: 0.05
 # The robot starts standing with the right upper arm hanging, the elbow flexed and the forearm
 # forward (arm-only least squares towards the first contact pose, standing body): the pad starts
 # 0.15 m from the wall plane, 0.22 rad from the contact orientation, so the elbow swing is short.

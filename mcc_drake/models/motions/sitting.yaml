@@ -1,59 +1,58 @@
-# (C) Sitting (METHOD.md §10): seated with both thighs on a seat board, feet on the ground.
+# (C) Sitting (METHOD.md §10 C, paper Fig. 5 C / Fig. 8): seated on both thighs only, on a seat
+# board that rotates in pitch on a spring-damper hinge; the feet hang free (they are no
+# contacts of the motion).
 #
-# Scene assumed (`scene` values below): a seat board whose top face is centred at
-#   (-0.28, 0, 0.42) in W, 0.12 m deep (x in [-0.34, -0.22]), 0.40 m wide, 0.02 m thick,
-#   hinged in pitch about the y axis through its centre (reference: stiffness 100 N m/rad,
-#   damping 200 N m s/rad, range +-0.5 rad), on a block. It supports only the rear ~2/3 of the
-#   thigh sheets (sheet x in [-0.35, -0.17]), so the planned full-sheet polygon (+-0.09 x +-0.03)
-#   overestimates the real contact: the paper's contact-region-update ablation.
-# Seated configuration (seated_* values; Pinocchio/URDF conventions, JOINT_NAMES order):
-#   base (PELVIS_S) at (-0.46, 0, 0.485), pitched forward 0.1 rad; hips -1.671, knees 1.571,
-#   ankles 0 (thighs horizontal, shins vertical, soles flat at x = 0, y = +-0.096),
-#   WAIST_P 1.0 (torso leaning forward), arms as in INITIAL_JOINT_POSITIONS. Then the CoM is at
-#   (-0.278, 0, 0.544), over the supported part of the thighs; the pelvis box clears the board
-#   (its lowest edge is at x = -0.366, z = 0.42, behind the board).
-# The simulation starts seated; the controller starts at controller_start_time (the
-#   diagram offsets the motion clock by it). The motion holds this posture.
+# Scene (models/scenes.py SittingScene defaults, the reference's seat): board 0.10 m deep
+#   (x in [0.093, 0.193]), 0.50 m wide, 0.02 m thick, 10 kg, top face at z = 0.735, hinged in
+#   pitch through its centre (0.143, 0, 0.725): 100 N m/rad, 200 N m s/rad, armature
+#   100 kg m^2, +-0.5 rad. The hinge is under the seated CoM, so at rest the robot's weight
+#   puts no moment on the spring.
+# Seated configuration (Pinocchio/URDF conventions): base (PELVIS_S) at (0, 0, 0.8), level;
+#   hips -1.5708 (thighs horizontal), knees 1.5708 (shins hanging), ankles 0, WAIST_P 0.3
+#   (torso leaning slightly forward), arms as in INITIAL_JOINT_POSITIONS. Then:
+#   - the thigh sheets' centres (contact frames) are at (0.2, +-0.096, 0.735): each 0.18 m
+#     sheet spans x in [0.11, 0.29], the board supports only its rear x in [0.11, 0.193]
+#     (sheet frame x in [-0.09, -0.007], 46 %): the full-sheet polygon planned below
+#     (+-0.09 x +-0.03) overestimates the real contact, the paper's partial thigh contact;
+#   - the CoM is at (0.143, 0, 0.911), h = 0.186 m over the hinge: the weight's tipping
+#     stiffness m g h = 62.4 * 9.81 * 0.186 = 114 N m/rad exceeds the spring's 100 N m/rad, so
+#     the seat is unstable unless the thigh CoP is controlled (the reference: 0.27 m,
+#     ~165 N m/rad; this JVRC1 model seated upright has its CoM lower, h <= 0.2 m);
+#   - the lowest point of the feet is 0.30 m above the floor, and still 0.15 m at +-0.5 rad
+#     of board tilt (the robot rotated rigidly about the hinge): the feet never touch it;
+#   - the pelvis box stays 1 cm above and behind the board (its front edge at x = 0.1).
+# The simulation starts seated; the controller starts at the scenario's controller_start
+#   (the motion clock starts there). The motion holds this posture.
 name: sitting
-description: Stay seated and balanced with both thighs on a (rotatable) seat board.
+description: Stay seated and balanced on both thighs on a rotatable seat board, feet hanging.
 duration: 10.0
 scene:
-  seat_board_top_center: [-0.28, 0.0, 0.42]   # [m] in W
-  seat_board_size: [0.12, 0.40, 0.02]         # [m] depth x, width y, thickness z
+  seat_board_top_center: [0.143, 0.0, 0.735]  # [m] in W
+  seat_board_size: [0.10, 0.50, 0.02]         # [m] depth x, width y, thickness z
   seat_hinge_stiffness: [100.0]               # [N m/rad]
   seat_hinge_damping: [200.0]                 # [N m s/rad]
   seat_hinge_range: [-0.5, 0.5]               # [rad]
-  controller_start_time: [2.0]                # [s]
-  seated_base_position: [-0.46, 0.0, 0.485]   # [m]
-  seated_base_rpy: [0.0, 0.1, 0.0]            # [rad]
-  seated_joint_positions: [-1.6708, 0.0, 0.0, 1.5708, 0.0, 0.0, -1.6708, 0.0, 0.0, 1.5708, 0.0,
-    0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, -0.1, -0.25, 0.0, -0.5, 0.0, 0.0, 0.0, -0.1, 0.25, 0.0,
-    -0.5, 0.0, 0.0, 0.0]                      # [rad]
-# The simulated robot and the controller both start here (the seated_* values above).
+# The simulated robot and the controller both start here.
 initial_configuration:
-  base_position: [-0.46, 0.0, 0.485]
-  base_rpy: [0.0, 0.1, 0.0]
-  joints: {R_HIP_P: -1.6708, R_KNEE: 1.5708, R_ANKLE_P: 0.0, L_HIP_P: -1.6708, L_KNEE: 1.5708,
-           L_ANKLE_P: 0.0, WAIST_P: 1.0}
+  base_position: [0.0, 0.0, 0.8]
+  base_rpy: [0.0, 0.0, 0.0]
+  joints: {R_HIP_P: -1.5708, R_KNEE: 1.5708, R_ANKLE_P: 0.0, L_HIP_P: -1.5708, L_KNEE: 1.5708,
+           L_ANKLE_P: 0.0, WAIST_P: 0.3}
 com:
   targets:
-    - {time: 0.0, position: [-0.278, 0.0, 0.544], rpy: [0.0, 0.1, 0.0]}
+    - {time: 0.0, position: [0.143, 0.0, 0.911], rpy: [0.0, 0.0, 0.0]}
 limbs:
-  right_foot:
-    initial_contact: {position: [0.0, -0.096, 0.0], rpy: [3.14159265, 0.0, 0.0]}
-  left_foot:
-    initial_contact: {position: [0.0, 0.096, 0.0], rpy: [3.14159265, 0.0, 0.0]}
   right_thigh:
     # rpy (pi, 0, 0): frame x along the thigh towards the knee, z down out of the back of the thigh.
     initial_contact:
-      position: [-0.26, -0.096, 0.42]
+      position: [0.2, -0.096, 0.735]
       rpy: [3.14159265, 0.0, 0.0]
       vertices: [[0.09, 0.03], [-0.09, 0.03], [-0.09, -0.03], [0.09, -0.03]]  # the full sheet
       mu: 1.0
       tactile: true
   left_thigh:
     initial_contact:
-      position: [-0.26, 0.096, 0.42]
+      position: [0.2, 0.096, 0.735]
       rpy: [3.14159265, 0.0, 0.0]
       vertices: [[0.09, 0.03], [-0.09, 0.03], [-0.09, -0.03], [0.09, -0.03]]
       mu: 1.0

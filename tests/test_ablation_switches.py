@@ -1,0 +1,94 @@
+"""The three ablation switches (controller.use_tactile, controller.tactile_feedback,
+controller.region_update) from the CLI flags to the controller stages, and the measured contact
+wrenches that reach the contact sequence's touch-down detection (METHOD.md §9)."""
+
+import numpy as np
+import pytest
+
+from mcc_drake.analysis.compare import PAPER_VARIANTS, TACTILE_VARIANTS, paper_variants
+from mcc_drake.cli import build_parser, run_overrides
+from mcc_drake.diagrams.controller import MakeControllerDiagram
+from mcc_drake.models.tactile_layout import TACTILE_SHEETS
+from mcc_drake.scenario import load_scenario
+from mcc_drake.systems.contact_wrench_collector import ContactWrenchCollector
+
+
+def _scenario(*flags):
+    args = build_parser().parse_args(["run", "knee-contact", *flags])
+    return load_scenario(args.scenario, run_overrides(args))
+
+
+@pytest.mark.parametrize("flags, use_tactile, feedback, region", [
+    ((), True, True, "start"),
+    (("--no-tactile",), False, True, "start"),  # the diagram turns the other two off
+    (("--no-tactile-feedback",), True, False, "start"),
+    (("--no-region-update",), True, True, "off"),
+    (("--no-tactile-feedback", "--no-region-update"), True, False, "off"),
+])
+def test_each_flag_sets_its_own_switch(flags, use_tactile, feedback, region):
+    c = _scenario(*flags).controller
+    assert (c.use_tactile, c.tactile_feedback, c.region_update) == (use_tactile, feedback, region)
+
+
+def _stages(scenario):
+    controller = MakeControllerDiagram(scenario)
+    p = controller.parts
+    collector = controller.GetSubsystemByName("contact_wrench_collector")
+    return (p.region_update._config.mode, p.damping._config.tactile_feedback,
+            set(collector.limbs))
+
+
+def test_switches_reach_the_stages_and_no_tactile_means_no_sheet_anywhere():
+    feet = {"left_foot", "right_foot"}
+    # knee-contact: the feet and the left knee (tactile) are contact limbs.
+    assert _stages(_scenario()) == ("once", True, feet | {"left_knee"})
+    assert _stages(_scenario("--no-region-update")) == ("off", True, feet | {"left_knee"})
+    assert _stages(_scenario("--no-tactile-feedback")) == ("once", False, feet | {"left_knee"})
+    # The paper's "without tactile feedback": no feedback, no region update, and touch-down
+    # detection sees only the F/T sensors.
+    assert _stages(_scenario("--no-tactile")) == ("off", False, feet)
+
+
+def test_measured_wrenches_reach_the_contact_sequence():
+    """The collector's map is what ContactSequence's touch-down detection reads."""
+    scenario = _scenario()
+    controller = MakeControllerDiagram(scenario)
+    context = controller.CreateDefaultContext()
+    for name in ("joint_positions", "joint_velocities", "imu", "foot_wrenches"):
+        port = controller.GetInputPort(name)
+        port.FixValue(context, np.zeros(port.size()))
+    w_feet = np.zeros(12)
+    w_feet[5], w_feet[11] = 300.0, 200.0  # F/T force z of the left and right foot
+    controller.GetInputPort("foot_wrenches").FixValue(context, w_feet)
+    for sheet in TACTILE_SHEETS:
+        port = controller.GetInputPort(f"tactile_{sheet}")
+        port.FixValue(context, np.zeros(port.size()))
+    sequence = controller.parts.sequence
+    measured = sequence.measured_contact_wrenches_input.Eval(
+        sequence.GetMyContextFromRoot(context))
+    assert set(measured) == {"left_foot", "right_foot", "left_knee"}
+    # Soles press on the floor: force z < 0 in the contact frame (z out of the sole).
+    assert measured["left_foot"][5] < -250.0 and measured["right_foot"][5] < -150.0
+    np.testing.assert_allclose(measured["left_knee"], 0.0, atol=1e-9)
+
+
+def test_collector_copies_each_limb():
+    collector = ContactWrenchCollector(("left_foot", "right_elbow"))
+    context = collector.CreateDefaultContext()
+    collector.measured_wrench_inputs["left_foot"].FixValue(context, np.arange(6.0))
+    collector.measured_wrench_inputs["right_elbow"].FixValue(context, -np.arange(6.0))
+    out = collector.measured_contact_wrenches_output.Eval(context)
+    np.testing.assert_array_equal(out["left_foot"], np.arange(6.0))
+    np.testing.assert_array_equal(out["right_elbow"], -np.arange(6.0))
+    with pytest.raises(Exception, match="repeat"):
+        ContactWrenchCollector(("left_foot", "left_foot"))
+
+
+def test_compare_runs_the_papers_variants_per_scenario():
+    assert paper_variants("sitting") == PAPER_VARIANTS
+    assert paper_variants("knee-contact") == TACTILE_VARIANTS
+    assert paper_variants("elbow-wall") == TACTILE_VARIANTS
+    no_tactile = load_scenario("sitting", PAPER_VARIANTS[0].overrides()).controller
+    assert not no_tactile.use_tactile
+    full = load_scenario("sitting", PAPER_VARIANTS[1].overrides()).controller
+    assert (full.use_tactile, full.tactile_feedback, full.region_update) == (True, True, "off")
