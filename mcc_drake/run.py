@@ -202,7 +202,9 @@ def _feet_quantities(log: dict) -> None:
             zmp[k] = z
     log["feet_zmp"] = zmp
     log["foot_support_W"] = support
-    log["foot_active"] = np.column_stack([log[f"active_{f}"] for f in FEET])
+    # A foot that is no contact limb of the motion (sitting: the feet hang) is never active.
+    log["foot_active"] = np.column_stack([log.get(f"active_{f}", np.zeros(T, dtype=bool))
+                                          for f in FEET])
 
 
 def _margins(log: dict, tactile_limbs) -> dict:

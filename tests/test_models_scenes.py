@@ -32,12 +32,61 @@ def test_elbow_wall_geometry_and_height_error():
 
 
 def test_sitting_hinge_in_mujoco():
+    """The reference's seat (METHOD.md §10 C): 100 N m/rad, 200 N m s/rad, armature 100,
+    +-0.5 rad, 10 kg board 0.10 m deep centred at x = 0.2, hinged at its centre, top 0.735."""
     model, data = mujoco_model.load_mujoco("sitting")
     j = model.joint("seat_board_hinge")
     assert j.stiffness[0] == 100.0 and model.dof_damping[j.dofadr[0]] == 200.0
+    assert model.dof_armature[j.dofadr[0]] == 100.0
     np.testing.assert_allclose(j.range, [-0.5, 0.5])
-    top = data.geom_xpos[model.geom("seat_board").id][2] + model.geom("seat_board").size[2]
-    assert top == pytest.approx(0.40)
+    board = model.geom("seat_board")
+    np.testing.assert_allclose(data.geom_xpos[board.id], [0.2, 0.0, 0.725], atol=1e-12)
+    np.testing.assert_allclose(2 * board.size, [0.10, 0.50, 0.02])
+    np.testing.assert_allclose(data.xanchor[j.id], [0.2, 0.0, 0.725], atol=1e-12)
+    assert model.body_mass[model.body("seat_board").id] == pytest.approx(10.0)
+
+
+def test_sitting_set_up_tips_without_cop_control_and_the_feet_hang_free():
+    """The seated robot of motions/sitting.yaml on the default seat: its weight's tipping
+    stiffness m g h exceeds the hinge spring, only part of each thigh sheet is over the board,
+    and no point of the feet reaches the floor at either hinge limit."""
+    import pinocchio as pin
+
+    from mcc_drake.control.motion import load_motion
+    from mcc_drake.models import jvrc1
+    from mcc_drake.scenario import MOTION_DIR
+
+    motion = load_motion(MOTION_DIR / "sitting.yaml")
+    assert set(motion.limbs) == {"left_thigh", "right_thigh"}  # the feet are no contacts
+    q = motion.initial_configuration()
+    model, data = jvrc1.load_pinocchio()
+    pin.framesForwardKinematics(model, data, q)
+    com = pin.centerOfMass(model, data, q)
+    scene = scenes.make_scene("sitting")
+    (board,) = scene.hinged_boards()
+    p_hinge = board.X_WH[:3, 3]
+    h = com[2] - p_hinge[2]
+    m_g_h = pin.computeTotalMass(model) * 9.81 * h
+    assert abs(com[0] - p_hinge[0]) < 0.002  # seated over the hinge
+    assert m_g_h > 1.2 * board.stiffness
+    lo, hi = p_hinge[0] - board.half_size[0], p_hinge[0] + board.half_size[0]
+    for limb in ("left_thigh", "right_thigh"):
+        X_WC = data.oMf[model.getFrameId(limb)]
+        assert X_WC.translation[2] == pytest.approx(0.735, abs=1e-3)  # on the board's top
+        sheet_x = X_WC.translation[0] + np.array([-0.09, 0.09])
+        covered = (min(hi, sheet_x[1]) - max(lo, sheet_x[0])) / np.ptp(sheet_x)
+        assert 0.3 < covered < 0.7  # partial support, both board edges under the sheet
+        assert sheet_x[0] < lo and hi < sheet_x[1]
+    for side in ("R", "L"):
+        p = next(p for p in jvrc1.COLLISION_PRIMITIVES if p.name == f"{side}_foot")
+        X = data.oMf[model.getFrameId(p.link)].homogeneous @ p.X_LG()
+        corners = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)])
+        W = (X[:3, :3] @ (corners * np.asarray(p.size)).T).T + X[:3, 3]
+        for angle in (board.lower, board.upper):  # the robot turned rigidly about the hinge
+            c, s = np.cos(angle), np.sin(angle)
+            d = W - p_hinge
+            z = p_hinge[2] - s * d[:, 0] + c * d[:, 2]
+            assert z.min() > 0.1
 
 
 def test_knee_block_height():

@@ -37,7 +37,9 @@ def fake_runner(scenario: str, overrides: list[str]) -> dict:
     """Falls for |push| > 100 N (> 60 N without tactile feedback); no simulation."""
     with _LOCK:
         CALLS.append((scenario, tuple(overrides)))
-    limit = 60.0 if "controller.tactile_feedback=false" in overrides else 100.0
+    without = ("controller.tactile_feedback=false" in overrides
+               or "controller.use_tactile=false" in overrides)
+    limit = 60.0 if without else 100.0
     fell = abs(_push(overrides)) > limit
     return {"scenario": scenario, "fell": fell, "fall_time_s": 8.5 if fell else None,
             "fall_reason": "base tilt" if fell else None, "completed": not fell,
@@ -261,6 +263,42 @@ def test_reproduce_writes_the_results_document(tmp_path, thread_client):
     for name in ("knee-push", "sitting", "elbow-wall-height"):
         assert (tmp_path / "docs" / "results" / f"{name}.png").exists()
         assert f"results/{name}.png" in text
+
+
+def regressing_runner(scenario: str, overrides: list[str]) -> dict:
+    """With tactile data it falls at +40 N (where without it holds), the knee touching late."""
+    summary = fake_runner(scenario, overrides)
+    with_tactile = "controller.use_tactile=true" in overrides
+    if with_tactile and _push(overrides) == 40.0:
+        summary.update(fell=True, completed=False, fall_time_s=8.7, fall_reason="base tilt 31 deg")
+    summary["touch_downs"] = [
+        {"limb": "left_knee", "command": 0, "planned_s": 6.0,
+         "detected_s": 6.25 if with_tactile else 6.0, "kind": "late" if with_tactile else
+         "on time"}]
+    summary["margins"] = {"left_knee": {"min_cop_margin_m": 0.004 if with_tactile else 0.02,
+                                        "mean_normal_force_N": 150.0}}
+    return summary
+
+
+def test_reproduce_explains_where_tactile_data_does_worse(tmp_path, thread_client):
+    """The full grids are 10 N / 0.01 m with 3 seeds; the tiny quick grid here holds one
+    regression (+40 N) whose cause comes from the run records."""
+    full = report.reproduce_sweeps(quick=False)
+    push = full["knee-push"][1]
+    assert push.seeds == 3 and full["elbow-wall-height"][1].seeds == 3
+    assert list(push.axes[0].values)[:3] == [-150, -140, -130]
+    heights = full["elbow-wall-height"][1].axes[0].values
+    assert heights[1] - heights[0] == pytest.approx(0.01)
+    without = dict((v.name, v) for v in push.variants)["without tactile feedback"]
+    assert "controller.use_tactile=false" in without.overrides
+    doc = report.reproduce(tmp_path / "runs", quick=True, doc_path=tmp_path / "results.md",
+                           client=thread_client, runner=regressing_runner, progress=False)
+    text = doc.read_text()
+    assert "Where tactile data does worse (1 value(s) of `push_x`)" in text
+    row = next(line for line in text.splitlines() if line.startswith("| 40 | 0 |"))
+    assert "0.00 / 1.00" in row and "base tilt 31 deg" in row
+    assert "left_knee#0 late +0.25 s" in row
+    assert "CoP margin 0.004 m" in row and "CoP margin 0.02 m" in row
 
 
 @pytest.mark.filterwarnings("ignore:Port .* is already in use")

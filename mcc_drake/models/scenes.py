@@ -214,15 +214,15 @@ class SittingScene(FlatScene):
     """(C) A seat board on a pitch hinge with a spring-damper, on a narrow support block.
 
     Defaults: the reference's seat (METHOD.md §10 C): a 0.10 m deep, 0.50 m wide, 0.02 m thick,
-    10 kg board hinged in pitch through its centre (100 N m/rad, 200 N m s/rad, armature
-    100 kg m^2, +-0.5 rad), top face at z = seat_height. The hinge is at the board's centre
+    10 kg board centred at x = 0.2, hinged in pitch through its centre (100 N m/rad,
+    200 N m s/rad, armature 100 kg m^2, +-0.5 rad), top face at z = seat_height. The hinge is at the board's centre
     (x = hinge_xy[0] + board_offset_x = the board centre when board_offset_x = 0, z =
     seat_height - thickness / 2). The seat is high enough that the feet of a seated JVRC1 hang
     free at every hinge angle (see motions/sitting.yaml).
     """
 
     # Hinge position (x, y) [m]; the board's top surface is at seat_height at angle 0.
-    hinge_xy: list[float] = field(default_factory=lambda: [0.143, 0.0])
+    hinge_xy: list[float] = field(default_factory=lambda: [0.2, 0.0])
     seat_height: float = 0.735
     # Board size (depth along x, width along y, thickness) [m], mass [kg].
     board_size: list[float] = field(default_factory=lambda: [0.10, 0.50, 0.02])

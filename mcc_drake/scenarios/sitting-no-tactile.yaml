@@ -9,9 +9,13 @@ balance_phase_start: 2.0
 controller:
   tactile_feedback: false
   region_update: "off"
-  # The region is decided once, at controller start (the reference decides it when the
-  # controller starts, 2.0 s).
-  region_update_time: 2.0
+  # The region is decided once, from the first tick at which enough cells are loaded: the
+  # robot starts seated and still, and every stage of this controller (estimator, MPC, IK)
+  # runs from t = 0 (controller_start only starts the motion clock), so this is the
+  # controller's initiation, where the reference decides it. (region_update_time is compared
+  # with the motion clock, which holds 0 until controller_start; 0 means "from the first
+  # tick" on either clock.)
+  region_update_time: 0.0
   # Same JVRC1 gains as knee-contact.yaml (README "Tuning"): P_L = 750 gives a ZMP feedback
   # gain of ~1 for the light JVRC1.
   stabilizer:

@@ -2,9 +2,9 @@
 # hang free) on a seat board that rotates in pitch on a spring-damper hinge (100 N m/rad,
 # 200 N m s/rad, armature 100 kg m^2, +-0.5 rad), the reference's seat (models/scenes.py
 # SittingScene defaults; geometry in motions/sitting.yaml). The board (0.10 m deep) supports
-# only the rear 46 % of each thigh sheet, so the planned full-sheet polygon overestimates the
-# real contact. The seated CoM is h = 0.186 m over the hinge: m g h = 62.4 * 9.81 * 0.186 =
-# 114 N m/rad > k = 100 N m/rad, so the board tips unless the thigh CoP is actively controlled.
+# only the middle 56 % of each thigh sheet, so the planned full-sheet polygon overestimates
+# the real contact. The seated CoM is h = 0.204 m over the hinge: m g h = 62.4 * 9.81 * 0.204 =
+# 125 N m/rad > k = 100 N m/rad, so the board tips unless the thigh CoP is actively controlled.
 # The robot starts seated (the motion's initial_configuration); the controller starts at
 # controller_start. This file is the paper's third variant: tactile feedback with the contact
 # region updated from the sheets when the controller starts (sitting-no-tactile.yaml and
@@ -18,9 +18,13 @@ balance_phase_start: 2.0
 controller:
   tactile_feedback: true
   region_update: start
-  # The region is decided once, at controller start (the reference decides it when the
-  # controller starts, 2.0 s).
-  region_update_time: 2.0
+  # The region is decided once, from the first tick at which enough cells are loaded: the
+  # robot starts seated and still, and every stage of this controller (estimator, MPC, IK)
+  # runs from t = 0 (controller_start only starts the motion clock), so this is the
+  # controller's initiation, where the reference decides it. (region_update_time is compared
+  # with the motion clock, which holds 0 until controller_start; 0 means "from the first
+  # tick" on either clock.)
+  region_update_time: 0.0
   # Same JVRC1 gains as knee-contact.yaml (README "Tuning"): P_L = 750 gives a ZMP feedback
   # gain of ~1 for the light JVRC1.
   stabilizer:

@@ -3,31 +3,35 @@
 # contacts of the motion).
 #
 # Scene (models/scenes.py SittingScene defaults, the reference's seat): board 0.10 m deep
-#   (x in [0.093, 0.193]), 0.50 m wide, 0.02 m thick, 10 kg, top face at z = 0.735, hinged in
-#   pitch through its centre (0.143, 0, 0.725): 100 N m/rad, 200 N m s/rad, armature
-#   100 kg m^2, +-0.5 rad. The hinge is under the seated CoM, so at rest the robot's weight
-#   puts no moment on the spring.
+#   (x in [0.15, 0.25]), 0.50 m wide, 0.02 m thick, 10 kg, top face at z = 0.735, hinged in
+#   pitch through its centre (0.2, 0, 0.725): 100 N m/rad, 200 N m s/rad, armature 100 kg m^2,
+#   +-0.5 rad.
 # Seated configuration (Pinocchio/URDF conventions): base (PELVIS_S) at (0, 0, 0.8), level;
-#   hips -1.5708 (thighs horizontal), knees 1.5708 (shins hanging), ankles 0, WAIST_P 0.3
-#   (torso leaning slightly forward), arms as in INITIAL_JOINT_POSITIONS. Then:
-#   - the thigh sheets' centres (contact frames) are at (0.2, +-0.096, 0.735): each 0.18 m
-#     sheet spans x in [0.11, 0.29], the board supports only its rear x in [0.11, 0.193]
-#     (sheet frame x in [-0.09, -0.007], 46 %): the full-sheet polygon planned below
-#     (+-0.09 x +-0.03) overestimates the real contact, the paper's partial thigh contact;
-#   - the CoM is at (0.143, 0, 0.911), h = 0.186 m over the hinge: the weight's tipping
-#     stiffness m g h = 62.4 * 9.81 * 0.186 = 114 N m/rad exceeds the spring's 100 N m/rad, so
-#     the seat is unstable unless the thigh CoP is controlled (the reference: 0.27 m,
-#     ~165 N m/rad; this JVRC1 model seated upright has its CoM lower, h <= 0.2 m);
-#   - the lowest point of the feet is 0.30 m above the floor, and still 0.15 m at +-0.5 rad
-#     of board tilt (the robot rotated rigidly about the hinge): the feet never touch it;
-#   - the pelvis box stays 1 cm above and behind the board (its front edge at x = 0.1).
+#   hips -1.5708 (thighs horizontal), knees 1.0 (shins 0.57 rad forward of vertical), ankles 0,
+#   WAIST_P 0.3 (torso leaning slightly forward), shoulders pitched -0.5 (arms forward, hands
+#   outside the board at y = +-0.38), the other joints as in INITIAL_JOINT_POSITIONS. Then:
+#   - the thigh sheets' centres (contact frames) are at (0.2, +-0.096, 0.735), over the board
+#     centre as in the reference: each 0.18 m sheet spans x in [0.11, 0.29], the board supports
+#     only its middle x in [0.15, 0.25] (sheet frame x in [-0.05, 0.05], 56 %, both board edges
+#     inside the cell area, so the sheet measures the whole support): the full-sheet polygon
+#     planned below (+-0.09 x +-0.03) overestimates the real contact at both ends, the paper's
+#     partial thigh contact (the reference plans the board-sized +-0.05 x +-0.03);
+#   - the CoM is at (0.1994, 0, 0.9292), over the hinge (the reference's target: (0.2, 0, 1.0)),
+#     h = 0.204 m above it: the weight's tipping stiffness m g h = 62.4 * 9.81 * 0.204 =
+#     125 N m/rad exceeds the spring's 100 N m/rad, so the seat is unstable unless the thigh
+#     CoP is controlled (the reference: 0.27 m, ~165 N m/rad; this JVRC1 model seated has its
+#     CoM lower). With the damping and armature the unstable mode is slow: time constant
+#     ~ 200 / (125 - 100) = 8 s for the board alone;
+#   - the lowest point of the feet is 0.36 m above the floor, and still 0.21 m at +-0.5 rad of
+#     board tilt (the robot rotated rigidly about the hinge): the feet never touch it;
+#   - the pelvis box (x in [-0.1, 0.1]) is behind the board and 1 cm above its top.
 # The simulation starts seated; the controller starts at the scenario's controller_start
 #   (the motion clock starts there). The motion holds this posture.
 name: sitting
 description: Stay seated and balanced on both thighs on a rotatable seat board, feet hanging.
 duration: 10.0
 scene:
-  seat_board_top_center: [0.143, 0.0, 0.735]  # [m] in W
+  seat_board_top_center: [0.2, 0.0, 0.735]    # [m] in W
   seat_board_size: [0.10, 0.50, 0.02]         # [m] depth x, width y, thickness z
   seat_hinge_stiffness: [100.0]               # [N m/rad]
   seat_hinge_damping: [200.0]                 # [N m s/rad]
@@ -36,11 +40,11 @@ scene:
 initial_configuration:
   base_position: [0.0, 0.0, 0.8]
   base_rpy: [0.0, 0.0, 0.0]
-  joints: {R_HIP_P: -1.5708, R_KNEE: 1.5708, R_ANKLE_P: 0.0, L_HIP_P: -1.5708, L_KNEE: 1.5708,
-           L_ANKLE_P: 0.0, WAIST_P: 0.3}
+  joints: {R_HIP_P: -1.5708, R_KNEE: 1.0, R_ANKLE_P: 0.0, L_HIP_P: -1.5708, L_KNEE: 1.0,
+           L_ANKLE_P: 0.0, WAIST_P: 0.3, R_SHOULDER_P: -0.5, L_SHOULDER_P: -0.5}
 com:
   targets:
-    - {time: 0.0, position: [0.143, 0.0, 0.911], rpy: [0.0, 0.0, 0.0]}
+    - {time: 0.0, position: [0.2, 0.0, 0.929], rpy: [0.0, 0.0, 0.0]}
 limbs:
   right_thigh:
     # rpy (pi, 0, 0): frame x along the thigh towards the knee, z down out of the back of the thigh.
