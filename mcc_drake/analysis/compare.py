@@ -60,7 +60,29 @@ def paper_variants(scenario_name: str) -> tuple[Variant, ...]:
 
 COLUMNS = ("variant", "use_tactile", "tactile_feedback", "region_update", "fell", "fall_time_s",
            "fall_reason", "simulated_s", "max_pitch_change_deg", "final_pitch_deg",
-           "min_tactile_cop_margin_m", "mean_tactile_normal_force_N", "feet_zmp_min_margin_m")
+           "min_tactile_cop_margin_m", "mean_tactile_normal_force_N",
+           "final_tactile_normal_force_N", "cop_x_range_m", "final_region_x_m",
+           "feet_zmp_min_margin_m")
+
+
+def _tactile_traces(log, tactile_limbs: tuple[str, ...]) -> dict:
+    """Sum of the tactile contacts' measured normal forces over the last second [N]; the
+    measured CoP x range [m] and the region used (x range at the end) [m] of the first tactile
+    limb, in its contact frame."""
+    if not tactile_limbs:
+        return {"final_tactile_normal_force_N": None, "cop_x_range_m": None,
+                "final_region_x_m": None}
+    t = np.asarray(log["t"])
+    last = t >= t[-1] - 1.0
+    f = -sum(np.asarray(log[f"wrench_measured_{limb}"])[:, 5] for limb in tactile_limbs)
+    limb = tactile_limbs[0]
+    cop = np.asarray(log[f"cop_{limb}"])[:, 0]
+    cop = cop[np.isfinite(cop)]
+    region = np.asarray(log[f"region_{limb}"])[-1, :, 0]
+    with np.errstate(all="ignore"):
+        return {"final_tactile_normal_force_N": float(np.nanmean(f[last])),
+                "cop_x_range_m": (f"{cop.min():.3f}..{cop.max():.3f}" if cop.size else None),
+                "final_region_x_m": f"{np.nanmin(region):.3f}..{np.nanmax(region):.3f}"}
 
 
 def _row(variant: Variant, result, tactile_limbs: tuple[str, ...]) -> dict:
@@ -83,6 +105,7 @@ def _row(variant: Variant, result, tactile_limbs: tuple[str, ...]) -> dict:
         "final_pitch_deg": float(pitch[-1]),
         "min_tactile_cop_margin_m": min(margins) if margins else None,
         "mean_tactile_normal_force_N": float(np.mean(forces)) if forces else None,
+        **_tactile_traces(log, tactile_limbs),
         "feet_zmp_min_margin_m": s["margins"]["feet_zmp_min_margin_m"],
     }
 
