@@ -76,7 +76,7 @@ def run_overrides(args: argparse.Namespace) -> list[str]:
     if args.no_tactile_feedback:
         overrides.append("controller.tactile_feedback=false")
     if args.no_region_update:
-        overrides.append("controller.region_update='off'")  # quoted: YAML reads off as false
+        overrides.append("controller.region.mode=off")
     for push in args.push or []:
         overrides += _parse_push(push)
     return overrides
@@ -86,6 +86,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from mcc_drake.run import prepare_out_dir, run_scenario
 
     scenario = load_scenario(args.scenario, run_overrides(args))
+    if args.print_config:
+        from mcc_drake.scenario import scenario_to_yaml
+
+        print(scenario_to_yaml(scenario), end="")
+        return 0
     out_dir = prepare_out_dir(args.out or f"runs/{scenario.name}")
     if args.hardware:
         from mcc_drake.hardware.transport import parse_udp_address
@@ -259,7 +264,7 @@ def build_parser() -> argparse.ArgumentParser:
                      "(controller.tactile_feedback=false); the region update stays")
     run.add_argument("--no-region-update", action="store_true",
                      help="keep the planned contact polygons, no region update from the "
-                     "sheets (controller.region_update=off); tactile feedback stays")
+                     "sheets (controller.region.mode=off); tactile feedback stays")
     run.add_argument("--push", action="append", metavar="FX,FY,FZ[@T:DURATION]",
                      help="push the base [N] (default: at the final balancing phase, 1 s)")
     run.add_argument("--set", action="append", metavar="KEY=VALUE",
@@ -269,6 +274,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", default=None, help="output folder (default runs/SCENARIO)")
     run.add_argument("--no-html", action="store_true", help="skip the Meshcat recording")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--print-config", action="store_true",
+                     help="print the resolved scenario (every key, YAML) and exit")
     run.set_defaults(func=_cmd_run)
 
     emu = sub.add_parser("robot-emulator",

@@ -1,5 +1,5 @@
 """The three ablation switches (controller.use_tactile, controller.tactile_feedback,
-controller.region_update) from the CLI flags to the controller stages, and the measured contact
+controller.region.mode) from the CLI flags to the controller stages, and the measured contact
 wrenches that reach the contact sequence's touch-down detection (METHOD.md §9)."""
 
 import numpy as np
@@ -19,23 +19,29 @@ def _scenario(*flags):
 
 
 @pytest.mark.parametrize("flags, use_tactile, feedback, region", [
-    ((), True, True, "start"),
-    (("--no-tactile",), False, True, "start"),  # the diagram turns the other two off
-    (("--no-tactile-feedback",), True, False, "start"),
+    ((), True, True, "once"),
+    (("--no-tactile",), False, True, "once"),  # the diagram turns the other two off
+    (("--no-tactile-feedback",), True, False, "once"),
     (("--no-region-update",), True, True, "off"),
     (("--no-tactile-feedback", "--no-region-update"), True, False, "off"),
 ])
 def test_each_flag_sets_its_own_switch(flags, use_tactile, feedback, region):
     c = _scenario(*flags).controller
-    assert (c.use_tactile, c.tactile_feedback, c.region_update) == (use_tactile, feedback, region)
+    assert (c.use_tactile, c.tactile_feedback, c.region.mode) == (use_tactile, feedback, region)
 
 
 def _stages(scenario):
     controller = MakeControllerDiagram(scenario)
     p = controller.parts
     collector = controller.GetSubsystemByName("contact_wrench_collector")
-    return (p.region_update._config.mode, p.damping._config.tactile_feedback,
-            set(collector.limbs))
+    options = scenario.controller.damping
+    knee_gains = p.damping._gains["left_knee"]
+    feedback = [np.array_equal(a, b) for a, b in
+                zip(knee_gains, options.limb_gains("left_knee", True).phase_arrays())]
+    no_feedback = [np.array_equal(a, b) for a, b in
+                   zip(knee_gains, options.limb_gains("left_knee", False).phase_arrays())]
+    assert all(feedback) != all(no_feedback)
+    return (p.region_update._config.mode, all(feedback), set(collector.limbs))
 
 
 def test_switches_reach_the_stages_and_no_tactile_means_no_sheet_anywhere():
@@ -91,4 +97,4 @@ def test_compare_runs_the_papers_variants_per_scenario():
     no_tactile = load_scenario("sitting", PAPER_VARIANTS[0].overrides()).controller
     assert not no_tactile.use_tactile
     full = load_scenario("sitting", PAPER_VARIANTS[1].overrides()).controller
-    assert (full.use_tactile, full.tactile_feedback, full.region_update) == (True, True, "off")
+    assert (full.use_tactile, full.tactile_feedback, full.region.mode) == (True, True, "off")

@@ -21,17 +21,17 @@ from mcc_drake.scenario import Scenario, load_scenario
 @dataclass(frozen=True)
 class Variant:
     """One ablation variant: a name and the three switches that make it (scenario keys
-    controller.use_tactile, controller.tactile_feedback, controller.region_update)."""
+    controller.use_tactile, controller.tactile_feedback, controller.region.mode)."""
 
     name: str
     tactile_feedback: bool
-    region_update: str  # "off" | "start" | "continuous"
+    region_update: str  # controller.region.mode: "off" | "once" | "continuous"
     use_tactile: bool = True
 
     def overrides(self) -> list[str]:
         return [f"controller.use_tactile={'true' if self.use_tactile else 'false'}",
                 f"controller.tactile_feedback={'true' if self.tactile_feedback else 'false'}",
-                f"controller.region_update='{self.region_update}'"]
+                f"controller.region.mode={self.region_update}"]
 
 
 #: No tactile data at all (the paper's "without tactile feedback", all three experiments).
@@ -41,13 +41,13 @@ NO_TACTILE = Variant("no-tactile", False, "off", use_tactile=False)
 PAPER_VARIANTS: tuple[Variant, ...] = (
     NO_TACTILE,
     Variant("tactile-full-region", True, "off"),
-    Variant("tactile-region-update", True, "start"),
+    Variant("tactile-region-update", True, "once"),
 )
 #: The paper's knee and elbow-wall comparison: without and with tactile data (the latter with
-#: the scenario's region update, "start").
-TACTILE_VARIANTS: tuple[Variant, ...] = (NO_TACTILE, Variant("tactile", True, "start"))
+#: the region decided once per contact phase).
+TACTILE_VARIANTS: tuple[Variant, ...] = (NO_TACTILE, Variant("tactile", True, "once"))
 #: The fourth combination of the two switches (the region update without tactile feedback).
-REGION_ONLY = Variant("region-update-no-tactile", False, "start")
+REGION_ONLY = Variant("region-update-no-tactile", False, "once")
 ALL_VARIANTS: tuple[Variant, ...] = PAPER_VARIANTS + (REGION_ONLY,)
 
 
@@ -58,7 +58,7 @@ def paper_variants(scenario_name: str) -> tuple[Variant, ...]:
     return PAPER_VARIANTS if scene == "sitting" else TACTILE_VARIANTS
 
 
-COLUMNS = ("variant", "use_tactile", "tactile_feedback", "region_update", "fell", "fall_time_s",
+COLUMNS = ("variant", "use_tactile", "tactile_feedback", "region_mode", "fell", "fall_time_s",
            "fall_reason", "simulated_s", "max_pitch_change_deg", "final_pitch_deg",
            "min_tactile_cop_margin_m", "mean_tactile_normal_force_N",
            "final_tactile_normal_force_N", "cop_x_range_m", "final_region_x_m",
@@ -96,7 +96,7 @@ def _row(variant: Variant, result, tactile_limbs: tuple[str, ...]) -> dict:
         "variant": variant.name,
         "use_tactile": variant.use_tactile,
         "tactile_feedback": variant.tactile_feedback,
-        "region_update": variant.region_update,
+        "region_mode": variant.region_update,
         "fell": s["fell"],
         "fall_time_s": s["fall_time_s"],
         "fall_reason": s["fall_reason"] or "",

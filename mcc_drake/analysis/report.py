@@ -282,9 +282,9 @@ TACTILE = (Variant("with tactile feedback", ("controller.use_tactile=true",
            Variant("without tactile feedback", ("controller.use_tactile=false",)))
 SITTING = (Variant("no tactile feedback", ("controller.use_tactile=false",)),
            Variant("tactile, full sheet as region", ("controller.tactile_feedback=true",
-                                                     "controller.region_update='off'")),
+                                                     "controller.region.mode=off")),
            Variant("tactile, region updated", ("controller.tactile_feedback=true",
-                                               "controller.region_update='start'")))
+                                               "controller.region.mode=once")))
 
 LABELS = {"knee-push": "(B) knee on a block, push [N]", "sitting": "(C) sitting",
           "elbow-wall-height": "(A) elbow on a wall, height error [m]"}

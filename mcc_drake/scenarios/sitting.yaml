@@ -17,14 +17,15 @@ controller_start: 2.0
 balance_phase_start: 2.0
 controller:
   tactile_feedback: true
-  region_update: start
-  # The region is decided once, from the first tick at which enough cells are loaded: the
-  # robot starts seated and still, and every stage of this controller (estimator, MPC, IK)
-  # runs from t = 0 (controller_start only starts the motion clock), so this is the
-  # controller's initiation, where the reference decides it. (region_update_time is compared
-  # with the motion clock, which holds 0 until controller_start; 0 means "from the first
-  # tick" on either clock.)
-  region_update_time: 0.0
+  # The region is decided at the first tick with enough loaded cells from start_time 0 on
+  # (scenario clock): the robot starts seated and still and every stage of this controller
+  # (estimator, MPC, damping, IK) runs from t = 0 (controller_start only starts the motion
+  # clock), so this is the controller's initiation, where the reference decides it. Deciding
+  # at 2.0 s instead would run the full-sheet variant's first 2 s, in which the thigh
+  # contacts are already lost (README "Sitting").
+  region:
+    mode: once
+    start_time: 0.0
   # Same JVRC1 gains as knee-contact.yaml (README "Tuning"): P_L = 750 gives a ZMP feedback
   # gain of ~1 for the light JVRC1.
   stabilizer:
