@@ -49,11 +49,15 @@ def _step_motion() -> dict:
     }
 
 
-@pytest.mark.parametrize("name", ["knee_contact", "elbow_wall_walk", "sitting"])
-def test_scenario_files_load(name):
+@pytest.mark.parametrize("name, initial", [
+    ("knee_contact", {"left_foot", "right_foot"}),
+    ("elbow_wall_walk", {"left_foot", "right_foot"}),
+    ("sitting", {"left_thigh", "right_thigh"}),  # thighs only: the feet hang free
+])
+def test_scenario_files_load(name, initial):
     motion = load_motion(name)
     plan = plan_at(motion, 0.0, 40, 0.05)
-    assert {c.limb for c in plan.contacts} >= {"left_foot", "right_foot"}
+    assert {c.limb for c in plan.contacts} == initial
     for t in np.arange(0.0, motion.spec.duration, 0.05):
         plan = plan_at(motion, float(t), 40, 0.05)
         assert plan.contacts and all(0.0 <= c.weight <= 1.0 for c in plan.contacts)

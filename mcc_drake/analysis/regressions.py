@@ -39,7 +39,7 @@ def _tactile(summary: dict) -> str:
 
 
 def _touch_downs(summary: dict) -> str:
-    odd = [d for d in summary.get("touch_downs") or [] if d["kind"] not in ("on time", "none")]
+    odd = [d for d in summary.get("touch_downs") or [] if d["kind"] not in ("on time", "nominal")]
     if not odd:
         return "all on time"
     return "; ".join(

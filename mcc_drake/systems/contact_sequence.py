@@ -103,8 +103,9 @@ class ContactSequence(LeafSystem):
     def touch_down_log(self, context: Context) -> list[dict]:
         """One entry per add-swing of the motion: limb, command index, planned touch-down
         `planned_s` and detected `detected_s` (simulation clock [s]; None: not detected), and
-        `kind`: "early", "on time", "late", "waiting" (still approaching) or "none" (no
-        decision: no measurement, or the swing has not ended)."""
+        `kind`: "early", "on time" (late handling saw the force at the swing end), "late",
+        "waiting" (still approaching) or "nominal" (no decision: the contact starts at the
+        swing end as planned; no measurement, late handling off, or the swing has not ended)."""
         state = self.sequence_state(context)
         found = {(d.limb, d.command): d.time for d in state.touchdowns}
         out = []
@@ -115,7 +116,7 @@ class ContactSequence(LeafSystem):
                 kind = ("early" if t < swing.end - 1e-9 else
                         "late" if t > swing.end + 1e-9 else "on time")
             else:
-                kind = "waiting" if key in state.pending else "none"
+                kind = "waiting" if key in state.pending else "nominal"
             out.append({"limb": swing.limb, "command": swing.command,
                         "planned_s": swing.end + self._start_time,
                         "detected_s": None if t is None else t + self._start_time,

@@ -36,16 +36,19 @@ name: elbow_wall_walk
 description: Walk forward 0.6 m in 0.2 m steps with the right elbow on a 45-degree wall.
 duration: 33.0
 # Touch-down (METHOD.md §9): early when <= 0.2 s of a swing remain, the swing pose is within
-# 5 cm of its target and the measured normal force is >= 50 N; late: a limb with a force
-# measurement (feet: F/T sensors; tactile limbs: their sheet, when the controller uses tactile
-# data) reading < 20 N at its swing end keeps approaching along its contact normal at 2 cm/s,
-# at most 5 cm, carrying no planned force, until it reads 20 N.
+# 5 cm of its target and the measured normal force is >= 50 N (feet: F/T sensors; the elbow:
+# its sheet, when the controller uses tactile data). Late touch-down for the elbow only (its
+# sheet): an elbow reading < 5 N at its swing end (not touching: the sheet's noise floor is
+# 1-2 N) keeps approaching the wall along its normal at 2 cm/s, at most 5 cm, carrying no
+# planned force, until it touches. Not for the feet: a foot lands carrying no planned force
+# yet, so its F/T reading at the swing end is small even on time; with late: all (20 N) the
+# first right step waited 0.43 s pushing into the floor and the robot fell at 10.3 s.
 touch_down:
   remaining_time: 0.2
   position_error: 0.05
   normal_force: 50.0
-  late: all
-  late_normal_force: 20.0
+  late: tactile
+  late_normal_force: 5.0
   approach_speed: 0.02
   max_approach: 0.05
 # The robot starts standing with the right upper arm hanging, the elbow flexed and the forearm

@@ -20,19 +20,19 @@ description: Stand on the right foot with the left knee on a 0.35 m block.
 duration: 12.0
 # Contacts are made and broken over 0.3 s: the left foot is unloaded before it lifts.
 ramp_duration: 0.3
-# Touch-down (METHOD.md §9): early when <= 0.2 s of a swing remain, the swing pose is within
-# 5 cm of its target and the measured normal force is >= 50 N; late: a limb with a force
-# measurement (feet: F/T sensors; tactile limbs: their sheet, when the controller uses tactile
-# data) reading < 20 N at its swing end keeps approaching along its contact normal at 2 cm/s,
-# at most 5 cm, carrying no planned force, until it reads 20 N.
+# Touch-down (METHOD.md §9): early when <= 0.2 s of the knee's swing remain, its pose is
+# within 5 cm of the target and its sheet reads >= 50 N (the feet make no new contact here).
+# Late touch-down handling is off: the knee ends its swing ~4 mm above the block reading
+# 1-2 N (the sheet's noise floor), and waiting for 20 N while approaching at 2 cm/s delayed the
+# contact 0.18 s, during which the robot, planned without the knee, pitched forward 1.2 deg;
+# the knee then struck the block (190-290 N), bounced off and the robot fell at 6.6 s. With
+# the contact starting on time the knee's damping control presses it onto the block as its
+# force ramps in (late: none, measured closed loop: completes).
 touch_down:
   remaining_time: 0.2
   position_error: 0.05
   normal_force: 50.0
-  late: all
-  late_normal_force: 20.0
-  approach_speed: 0.02
-  max_approach: 0.05
+  late: none
 scene:
   knee_block_top_center: &knee_top [0.25, 0.096, 0.35]  # [m] top-face centre in W
   knee_block_size: [0.10, 0.10, 0.35]                    # [m] x, y, z
