@@ -144,3 +144,16 @@ def test_mujoco_sensors_exist():
         "imu_accel",
     ):
         assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, name) >= 0
+
+
+def test_knee_scenario_has_no_hand_bar():
+    """The knee motion makes no grasp: the scenario leaves the reference's bar out (an
+    obstacle the torso met on front pushes); bar_length 0 means no bar."""
+    from mcc_drake.scenario import load_scenario
+
+    s = load_scenario("knee-contact")
+    names = [b.name for b in scenes.make_scene(s.scene, s.scene_parameters()).boxes()]
+    assert names == ["knee_block"]
+    assert "hand_bar" in [b.name for b in scenes.make_scene("knee-contact").boxes()]
+    with pytest.raises(ConfigError, match="bar_length"):
+        scenes.make_scene("knee-contact", {"bar_length": -0.1})

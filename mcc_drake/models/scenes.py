@@ -166,7 +166,8 @@ class KneeContactScene(FlatScene):
     # Block footprint (x, y) [m].
     block_size: list[float] = field(default_factory=lambda: [0.10, 0.10])
     block_friction: float = 1.0
-    # Horizontal bar along y for the right hand: centre (x, y, z) [m], length [m], radius [m].
+    # Horizontal bar along y for the right hand: centre (x, y, z) [m], length [m] (0: no bar),
+    # radius [m].
     bar_center: list[float] = field(default_factory=lambda: [0.40, -0.35, 1.0])
     bar_length: float = 0.4
     bar_radius: float = 0.02
@@ -184,7 +185,7 @@ class KneeContactScene(FlatScene):
         _check_vector(self, "block_size", 2)
         _check_range(self, "block_size", 0.0, 2.0, lo_open=True)
         _check_vector(self, "bar_center", 3)
-        _check_range(self, "bar_length", 0.0, 5.0, lo_open=True)
+        _check_range(self, "bar_length", 0.0, 5.0)
         _check_range(self, "bar_radius", 0.0, 0.2, lo_open=True)
         _check_range(self, "block_friction", 0.0, MAX_FRICTION, lo_open=True)
         _check_range(self, "bar_friction", 0.0, MAX_FRICTION, lo_open=True)
@@ -197,6 +198,8 @@ class KneeContactScene(FlatScene):
             make_pose(np.eye(3), np.array([*self.block_xy, 0.5 * h])),
             self.block_friction,
         )
+        if self.bar_length == 0.0:
+            return [block]
         # The bar is a square-section box (flat faces make a well-defined grasp contact).
         r = self.bar_radius
         bar = SceneBox(

@@ -6,6 +6,13 @@ motion: knee_contact.yaml
 scene: knee-contact
 scene_params:
   block_height: 0.35
+  # No hand bar: the reference motion holds a bar with the right hand during the transition
+  # (released before the balancing phase); this motion makes no grasp, so the bar would only
+  # be an obstacle: in the balancing posture the torso (WAIST_R_S) is 0.20 m behind it and
+  # overlaps it sideways (bar y in [-0.55, -0.15], torso y >= -0.19), and every front push
+  # of 120 N or more ended with the torso on the bar (docs/results.md before issue 13), so
+  # the front limit measured the bar's place, not the controller.
+  bar_length: 0.0
 duration: 11.0
 controller_start: 1.0
 balance_phase_start: 8.0
