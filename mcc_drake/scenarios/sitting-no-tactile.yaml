@@ -3,7 +3,9 @@
 description: Seated on the hinged seat board without tactile feedback (paper Fig. 8 ablation)
 motion: sitting.yaml
 scene: sitting
-duration: 8.0
+# 15 s: without tactile data the board tips slowly (hinge damping, armature) and the robot
+# falls backward at ~14 s.
+duration: 15.0
 controller_start: 2.0
 balance_phase_start: 2.0
 controller:

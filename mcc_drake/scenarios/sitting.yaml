@@ -12,7 +12,9 @@
 description: Seated on thighs only on a hinged spring-damper board, tactile feedback + region update (paper Fig. 8)
 motion: sitting.yaml
 scene: sitting
-duration: 8.0
+# 15 s: without tactile data the board tips slowly (hinge damping, armature) and the robot
+# falls backward at ~14 s.
+duration: 15.0
 controller_start: 2.0
 balance_phase_start: 2.0
 controller:
