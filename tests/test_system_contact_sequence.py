@@ -75,13 +75,15 @@ def _wrench_C(normal_force: float) -> np.ndarray:
 
 
 def test_early_touch_down_is_detected_and_kept_in_the_context():
-    system, context = _simulate({"left_foot": _wrench_C(80.0)}, 1.9)
+    system, context = _simulate({"left_foot": _wrench_C(80.0)}, 1.91)
     (touchdown,) = system.sequence_state(context).touchdowns
-    # The swing ends at 2.0 s: detection from 1.8 s (0.2 s left), at the first 5 ms tick.
-    assert touchdown.limb == "left_foot" and abs(touchdown.time - 1.8) < 1e-9
+    # The swing ends at 2.0 s: detection once at most 0.2 s remain at the time the decided
+    # state applies, the next 5 ms tick: decided at the 1.8 s tick, the contact starts at
+    # 1.805 s (the first tick whose plan has it).
+    assert touchdown.limb == "left_foot" and abs(touchdown.time - 1.805) < 1e-9
     plan = system.contact_plan_output.Eval(context)
     left = [c for c in plan.contacts if c.limb == "left_foot"][0]
-    assert left.weight == pytest.approx(1.0)  # ramped in over [1.8, 1.9]
+    assert left.weight == pytest.approx(1.0)  # ramped in over [1.805, 1.905]
     assert plan.limb_targets["left_foot"].in_contact
 
 
@@ -114,7 +116,28 @@ def test_late_touch_down_waits_in_the_context_then_starts_on_contact():
     simulator.AdvanceTo(2.5)
     (touchdown,) = system.sequence_state(context).touchdowns
     assert system.sequence_state(context).pending == ()
-    assert abs(touchdown.time - 2.3) < 1e-9  # the update at 2.3 s read the new force
+    # The update at 2.3 s read the new force; the contact starts at the next tick.
+    assert abs(touchdown.time - 2.305) < 1e-9
     plan = system.contact_plan_output.Eval(context)
     left = [c for c in plan.contacts if c.limb == "left_foot"][0]
     assert left.weight == pytest.approx(1.0)
+
+
+def test_a_waiting_contact_never_shows_at_the_swing_end_tick():
+    """The late decision applies from the tick at the swing end: no tick plans the nominal
+    contact of a limb that reads nothing there."""
+    data = yaml.safe_load(STEP_MOTION)
+    data["touch_down"] = {"late": "all"}
+    system = ContactSequence(parse_motion(data, "late"), horizon=4, horizon_dt=0.05,
+                             period=0.005, start_time=1.0)  # offset: inexact tick times
+    simulator = Simulator(system)
+    context = simulator.get_mutable_context()
+    system.measured_contact_wrenches_input.FixValue(context, {"left_foot": _wrench_C(0.0)})
+    simulator.AdvanceTo(3.0)  # the swing end (motion 2.0 s); the update at 3.0 s is next
+    # The state this tick's plan uses (decided at 2.995 s) already waits.
+    assert system.sequence_state(context).pending == (("left_foot", 1),)
+    for k in range(int(round(3.0 / 0.005)), int(round(3.1 / 0.005))):
+        simulator.AdvanceTo(k * 0.005)
+        plan = system.contact_plan_output.Eval(context)
+        left = [c for c in plan.contacts if c.limb == "left_foot"]
+        assert not left or left[0].weight == 0.0, context.get_time()

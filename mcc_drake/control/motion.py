@@ -820,6 +820,9 @@ def approach_trajectory(cfg: TouchDownSpec, t_end: float, X_target: np.ndarray):
                          cfg.max_approach)
 
 
+_T_EPS = 1e-6  # [s] time tolerance of the touch-down decisions (well below a control period)
+
+
 def _late_applies(cfg: TouchDownSpec, swing: _Swing) -> bool:
     return cfg.late == "all" or (cfg.late == "tactile" and swing.tactile)
 
@@ -850,7 +853,11 @@ def detect_touch_down(
         if key in done:
             continue
         force = normal_forces.get(swing.limb)
-        if swing.start <= t < swing.end:
+        # A tick within _T_EPS of the swing end is at the end: the control clock's sums of
+        # periods and the controller_start offset are not exact, and a tick decided as
+        # "swinging" here while the plan already starts the contact there would show the
+        # nominal contact for one tick before the late touch-down makes it wait.
+        if swing.start <= t < swing.end - _T_EPS:
             if swing.end - t > cfg.remaining_time:
                 continue
             X = swing.trajectory.pose(t)
@@ -858,7 +865,7 @@ def detect_touch_down(
             if error <= cfg.position_error and (force or 0.0) >= cfg.normal_force:
                 new.append(TouchDown(swing.limb, swing.command, t, tuple(map(tuple, X))))
             continue
-        if not (_late_applies(cfg, swing) and t >= swing.end and force is not None):
+        if not (_late_applies(cfg, swing) and t >= swing.end - _T_EPS and force is not None):
             continue
         commands = motion.spec.limbs[swing.limb].commands
         next_start = (commands[swing.command + 1].start

@@ -66,6 +66,7 @@ class ContactSequence(LeafSystem):
         self._horizon = int(horizon)
         self._horizon_dt = float(horizon_dt)
         self._start_time = float(start_time)
+        self._period = float(period)
         self.measured_contact_wrenches_input = self.DeclareAbstractInputPort(
             "measured_contact_wrenches", AbstractValue.Make({})
         )
@@ -172,7 +173,12 @@ class ContactSequence(LeafSystem):
             if np.isfinite(f_n):  # a NaN reading never triggers a touch-down
                 normal_forces[limb] = f_n
         current = self.sequence_state(context)
-        new = detect_touch_down(self._motion, current, self.motion_time(context), normal_forces)
+        # The state decided in this update is what the plan uses from the next tick on: decide
+        # for that time, so that the tick at a swing's end already plans a contact that waits
+        # for a late touch-down (deciding at this tick's time would show the nominal contact
+        # there for one tick).
+        t_next = max(context.get_time() + self._period - self._start_time, 0.0)
+        new = detect_touch_down(self._motion, current, t_next, normal_forces)
         if new is current:
             return EventStatus.DidNothing()
         discrete.get_mutable_vector(self._state_index).SetFromVector(self._encode(new))
