@@ -37,9 +37,11 @@ def _stages(scenario):
     options = scenario.controller.damping
     knee_gains = p.damping._gains["left_knee"]
     feedback = [np.array_equal(a, b) for a, b in
-                zip(knee_gains, options.limb_gains("left_knee", True).phase_arrays())]
+                zip(knee_gains, options.limb_gains("left_knee", True).phase_arrays(),
+                    strict=True)]
     no_feedback = [np.array_equal(a, b) for a, b in
-                   zip(knee_gains, options.limb_gains("left_knee", False).phase_arrays())]
+                   zip(knee_gains, options.limb_gains("left_knee", False).phase_arrays(),
+                       strict=True)]
     assert all(feedback) != all(no_feedback)
     return (p.region_update._config.mode, all(feedback), set(collector.limbs))
 
@@ -98,3 +100,24 @@ def test_compare_runs_the_papers_variants_per_scenario():
     assert not no_tactile.use_tactile
     full = load_scenario("sitting", PAPER_VARIANTS[1].overrides()).controller
     assert (full.use_tactile, full.tactile_feedback, full.region.mode) == (True, True, "off")
+
+
+def test_compare_command_runs_the_papers_variants_or_all_four(tmp_path, monkeypatch, capsys):
+    from mcc_drake.analysis import compare as compare_module
+    from mcc_drake.analysis.compare import ALL_VARIANTS
+    from mcc_drake.cli import main
+
+    seen = []
+
+    def fake_compare(scenario, out_dir, overrides, variants, progress=None):
+        seen.append((scenario, tuple(overrides), variants))
+        return [{"variant": v.name, "fell": False, "fall_time_s": None, "fall_reason": "",
+                 "simulated_s": 1.0, "max_pitch_change_deg": 0.0} for v in variants]
+
+    monkeypatch.setattr(compare_module, "compare", fake_compare)
+    assert main(["compare", "sitting", "--out", str(tmp_path / "a"), "--quiet"]) == 0
+    assert main(["compare", "knee-contact", "--all", "--set", "duration=2.0",
+                 "--out", str(tmp_path / "b"), "--quiet"]) == 0
+    assert seen[0][0] == "sitting" and seen[0][2] == PAPER_VARIANTS
+    assert seen[1] == ("knee-contact", ("duration=2.0",), ALL_VARIANTS)
+    assert "tactile-region-update" in capsys.readouterr().out

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mcc_drake.analysis.regressions import tactile_regressions
 from mcc_drake.analysis.sweep import (
     PUSH_X,
     SWEEP_FILE,
@@ -35,7 +36,6 @@ from mcc_drake.analysis.sweep import (
     load_record,
     versions,
 )
-from mcc_drake.analysis.regressions import tactile_regressions
 from mcc_drake.errors import ConfigError
 
 CSV_COLUMNS = ("run_id", "variant", "seed", "status", "success", "fell", "fall_time_s",

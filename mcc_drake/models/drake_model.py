@@ -140,7 +140,6 @@ def _register_box(
 def _add_board(
     plant: MultibodyPlant, instance: ModelInstanceIndex, board: scenes.HingedBoard
 ) -> None:
-    size = 2.0 * np.asarray(board.half_size)
     I = board.inertia_about_com()
     # The hinge's armature (MuJoCo: a rotor inertia on the joint) as extra inertia of the
     # board about its y axis, parallel to the hinge axis: for a body whose only freedom is that

@@ -218,10 +218,10 @@ class SittingScene(FlatScene):
 
     Defaults: the reference's seat (METHOD.md §10 C): a 0.10 m deep, 0.50 m wide, 0.02 m thick,
     10 kg board centred at x = 0.2, hinged in pitch through its centre (100 N m/rad,
-    200 N m s/rad, armature 100 kg m^2, +-0.5 rad), top face at z = seat_height. The hinge is at the board's centre
-    (x = hinge_xy[0] + board_offset_x = the board centre when board_offset_x = 0, z =
-    seat_height - thickness / 2). The seat is high enough that the feet of a seated JVRC1 hang
-    free at every hinge angle (see motions/sitting.yaml).
+    200 N m s/rad, armature 100 kg m^2, +-0.5 rad), top face at z = seat_height. The hinge is
+    at (hinge_xy, seat_height - thickness / 2), the board's centre when board_offset_x = 0.
+    The seat is high enough that the feet of a seated JVRC1 hang free at every hinge angle
+    (see motions/sitting.yaml).
     """
 
     # Hinge position (x, y) [m]; the board's top surface is at seat_height at angle 0.
