@@ -1,8 +1,9 @@
 """Run one scenario in closed loop: simulate, detect falls, log, and write the output folder.
 
 The output folder holds `summary.json`, `log.npz` (format: analysis/log_format.py), PNG plots
-and `recording.html` (a self-contained Meshcat replay). Files are written atomically, the
-summary last, so a folder with a summary.json is complete.
+and `recording.html` (a self-contained Meshcat replay). It is written whole: into a staging
+folder renamed into place when the run ends (run_output.py), the summary last, so a folder
+with a summary.json is complete and a failed run leaves an old folder as it was.
 """
 
 import gc
@@ -19,17 +20,19 @@ from mcc_drake.analysis.jsonio import write_json_atomic
 from mcc_drake.analysis.metrics import (
     cop_from_wrench,
     fall_reason,
-    feet_only_zmp,
-    polygon_margin,
 )
 from mcc_drake.control.so3 import matrix_to_rpy
 from mcc_drake.errors import ConfigError
 from mcc_drake.models import jvrc1
 from mcc_drake.models.tactile_layout import TACTILE_SHEETS
+from mcc_drake.run_output import (
+    LIVE_WALL_PERIOD,
+    make_recording,
+    progress_bar,
+    staged_output,
+)
+from mcc_drake.run_summary import feet_quantities, run_margins, scenario_phases
 from mcc_drake.scenario import Scenario
-from mcc_drake.systems.foot_wrench_converter import FOOT_SENSORS
-
-FEET = ("left_foot", "right_foot")
 
 
 @dataclass
@@ -174,65 +177,7 @@ def _planned_region_C(contact) -> np.ndarray:
     return V_C[:, :2]
 
 
-def _feet_quantities(log: dict) -> None:
-    """Feet-only ZMP and the soles' support corners in W, from the logged configuration and
-    F/T readings (computed after the run with Pinocchio, off the control loop)."""
-    model, data = jvrc1.load_pinocchio()
-    sensor_ids = [model.getFrameId(s) for _, s in FOOT_SENSORS]
-    sole = {limb: (model.getFrameId(jvrc1.LIMB_FRAMES[limb][0]),
-                   pin.SE3(np.asarray(jvrc1.LIMB_FRAMES[limb][1]))) for limb in FEET}
-    half = np.array([[0.1, 0.04], [-0.1, 0.04], [-0.1, -0.04], [0.1, -0.04]])
-    T = len(log["t"])
-    zmp = np.full((T, 2), np.nan)
-    support = np.zeros((T, 2, 4, 2))
-    for k in range(T):
-        pin.framesForwardKinematics(model, data, log["q"][k])
-        feet = []
-        for i, (limb, _) in enumerate(FOOT_SENSORS):
-            X_WS = data.oMf[sensor_ids[i]]
-            w_S = log["foot_wrenches"][k, 6 * i: 6 * i + 6]
-            w_W = np.concatenate([X_WS.rotation @ w_S[:3], X_WS.rotation @ w_S[3:]])
-            feet.append((X_WS.translation, w_W))
-            fid, X_LC = sole[limb]
-            X_WC = data.oMf[fid] * X_LC
-            corners = np.column_stack([half, np.zeros(4)]) @ X_WC.rotation.T
-            support[k, i] = (corners + X_WC.translation)[:, :2]
-        z = feet_only_zmp(feet)
-        if z is not None:
-            zmp[k] = z
-    log["feet_zmp"] = zmp
-    log["foot_support_W"] = support
-    # A foot that is no contact limb of the motion (sitting: the feet hang) is never active.
-    log["foot_active"] = np.column_stack([log.get(f"active_{f}", np.zeros(T, dtype=bool))
-                                          for f in FEET])
-
-
-def _margins(log: dict, tactile_limbs) -> dict:
-    """Key margins of a run for the summary: CoP margins in the contact regions, feet ZMP."""
-    out = {}
-    for limb in tactile_limbs:
-        active = log[f"active_{limb}"]
-        cop, region = log[f"cop_{limb}"], log[f"region_{limb}"]
-        m = [polygon_margin(cop[k], region[k]) for k in np.flatnonzero(active)
-             if np.all(np.isfinite(cop[k])) and np.all(np.isfinite(region[k]))]
-        f = -log[f"wrench_measured_{limb}"][active, 5]
-        out[limb] = {
-            "min_cop_margin_m": float(min(m)) if m else None,
-            "mean_normal_force_N": float(np.nanmean(f)) if f.size else None,
-        }
-    margins = []
-    for k in range(len(log["t"])):
-        corners = [log["foot_support_W"][k, i] for i in range(2) if log["foot_active"][k, i]]
-        if corners and np.all(np.isfinite(log["feet_zmp"][k])):
-            margins.append(polygon_margin(log["feet_zmp"][k], np.vstack(corners)))
-    out["feet_zmp_min_margin_m"] = float(min(margins)) if margins else None
-    return out
-
-
-def _planned_bodies(plan) -> set[str]:
-    return {jvrc1.LIMB_FRAMES[c.limb][0] for c in plan.contacts}
-
-
+@staged_output
 def run_scenario(
     scenario: Scenario,
     out_dir: str | Path | None = None,
@@ -240,8 +185,11 @@ def run_scenario(
     record_html: bool = True,
     progress: bool = False,
     plots: bool = True,
+    live_meshcat=None,
 ) -> RunResult:
-    """Simulate `scenario` in closed loop and (if out_dir) write the output folder."""
+    """Simulate `scenario` in closed loop and (if out_dir) write the output folder.
+    live_meshcat: a Meshcat to draw the run into as it goes (robot, scene, contact forces,
+    tactile cells; LIVE_PERIOD of sim time and LIVE_WALL_PERIOD of wall time apart at least)."""
     from mcc_drake.diagrams.simulation import MakeDrakeSimDiagram, MakeMujocoSimDiagram
 
     builders = {"mujoco": MakeMujocoSimDiagram, "drake": MakeDrakeSimDiagram}
@@ -257,8 +205,10 @@ def run_scenario(
     limbs = diagram.controller.parts.contact_limbs
     allowed_links = {jvrc1.LIMB_FRAMES[limb][0] for limb in limbs}
     recorder = _Recorder(diagram, context, limbs)
-    recording = _make_recording(scenario) if (record_html and path is not None) else None
+    recording = make_recording(scenario) if (record_html and path is not None) else None
     recording_next = [0.0]
+    live = make_recording(scenario, live_meshcat) if live_meshcat is not None else None
+    live_wall, live_cost = -np.inf, 0.0
     arrow_maker = _ContactArrows()
     period = scenario.controller.control_period
     steps = int(round(scenario.duration / period))
@@ -275,7 +225,7 @@ def run_scenario(
     # what the controller saw and decided then, reusing the values the controller computes.
     diagram.sample_clock.set_hook(lambda t: recorder.sample(push_at(t)))
     fell, fall_time, reason = False, None, None
-    bar = _progress_bar(steps, progress)
+    bar = progress_bar(steps + 1, scenario.duration, progress)
     simulator.Initialize()
     wall1 = time.perf_counter()
     for k in range(steps + 1):
@@ -293,10 +243,16 @@ def run_scenario(
             if recording.maybe_add_frame(t, q_now, _tactile_of(recorder), arrows,
                                          regions=_regions_of(recorder)):
                 recording_next[0] = t + recording.frame_period
-        if bar is not None and k % 20 == 0:
-            elapsed = time.perf_counter() - wall1
-            bar.set_postfix_str(f"t={t:5.2f}s rtf={t / max(elapsed, 1e-9):.2f}")
-            bar.update(20)
+        if live is not None and time.perf_counter() - live_wall >= LIVE_WALL_PERIOD:
+            live_t0 = time.perf_counter()
+            q_now = recorder.rows["q"][-1]
+            if live.maybe_add_frame(t, q_now, _tactile_of(recorder),
+                                    arrow_maker(q_now, recorder.last["true_contact_wrenches"]),
+                                    regions=_regions_of(recorder)):
+                live_wall = time.perf_counter()
+            live_cost += time.perf_counter() - live_t0
+        if bar is not None and (k % 20 == 0 or k == steps):
+            bar.tick(k + 1, t, t / max(time.perf_counter() - wall1, 1e-9))
         if reason is not None:
             fell, fall_time = True, t
             break
@@ -305,8 +261,10 @@ def run_scenario(
     if bar is not None:
         bar.close()
     log = recorder.arrays()
-    _feet_quantities(log)
+    feet_quantities(log)
     sim_time = float(log["t"][-1])
+    phases = scenario_phases(scenario)
+    zmp_at: dict = {}
     summary = {
         "scenario": scenario.name,
         "backend": scenario.sim.backend,
@@ -323,9 +281,20 @@ def run_scenario(
         "wall_s": sim_wall,
         "build_s": build_s,
         "real_time_factor": sim_time / max(sim_wall, 1e-9),
-        "margins": _margins(log, diagram.controller.parts.tactile_limbs),
+        "margins": run_margins(log, diagram.controller.parts.tactile_limbs, phases, zmp_at),
+        "feet_zmp_min_margin_at": zmp_at or None,
+        "phases": phases,
         "touch_downs": _touch_downs(diagram, context),
     }
+    if live is not None:  # wall time spent drawing the live view (run --meshcat)
+        summary["live_view_s"] = live_cost
+        summary["live_view_frames"] = live.num_frames
+    if fell:
+        from mcc_drake.analysis.phases import phase_at
+
+        summary["fall_phase"] = phase_at(phases, fall_time)
+        summary["fall_base_position_m"] = [float(v) for v in log["base_position"][-1]]
+        summary["fall_contacts"] = sorted(recorder.last.get("true_contact_bodies", ()))
     if path is not None:
         _write_outputs(path, scenario, log, summary, recording, plots)
     return RunResult(summary, log, path)
@@ -336,6 +305,7 @@ def _touch_downs(diagram, context) -> list[dict]:
     return sequence.touch_down_log(sequence.GetMyContextFromRoot(context))
 
 
+@staged_output
 def run_hardware(
     scenario: Scenario,
     address: str,
@@ -356,7 +326,10 @@ def run_hardware(
     `hardware_status` (hardware/interface.py STATUS_FIELDS). The summary adds `hardware`:
     link counters, rejected packets by reason, link events, round trip and loop timing. A
     latched safety stop of the interface (hardware/link.py: stale state beyond damp_timeout,
-    a restarted robot, a robot damping on its own) ends the run: `stopped_reason` says why.
+    a restarted robot, a robot damping on its own, implausible states, commands that cannot be
+    sent) ends the run: `stopped_reason` says why. `hardware` also has the local address
+    bound, whether the link is authenticated, and failed sends by errno with the newest
+    failure's message (`send_errors_by_errno`, `last_send_error`).
     At the end HOLD (DAMP after a fall, the stop's mode after a safety stop) is sent.
     """
     from mcc_drake.diagrams.hardware import MakeHardwareDiagram
@@ -372,12 +345,13 @@ def run_hardware(
     context = simulator.get_mutable_context()
     limbs = diagram.controller.parts.contact_limbs
     recorder = _Recorder(diagram, context, limbs)
-    recording = _make_recording(scenario) if (record_html and path is not None) else None
+    recording = make_recording(scenario) if (record_html and path is not None) else None
     period = scenario.controller.control_period
     steps = int(round(scenario.duration / period))
     fell, fall_time, reason, late, stopped = False, None, None, 0, None
-    bar = _progress_bar(steps, progress)
+    bar = progress_bar(steps + 1, scenario.duration, progress)
     interface = diagram.robot
+    local = getattr(interface.transport, "local_address", None)
     # As in run_scenario, the recorder samples inside the controller's update at each t_k
     # (SampleClock), sharing the values the controller computes: sampling after AdvanceTo
     # would recompute them (the interface's send, an unrestricted update, invalidates them)
@@ -407,8 +381,8 @@ def run_hardware(
             if recording is not None:
                 recording.maybe_add_frame(t, recorder.rows["q"][-1], _tactile_of(recorder), {},
                                           regions=_regions_of(recorder))
-            if bar is not None and k % 20 == 0:
-                bar.update(20)
+            if bar is not None and (k % 20 == 0 or k == steps):
+                bar.tick(k + 1, t)
             if reason is not None:
                 fell, fall_time = True, t
                 break
@@ -429,7 +403,7 @@ def run_hardware(
         if bar is not None:
             bar.close()
     log = recorder.arrays()
-    _feet_quantities(log)
+    feet_quantities(log)
     sim_time = float(log["t"][-1])
     status = log["hardware_status"]
     rtt = status[:, STATUS_INDEX["round_trip_s"]]
@@ -439,6 +413,8 @@ def run_hardware(
         "scenario": scenario.name,
         "backend": "hardware",
         "hardware_address": address,
+        "hardware_local_address": None if local is None else "{}:{}".format(*local),
+        "hardware_authenticated": interface.key.keyed,
         "options": asdict(scenario.controller),
         "scene": scenario.scene,
         "scene_params": dict(scenario.scene_params),
@@ -453,7 +429,7 @@ def run_hardware(
         "wall_s": sim_wall,
         "build_s": build_s,
         "real_time_factor": sim_time / max(sim_wall, 1e-9),
-        "margins": _margins(log, diagram.controller.parts.tactile_limbs),
+        "margins": run_margins(log, diagram.controller.parts.tactile_limbs),
         "hardware": final | link_report | {
             "ticks": len(log["t"]),
             "missed_deadline_fraction": late / max(len(log["t"]), 1),
@@ -498,20 +474,6 @@ def _tactile_of(recorder: _Recorder) -> dict[str, np.ndarray]:
     return {s: recorder.rows[f"tactile_{s}"][-1] for s in TACTILE_SHEETS}
 
 
-def _make_recording(scenario: Scenario):
-    from mcc_drake.analysis.recording import MeshcatRecorder
-
-    return MeshcatRecorder(scenario.scene, scenario.scene_parameters())
-
-
-def _progress_bar(steps: int, enabled: bool):
-    if not enabled:
-        return None
-    from tqdm import tqdm
-
-    return tqdm(total=steps, unit="tick", leave=False, dynamic_ncols=True)
-
-
 def _write_outputs(path: Path, scenario: Scenario, log: dict, summary: dict, recording,
                    plots: bool) -> None:
     from mcc_drake.analysis.log_format import save_log
@@ -521,7 +483,8 @@ def _write_outputs(path: Path, scenario: Scenario, log: dict, summary: dict, rec
     if plots:
         from mcc_drake.analysis.plots import plot_all
 
-        files += [Path(p).name for p in plot_all(log, path, scenario.push_times())]
+        files += [Path(p).name for p in plot_all(log, path, scenario.push_times(),
+                                                 summary.get("phases"))]
     if recording is not None:
         recording.save_html(path / "recording.html")
         files.append("recording.html")

@@ -15,7 +15,8 @@ from mcc_drake.systems.contact_wrench_collector import ContactWrenchCollector
 
 def _scenario(*flags):
     args = build_parser().parse_args(["run", "knee-contact", *flags])
-    return load_scenario(args.scenario, run_overrides(args))
+    overrides, labels = run_overrides(args)
+    return load_scenario(args.scenario, overrides, labels=labels)
 
 
 @pytest.mark.parametrize("flags, use_tactile, feedback, region", [

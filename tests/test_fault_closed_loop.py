@@ -15,15 +15,16 @@ import time
 
 import numpy as np
 import pytest
+from conftest import Emulator, Process, free_port
 from pydrake.systems.analysis import Simulator
-from test_fault_link import Emulator, Process, free_port
 
 from mcc_drake.analysis.log_format import load_log
 from mcc_drake.hardware.interface import HardwareInterfaceConfig, RobotHardwareInterface
 from mcc_drake.run import run_hardware
 from mcc_drake.scenario import load_scenario
 
-UNSAFE_REASONS = {"joint limit", "step", "damping", "foreign session"}
+UNSAFE_REASONS = {"joint limit", "step", "damping", "gains", "foreign session", "wrong_session",
+                  "replay", "session start"}
 pytestmark = pytest.mark.slow
 
 
@@ -121,11 +122,12 @@ def test_emulator_killed_and_restarted(tmp_path, damp_timeout, stop_reason):
     assert hw["stale_events"] == 1 and [e[1] for e in hw["events"]][:1] == ["stale"]
     # It stopped at the kill: the run lasted from RUN to the kill plus the stop's timeout.
     assert summary["simulated_s"] < 1.0 + 1.5 + damp_timeout + 1.0
-    # The restarted robot was never commanded to move.
+    # The restarted robot was never commanded to move: the old controller's commands are
+    # addressed to its previous life and refused (answered with states naming its session).
     new = restarted[0]
     assert "RUN" not in [m for m, _ in _modes(new)]
     stats = new.stop()
-    assert stats["rejected"] == 0
+    assert set(stats["reject_reasons"]) <= {"wrong_session"} and stats["sessions"] == 0
     assert result.summary["hardware"]["robot_restarts"] == (1 if damp_timeout > 5 else 0)
 
 
@@ -154,7 +156,7 @@ def test_controller_killed_and_restarted(tmp_path):
         # HOLD at its measured posture, then commands it.
         since = len(emulator.events)
         interface = RobotHardwareInterface(HardwareInterfaceConfig(
-            robot_address=f"udp://127.0.0.1:{port}"))
+            robot_address=f"udp://127.0.0.1:{port}"), period=0.005)
         context = interface.CreateDefaultContext()
         command = interface.joint_position_command_port.FixValue(context, np.zeros(32))
         simulator = Simulator(interface, context)

@@ -10,16 +10,12 @@ robot still stands. A blackout makes the controller hold and resume; a long one 
 the stop stays latched. Commands from another host never reach the robot."""
 
 import dataclasses
-import json
-import signal
 import socket
-import subprocess
-import sys
-import threading
 import time
 
 import numpy as np
 import pytest
+from conftest import Emulator, free_port
 from pydrake.systems.analysis import Simulator
 
 from mcc_drake.hardware.interface import (
@@ -32,65 +28,8 @@ from mcc_drake.hardware.relay import FaultConfig, FaultRelay
 from mcc_drake.models import jvrc1
 
 Q0 = jvrc1.initial_joint_vector()
-UNSAFE_REASONS = {"joint limit", "step", "damping", "foreign session"}
-
-
-# ---- processes (also used by test_fault_closed_loop.py) ---------------------------------
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class Process:
-    """An `mcc-drake` subprocess whose JSON lines on stdout are collected as events."""
-
-    def __init__(self, *args: str):
-        self.proc = subprocess.Popen([sys.executable, "-m", "mcc_drake.cli", *args],
-                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        self.events: list[dict] = []
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self):
-        for line in self.proc.stdout:
-            if line.startswith("{"):
-                self.events.append(json.loads(line))
-
-    def wait_for(self, event: str, timeout: float, since: int = 0, **match) -> dict:
-        """The first `event` with these fields among events[since:]."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            for e in self.events[since:]:
-                if e["event"] == event and all(e.get(k) == v for k, v in match.items()):
-                    return e
-            if self.proc.poll() is not None:
-                break
-            time.sleep(0.01)
-        raise AssertionError(f"no {event} {match}: {self.events} "
-                             f"{self.proc.stderr.read() if self.proc.poll() is not None else ''}")
-
-    def stop(self) -> dict:
-        """SIGINT, wait; the `stopped` event ({} if it never came)."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-        try:
-            self.proc.wait(10)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait(5)
-        self._reader.join(2)
-        return next((e for e in self.events if e["event"] == "stopped"), {})
-
-    def kill(self) -> None:
-        """SIGKILL: no goodbye packet, no stopped event (a crash, a power cut)."""
-        self.proc.kill()
-        self.proc.wait(5)
-
-
-def Emulator(port: int, *extra: str) -> Process:
-    return Process("robot-emulator", "--scenario", "knee-contact", "--port", str(port),
-                   "--duration", "120", *extra)
+UNSAFE_REASONS = {"joint limit", "step", "damping", "gains", "foreign session", "wrong_session",
+                  "replay", "session start"}
 
 
 @dataclasses.dataclass
@@ -118,7 +57,7 @@ def run_link(seconds: float, *, to_robot=None, to_controller=None, intruder_rate
                            seed=1, intruder_rate=intruder_rate, intruder_host=intruder_host,
                            record_commands=True).start()
         interface = RobotHardwareInterface(HardwareInterfaceConfig(
-            robot_address=f"udp://127.0.0.1:{relay.address[1]}", **config))
+            robot_address=f"udp://127.0.0.1:{relay.address[1]}", **config), period=0.005)
         context = interface.CreateDefaultContext()
         command = interface.joint_position_command_port.FixValue(context, Q0)
         simulator = Simulator(interface, context)
@@ -167,7 +106,8 @@ def test_duplicates_are_dropped_and_counted():
     assert run.report["rejected_by_reason"] == {
         "duplicate": run.relay["to_controller"]["duplicate"]}
     assert run.relay["to_controller"]["duplicate"] > 30
-    assert run.robot["rejected"] == 0  # old news to the robot, not an error
+    # The robot drops the copies of commands by sequence number too (as it drops replays).
+    assert run.robot["reject_reasons"] == {"duplicate": run.relay["to_robot"]["duplicate"]}
     assert run.report["safety_stop"] is None
     assert_safe(run)
 
@@ -179,12 +119,14 @@ def test_reordered_packets_are_dropped_and_counted():
     # Each held packet arrives after a newer one; the very last may instead be flushed alone.
     assert held - 1 <= run.report["rejected_by_reason"].get("out_of_order", 0) <= held
     assert set(run.report["rejected_by_reason"]) == {"out_of_order"} and held > 20
-    assert run.robot["rejected"] == 0
+    held = run.relay["to_robot"]["reorder"]
+    assert held - 1 <= run.robot["reject_reasons"].get("out_of_order", 0) <= held
+    assert set(run.robot["reject_reasons"]) == {"out_of_order"}
     assert_safe(run)
 
 
 @pytest.mark.parametrize("kind, reasons", [
-    ("corrupt", {"crc", "version", "magic", "layout"}),
+    ("corrupt", {"bad_tag", "version", "magic", "layout"}),
     ("truncate", {"truncated", "length"}),
     ("wrong_version", {"version"}),
 ])
@@ -277,7 +219,7 @@ def test_commands_from_another_host_never_reach_the_robot():
         for seq in range(1, 21):
             intruder.sendto(protocol.encode_command(layout, JointCommand(
                 seq=seq, state_seq=0, t_controller=0.0, mode=Mode.DAMP, q_target=Q0,
-                session=77)), ("127.0.0.1", port))
+                session=77, session_start=True), protocol.NO_KEY), ("127.0.0.1", port))
             time.sleep(0.005)
         time.sleep(0.05)
     finally:

@@ -30,16 +30,16 @@ def MakeHardwareDiagram(
     meshcat=None,
 ) -> ClosedLoopDiagram:
     """Controller + RobotHardwareInterface talking to the robot at `address`
-    (udp://HOST:PORT); the interface binds 127.0.0.1:local_port (0: any free port) unless
-    interface_config says otherwise. Exports the interface's `hardware_status` and
+    (udp://HOST:PORT); the interface binds the address that routes to the robot, port
+    local_port (0: any free port), unless interface_config says otherwise (its local_host,
+    key_file, insecure: hardware/security.py). Exports the interface's `hardware_status` and
     `debug_base_pose` besides the usual ports. `diagram.robot` is the interface (close it
     with `diagram.robot.close()` when done)."""
     config = interface_config or HardwareInterfaceConfig(local_port=local_port)
-    config = dataclasses.replace(config, robot_address=address,
-                                 control_period=scenario.controller.control_period)
+    config = dataclasses.replace(config, robot_address=address)
     builder = DiagramBuilder()
-    interface = builder.AddNamedSystem("robot_hardware_interface",
-                                       RobotHardwareInterface(config))
+    interface = builder.AddNamedSystem("robot_hardware_interface", RobotHardwareInterface(
+        config, period=scenario.controller.control_period))
     controller = builder.AddNamedSystem(
         "controller", controller or MakeControllerDiagram(scenario, meshcat=meshcat,
                                                           robot_clock=True))
