@@ -284,6 +284,7 @@ def run_scenario(
         "margins": run_margins(log, diagram.controller.parts.tactile_limbs, phases, zmp_at),
         "feet_zmp_min_margin_at": zmp_at or None,
         "phases": phases,
+        "touch_downs": _touch_downs(diagram, context),
     }
     if live is not None:  # wall time spent drawing the live view (run --meshcat)
         summary["live_view_s"] = live_cost
@@ -297,6 +298,11 @@ def run_scenario(
     if path is not None:
         _write_outputs(path, scenario, log, summary, recording, plots)
     return RunResult(summary, log, path)
+
+
+def _touch_downs(diagram, context) -> list[dict]:
+    sequence = diagram.controller.parts.sequence
+    return sequence.touch_down_log(sequence.GetMyContextFromRoot(context))
 
 
 @staged_output

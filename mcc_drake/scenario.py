@@ -142,8 +142,13 @@ class ControllerOptions:
     the stage's module for fields and units). Every leaf is settable with
     `--set controller.<stage>.<key>=VALUE`; `mcc-drake run --print-config` shows them all."""
 
-    # Use the tactile sheets' measured wrenches in damping control ("tactile feedback"); false
-    # zeroes K_f on the tactile limbs (the paper's ablation; damping.gains stay as written).
+    # Use any tactile data at all (CLI --no-tactile: false). False is the paper's "without
+    # tactile feedback" condition: no tactile force feedback, no contact-region update and no
+    # touch-down detection from the sheets, whatever tactile_feedback and region.mode say.
+    use_tactile: bool = True
+    # Use the tactile sheets' measured wrenches in damping control ("tactile feedback"; CLI
+    # --no-tactile-feedback: false); false zeroes K_f on the tactile limbs (damping.gains stay
+    # as written).
     tactile_feedback: bool = True
     # Control period [s]: every stage of the controller (and the robot's sensor sample and
     # command) runs at it. The only place it is set.

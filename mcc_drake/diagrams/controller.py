@@ -9,6 +9,7 @@ connects to MujocoRobot, DrakeRobot or the hardware interface:
   `mpc_info`, `ik_info`, `estimator_status`, `planned_contact_plan` (before the region update).
 """
 
+import dataclasses
 from dataclasses import dataclass
 
 from pydrake.systems.framework import Diagram, DiagramBuilder
@@ -22,6 +23,7 @@ from mcc_drake.systems.centroidal_stabilizer import CentroidalStabilizerSystem
 from mcc_drake.systems.contact_estimator import ContactEstimator
 from mcc_drake.systems.contact_region_update import ContactRegionUpdate
 from mcc_drake.systems.contact_sequence import ContactSequence
+from mcc_drake.systems.contact_wrench_collector import ContactWrenchCollector
 from mcc_drake.systems.damping_controller import DampingController
 from mcc_drake.systems.foot_wrench_converter import FOOT_SENSORS, FootWrenchConverter
 from mcc_drake.systems.state_estimator import StateEstimator
@@ -62,7 +64,10 @@ def MakeControllerDiagram(
     robot_clock: bool = False,
 ) -> ControllerDiagram:
     """The controller of METHOD.md for `scenario`: every stage is configured from its section
-    of `scenario.controller` and runs at `controller.control_period`. `meshcat`: draw the
+    of `scenario.controller` and runs at `controller.control_period`; use_tactile = false turns
+    off every use of the sheets (tactile feedback, region update, sheet touch-down detection);
+    the measured contact wrenches of the feet and, with tactile data on, of the tactile limbs
+    drive the contact sequence's touch-down detection. `meshcat`: draw the
     robot as the controller estimates it and its tactile cells into that Meshcat while it runs
     (systems/meshcat_view.py).
     robot_clock: add the input `robot_time` (1,) [s], the robot's timestamp of the sensor
@@ -76,6 +81,10 @@ def MakeControllerDiagram(
     motion = motion or _load_motion(scenario)
     contact_limbs = tuple(motion.limbs)
     tactile_limbs = tuple(limb for limb in contact_limbs if limb in TACTILE_SHEETS)
+    # use_tactile = false (the paper's "without tactile feedback"): no stage reads a sheet.
+    tactile_feedback = options.tactile_feedback and options.use_tactile
+    region_config = (options.region if options.use_tactile
+                     else dataclasses.replace(options.region, mode="off"))
     builder = DiagramBuilder()
 
     # The MPC's horizon (knots, knot period) is the contact sequence's too.
@@ -83,7 +92,7 @@ def MakeControllerDiagram(
         motion, horizon=options.mpc.horizon_steps, horizon_dt=options.mpc.dt, period=period,
         start_time=scenario.controller_start))
     region = builder.AddNamedSystem("contact_region_update", ContactRegionUpdate(
-        tactile_limbs, options.region, period=period))
+        tactile_limbs, region_config, period=period))
     builder.Connect(sequence.contact_plan_output, region.contact_plan_input)
     plan = region.contact_plan_output
 
@@ -101,7 +110,7 @@ def MakeControllerDiagram(
         options.distribution, period=period))
     damping = builder.AddNamedSystem("damping_controller", DampingController(
         contact_limbs, options.damping, period=period,
-        tactile_feedback=options.tactile_feedback, measurement_time_input=robot_clock))
+        tactile_feedback=tactile_feedback, measurement_time_input=robot_clock))
     ik = builder.AddNamedSystem("whole_body_ik", WholeBodyIK(
         options.ik, period=period, q_initial=q_initial))
     feet = builder.AddNamedSystem("foot_wrench_converter", FootWrenchConverter())
@@ -136,10 +145,22 @@ def MakeControllerDiagram(
         builder.ExportInput(estimator.prediction_horizon_input, "loop_delay")
         builder.ExportInput(mpc.schedule_lag_input, "schedule_lag")
     builder.ExportInput(feet.foot_wrenches_input, "foot_wrenches")
+    # Touch-down detection (METHOD.md §9) reads the feet's F/T sensors and, with tactile data
+    # on, the sheets of the motion's tactile limbs.
+    measured = tuple(limb for limb in contact_limbs
+                     if limb in dict(FOOT_SENSORS) or (options.use_tactile
+                                                       and limb in tactile_limbs))
+    collector = builder.AddNamedSystem("contact_wrench_collector",
+                                       ContactWrenchCollector(measured))
+    builder.Connect(collector.measured_contact_wrenches_output,
+                    sequence.measured_contact_wrenches_input)
     for limb, _ in FOOT_SENSORS:
         if limb in damping.measured_wrench_inputs:
             builder.Connect(feet.measured_wrench_outputs[limb],
                             damping.measured_wrench_inputs[limb])
+        if limb in collector.measured_wrench_inputs:
+            builder.Connect(feet.measured_wrench_outputs[limb],
+                            collector.measured_wrench_inputs[limb])
         builder.ExportOutput(feet.measured_wrench_outputs[limb], f"measured_wrench_{limb}")
     arrays = {}
     for name, sheet in TACTILE_SHEETS.items():
@@ -160,6 +181,9 @@ def MakeControllerDiagram(
         builder.Connect(estimator_i.contact_region_output, region.region_inputs[name])
         builder.Connect(estimator_i.measured_wrench_output,
                         damping.measured_wrench_inputs[name])
+        if name in collector.measured_wrench_inputs:
+            builder.Connect(estimator_i.measured_wrench_output,
+                            collector.measured_wrench_inputs[name])
         builder.ExportOutput(estimator_i.measured_wrench_output, f"measured_wrench_{name}")
 
     if meshcat is not None:

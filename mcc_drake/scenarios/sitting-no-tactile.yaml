@@ -1,29 +1,26 @@
-# (C) sitting, first variant: see sitting.yaml for the scene and the motion.
+# (C) sitting, first variant (paper Fig. 8): no tactile data at all (no tactile force
+# feedback, no region update). Scene, motion and the tipping argument: see sitting.yaml.
 description: Seated on the hinged seat board without tactile feedback (paper Fig. 8 ablation)
 motion: sitting.yaml
 scene: sitting
-# The motion file's seat (its header): top face centred at (-0.28, 0, 0.42), 0.12 x 0.40 x
-# 0.02 m, hinged under its centre.
-scene_params:
-  seat_height: 0.42
-  board_offset_x: 0.0
-  hinge_stiffness: 100.0
-  hinge_damping: 200.0
-  hinge_range: 0.5
-scene_vectors:
-  hinge_xy: [-0.28, 0.0]
-  board_size: [0.12, 0.40, 0.02]
-duration: 8.0
+# 15 s: without tactile data the board tips slowly (hinge damping, armature) and the robot
+# falls backward at ~14 s.
+duration: 15.0
 controller_start: 2.0
-balance_phase_start: 4.0
+balance_phase_start: 2.0
 controller:
-  # The paper's first variant: no tactile feedback, the planned (full-sheet) region.
+  # No tactile data at all (the paper's first variant): CLI --no-tactile.
+  use_tactile: false
   tactile_feedback: false
-  # Mode off: the planned (full-sheet) polygon is kept; start_time (scenario clock) as in
-  # sitting.yaml.
+  # The region is decided at the first tick with enough loaded cells from start_time 0 on
+  # (scenario clock): the robot starts seated and still and every stage of this controller
+  # (estimator, MPC, damping, IK) runs from t = 0 (controller_start only starts the motion
+  # clock), so this is the controller's initiation, where the reference decides it. Deciding
+  # at 2.0 s instead would run the full-sheet variant's first 2 s, in which the thigh
+  # contacts are already lost (README "Sitting").
   region:
     mode: off
-    start_time: 4.0
+    start_time: 0.0
   # Same JVRC1 gains as knee-contact.yaml (README "Tuning"): P_L = 750 gives a ZMP feedback
   # gain of ~1 for the light JVRC1.
   stabilizer:

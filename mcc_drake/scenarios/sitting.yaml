@@ -1,34 +1,33 @@
-# (C) of the paper (METHOD.md §10, Fig. 8): seated with both thighs on a 0.12 m deep seat board
-# that rotates in pitch on a spring-damper hinge (100 N m/rad, 200 N m s/rad, +-0.5 rad), feet
-# on the ground. The board carries only the rear 2/3 of each thigh sheet, so the planned
-# full-sheet polygon overestimates the real contact. The robot starts seated (the motion's
-# initial_configuration); the controller starts at controller_start. This file is the paper's
-# third variant: tactile feedback with the contact region updated from the sheets at controller
-# start (sitting-no-tactile.yaml and sitting-full-region.yaml are the other two).
-description: Seated on a hinged spring-damper seat board, tactile feedback + region update (paper Fig. 8)
+# (C) of the paper (METHOD.md §10 C, Fig. 5 C, Fig. 8): seated on both thighs only (the feet
+# hang free) on a seat board that rotates in pitch on a spring-damper hinge (100 N m/rad,
+# 200 N m s/rad, armature 100 kg m^2, +-0.5 rad), the reference's seat (models/scenes.py
+# SittingScene defaults; geometry in motions/sitting.yaml). The board (0.10 m deep) supports
+# only the middle 56 % of each thigh sheet, so the planned full-sheet polygon overestimates
+# the real contact. The seated CoM is h = 0.204 m over the hinge: m g h = 62.4 * 9.81 * 0.204 =
+# 125 N m/rad > k = 100 N m/rad, so the board tips unless the thigh CoP is actively controlled.
+# The robot starts seated (the motion's initial_configuration); the controller starts at
+# controller_start. This file is the paper's third variant: tactile feedback with the contact
+# region updated from the sheets when the controller starts (sitting-no-tactile.yaml and
+# sitting-full-region.yaml are the other two; `mcc-drake compare sitting` runs all three).
+description: Seated on thighs only on a hinged spring-damper board, tactile feedback + region update (paper Fig. 8)
 motion: sitting.yaml
 scene: sitting
-# The motion file's seat (its header): top face centred at (-0.28, 0, 0.42), 0.12 x 0.40 x
-# 0.02 m, hinged under its centre.
-scene_params:
-  seat_height: 0.42
-  board_offset_x: 0.0
-  hinge_stiffness: 100.0
-  hinge_damping: 200.0
-  hinge_range: 0.5
-scene_vectors:
-  hinge_xy: [-0.28, 0.0]
-  board_size: [0.12, 0.40, 0.02]
-duration: 8.0
+# 15 s: without tactile data the board tips slowly (hinge damping, armature) and the robot
+# falls backward at ~14 s.
+duration: 15.0
 controller_start: 2.0
-balance_phase_start: 4.0
+balance_phase_start: 2.0
 controller:
   tactile_feedback: true
-  # The region is decided once per contact phase from 4.0 s on (scenario clock):
-  # 2.0 s after controller_start (2.0 s), as before the clock fix of issue 13.
+  # The region is decided at the first tick with enough loaded cells from start_time 0 on
+  # (scenario clock): the robot starts seated and still and every stage of this controller
+  # (estimator, MPC, damping, IK) runs from t = 0 (controller_start only starts the motion
+  # clock), so this is the controller's initiation, where the reference decides it. Deciding
+  # at 2.0 s instead would run the full-sheet variant's first 2 s, in which the thigh
+  # contacts are already lost (README "Sitting").
   region:
     mode: once
-    start_time: 4.0
+    start_time: 0.0
   # Same JVRC1 gains as knee-contact.yaml (README "Tuning"): P_L = 750 gives a ZMP feedback
   # gain of ~1 for the light JVRC1.
   stabilizer:

@@ -66,6 +66,7 @@ class ContactSequence(LeafSystem):
         self._horizon = int(horizon)
         self._horizon_dt = float(horizon_dt)
         self._start_time = float(start_time)
+        self._period = float(period)
         self.measured_contact_wrenches_input = self.DeclareAbstractInputPort(
             "measured_contact_wrenches", AbstractValue.Make({})
         )
@@ -99,6 +100,29 @@ class ContactSequence(LeafSystem):
         if key != self._decoded[0]:
             self._decoded = (key, self._decode(x))
         return self._decoded[1]
+
+    def touch_down_log(self, context: Context) -> list[dict]:
+        """One entry per add-swing of the motion: limb, command index, planned touch-down
+        `planned_s` and detected `detected_s` (simulation clock [s]; None: not detected), and
+        `kind`: "early", "on time" (late handling saw the force at the swing end), "late",
+        "waiting" (still approaching) or "nominal" (no decision: the contact starts at the
+        swing end as planned; no measurement, late handling off, or the swing has not ended)."""
+        state = self.sequence_state(context)
+        found = {(d.limb, d.command): d.time for d in state.touchdowns}
+        out = []
+        for swing in self._motion.nominal.swings:
+            key = (swing.limb, swing.command)
+            t = found.get(key)
+            if t is not None:
+                kind = ("early" if t < swing.end - 1e-9 else
+                        "late" if t > swing.end + 1e-9 else "on time")
+            else:
+                kind = "waiting" if key in state.pending else "nominal"
+            out.append({"limb": swing.limb, "command": swing.command,
+                        "planned_s": swing.end + self._start_time,
+                        "detected_s": None if t is None else t + self._start_time,
+                        "kind": kind})
+        return out
 
     def _encode(self, state: SequenceState) -> np.ndarray:
         x = np.full((len(self._swings), _ROW), np.nan)
@@ -149,7 +173,12 @@ class ContactSequence(LeafSystem):
             if np.isfinite(f_n):  # a NaN reading never triggers a touch-down
                 normal_forces[limb] = f_n
         current = self.sequence_state(context)
-        new = detect_touch_down(self._motion, current, self.motion_time(context), normal_forces)
+        # The state decided in this update is what the plan uses from the next tick on: decide
+        # for that time, so that the tick at a swing's end already plans a contact that waits
+        # for a late touch-down (deciding at this tick's time would show the nominal contact
+        # there for one tick).
+        t_next = max(context.get_time() + self._period - self._start_time, 0.0)
+        new = detect_touch_down(self._motion, current, t_next, normal_forces)
         if new is current:
             return EventStatus.DidNothing()
         discrete.get_mutable_vector(self._state_index).SetFromVector(self._encode(new))
