@@ -6,6 +6,7 @@ summary last, so a folder with a summary.json is complete.
 """
 
 import gc
+import logging
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -71,6 +72,7 @@ class _Recorder:
             "controller_estimated_centroidal_state", "controller_desired_contact_wrenches",
             "controller_regions_used", "controller_contact_plan",
             "controller_planned_contact_plan", "true_contact_bodies",
+            "controller_region_status", "controller_sheet_health",
             "hardware_status", "debug_base_pose") if diagram.HasOutputPort(name)}
         estimator = diagram.controller.parts.estimator
         self._estimated_q = (estimator.GetOutputPort("estimated_configuration"),
@@ -156,6 +158,20 @@ class _Recorder:
                 self._add(f"region_{limb}", planned)
         for sheet, port in self._cells.items():
             self._add(f"tactile_{sheet}", port.Eval(ctx))
+        self._sample_tactile_health()
+
+    def _sample_tactile_health(self) -> None:
+        """Region confidence / replaced and sheet trust / health per tactile limb (issue 14)."""
+        if "controller_region_status" not in self._ports:
+            return
+        status = self.eval("controller_region_status")
+        health = (self.eval("controller_sheet_health")
+                  if "controller_sheet_health" in self._ports else None)
+        for i, limb in enumerate(self._region_limbs):
+            self._add(f"region_confidence_{limb}", status[2 * i])
+            self._add(f"region_replaced_{limb}", status[2 * i + 1])
+            if health is not None and health.size >= 6 * (i + 1):
+                self._add(f"sheet_health_{limb}", health[6 * i : 6 * i + 6])
 
     def arrays(self) -> dict[str, np.ndarray]:
         out = {k: np.asarray(v) for k, v in self.rows.items()}
@@ -322,10 +338,59 @@ def run_scenario(
         "build_s": build_s,
         "real_time_factor": sim_time / max(sim_wall, 1e-9),
         "margins": _margins(log, diagram.controller.parts.tactile_limbs),
+        "tactile": _tactile_summary(log, diagram.controller.parts.tactile_limbs,
+                                    scenario.balance_phase_start),
     }
+    for limb, entry in summary["tactile"].items():
+        if entry.get("degraded"):
+            logging.getLogger("mcc_drake").warning(
+                "tactile sheet %s degraded at t = %.3f s: %s", limb, entry["degraded_at_s"],
+                entry["degraded_reason"])
     if path is not None:
         _write_outputs(path, scenario, log, summary, recording, plots)
     return RunResult(summary, log, path)
+
+
+def _tactile_summary(log: dict, tactile_limbs, balance_start: float) -> dict:
+    """Per tactile limb: the contact region chosen (confidence, replaced, corners), whether its
+    sheet was degraded (when, why) and the normal-force tracking over the balancing phase
+    (mean |f_meas - f_des| / mean f_des while in contact from balance_phase_start on)."""
+    from mcc_drake.control.sheet_health import REASONS
+
+    out = {}
+    t = log["t"]
+    for limb in tactile_limbs:
+        key = f"region_confidence_{limb}"
+        if key not in log:
+            continue
+        active = log[f"active_{limb}"]
+        conf, replaced = log[key], log[f"region_replaced_{limb}"]
+        k_last = int(np.flatnonzero(active)[-1]) if active.any() else len(t) - 1
+        entry = {
+            "region_confidence": float(conf[k_last]),
+            "region_replaced": bool(replaced[k_last] > 0.5),
+            "region_used_C": np.round(log[f"region_{limb}"][k_last], 4).tolist(),
+            "degraded": False, "degraded_at_s": None, "degraded_reason": None,
+        }
+        health = log.get(f"sheet_health_{limb}")
+        if health is not None and len(health):
+            hit = np.flatnonzero(health[:, 1] > 0.5)
+            if hit.size:
+                k = int(hit[0])
+                entry.update(degraded=True, degraded_at_s=float(health[k, 2]),
+                             degraded_reason=(f"{REASONS.get(int(health[k, 3]), '?')}: sheet "
+                                              f"{health[k, 4]:.0f} N, balance {health[k, 5]:.0f}"
+                                              " N"))
+            entry["min_trust"] = float(health[:, 0].min())
+        phase = active & (t >= balance_start)
+        f_meas = -log[f"wrench_measured_{limb}"][phase, 5]
+        f_des = -log[f"wrench_desired_{limb}"][phase, 5]
+        ok = np.isfinite(f_meas) & np.isfinite(f_des)
+        entry["normal_force_tracking_error"] = (
+            float(np.mean(np.abs(f_meas[ok] - f_des[ok])) / max(np.mean(f_des[ok]), 1e-9))
+            if ok.any() else None)
+        out[limb] = entry
+    return out
 
 
 def run_hardware(

@@ -112,6 +112,15 @@ class SimOptions:
     tactile_noise: float = 0.1
     # Tactile cells that always read zero, as "sheet:index" strings.
     dead_cells: list[str] = field(default_factory=list)
+    # Tactile cells frozen at one raw reading whatever the load ("sheet:index").
+    stuck_cells: list[str] = field(default_factory=list)
+    # Tactile cells with an additive force bias of `tactile_bias` newtons ("sheet:index").
+    biased_cells: list[str] = field(default_factory=list)
+    # Force bias of the `biased_cells` [N] (any sign).
+    tactile_bias: float = 0.0
+    # Per-cell tactile gain error: each cell's gain is drawn once per run (from sim.seed)
+    # uniformly in [1 - e, 1 + e]; e in [0, 0.9] (0.2 = +-20 %).
+    tactile_gain_error: float = 0.0
     # Random seed of every simulated sensor noise.
     seed: int = 0
     # Drake backend only: hydroelastic skin and friction (see DrakeContactOptions).
@@ -186,6 +195,24 @@ class Scenario:
         return p.start if p.start >= 0.0 else self.balance_phase_start
 
 
+def tactile_cells(key: str, items: list[str]) -> dict[str, list[int]]:
+    """{"sheet": [indices]} from "sheet:index" strings (sim.dead_cells etc.), each checked
+    against the sheets of models/tactile_layout.py; ConfigError naming the entry."""
+    from mcc_drake.models.tactile_layout import TACTILE_SHEETS
+
+    out: dict[str, list[int]] = {}
+    for item in items:
+        sheet, _, index = str(item).partition(":")
+        if sheet not in TACTILE_SHEETS or not index.strip().isdigit():
+            raise ConfigError(f"{key} entry {item!r}: expected 'sheet:index' with sheet one of "
+                              f"{', '.join(TACTILE_SHEETS)}")
+        n = TACTILE_SHEETS[sheet].num_cells
+        if not 0 <= int(index) < n:
+            raise ConfigError(f"{key} entry {item!r}: sheet {sheet!r} has cells 0..{n - 1}")
+        out.setdefault(sheet, []).append(int(index))
+    return out
+
+
 def validate(s: Scenario) -> Scenario:
     """Check every field's range; raise ConfigError naming the key."""
 
@@ -199,6 +226,11 @@ def validate(s: Scenario) -> Scenario:
     need(s.sim.gyro_noise >= 0, "sim.gyro_noise", ">= 0", s.sim.gyro_noise)
     need(s.sim.accel_noise >= 0, "sim.accel_noise", ">= 0", s.sim.accel_noise)
     need(s.sim.tactile_noise >= 0, "sim.tactile_noise", ">= 0", s.sim.tactile_noise)
+    need(0.0 <= s.sim.tactile_gain_error <= 0.9, "sim.tactile_gain_error", "in [0, 0.9]",
+         s.sim.tactile_gain_error)
+    need(abs(s.sim.tactile_bias) < 1e3, "sim.tactile_bias", "|bias| < 1000 N", s.sim.tactile_bias)
+    for key in ("dead_cells", "stuck_cells", "biased_cells"):
+        tactile_cells(f"scenario {s.name!r}: sim.{key}", getattr(s.sim, key))
     need(len(s.sim.gyro_bias) == 3, "sim.gyro_bias", "3 values", s.sim.gyro_bias)
     c = s.controller
     need(c.region_update in REGION_UPDATE_MODES, "controller.region_update",

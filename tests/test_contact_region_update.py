@@ -37,7 +37,8 @@ def _run(system, plan, region, t_end):
 
 
 def test_small_real_region_replaces_planned_polygon_in_plan_and_horizon():
-    system = ContactRegionUpdate(["left_knee"], RegionUpdateConfig(mode="once", start_time=0.0))
+    system = ContactRegionUpdate(["left_knee"], RegionUpdateConfig(mode="once", start_time=0.0, settle_time=0.0,
+                                                  min_width_pitches=1.0))
     ctx = _run(system, _plan(0.0, 1.0), _region(0.01), 0.02)
     plan = system.contact_plan_output.Eval(ctx)
     V = plan.contacts[0].constraint.vertices_W
@@ -55,8 +56,8 @@ def test_no_replacement_when_off_or_not_in_contact():
     ctx = _run(off, _plan(0.0, 1.0), _region(0.01), 0.02)
     V = off.contact_plan_output.Eval(ctx).contacts[0].constraint.vertices_W
     assert abs(np.ptp(V[:, 0]) - 0.06) < 1e-12
-    ramping = ContactRegionUpdate(["left_knee"], RegionUpdateConfig(mode="once",
-                                                                    start_time=0.0))
+    ramping = ContactRegionUpdate(["left_knee"], RegionUpdateConfig(
+        mode="once", start_time=0.0, settle_time=0.0))
     ctx = _run(ramping, _plan(0.0, 0.5), _region(0.01), 0.02)
     V = ramping.contact_plan_output.Eval(ctx).contacts[0].constraint.vertices_W
     assert abs(np.ptp(V[:, 0]) - 0.06) < 1e-12

@@ -47,7 +47,7 @@ def test_uniform_pressure_on_every_sheet(limb):
     np.testing.assert_allclose(region.corners_C[0, :2], lo, atol=1e-12)
     np.testing.assert_allclose(region.corners_C[2, :2], hi, atol=1e-12)
     health = array.cell_health_output.Eval(array.GetMyContextFromRoot(ctx))
-    np.testing.assert_array_equal(health, [0, 0, 0, sheet.num_cells])
+    np.testing.assert_array_equal(health, [0, 0, 0, 0, sheet.num_cells])
 
 
 def test_patch_on_knee_gives_rectangle_and_cop():
@@ -82,8 +82,11 @@ def test_faulty_cells_are_masked_counted_and_never_nan():
     forces = array.cell_forces_output.Eval(arr_ctx)
     health = array.cell_health_output.Eval(arr_ctx)
     assert np.all(np.isfinite(forces))
-    np.testing.assert_array_equal(forces[:3], 0.0)
-    np.testing.assert_array_equal(health, [1, 1, 1, sheet.num_cells - 3])
+    # Masked cells with at least two loaded valid neighbours read their mean (6 N +- noise);
+    # the corner cell 0 has only one (cells 1, 2 are faulty) and reads 0.
+    np.testing.assert_allclose(forces[1:3], 6.0, atol=0.5)
+    assert forces[0] == 0.0
+    np.testing.assert_array_equal(health, [1, 1, 1, 0, sheet.num_cells - 3])
     w = estimator.measured_wrench_output.Eval(estimator.GetMyContextFromRoot(ctx))
     assert np.all(np.isfinite(w)) and w[5] == pytest.approx(-forces.sum())
 

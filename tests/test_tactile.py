@@ -139,7 +139,7 @@ def test_nan_and_configured_dead_cells_are_masked_and_counted():
     assert np.all(np.isfinite(forces))
     np.testing.assert_array_equal(forces[[1, 2, 3]], 0.0)
     np.testing.assert_allclose(forces[[0, 4, 5, 6, 7]], 5.0)
-    np.testing.assert_array_equal(health, [2, 1, 0, 5])
+    np.testing.assert_array_equal(health, [2, 1, 0, 0, 5])
 
 
 def test_stuck_cell_detected_while_others_vary_and_recovers():
@@ -151,7 +151,7 @@ def test_stuck_cell_detected_while_others_vary_and_recovers():
     seq = T.inverse_calibrate(rng.uniform(4, 6, (60, len(p))), cal)
     seq[:, 5] = T.inverse_calibrate(7.0, cal)  # frozen but loaded
     out, health = _monitor_run(seq, cfg, nb, cal)
-    assert out[5] == 0.0 and health[2] == 1 and health[3] == len(p) - 1
+    assert out[5] == 0.0 and health[2] == 1 and health[4] == len(p) - 1
     # A static load everywhere (noiseless sim) is not a fault.
     static = np.tile(seq[0], (60, 1))
     out, health = _monitor_run(static, cfg, nb, cal)
@@ -194,7 +194,7 @@ def _region(corners, n=4):
 
 
 def test_region_rule_once_replaces_only_at_start_when_different():
-    cfg = T.RegionUpdateConfig(mode="once", start_time=2.0)
+    cfg = T.RegionUpdateConfig(mode="once", start_time=2.0, settle_time=0.0)
     planned = _square(0.05)
     small = _region(_square(0.02, (0.02, 0.0)))
     state = T.RegionUpdateState()
@@ -208,16 +208,17 @@ def test_region_rule_once_replaces_only_at_start_when_different():
     # Similar polygon: keep the plan, decided for good.
     s, poly = T.region_update(T.RegionUpdateState(), _region(_square(0.049)), planned, 2.0, cfg)
     assert poly is planned and s.decided
-    # Too few cells (a contact still being made): keep the plan, but decide later.
+    # Too few cells at the (settled) decision: no confidence, the plan is kept for good.
     s, poly = T.region_update(T.RegionUpdateState(), _region(_square(0.02), n=1), planned, 2.0,
                               cfg)
-    assert poly is planned and not s.decided
+    assert poly is planned and s.decided and s.confidence == 0.0
     s, poly = T.region_update(s, small, planned, 2.1, cfg)
-    np.testing.assert_allclose(poly, small.corners_C)
+    assert poly is planned
 
 
 def test_region_rule_continuous_has_hysteresis_and_off_never_replaces():
-    cfg = T.RegionUpdateConfig(mode="continuous", vertex_tolerance=0.02, area_tolerance=10.0)
+    cfg = T.RegionUpdateConfig(mode="continuous", vertex_tolerance=0.02, area_tolerance=10.0,
+                               max_corner_speed=1e3)
     planned = _square(0.05)
     state = T.RegionUpdateState()
     state, _ = T.region_update(state, _region(_square(0.05, (0.025, 0))), planned, 0.0, cfg)

@@ -141,6 +141,19 @@ class DampingConfig:
     # False: K_f = 0 on tactile limbs (elbow, knee, thigh), the paper's "without tactile
     # feedback" ablation.
     tactile_feedback: bool = True
+    # Bounded compliance of the tactile limbs (an addition to the paper's eq. 9, whose gains
+    # are kept): their tilt axes (x, y of the contact frame) have K_s = 0 and their normal
+    # axis too, so an unmet moment or force demand (a moment the real contact cannot give, on
+    # a slippery surface or at an edge; a sheet that reads too little) integrates the offset
+    # without bound (issue 14: the knee rotated until the wrist hit the bar). The offset is
+    # clamped instead:
+    # - tilt [rad]: a flat pad tilted by more than its skin's compression over its half
+    #   width (~5 mm / 30 mm, 0.15 rad for the knee pad) stands on an edge and cannot give
+    #   more moment; 0.1 rad stays below that for every sheet.
+    tactile_max_tilt_offset: float = 0.1
+    # - normal [m]: the surface height errors the motions are meant to absorb are a few
+    #   centimetres (paper: -0.03..0.04 m); pressing farther than this cannot find a surface.
+    tactile_max_normal_offset: float = 0.06
 
     def __post_init__(self) -> None:
         if not self.period > 0.0:
@@ -157,6 +170,18 @@ class DampingConfig:
             )
         for limb in self.gains:
             limb_kind(limb)
+        for name in ("tactile_max_tilt_offset", "tactile_max_normal_offset"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0.0):
+                raise ConfigError(f"DampingConfig.{name} = {value}: must be > 0")
+
+    def offset_bounds(self, limb: str) -> np.ndarray | None:
+        """(6,) bounds |dr| <= b [rad; m] of a tactile limb ([tilt x, tilt y, inf; inf, inf,
+        normal]), None for other limbs (feet and hands have 6-axis springs or sensors)."""
+        if limb_kind(limb) not in TACTILE_CONTACT_GAINS:
+            return None
+        a, z = self.tactile_max_tilt_offset, self.tactile_max_normal_offset
+        return np.array([a, a, np.inf, np.inf, np.inf, z])
 
     def limb_gains(self, limb: str) -> LimbDampingGains:
         """Gains for `limb` (override or preset), with the tactile ablation applied."""
@@ -254,6 +279,14 @@ def _compose_rotvec(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return log_so3(np.array(R))
     k = 0.5 * (1.0 + theta * theta / 6.0) if theta < 1e-6 else theta / (2.0 * sin_t)
     return np.array([k * v[0], k * v[1], k * v[2]])
+
+
+def bound_offset(dr: np.ndarray, bounds: np.ndarray | None) -> np.ndarray:
+    """dr (6,) clamped to |dr_i| <= bounds_i (element-wise on the rotation vector's x, y and
+    the translation; None: unchanged)."""
+    if bounds is None:
+        return dr
+    return np.minimum(np.maximum(dr, -bounds), bounds)
 
 
 def damping_step(

@@ -99,9 +99,21 @@ class TactileSensorModel:
     stuck_cells: list[int] = field(default_factory=list)
     # Raw reading of the stuck cells [unit].
     stuck_value: float = 500.0
+    # Per-cell gain error: cell s reports cell_gain[s] times its true force (empty: all 1);
+    # one entry per cell of the sheet, each > 0 (a mis-calibrated f_tau).
+    cell_gain: list[float] = field(default_factory=list)
+    # Cells with an additive force bias (a zero-point drift of the cell) ...
+    bias_cells: list[int] = field(default_factory=list)
+    # ... of this many newtons (any sign; the reading stays clipped at zero force).
+    bias_force: float = 0.0
 
     def __post_init__(self) -> None:
         _require(self.noise_std >= 0.0, "TactileSensorModel.noise_std", ">= 0", self.noise_std)
+        gains = np.asarray(self.cell_gain, dtype=float)
+        _require(bool(np.isfinite(gains).all() and (gains > 0.0).all()),
+                 "TactileSensorModel.cell_gain", "finite and > 0 per cell", self.cell_gain)
+        _require(bool(np.isfinite(self.bias_force)), "TactileSensorModel.bias_force", "finite",
+                 self.bias_force)
         _require(
             self.quantization >= 0.0, "TactileSensorModel.quantization", ">= 0", self.quantization
         )
@@ -116,9 +128,19 @@ def simulate_raw_intensities(
 ) -> np.ndarray:
     """Raw intensities (n,) a sheet reports for true normal cell forces [N] (n,).
 
-    inverse f_tau, + N(0, noise_std), quantization, ADC clipping, then the faulty cells.
+    per-cell gain error and bias on the force, inverse f_tau, + N(0, noise_std), quantization,
+    ADC clipping, then the faulty cells (dead, stuck, NaN).
     Pass a seeded `np.random.default_rng(seed)` for reproducible runs.
     """
+    forces = np.asarray(forces, dtype=float)
+    if model.cell_gain:
+        if len(model.cell_gain) != len(forces):
+            raise ConfigError(f"TactileSensorModel.cell_gain has {len(model.cell_gain)} entries"
+                              f" for a sheet of {len(forces)} cells")
+        forces = forces * np.asarray(model.cell_gain, dtype=float)
+    if model.bias_cells and model.bias_force != 0.0:
+        forces = forces.copy()
+        forces[list(model.bias_cells)] += model.bias_force
     raw = inverse_calibrate(forces, cal)
     if model.noise_std > 0.0:
         raw = raw + rng.normal(0.0, model.noise_std, size=raw.shape)
@@ -132,151 +154,6 @@ def simulate_raw_intensities(
     if model.nan_cells:
         raw[list(model.nan_cells)] = np.nan
     return raw
-
-
-# --------------------------------------------------------------------------------------------
-# Fault monitor (NaN / dead / stuck cells); state is a flat array kept in a Drake Context
-# --------------------------------------------------------------------------------------------
-@dataclass
-class TactileFaultConfig:
-    """When a cell is declared faulty and masked to zero force."""
-
-    # Cells known to be broken (indices), always masked.
-    dead_cells: list[int] = field(default_factory=list)
-    # A cell is stuck when its raw value has not changed by more than `stuck_tolerance` for
-    # `stuck_time` [s] while it reports a force and other cells varied in that window.
-    stuck_time: float = 2.0
-    # Largest raw change still counted as "unchanged" [unit], >= 0.
-    stuck_tolerance: float = 1e-9
-    # Fraction of the other valid cells that must have varied within `stuck_time`, in (0, 1].
-    stuck_min_varying_fraction: float = 0.2
-    # A cell is dead when it reads ~zero (<= dead_force [N]) for `dead_time` [s] while every
-    # neighbour (within 1.5 pitch) carries >= dead_neighbour_force [N].
-    dead_time: float = 0.5
-    dead_force: float = 0.05
-    dead_neighbour_force: float = 3.0
-
-    def __post_init__(self) -> None:
-        _require(self.stuck_time > 0.0, "TactileFaultConfig.stuck_time", "> 0", self.stuck_time)
-        _require(
-            self.stuck_tolerance >= 0.0,
-            "TactileFaultConfig.stuck_tolerance",
-            ">= 0",
-            self.stuck_tolerance,
-        )
-        _require(
-            0.0 < self.stuck_min_varying_fraction <= 1.0,
-            "TactileFaultConfig.stuck_min_varying_fraction",
-            "in (0, 1]",
-            self.stuck_min_varying_fraction,
-        )
-        _require(self.dead_time > 0.0, "TactileFaultConfig.dead_time", "> 0", self.dead_time)
-        _require(self.dead_force >= 0.0, "TactileFaultConfig.dead_force", ">= 0", self.dead_force)
-        _require(
-            self.dead_neighbour_force > self.dead_force,
-            "TactileFaultConfig.dead_neighbour_force",
-            "> dead_force",
-            self.dead_neighbour_force,
-        )
-
-
-def neighbour_table(positions: np.ndarray, radius: float) -> np.ndarray:
-    """(n, m) indices of the cells within `radius` [m] of each cell, padded with -1.
-
-    Layout-agnostic (square or hex grids, flat or curved sheets).
-    """
-    d = np.linalg.norm(positions[:, None, :] - positions[None, :, :], axis=2)
-    near = (d <= radius) & ~np.eye(len(positions), dtype=bool)
-    m = max(int(near.sum(axis=1).max(initial=0)), 1)
-    table = -np.ones((len(positions), m), dtype=int)
-    for i, row in enumerate(near):
-        idx = np.flatnonzero(row)
-        table[i, : len(idx)] = idx
-    return table
-
-
-def initial_monitor_state(n: int) -> np.ndarray:
-    """Monitor state (3n,) = [last raw (n) (NaN = none yet), time since the raw value last
-    changed (n) [s], time spent at zero while surrounded by loaded cells (n) [s]]."""
-    return np.concatenate([np.full(n, np.nan), np.zeros(n), np.zeros(n)])
-
-
-def fault_masks(
-    state: np.ndarray, forces: np.ndarray, config: TactileFaultConfig
-) -> tuple[np.ndarray, np.ndarray]:
-    """(dead (n,) bool, stuck (n,) bool) flags from a monitor state and the current forces.
-
-    Stuck: unchanged for >= stuck_time while reporting a force and while enough of the other
-    valid cells changed within that window (a static load on a noiseless sheet is not a
-    fault). Dead: configured, or zero while surrounded by loaded cells for >= dead_time.
-    """
-    n = len(forces)
-    since_change, zero_time = state[n : 2 * n], state[2 * n :]
-    finite = np.isfinite(forces)
-    recent = finite & (since_change < config.stuck_time)
-    needed = config.stuck_min_varying_fraction * max(np.count_nonzero(finite) - 1, 1)
-    others_vary = (np.count_nonzero(recent) - recent) >= needed
-    loaded = np.where(finite, forces, 0.0) > config.dead_force
-    stuck = ~recent & loaded & others_vary
-    dead = zero_time >= config.dead_time
-    if config.dead_cells:
-        dead[config.dead_cells] = True
-    return dead, stuck
-
-
-def update_fault_monitor(
-    state: np.ndarray,
-    raw: np.ndarray,
-    forces: np.ndarray,
-    neighbours: np.ndarray,
-    config: TactileFaultConfig,
-    dt: float,
-) -> np.ndarray:
-    """Next monitor state after one period dt [s] with raw (n,) and calibrated forces (n,).
-
-    Timers run while their condition holds and reset otherwise, so a cell recovers as soon
-    as it behaves again. `forces` is the unmasked calibration (NaN allowed), `neighbours`
-    the (n, m) table of `neighbour_table`.
-    """
-    n = len(raw)
-    last, since_change, zero_time = state[:n], state[n : 2 * n], state[2 * n :]
-    finite = np.isfinite(raw)
-    same = finite & (np.abs(raw - last) <= config.stuck_tolerance)  # NaN compares False
-    f = np.where(finite, forces, 0.0)
-    f_nb = np.where(neighbours >= 0, f[neighbours], np.inf)
-    surrounded = ((neighbours >= 0).sum(axis=1) >= 2) & (
-        f_nb.min(axis=1) >= config.dead_neighbour_force
-    )
-    zero_loaded = finite & (f <= config.dead_force) & surrounded
-    return np.concatenate(
-        [
-            np.where(finite, raw, last),
-            np.where(same, since_change + dt, 0.0),
-            np.where(zero_loaded, zero_time + dt, 0.0),
-        ]
-    )
-
-
-def masked_cell_forces(
-    raw: np.ndarray, state: np.ndarray, cal: TactileCalibration, config: TactileFaultConfig
-) -> tuple[np.ndarray, np.ndarray]:
-    """Calibrated forces [N] (n,) with faulty cells set to 0, and health counts (4,).
-
-    health = [non-finite cells, dead cells (configured or detected), stuck cells, valid cells].
-    A cell counted in several classes is counted once, in the first one. Never returns NaN.
-    """
-    raw = np.asarray(raw, dtype=float)
-    n = len(raw)
-    if state.shape != (3 * n,):
-        raise SensorError(f"tactile monitor state has shape {state.shape}, expected ({3 * n},)")
-    forces = calibrate(raw, cal)
-    bad_value = ~np.isfinite(forces)
-    dead, stuck = fault_masks(state, forces, config)
-    dead &= ~bad_value
-    stuck &= ~(bad_value | dead)
-    valid = ~(bad_value | dead | stuck)
-    counts = [np.count_nonzero(m) for m in (bad_value, dead, stuck, valid)]
-    return np.where(valid, forces, 0.0), np.array(counts, dtype=float)
 
 
 # --------------------------------------------------------------------------------------------
@@ -334,6 +211,9 @@ class ContactRegion:
     num_cells: int
     cop_C: np.ndarray
     normal_force: float
+    # Sum of the unfiltered cell forces [N] when the region comes from low-passed forces
+    # (ContactEstimator), NaN when not known; the steadiness of the load.
+    instantaneous_force: float = float("nan")
 
     @staticmethod
     def empty() -> "ContactRegion":
@@ -388,111 +268,6 @@ def contact_rectangle(
 
 
 # --------------------------------------------------------------------------------------------
-# When the estimated region replaces the planned polygon
-# --------------------------------------------------------------------------------------------
-@dataclass
-class RegionUpdateConfig:
-    """Rule for replacing a planned contact polygon by the tactile rectangle (section III-A).
-
-    mode "off": never; "once": decide once at the first tick with t >= start_time and keep that
-    rectangle (the reference: controller start, 2.0 s); "continuous": follow the latest
-    rectangle while it differs, with hysteresis.
-    """
-
-    mode: str = "once"
-    # [s] time of the "once" decision (controller start in the reference).
-    start_time: float = 2.0
-    # Minimum number of contact cells for the estimate to be trusted.
-    min_cells: int = 2
-    # The polygons differ when |log(area_est / area_plan)| > log(1 + area_tolerance) ...
-    area_tolerance: float = 0.3
-    # ... or when some vertex is farther than this from every vertex of the other [m].
-    vertex_tolerance: float = 0.02
-    # "continuous": stop replacing when both measures fall below hysteresis * tolerance.
-    hysteresis: float = 0.5
-
-    def __post_init__(self) -> None:
-        _require(
-            self.mode in ("off", "once", "continuous"),
-            "RegionUpdateConfig.mode",
-            "one of off|once|continuous",
-            self.mode,
-        )
-        _require(self.min_cells >= 1, "RegionUpdateConfig.min_cells", ">= 1", self.min_cells)
-        _require(
-            self.area_tolerance > 0.0,
-            "RegionUpdateConfig.area_tolerance",
-            "> 0",
-            self.area_tolerance,
-        )
-        _require(
-            self.vertex_tolerance > 0.0,
-            "RegionUpdateConfig.vertex_tolerance",
-            "> 0",
-            self.vertex_tolerance,
-        )
-        _require(
-            0.0 < self.hysteresis <= 1.0,
-            "RegionUpdateConfig.hysteresis",
-            "in (0, 1]",
-            self.hysteresis,
-        )
-
-
-def polygon_area_xy(vertices: np.ndarray) -> float:
-    """Shoelace area [m^2] of a polygon (k,3) projected on its frame's x-y plane."""
-    x, y = vertices[:, 0], vertices[:, 1]
-    return 0.5 * abs(float(x @ np.roll(y, -1) - y @ np.roll(x, -1)))
-
-
-def polygon_difference(est_C: np.ndarray, planned_C: np.ndarray) -> tuple[float, float]:
-    """(|log area ratio|, symmetric vertex Hausdorff distance [m]) of two polygons in C."""
-    a_est, a_plan = polygon_area_xy(est_C), polygon_area_xy(planned_C)
-    log_ratio = abs(np.log(max(a_est, 1e-12) / max(a_plan, 1e-12)))
-    d = np.linalg.norm(est_C[:, None, :2] - planned_C[None, :, :2], axis=2)
-    return float(log_ratio), float(max(d.min(axis=1).max(), d.min(axis=0).max()))
-
-
-@dataclass
-class RegionUpdateState:
-    """Memory of the rule: whether it is replacing, the latched corners, "once" done."""
-
-    replacing: bool = False
-    decided: bool = False
-    corners_C: np.ndarray | None = None
-
-
-def region_update(
-    state: RegionUpdateState,
-    region: ContactRegion,
-    planned_C: np.ndarray,
-    t: float,
-    config: RegionUpdateConfig,
-) -> tuple[RegionUpdateState, np.ndarray]:
-    """Apply the rule once per tick; returns (new state, polygon (k,3) in C to use now).
-
-    planned_C (k,3) is the planned polygon in the contact frame C (see `vertices_to_frame`).
-    """
-    if config.mode == "off" or (config.mode == "once" and state.decided):
-        return state, state.corners_C if state.replacing else planned_C
-    if config.mode == "once" and t < config.start_time:
-        return state, planned_C
-    enough, differs = region.num_cells >= config.min_cells, False
-    if enough:
-        log_ratio, dist = polygon_difference(region.corners_C, planned_C)
-        tol_a, tol_d = np.log1p(config.area_tolerance), config.vertex_tolerance
-        if state.replacing and config.mode == "continuous":
-            tol_a, tol_d = config.hysteresis * tol_a, config.hysteresis * tol_d
-        differs = log_ratio > tol_a or dist > tol_d
-    replacing = bool(enough and differs)
-    corners = region.corners_C.copy() if replacing else None
-    # "once" decides at the first tick with enough loaded cells: a contact that is still
-    # being established (one cell touching) must not latch "keep the planned polygon".
-    new = RegionUpdateState(replacing, config.mode == "once" and enough, corners)
-    return new, corners if replacing else planned_C
-
-
-# --------------------------------------------------------------------------------------------
 # Frame helpers between the limb contact frame (z out) and ContactConstraint (z in)
 # --------------------------------------------------------------------------------------------
 def limb_to_constraint_rotation(R_WC: np.ndarray) -> np.ndarray:
@@ -510,3 +285,24 @@ def flip_contact_normal(w: np.ndarray) -> np.ndarray:
 def vertices_to_frame(vertices_W: np.ndarray, X_WC: np.ndarray) -> np.ndarray:
     """Polygon vertices (k,3) from world to frame C (X_WC 4x4)."""
     return transform_points(inverse_transform(X_WC), vertices_W)
+
+
+# The fault monitor and the region-update rule live in their own modules; re-exported here so
+# that `mcc_drake.control.tactile` stays the one import of the tactile pipeline.
+from mcc_drake.control.tactile_faults import (  # noqa: E402,F401
+    TactileFaultConfig,
+    fault_masks,
+    initial_monitor_state,
+    masked_cell_forces,
+    neighbour_table,
+    update_fault_monitor,
+)
+from mcc_drake.control.tactile_region import (  # noqa: E402,F401
+    RegionUpdateConfig,
+    RegionUpdateState,
+    polygon_area_xy,
+    polygon_difference,
+    region_confidence,
+    region_sides,
+    region_update,
+)

@@ -6,7 +6,8 @@ connects to MujocoRobot, DrakeRobot or the hardware interface:
 - output `joint_position_command`, plus, for logging and plots, `contact_plan`,
   `desired_centroidal_state`, `estimated_centroidal_state`, `desired_contact_wrenches`,
   `measured_wrench_<limb>`, `cell_forces_<sheet>`, `regions_used`, `compliance_poses`,
-  `mpc_info`, `ik_info`, `estimator_status`, `planned_contact_plan` (before the region update).
+  `mpc_info`, `ik_info`, `estimator_status`, `planned_contact_plan` (before the region update),
+  `region_status` (ContactRegionUpdate), `sheet_health` (SheetHealth, per tactile limb).
 """
 
 import dataclasses
@@ -22,11 +23,12 @@ from mcc_drake.models.tactile_layout import TACTILE_SHEETS
 from mcc_drake.scenario import Scenario
 from mcc_drake.systems.centroidal_mpc import CentroidalMpcSystem
 from mcc_drake.systems.centroidal_stabilizer import CentroidalStabilizerSystem
-from mcc_drake.systems.contact_estimator import ContactEstimator
+from mcc_drake.systems.contact_estimator import ContactEstimator, ContactEstimatorConfig
 from mcc_drake.systems.contact_region_update import ContactRegionUpdate
 from mcc_drake.systems.contact_sequence import ContactSequence
 from mcc_drake.systems.damping_controller import DampingController
 from mcc_drake.systems.foot_wrench_converter import FOOT_SENSORS, FootWrenchConverter
+from mcc_drake.systems.sheet_health import SheetHealth
 from mcc_drake.systems.state_estimator import StateEstimator
 from mcc_drake.systems.tactile_array import TactileArray
 from mcc_drake.systems.tactile_calibrator import TactileCalibrator
@@ -109,6 +111,17 @@ def MakeControllerDiagram(
     ik = builder.AddNamedSystem("whole_body_ik", WholeBodyIK(
         dataclasses.replace(options.ik, period=period), q_initial=q_initial))
     feet = builder.AddNamedSystem("foot_wrench_converter", FootWrenchConverter())
+    # Balance check, tare and trust of the tactile sheets (issue 14).
+    health = builder.AddNamedSystem("sheet_health", SheetHealth(
+        {limb: TACTILE_SHEETS[limb].num_cells for limb in tactile_limbs},
+        [limb for limb, _ in FOOT_SENSORS], mass=options.mpc.mass, period=period))
+    builder.Connect(plan, health.contact_plan_input)
+    builder.Connect(distributor.GetOutputPort("desired_contact_wrenches"),
+                    health.desired_wrenches_input)
+    builder.Connect(estimator.GetOutputPort("estimated_centroidal_state"),
+                    health.centroidal_state_input)
+    for limb, _ in FOOT_SENSORS:
+        builder.Connect(feet.measured_wrench_outputs[limb], health.measured_inputs[limb])
 
     for port in (estimator.contact_plan_input, mpc.contact_plan_input,
                  distributor.contact_plan_input, damping.contact_plan_input,
@@ -150,13 +163,19 @@ def MakeControllerDiagram(
         stage = TactileArray(sheet) if name in tactile_limbs else TactileCalibrator(sheet)
         array = builder.AddNamedSystem(f"tactile_array_{name}", stage)
         builder.ExportInput(array.GetInputPort("raw"), f"tactile_{name}")
-        builder.ExportOutput(array.GetOutputPort("cell_forces"), f"cell_forces_{name}")
         if name not in tactile_limbs:
+            builder.ExportOutput(array.GetOutputPort("cell_forces"), f"cell_forces_{name}")
             continue
+        builder.Connect(array.GetOutputPort("cell_forces"), health.raw_inputs[name])
+        builder.Connect(array.GetOutputPort("cell_health"), health.health_inputs[name])
+        builder.ExportOutput(health.cell_forces_outputs[name], f"cell_forces_{name}")
+        builder.Connect(health.trust_outputs[name], region.trust_inputs[name])
+        if name in damping.trust_inputs:
+            builder.Connect(health.trust_outputs[name], damping.trust_inputs[name])
         _, X_LC = jvrc1.LIMB_FRAMES[name]
-        estimator_i = builder.AddNamedSystem(f"contact_estimator_{name}",
-                                             ContactEstimator(sheet, X_LC))
-        builder.Connect(array.GetOutputPort("cell_forces"), estimator_i.cell_forces_input)
+        estimator_i = builder.AddNamedSystem(f"contact_estimator_{name}", ContactEstimator(
+            sheet, X_LC, ContactEstimatorConfig(period=period)))
+        builder.Connect(health.cell_forces_outputs[name], estimator_i.cell_forces_input)
         builder.Connect(estimator_i.contact_region_output, region.region_inputs[name])
         builder.Connect(estimator_i.measured_wrench_output,
                         damping.measured_wrench_inputs[name])
@@ -172,6 +191,8 @@ def MakeControllerDiagram(
     builder.ExportOutput(distributor.GetOutputPort("desired_contact_wrenches"),
                          "desired_contact_wrenches")
     builder.ExportOutput(region.regions_used_output, "regions_used")
+    builder.ExportOutput(region.region_status_output, "region_status")
+    builder.ExportOutput(health.status_output, "sheet_health")
     builder.ExportOutput(damping.compliance_poses_output, "compliance_poses")
     builder.ExportOutput(mpc.GetOutputPort("mpc_info"), "mpc_info")
     builder.ExportOutput(ik.GetOutputPort("ik_info"), "ik_info")

@@ -4,6 +4,8 @@ Every robot-side system (MujocoRobot, DrakeRobot, the hardware interface) has th
 docs/INTERFACES.md, so `ConnectRobotAndController` wires any of them by port name.
 """
 
+import dataclasses
+
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
@@ -11,7 +13,8 @@ from mcc_drake.control.motion import load_motion
 from mcc_drake.diagrams.controller import ControllerDiagram, MakeControllerDiagram
 from mcc_drake.errors import ConfigError
 from mcc_drake.models import mujoco_model
-from mcc_drake.scenario import Scenario
+from mcc_drake.models.tactile_layout import TACTILE_SHEETS
+from mcc_drake.scenario import Scenario, tactile_cells
 from mcc_drake.sim.disturbance import ExternalForce
 from mcc_drake.sim.mujoco_robot import MujocoRobot, MujocoRobotConfig
 from mcc_drake.sim.mujoco_robot_index import RobotIndex
@@ -37,19 +40,32 @@ def disturbances_of(scenario: Scenario) -> list[ExternalForce]:
     return out
 
 
-def mujoco_robot_config(scenario: Scenario) -> MujocoRobotConfig:
-    """MujocoRobot settings from the scenario's sim options."""
+def tactile_sim_config(scenario: Scenario) -> TactileSimConfig:
+    """The simulated sheets' sensor model from sim.tactile_noise and the sim fault options
+    (dead, stuck, biased cells, per-cell gain error), one model per faulty sheet."""
     sim = scenario.sim
     tactile = TactileSimConfig()
     tactile.sensor.noise_std = sim.tactile_noise / tactile.calibration.gain
-    dead = {}
-    for item in sim.dead_cells:
-        sheet, _, index = item.partition(":")
-        if not index.isdigit():
-            raise ConfigError(f"sim.dead_cells entry {item!r}: expected 'sheet:index'")
-        dead.setdefault(sheet, []).append(int(index))
-    if dead:
-        tactile.sensor.dead_cells = dead
+    dead = tactile_cells("sim.dead_cells", sim.dead_cells)
+    stuck = tactile_cells("sim.stuck_cells", sim.stuck_cells)
+    biased = tactile_cells("sim.biased_cells", sim.biased_cells)
+    # The gain errors are a property of the sheet, drawn once per run from its own stream.
+    gain_rng = np.random.default_rng([sim.seed, 14])
+    for name, sheet in TACTILE_SHEETS.items():
+        gains = (gain_rng.uniform(1.0 - sim.tactile_gain_error, 1.0 + sim.tactile_gain_error,
+                                  sheet.num_cells) if sim.tactile_gain_error > 0.0 else None)
+        if name in dead or name in stuck or name in biased or gains is not None:
+            tactile.sheet_sensors[name] = dataclasses.replace(
+                tactile.sensor, dead_cells=dead.get(name, []), stuck_cells=stuck.get(name, []),
+                bias_cells=biased.get(name, []), bias_force=sim.tactile_bias,
+                cell_gain=[] if gains is None else gains.tolist())
+    return tactile
+
+
+def mujoco_robot_config(scenario: Scenario) -> MujocoRobotConfig:
+    """MujocoRobot settings from the scenario's sim options."""
+    sim = scenario.sim
+    tactile = tactile_sim_config(scenario)
     return MujocoRobotConfig(
         control_period=scenario.controller.control_period, time_step=sim.timestep,
         seed=sim.seed, gyro_noise_std=sim.gyro_noise, gyro_bias=list(sim.gyro_bias),
@@ -125,7 +141,8 @@ def drake_robot_config(scenario: Scenario):
     from mcc_drake.sim.drake_tactile import DrakeTactileConfig
 
     mj = mujoco_robot_config(scenario)
-    tactile = DrakeTactileConfig(calibration=mj.tactile.calibration, sensor=mj.tactile.sensor)
+    tactile = DrakeTactileConfig(calibration=mj.tactile.calibration, sensor=mj.tactile.sensor,
+                                 sheet_sensors=dict(mj.tactile.sheet_sensors))
     return DrakeRobotConfig(
         control_period=mj.control_period, time_step=mj.time_step, seed=mj.seed,
         gyro_noise_std=mj.gyro_noise_std, gyro_bias=list(mj.gyro_bias),

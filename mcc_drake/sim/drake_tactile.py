@@ -66,6 +66,9 @@ class DrakeTactileConfig:
     calibration: TactileCalibration = field(default_factory=TactileCalibration)
     # Noise, quantization, saturation, faulty cells (shared with the MuJoCo path).
     sensor: TactileSensorModel = field(default_factory=lambda: TactileSensorModel(noise_std=2.0))
+    # Per-sheet sensor models (sheet name -> model) replacing `sensor` on those sheets:
+    # the faulty cells, gain errors and biases of one sheet (diagrams/simulation.py).
+    sheet_sensors: dict[str, TactileSensorModel] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.depth_tolerance > 0.0:
@@ -253,5 +256,6 @@ class DrakeTactile:
                         rng: np.random.Generator) -> dict[str, np.ndarray]:
         """Sheet name -> raw intensities (the sensor model of control/tactile.py)."""
         cfg = self.config
-        return {name: simulate_raw_intensities(forces[name], cfg.calibration, cfg.sensor, rng)
+        return {name: simulate_raw_intensities(
+                forces[name], cfg.calibration, cfg.sheet_sensors.get(name, cfg.sensor), rng)
                 for name in self.sheet_names}

@@ -75,6 +75,9 @@ class TactileSimConfig:
     # Noise, quantization, saturation, faulty cells of the simulated sheets. Default: a
     # realistic noise level (2 raw units = 0.1 N with the default calibration), no faults.
     sensor: TactileSensorModel = field(default_factory=lambda: TactileSensorModel(noise_std=2.0))
+    # Per-sheet sensor models (sheet name -> model) replacing `sensor` on those sheets:
+    # the faulty cells, gain errors and biases of one sheet (diagrams/simulation.py).
+    sheet_sensors: dict[str, TactileSensorModel] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.ray_start_depth > 0.0:
@@ -323,6 +326,7 @@ class MujocoTactile:
         """Sheet name -> raw intensities (sensor model of control/tactile.py) of cell forces."""
         cfg = self.config
         return {
-            name: simulate_raw_intensities(forces[name], cfg.calibration, cfg.sensor, rng)
+            name: simulate_raw_intensities(
+                forces[name], cfg.calibration, cfg.sheet_sensors.get(name, cfg.sensor), rng)
             for name in self.sheet_names
         }

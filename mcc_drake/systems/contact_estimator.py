@@ -23,9 +23,19 @@ class ContactEstimatorConfig:
 
     # A cell is in contact above this normal force [N] (reference 3.0 N).
     contact_threshold: float = 3.0
-    # Grow the rectangle by half a cell pitch on each side (a single cell then spans one
-    # pitch x pitch patch instead of a degenerate point).
+    # Grow the rectangle by `margin_pitches` cell pitches on each side (a single cell then
+    # spans a patch instead of a degenerate point); False: no margin.
     extend_half_pitch: bool = True
+    # Margin of the rectangle [cell pitches], in [0, 1]: each cell stands for the patch
+    # around it, half a pitch to each side.
+    margin_pitches: float = 0.5
+    # Time constant [s] of the low-pass on the cell forces the REGION is computed from (the
+    # wrench uses the unfiltered forces): an impact or a noisy tick does not make the region;
+    # 0.2 s is a few periods of the balance (CoM) motion's fastest settling and 40 ticks of
+    # per-cell noise averaging.
+    region_filter_time: float = 0.2
+    # Period of the filter update [s] (the control period).
+    period: float = 0.005
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.contact_threshold) and self.contact_threshold >= 0.0):
@@ -33,6 +43,14 @@ class ContactEstimatorConfig:
                 f"ContactEstimatorConfig.contact_threshold = {self.contact_threshold!r}:"
                 " must be >= 0 N"
             )
+        if not 0.0 <= self.margin_pitches <= 1.0:
+            raise ConfigError(f"ContactEstimatorConfig.margin_pitches = {self.margin_pitches!r}:"
+                              " must be in [0, 1]")
+        if not self.region_filter_time >= 0.0:
+            raise ConfigError("ContactEstimatorConfig.region_filter_time = "
+                              f"{self.region_filter_time!r}: must be >= 0 s")
+        if not self.period > 0.0:
+            raise ConfigError(f"ContactEstimatorConfig.period = {self.period!r}: must be > 0 s")
 
 
 def as_matrix(X) -> np.ndarray:
@@ -53,7 +71,9 @@ class ContactEstimator(LeafSystem):
     `measured_wrench` (6,) [moment about C's origin [N m]; force [N]] expressed in C, applied
     BY the environment ON the robot (eq. 11; a pressing contact has force z < 0 in C);
     `contact_region` (abstract `ContactRegion`: corners_C (4,3), num_cells, cop_C (3,),
-    normal_force), the rectangle axis-aligned in the sheet frame, expressed in C.
+    normal_force, instantaneous_force), the rectangle axis-aligned in the sheet frame,
+    expressed in C, of the LOW-PASSED cell forces (`region_filter_time`; state: the filtered
+    forces, updated every `period`), and `instantaneous_region` of this tick's forces.
     """
 
     def __init__(self, sheet, X_LC, config: ContactEstimatorConfig | None = None) -> None:
@@ -67,15 +87,24 @@ class ContactEstimator(LeafSystem):
         self._A = wrench_matrix(self._p_C, self._n_C)  # eq. 11 as w = A f
         self._p_S = transform_points(inverse_transform(X_LS), p_L)
         self._X_CS = inverse_transform(X_LC) @ X_LS
-        self._margin = 0.5 * sheet.pitch if self._config.extend_half_pitch else 0.0
+        cfg = self._config
+        self._margin = cfg.margin_pitches * sheet.pitch if cfg.extend_half_pitch else 0.0
         n = len(p_L)
         self.cell_forces_input = self.DeclareVectorInputPort("cell_forces", n)
+        # Low-passed cell forces (the region's input), NaN until the first update.
+        self._filtered = self.DeclareDiscreteState(np.full(n, np.nan))
+        self.DeclarePeriodicDiscreteUpdateEvent(cfg.period, 0.0, self._update_filter)
         self.measured_wrench_output = self.DeclareVectorOutputPort(
             "measured_wrench", 6, self._calc_wrench
         )
         self.contact_region_output = self.DeclareAbstractOutputPort(
             "contact_region", lambda: AbstractValue.Make(ContactRegion.empty()), self._calc_region
         )
+        # The region of the instantaneous forces (tools and tests; the controller uses the
+        # settled one).
+        self.instantaneous_region_output = self.DeclareAbstractOutputPort(
+            "instantaneous_region", lambda: AbstractValue.Make(ContactRegion.empty()),
+            self._calc_instantaneous_region)
 
     @property
     def cell_positions_C(self) -> np.ndarray:
@@ -94,12 +123,26 @@ class ContactEstimator(LeafSystem):
     def _calc_wrench(self, context, output: BasicVector) -> None:
         output.SetFromVector(self._A @ self._forces(context))
 
+    def _rectangle(self, forces: np.ndarray) -> ContactRegion:
+        return contact_rectangle(forces, self._p_S, self._X_CS, self._config.contact_threshold,
+                                 self._margin)
+
+    def _settled_forces(self, context) -> np.ndarray:
+        f = context.get_discrete_state(self._filtered).value()
+        return f if np.isfinite(f).all() else self._forces(context)
+
+    def _update_filter(self, context, discrete_state) -> None:
+        f_now = self._forces(context)
+        f = context.get_discrete_state(self._filtered).value()
+        tau, dt = self._config.region_filter_time, self._config.period
+        new = f_now if not np.isfinite(f).all() or tau <= 0.0 else f + dt / (tau + dt) * (f_now - f)
+        discrete_state.get_mutable_vector(self._filtered).SetFromVector(new)
+
     def _calc_region(self, context, output) -> None:
-        region = contact_rectangle(
-            self._forces(context),
-            self._p_S,
-            self._X_CS,
-            self._config.contact_threshold,
-            self._margin,
-        )
+        """Region of the settled (low-passed) forces, with the instantaneous total."""
+        region = self._rectangle(self._settled_forces(context))
+        region.instantaneous_force = float(self._forces(context).sum())
         output.set_value(region)
+
+    def _calc_instantaneous_region(self, context, output) -> None:
+        output.set_value(self._rectangle(self._forces(context)))

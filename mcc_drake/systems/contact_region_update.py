@@ -21,9 +21,11 @@ from mcc_drake.control.tactile import (
     transform_points,
     vertices_to_frame,
 )
+from mcc_drake.models.tactile_layout import TACTILE_SHEETS
 
-# Discrete state per limb: [replacing, decided, corners_C (4 x 3)].
-_STATE_SIZE = 14
+# Discrete state per limb: [replacing, decided, has corners, corners_C (4 x 3), confidence,
+# time at full weight [s]].
+_STATE_SIZE = 17
 
 
 def _find_contact(plan, limb: str):
@@ -76,10 +78,16 @@ class ContactRegionUpdate(LeafSystem):
     region replaces the planned one; `regions_used` (8 per limb): the (x, y) of the 4 corners
     of the polygon in use, in C [m], for logging (zeros when the limb is not in contact).
 
-    The rule decides per contact phase: the first decision is taken at the first tick with
-    t >= config.start_time at which the limb is fully in contact (plan weight 1), and the state
-    resets when the limb leaves contact, so a later contact phase is decided anew.
-    Discrete state (14 per limb), periodic update at `period`.
+    Optional inputs `sheet_trust_<limb>` (1,) in [0, 1] (systems/sheet_health.py): below 1
+    the sheet is degraded and the limb uses its planned polygon for the rest of the phase
+    (unconnected: trusted). Output `region_status` (2 per limb): [confidence of the estimate
+    at the decision ("once") or now ("continuous"), 1 when the polygon in use is not the
+    planned one].
+
+    The rule decides per contact phase (control/tactile_region.py): "once" decides when the
+    limb has been at full plan weight for config.settle_time (and t >= config.start_time),
+    from the settled region; the state resets when the limb leaves contact, so a later
+    contact phase is decided anew. Discrete state (17 per limb), periodic update at `period`.
     """
 
     def __init__(self, limbs: Sequence[str], config: RegionUpdateConfig | None = None, *,
@@ -97,6 +105,14 @@ class ContactRegionUpdate(LeafSystem):
                 f"contact_region_{limb}", AbstractValue.Make(ContactRegion.empty()))
             for limb in self._limbs
         }
+        self.trust_inputs = {
+            limb: self.DeclareVectorInputPort(f"sheet_trust_{limb}", 1) for limb in self._limbs
+        }
+        self._period = period
+        self._min_width = {
+            limb: self._config.min_width_pitches * TACTILE_SHEETS[limb].pitch
+            if limb in TACTILE_SHEETS else 0.0 for limb in self._limbs
+        }
         self._state = self.DeclareDiscreteState(_STATE_SIZE * len(self._limbs))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         deps = {self.contact_plan_input.ticket(), self.xd_ticket()}
@@ -106,6 +122,9 @@ class ContactRegionUpdate(LeafSystem):
         self.regions_used_output = self.DeclareVectorOutputPort(
             "regions_used", 8 * len(self._limbs), self._calc_regions,
             prerequisites_of_calc=deps)
+        self.region_status_output = self.DeclareVectorOutputPort(
+            "region_status", 2 * len(self._limbs), self._calc_status,
+            prerequisites_of_calc={self.xd_ticket()})
 
     @property
     def limbs(self) -> tuple[str, ...]:
@@ -113,9 +132,13 @@ class ContactRegionUpdate(LeafSystem):
 
     def _limb_state(self, x: np.ndarray, i: int) -> RegionUpdateState:
         s = x[_STATE_SIZE * i : _STATE_SIZE * (i + 1)]
-        replacing = bool(s[0] > 0.5)
-        return RegionUpdateState(replacing, bool(s[1] > 0.5),
-                                 s[2:].reshape(4, 3).copy() if replacing else None)
+        corners = s[3:15].reshape(4, 3).copy() if s[2] > 0.5 else None
+        return RegionUpdateState(bool(s[0] > 0.5), bool(s[1] > 0.5), corners, float(s[15]),
+                                 float(s[16]))
+
+    def _trust(self, context, limb: str) -> float:
+        port = self.trust_inputs[limb]
+        return float(port.Eval(context)[0]) if port.HasValue(context) else 1.0
 
     def _update(self, context, discrete_state) -> None:
         plan = self.contact_plan_input.Eval(context)
@@ -128,21 +151,30 @@ class ContactRegionUpdate(LeafSystem):
                 continue
             if contact.weight < 1.0 or contact.constraint.num_vertices != 4:
                 continue
-            if self._config.mode == "off" or (self._config.mode == "once" and block[1] > 0.5):
-                continue  # decided for this contact phase: no need to estimate the region
+            if self._config.mode == "off":
+                continue
+            trust = self._trust(context, limb)
+            if self._config.mode == "once" and block[1] > 0.5 and (trust >= 1.0 or block[0] < 0.5):
+                block[16] += self._period  # decided for this phase: no need for the region
+                continue
             region = self.region_inputs[limb].Eval(context)
             planned_C = vertices_to_frame(contact.constraint.vertices_W, contact.X_WC)
-            state, _ = region_update(self._limb_state(x, i), region, planned_C, plan.t,
-                                     self._config)
+            force_now = region.instantaneous_force
+            state, _ = region_update(
+                self._limb_state(x, i), region, planned_C, plan.t, self._config,
+                dt=self._period, min_width=self._min_width[limb], trust=trust,
+                instantaneous_force=None if not np.isfinite(force_now) else force_now)
             block[0], block[1] = float(state.replacing), float(state.decided)
-            block[2:] = state.corners_C.ravel() if state.replacing else 0.0
+            block[2] = float(state.corners_C is not None)
+            block[3:15] = state.corners_C.ravel() if state.corners_C is not None else 0.0
+            block[15], block[16] = state.confidence, state.full_weight_time
 
     def _replacements_W(self, context, plan) -> dict[str, np.ndarray]:
         x = context.get_discrete_state_vector().value()
         out = {}
         for i, limb in enumerate(self._limbs):
             state = self._limb_state(x, i)
-            contact = _find_contact(plan, limb) if state.replacing else None
+            contact = _find_contact(plan, limb) if state.corners_C is not None else None
             if contact is not None:
                 out[limb] = transform_points(contact.X_WC, state.corners_C)
         return out
@@ -160,8 +192,16 @@ class ContactRegionUpdate(LeafSystem):
             if contact is None:
                 continue
             state = self._limb_state(x, i)
-            V_C = state.corners_C if state.replacing else vertices_to_frame(
+            V_C = state.corners_C if state.corners_C is not None else vertices_to_frame(
                 contact.constraint.vertices_W, contact.X_WC)
             if V_C.shape[0] == 4:
                 out[8 * i : 8 * i + 8] = V_C[:, :2].ravel()
+        output.SetFromVector(out)
+
+    def _calc_status(self, context, output: BasicVector) -> None:
+        x = context.get_discrete_state_vector().value()
+        out = np.zeros(2 * len(self._limbs))
+        for i in range(len(self._limbs)):
+            state = self._limb_state(x, i)
+            out[2 * i : 2 * i + 2] = [state.confidence, float(state.corners_C is not None)]
         output.SetFromVector(out)

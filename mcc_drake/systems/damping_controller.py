@@ -10,6 +10,7 @@ from mcc_drake.control.damping import (
     DampingConfig,
     blend_gains,
     blend_weight_step,
+    bound_offset,
     compliance_pose,
     damping_step,
     lowpass_step,
@@ -40,12 +41,17 @@ def limb_update(
     gains,
     config: DampingConfig,
     dt: float | None = None,
+    *,
+    trust: float = 1.0,
+    bounds: np.ndarray | None = None,
 ) -> np.ndarray:
     """Next per-limb state (13,) from the state x (13,) and this tick's inputs, after dt [s]
     (default config.period).
 
     w_meas / w_des (6,) in the desired contact frame, or None when unavailable (then the wrench
-    error is zero: the springs act alone). Non-finite measurements are ignored.
+    error is zero: the springs act alone). Non-finite measurements are ignored. trust in
+    [0, 1] scales K_f (a degraded tactile sheet blends to the no-tactile gains, K_f = 0);
+    bounds (6,) clamp the offset (DampingConfig.offset_bounds).
     """
     dt = config.period if dt is None else dt
     dr, s, w_filt = x[:6], float(x[6]), x[7:]
@@ -60,9 +66,13 @@ def limb_update(
     err = np.zeros(6)
     if have_meas and w_des is not None and np.isfinite(w_des).all():
         err = w_filt - w_des
-    dr_new = damping_step(dr, err, np.zeros(6), blend_gains(gains, s), dt)
+    K_d, K_s, K_f = blend_gains(gains, s)
+    if trust < 1.0:
+        K_f = K_f * min(max(trust, 0.0), 1.0)
+    dr_new = damping_step(dr, err, np.zeros(6), (K_d, K_s, K_f), dt)
     if not np.isfinite(dr_new).all():
         dr_new = dr
+    dr_new = bound_offset(dr_new, bounds)
     return np.concatenate([dr_new, [s], w_filt])
 
 
@@ -84,6 +94,8 @@ class DampingController(LeafSystem):
       offset (R = R_WD exp(dr_A), p = p_WD + R_WD dr_L) for every limb of the plan's targets.
     - `compliance_offsets` (6 * n_limbs,) the offsets dr [rad; m] in D, limbs in constructor
       order.
+    - `tactile_trust_<limb>` (1,) per tactile limb (optional, unconnected = 1): scales that
+      limb's K_f (SheetHealth: a degraded sheet blends to the no-tactile behaviour).
     - Optional `measurement_time` (1,) [s] (measurement_time_input=True): the robot clock of
       the measurements (RobotHardwareInterface `robot_time`). Each update then integrates
       over the robot time since the last measurement used (robot_clock.robot_time_step)
@@ -113,6 +125,13 @@ class DampingController(LeafSystem):
         self.measured_wrench_inputs = {
             limb: self.DeclareVectorInputPort(f"measured_wrench_{limb}", 6) for limb in self._limbs
         }
+        # Trust of each limb's tactile sheet in [0, 1] (systems/sheet_health.py); unconnected:
+        # 1. Only limbs with a tactile sheet get the port (`trust_limbs`).
+        self.trust_inputs = {
+            limb: self.DeclareVectorInputPort(f"tactile_trust_{limb}", 1)
+            for limb in self._limbs if self._config.offset_bounds(limb) is not None
+        }
+        self._bounds = {limb: self._config.offset_bounds(limb) for limb in self._limbs}
         self.measurement_time_input = (
             self.DeclareVectorInputPort("measurement_time", 1) if measurement_time_input
             else None)
@@ -175,6 +194,9 @@ class DampingController(LeafSystem):
         new = np.empty_like(xs)
         for i, limb in enumerate(self._limbs):
             des = w_des.get(limb)
+            port = self.trust_inputs.get(limb)
+            trust = float(port.Eval(context)[0]) if port is not None and port.HasValue(
+                context) else 1.0
             new[i] = limb_update(
                 xs[i],
                 contact_weight(plan, limb),
@@ -183,6 +205,8 @@ class DampingController(LeafSystem):
                 self._gains[limb],
                 self._config,
                 dt,
+                trust=trust,
+                bounds=self._bounds[limb],
             )
         discrete_state.get_mutable_vector(self._state).SetFromVector(np.append(new.ravel(), t_used))
 

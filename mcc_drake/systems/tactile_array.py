@@ -16,7 +16,7 @@ from mcc_drake.control.tactile import (
 )
 from mcc_drake.errors import ConfigError
 
-HEALTH_SIZE = 4  # [non-finite, dead, stuck, valid] cell counts
+HEALTH_SIZE = 5  # [non-finite, dead, stuck, noisy, valid] cell counts
 
 
 @dataclass
@@ -43,12 +43,13 @@ class TactileArrayConfig:
 
 
 class TactileArray(LeafSystem):
-    """Calibrated cell forces of one sheet with NaN, dead and stuck cells masked to zero.
+    """Calibrated cell forces of one sheet with NaN, dead, stuck and noisy cells masked (zero,
+    or the mean of their loaded valid neighbours, TactileFaultConfig.interpolate_masked).
 
     Input: `raw` (n,) raw cell intensities [sensor units], the sheet's cell order.
     Outputs: `cell_forces` (n,) [N] normal force of each cell (>= 0, never NaN; masked cells 0),
-    `cell_health` (4,) counts of [non-finite, dead (configured or detected), stuck, valid] cells.
-    The fault monitor [last raw, time since change, time at zero while surrounded] (3n,) lives in
+    `cell_health` (5,) counts of [non-finite, dead (configured or detected), stuck, noisy, valid]
+    cells. The fault monitor (control/tactile_faults.py `initial_monitor_state`) lives in
     the discrete state, updated every `period`; outputs use the current raw input with the
     flags of the last update (no extra latency on the forces).
     """
@@ -65,6 +66,7 @@ class TactileArray(LeafSystem):
                 f"TactileFaultConfig.dead_cells {bad}: sheet {sheet.name!r} has cells 0..{n - 1}"
             )
         self._n = n
+        self._positions = positions
         self._neighbours = neighbour_table(
             positions, self._config.neighbour_radius_pitches * sheet.pitch
         )
@@ -97,7 +99,8 @@ class TactileArray(LeafSystem):
     def _masked(self, context) -> tuple[np.ndarray, np.ndarray]:
         raw = self.raw_input.Eval(context)
         state = context.get_discrete_state(self._state).value()
-        return masked_cell_forces(raw, state, self._config.calibration, self._config.faults)
+        return masked_cell_forces(raw, state, self._config.calibration, self._config.faults,
+                                  self._neighbours)
 
     def _calc_forces(self, context, output: BasicVector) -> None:
         output.SetFromVector(self._masked(context)[0])
@@ -110,6 +113,6 @@ class TactileArray(LeafSystem):
         state = context.get_discrete_state(self._state).value()
         forces = calibrate(raw, self._config.calibration)
         new = update_fault_monitor(
-            state, raw, forces, self._neighbours, self._config.faults, self._config.period
-        )
+            state, raw, forces, self._neighbours, self._config.faults, self._config.period,
+            self._positions)
         discrete_state.get_mutable_vector(self._state).SetFromVector(new)

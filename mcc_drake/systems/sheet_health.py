@@ -1,0 +1,185 @@
+"""SheetHealth: checks every tactile sheet against the robot's balance (control/sheet_health.py).
+
+Sits between each sheet's TactileArray and its ContactEstimator: tares the cells while the limb
+is out of contact, compares the sheet's total normal force with what the rest of the robot
+says (m (c'' + g) minus the feet F/T and the other contacts), and when they disagree marks
+the sheet degraded: its trust ramps to 0 (DampingController blends that limb to the
+no-tactile gains, ContactRegionUpdate falls back to the planned polygon).
+"""
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from mcc_drake.control.sheet_health import (
+    LIMB_STATE,
+    SheetHealthConfig,
+    expected_normal_force,
+    health_step,
+    initial_limb_state,
+    tare_step,
+)
+from mcc_drake.errors import ConfigError
+
+#: Status per limb: [trust, degraded, time degraded [s] (NaN never), reason code,
+#: filtered measured normal force [N], filtered expected normal force [N]].
+STATUS_SIZE = 6
+
+_ACC = 7  # common state: [previous CoM velocity (3), filtered c'' (3), initialized]
+
+
+def _weight(plan, limb: str) -> float:
+    for contact in plan.contacts:
+        if contact.limb == limb:
+            return min(max(float(contact.weight), 0.0), 1.0)
+    return 0.0
+
+
+class SheetHealth(LeafSystem):
+    """Balance check, tare and trust of the tactile sheets of `sheets` (limb -> cell count).
+
+    Inputs: `contact_plan` (abstract ContactPlan: weights, limb targets X_WL), `desired_contact_
+    wrenches` (abstract dict limb -> (6,) in the limb's desired frame, distribution output),
+    `estimated_centroidal_state` (12,) [c, rpy, v_c, omega], `measured_wrench_<foot>` (6,) per
+    entry of `measured_limbs` (F/T limbs: wrench on the robot in the limb frame),
+    `raw_cell_forces_<limb>` (n,) [N] and `cell_health_<limb>` (5,) of each sheet's
+    TactileArray.
+    Outputs: `cell_forces_<limb>` (n,) [N] the tared cell forces (feed-through),
+    `sheet_trust_<limb>` (1,) in [0, 1], `sheet_health` (6 per limb, STATUS_SIZE).
+    State: c'' filter (7), per limb LIMB_STATE + n tare values; update every `period`.
+    """
+
+    def __init__(self, sheets: Mapping[str, int], measured_limbs: Sequence[str], *,
+                 mass: float, config: SheetHealthConfig | None = None,
+                 period: float = 0.005) -> None:
+        super().__init__()
+        if not mass > 0.0:
+            raise ConfigError(f"SheetHealth mass = {mass!r}: must be > 0 kg")
+        self._config = config or SheetHealthConfig()
+        self._sheets = dict(sheets)
+        self._limbs = tuple(self._sheets)
+        self._measured = tuple(measured_limbs)
+        self._mass, self._period = float(mass), float(period)
+        self.contact_plan_input = self.DeclareAbstractInputPort(
+            "contact_plan", AbstractValue.Make(object()))
+        self.desired_wrenches_input = self.DeclareAbstractInputPort(
+            "desired_contact_wrenches", AbstractValue.Make({}))
+        self.centroidal_state_input = self.DeclareVectorInputPort("estimated_centroidal_state", 12)
+        self.measured_inputs = {
+            limb: self.DeclareVectorInputPort(f"measured_wrench_{limb}", 6)
+            for limb in self._measured}
+        self.raw_inputs, self.health_inputs = {}, {}
+        offsets, k = {}, _ACC
+        for limb, n in self._sheets.items():
+            self.raw_inputs[limb] = self.DeclareVectorInputPort(f"raw_cell_forces_{limb}", n)
+            self.health_inputs[limb] = self.DeclareVectorInputPort(f"cell_health_{limb}", 5)
+            offsets[limb] = k
+            k += LIMB_STATE + n
+        self._offsets = offsets
+        x0 = np.zeros(k)
+        x0[:_ACC] = 0.0
+        for limb, n in self._sheets.items():
+            o = offsets[limb]
+            x0[o : o + LIMB_STATE] = initial_limb_state()
+        self._state = self.DeclareDiscreteState(x0)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
+        self.cell_forces_outputs = {}
+        self.trust_outputs = {}
+        for limb, n in self._sheets.items():
+            self.cell_forces_outputs[limb] = self.DeclareVectorOutputPort(
+                f"cell_forces_{limb}", n, lambda c, o, limb=limb: o.SetFromVector(
+                    self._tared(c, limb)),
+                prerequisites_of_calc={self.raw_inputs[limb].ticket(), self.xd_ticket()})
+            self.trust_outputs[limb] = self.DeclareVectorOutputPort(
+                f"sheet_trust_{limb}", 1, lambda c, o, limb=limb: o.SetFromVector(
+                    [self._limb_x(c, limb)[0]]),
+                prerequisites_of_calc={self.xd_ticket()})
+        self.status_output = self.DeclareVectorOutputPort(
+            "sheet_health", STATUS_SIZE * len(self._limbs), self._calc_status,
+            prerequisites_of_calc={self.xd_ticket()})
+
+    @property
+    def limbs(self) -> tuple[str, ...]:
+        return self._limbs
+
+    def _limb_x(self, context, limb: str) -> np.ndarray:
+        o = self._offsets[limb]
+        return context.get_discrete_state_vector().value()[o : o + LIMB_STATE]
+
+    def _bias(self, x: np.ndarray, limb: str) -> np.ndarray:
+        o = self._offsets[limb] + LIMB_STATE
+        return x[o : o + self._sheets[limb]]
+
+    def _tared(self, context, limb: str) -> np.ndarray:
+        f = np.asarray(self.raw_inputs[limb].Eval(context), dtype=float)
+        bias = self._bias(context.get_discrete_state_vector().value(), limb)
+        return np.maximum(f - bias, 0.0)
+
+    def _other_forces_W(self, context, plan, limb: str, w_des: Mapping,
+                        sheet_totals: Mapping[str, float]) -> list[np.ndarray]:
+        """Forces on the robot [N] (W) of every contact but `limb`: F/T where measured, the
+        other sheets' readings (along their normals) when trusted, else the desired force."""
+        out = []
+        for other in self._measured:
+            port = self.measured_inputs[other]
+            target = plan.limb_targets.get(other)
+            if port.HasValue(context) and target is not None:
+                w = np.asarray(port.Eval(context), dtype=float)
+                if np.isfinite(w).all():
+                    out.append(np.asarray(target.X_WL)[:3, :3] @ w[3:])
+        for contact in plan.contacts:
+            other = contact.limb
+            if other == limb or other in self._measured or contact.weight <= 0.0:
+                continue
+            target = plan.limb_targets.get(other)
+            if target is None:
+                continue
+            R = np.asarray(target.X_WL)[:3, :3]
+            if other in sheet_totals and self._limb_x(context, other)[0] >= 1.0:
+                out.append(-sheet_totals[other] * R[:, 2])
+            elif other in w_des:
+                out.append(R @ np.asarray(w_des[other], dtype=float)[3:])
+        return out
+
+    def _update(self, context, discrete_state) -> None:
+        plan = self.contact_plan_input.Eval(context)
+        x = context.get_discrete_state_vector().value().copy()
+        cfg, dt = self._config, self._period
+        v = np.asarray(self.centroidal_state_input.Eval(context), dtype=float)[6:9]
+        if x[6] > 0.5 and np.isfinite(v).all():
+            acc = (v - x[:3]) / dt
+            x[3:6] += dt / (cfg.filter_time + dt) * (acc - x[3:6])
+        if np.isfinite(v).all():
+            x[:3], x[6] = v, 1.0
+        w_des = {}
+        if self.desired_wrenches_input.HasValue(context):
+            w_des = self.desired_wrenches_input.Eval(context) or {}
+        totals = {limb: float(self._tared(context, limb).sum()) for limb in self._limbs}
+        for limb in self._limbs:
+            o = self._offsets[limb]
+            weight = _weight(plan, limb)
+            raw = np.asarray(self.raw_inputs[limb].Eval(context), dtype=float)
+            bias = self._bias(x, limb)
+            x[o + LIMB_STATE : o + LIMB_STATE + len(bias)] = tare_step(bias, raw, weight, dt, cfg)
+            target = plan.limb_targets.get(limb)
+            expected = np.nan
+            if target is not None and weight > 0.0:
+                expected = expected_normal_force(
+                    self._mass, x[3:6], np.asarray(target.X_WL)[:3, 2],
+                    self._other_forces_W(context, plan, limb, w_des, totals))
+            health = np.asarray(self.health_inputs[limb].Eval(context), dtype=float)
+            faulty = float(health[:4].sum()) / max(float(health.sum()), 1.0)
+            x[o : o + LIMB_STATE] = health_step(
+                x[o : o + LIMB_STATE], t=context.get_time(), dt=dt, weight=weight,
+                measured=totals[limb], expected=0.0 if np.isnan(expected) else expected,
+                faulty_fraction=faulty, config=cfg)
+        discrete_state.get_mutable_vector().SetFromVector(x)
+
+    def _calc_status(self, context, output: BasicVector) -> None:
+        out = np.zeros(STATUS_SIZE * len(self._limbs))
+        for i, limb in enumerate(self._limbs):
+            x = self._limb_x(context, limb)
+            out[STATUS_SIZE * i : STATUS_SIZE * (i + 1)] = [x[0], x[2], x[3], x[4], x[5], x[6]]
+        output.SetFromVector(out)

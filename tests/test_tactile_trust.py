@@ -1,0 +1,230 @@
+"""Issue 14: cell faults (dead, stuck, noisy, biased), the sheet's balance check, the settled
+region's confidence and rate limit, the bounded compliance and the sim fault options."""
+
+import numpy as np
+import pytest
+
+from mcc_drake.control import sheet_health as H
+from mcc_drake.control import tactile as T
+from mcc_drake.control.damping import DampingConfig, bound_offset
+from mcc_drake.errors import ConfigError
+from mcc_drake.models.tactile_layout import TACTILE_SHEETS
+
+CAL = T.TactileCalibration()
+KNEE = TACTILE_SHEETS["left_knee"]
+
+
+def _monitor(seq, cfg, dt=0.005):
+    p = KNEE.cell_positions_L()
+    nb = T.neighbour_table(p, 1.5 * KNEE.pitch)
+    state = T.initial_monitor_state(seq.shape[1])
+    for raw in seq:
+        out, health = T.masked_cell_forces(raw, state, CAL, cfg, nb)
+        state = T.update_fault_monitor(state, raw, T.calibrate(raw, CAL), nb, cfg, dt, p)
+    return out, health
+
+
+def _patch_forces():
+    """10 N on every knee cell within 2.5 pitches of the sheet's centre (an interior load)."""
+    p = KNEE.cell_positions_L()
+    d = np.linalg.norm(p - p.mean(axis=0), axis=1)
+    return np.where(d < 2.5 * KNEE.pitch, 10.0, 0.0)
+
+
+def test_a_cluster_of_dead_cells_under_the_load_is_found_and_filled():
+    f = _patch_forces()
+    loaded = np.flatnonzero(f > 0)
+    centre = np.argsort(np.linalg.norm(KNEE.cell_positions_L() - KNEE.cell_positions_L().mean(0),
+                                       axis=1))[:3]  # three adjacent cells in the middle
+    assert set(centre) <= set(loaded)
+    model = T.TactileSensorModel(noise_std=0.0, dead_cells=list(centre))
+    raw = T.simulate_raw_intensities(f, CAL, model, np.random.default_rng(0))
+    cfg = T.TactileFaultConfig(dead_time=0.1)
+    out, health = _monitor(np.tile(raw, (40, 1)), cfg)
+    assert health[1] == 3  # all three, although each has dead neighbours
+    # Filled from their valid neighbours: the sheet's total is restored.
+    np.testing.assert_allclose(out[centre], 10.0)
+    assert out.sum() == pytest.approx(f.sum())
+    # Without the fill the total misses the three cells' share.
+    out0, _ = _monitor(np.tile(raw, (40, 1)), T.TactileFaultConfig(dead_time=0.1,
+                                                                     interpolate_masked=False))
+    assert out0.sum() == pytest.approx(f.sum() - 30.0)
+
+
+def test_a_noisy_cell_is_masked_and_a_uniformly_noisy_sheet_is_not():
+    f = _patch_forces()
+    rng = np.random.default_rng(2)
+    cfg = T.TactileFaultConfig()
+    p = KNEE.cell_positions_L()
+    bad = int(np.argmin(np.linalg.norm(p - p.mean(axis=0), axis=1)))  # inside the load
+    # Out of contact (noise floor 0.05 N) one channel fluctuates by 5 N: flagged, and the flag
+    # is kept once the sheet is loaded.
+    rest = np.array([T.inverse_calibrate(np.abs(rng.normal(0.0, 0.05, f.size)), CAL)
+                     for _ in range(300)])
+    rest[:, bad] = T.inverse_calibrate(np.abs(rng.normal(0.0, 5.0, 300)), CAL)
+    loaded = np.tile(T.inverse_calibrate(f, CAL), (100, 1))
+    out, health = _monitor(np.vstack([rest, loaded]), cfg)
+    assert health[3] == 1 and out[bad] == pytest.approx(10.0)  # filled from its neighbours
+    uniform = np.array([T.inverse_calibrate(np.abs(rng.normal(0.0, 5.0, f.size)), CAL)
+                        for _ in range(300)])
+    _, health = _monitor(uniform, cfg)
+    assert health[3] == 0
+    # A load that rocks on one cell (a point contact) is not noise.
+    point = np.zeros((300, f.size))
+    point[:, bad] = 150.0 + 40.0 * rng.standard_normal(300)
+    _, health = _monitor(T.inverse_calibrate(point, CAL), cfg)
+    assert health[3] == 0
+
+
+def test_a_stuck_cell_under_a_varying_load_is_masked():
+    f = _patch_forces()
+    k = int(np.flatnonzero(f > 0)[2])
+    seq = np.array([T.inverse_calibrate(f * (1 + 0.2 * np.sin(i / 10)), CAL) for i in range(200)])
+    seq[:, k] = T.inverse_calibrate(12.0, CAL)
+    _, health = _monitor(seq, T.TactileFaultConfig(stuck_time=0.3))
+    assert health[2] == 1
+
+
+def test_bias_is_tared_out_of_contact_and_kept_in_contact():
+    cfg = H.SheetHealthConfig()
+    bias = np.zeros(4)
+    reading = np.array([0.0, 6.0, 0.0, 0.0])  # cell 1 drifted by +6 N, no contact
+    for _ in range(400):
+        bias = H.tare_step(bias, reading, weight=0.0, dt=0.005, config=cfg)
+    np.testing.assert_allclose(bias, [0, 6, 0, 0], atol=0.15)
+    # In contact nothing is learned (the load is not a bias).
+    assert np.array_equal(H.tare_step(bias, reading + 50.0, 1.0, 0.005, cfg), bias)
+    # A real touch out of plan (large total) is not learned either.
+    assert np.array_equal(H.tare_step(bias, np.full(4, 30.0), 0.0, 0.005, cfg), bias)
+
+
+def test_sim_bias_and_gain_error_change_the_reading():
+    f = np.full(5, 10.0)
+    model = T.TactileSensorModel(noise_std=0.0, quantization=0.0, cell_gain=[1.2, 0.8, 1, 1, 1],
+                                 bias_cells=[2], bias_force=3.0)
+    raw = T.simulate_raw_intensities(f, CAL, model, np.random.default_rng(0))
+    np.testing.assert_allclose(T.calibrate(raw, CAL), [12, 8, 13, 10, 10])
+    with pytest.raises(ConfigError, match="cell_gain"):
+        T.simulate_raw_intensities(np.ones(3), CAL, model, np.random.default_rng(0))
+    with pytest.raises(ConfigError, match="cell_gain"):
+        T.TactileSensorModel(cell_gain=[1.0, -1.0])
+
+
+def _run_health(measured, expected, seconds, weight=1.0, faulty=0.0, cfg=None):
+    cfg = cfg or H.SheetHealthConfig()
+    x = H.initial_limb_state()
+    for k in range(int(seconds / 0.005)):
+        x = H.health_step(x, t=k * 0.005, dt=0.005, weight=weight, measured=measured,
+                          expected=expected, faulty_fraction=faulty, config=cfg)
+    return x
+
+
+def test_sheet_missing_its_load_is_degraded_and_blends_out():
+    x = _run_health(measured=5.0, expected=280.0, seconds=0.2)
+    assert x[2] == 0.0 and x[0] == 1.0  # not yet: a transient is tolerated
+    x = _run_health(measured=5.0, expected=280.0, seconds=0.6)
+    assert x[2] == 1.0 and x[4] == 1 and 0.0 < x[0] < 1.0  # degraded, trust ramping
+    x = _run_health(measured=5.0, expected=280.0, seconds=2.0)
+    assert x[0] == 0.0
+    assert _run_health(measured=500.0, expected=280.0, seconds=1.0)[4] == 2
+    assert _run_health(measured=280.0, expected=280.0, seconds=1.0, faulty=0.6)[4] == 3
+    # A new contact phase starts trusted.
+    x = H.health_step(x, t=5.0, dt=0.005, weight=0.0, measured=0, expected=0,
+                      faulty_fraction=0, config=H.SheetHealthConfig())
+    assert x[0] == 1.0 and x[2] == 0.0
+
+
+def test_healthy_or_gain_error_sheet_stays_trusted():
+    # +-20 % on the total, or a lightly loaded contact, is within the tolerance.
+    for measured in (224.0, 336.0):
+        x = _run_health(measured=measured, expected=280.0, seconds=3.0)
+        assert x[2] == 0.0 and x[0] == 1.0
+    assert _run_health(measured=0.0, expected=20.0, seconds=3.0)[2] == 0.0
+    # Ramping in (weight < 1): no check.
+    assert _run_health(measured=0.0, expected=280.0, seconds=3.0, weight=0.5)[2] == 0.0
+
+
+def test_expected_normal_force_from_the_balance():
+    # 62.4 kg standing still, the foot carrying 333 N: the knee (normal z up out of the
+    # skin is -z for a knee pressing down) gets the rest.
+    f_foot = np.array([0.0, 0.0, 333.0])
+    f = H.expected_normal_force(62.4, np.zeros(3), np.array([0, 0, -1.0]), [f_foot])
+    assert f == pytest.approx(62.4 * 9.81 - 333.0)
+
+
+def _knee_region(x0, x1, y0, y1, force=200.0, n=6):
+    corners = np.array([[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0]], dtype=float)
+    return T.ContactRegion(corners, n, corners.mean(0), force)
+
+
+def test_region_decided_after_settling_with_confidence_and_minimum_width():
+    cfg = T.RegionUpdateConfig(mode="once", start_time=0.0, settle_time=0.5)
+    planned = _knee_region(-0.03, 0.03, -0.03, 0.03).corners_C
+    wide = _knee_region(0.0, 0.04, -0.03, 0.03)
+    strip = _knee_region(0.027, 0.043, -0.044, 0.044)  # one row of cells, 1.6 cm
+    state = T.RegionUpdateState()
+    for _ in range(50):  # 0.25 s at full weight: not settled yet
+        state, poly = T.region_update(state, wide, planned, 1.0, cfg, min_width=0.024)
+    assert poly is planned and not state.decided
+    for _ in range(60):
+        state, poly = T.region_update(state, wide, planned, 1.0, cfg, min_width=0.024)
+    assert state.decided and state.replacing and state.confidence == pytest.approx(1.0)
+    np.testing.assert_allclose(poly, wide.corners_C)
+    # A strip thinner than the minimum width: no confidence, the plan is kept.
+    s = T.RegionUpdateState(full_weight_time=1.0)
+    s, poly = T.region_update(s, strip, planned, 1.0, cfg, min_width=0.024)
+    assert poly is planned and s.decided and s.confidence == 0.0
+    # An unsteady load (impact: now 2x the settled total) lowers the confidence.
+    c = T.region_confidence(wide, cfg, min_width=0.024, instantaneous_force=400.0)
+    assert c == 0.0
+    assert T.region_confidence(wide, cfg, min_width=0.024, instantaneous_force=240.0) == (
+        pytest.approx(0.6))
+    # A degraded sheet: planned polygon, even after a replacement.
+    s = T.RegionUpdateState(True, True, wide.corners_C.copy(), 1.0, 2.0)
+    s, poly = T.region_update(s, wide, planned, 3.0, cfg, trust=0.5)
+    assert poly is planned and not s.replacing
+
+
+def test_continuous_region_is_rate_limited():
+    cfg = T.RegionUpdateConfig(mode="continuous", settle_time=0.0, max_corner_speed=0.05)
+    planned = _knee_region(-0.03, 0.03, -0.03, 0.03).corners_C
+    target = _knee_region(0.0, 0.04, -0.03, 0.03)
+    state, steps = T.RegionUpdateState(), []
+    for _ in range(200):
+        prev = state.corners_C if state.corners_C is not None else planned
+        state, poly = T.region_update(state, target, planned, 1.0, cfg, dt=0.005)
+        steps.append(np.linalg.norm(poly - prev, axis=1).max())
+    assert max(steps) <= 0.05 * 0.005 + 1e-12
+    np.testing.assert_allclose(poly, target.corners_C, atol=1e-9)  # 3 cm at 5 cm/s < 1 s
+
+
+def test_tactile_limb_offsets_are_bounded_and_feet_are_not():
+    cfg = DampingConfig()
+    b = cfg.offset_bounds("left_knee")
+    dr = bound_offset(np.array([0.5, -0.5, 0.3, 0.2, 0.2, -0.2]), b)
+    np.testing.assert_allclose(dr, [0.1, -0.1, 0.3, 0.2, 0.2, -0.06])
+    assert cfg.offset_bounds("right_foot") is None
+    with pytest.raises(ConfigError, match="tactile_max_tilt_offset"):
+        DampingConfig(tactile_max_tilt_offset=0.0)
+
+
+def test_sim_fault_options_reach_the_sensor_model_and_bad_indices_fail():
+    from mcc_drake.diagrams.simulation import tactile_sim_config
+    from mcc_drake.scenario import load_scenario
+
+    sc = load_scenario("knee-contact", ["sim.dead_cells=[left_knee:3, left_knee:4]",
+                                        "sim.stuck_cells=[right_elbow:0]",
+                                        "sim.biased_cells=[left_knee:5]", "sim.tactile_bias=4",
+                                        "sim.tactile_gain_error=0.2", "sim.tactile_noise=3"])
+    cfg = tactile_sim_config(sc)
+    knee = cfg.sheet_sensors["left_knee"]
+    assert knee.dead_cells == [3, 4] and knee.bias_cells == [5] and knee.bias_force == 4.0
+    g = np.asarray(knee.cell_gain)
+    assert g.size == KNEE.num_cells and g.min() >= 0.8 and g.max() <= 1.2 and g.std() > 0.05
+    assert cfg.sheet_sensors["right_elbow"].stuck_cells == [0]
+    assert knee.noise_std == pytest.approx(3.0 / CAL.gain)
+    for bad, match in (("sim.dead_cells=[left_knee:36]", "cells 0..35"),
+                       ("sim.dead_cells=[nose:1]", "sheet one of"),
+                       ("sim.tactile_gain_error=1.5", "tactile_gain_error")):
+        with pytest.raises(ConfigError, match=match):
+            load_scenario("knee-contact", [bad])
