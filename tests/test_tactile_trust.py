@@ -120,11 +120,11 @@ def _run_health(measured, expected, seconds, weight=1.0, faulty=0.0, cfg=None):
 
 
 def test_sheet_missing_its_load_is_degraded_and_blends_out():
-    x = _run_health(measured=5.0, expected=280.0, seconds=0.2)
-    assert x[2] == 0.0 and x[0] == 1.0  # not yet: a transient is tolerated
-    x = _run_health(measured=5.0, expected=280.0, seconds=0.6)
+    x = _run_health(measured=5.0, expected=280.0, seconds=0.7)
+    assert x[2] == 0.0 and x[0] == 1.0  # not yet: settling (0.5 s), then a 0.3 s transient
+    x = _run_health(measured=5.0, expected=280.0, seconds=1.0)
     assert x[2] == 1.0 and x[4] == 1 and 0.0 < x[0] < 1.0  # degraded, trust ramping
-    x = _run_health(measured=5.0, expected=280.0, seconds=2.0)
+    x = _run_health(measured=5.0, expected=280.0, seconds=2.5)
     assert x[0] == 0.0
     assert _run_health(measured=500.0, expected=280.0, seconds=1.0)[4] == 2
     assert _run_health(measured=280.0, expected=280.0, seconds=1.0, faulty=0.6)[4] == 3

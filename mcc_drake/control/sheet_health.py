@@ -48,6 +48,10 @@ class SheetHealthConfig:
     absolute_tolerance: float = 25.0
     # ... for longer than degrade_time [s] (an impact or a push is a transient, not a fault).
     degrade_time: float = 0.3
+    # The check starts after the limb has been at full plan weight for this long [s]: during
+    # a touch-down the balance estimate lags (filtered CoM acceleration of a kinematic
+    # estimate, the load moving between the limbs) by hundreds of newtons for ~0.3 s.
+    settle_time: float = 0.5
     # The check runs only while the limb is at full plan weight and the balance says it
     # carries at least this much [N] (a lightly loaded contact has nothing to compare).
     min_expected_force: float = 30.0
@@ -69,7 +73,8 @@ class SheetHealthConfig:
 
     def __post_init__(self) -> None:
         for name in ("relative_tolerance", "absolute_tolerance", "degrade_time",
-                     "min_expected_force", "filter_time", "tare_max_force", "tare_max_total"):
+                     "min_expected_force", "filter_time", "tare_max_force", "tare_max_total",
+                     "settle_time"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0.0):
                 raise ConfigError(f"SheetHealthConfig.{name} = {value!r}: must be >= 0")
@@ -106,12 +111,13 @@ def disagreement(measured: float, expected: float, config: SheetHealthConfig) ->
 
 
 # Per-limb state: [trust, disagreement time [s], degraded, time degraded [s] (NaN: never),
-# reason, filtered measured [N], filtered expected [N] (NaN until the first sample)].
-LIMB_STATE = 7
+# reason, filtered measured [N], filtered expected [N] (NaN until the first sample), time at
+# full plan weight [s]].
+LIMB_STATE = 8
 
 
 def initial_limb_state() -> np.ndarray:
-    return np.array([1.0, 0.0, 0.0, np.nan, 0.0, np.nan, np.nan])
+    return np.array([1.0, 0.0, 0.0, np.nan, 0.0, np.nan, np.nan, 0.0])
 
 
 def health_step(x: np.ndarray, *, t: float, dt: float, weight: float, measured: float,
@@ -129,11 +135,13 @@ def health_step(x: np.ndarray, *, t: float, dt: float, weight: float, measured: 
     alpha = dt / (config.filter_time + dt)
     for k, v in ((5, measured), (6, expected)):
         x[k] = v if not np.isfinite(x[k]) else x[k] + alpha * (v - x[k])
+    x[7] = x[7] + dt if weight >= 1.0 else 0.0
     if config.enabled and x[2] < 0.5:
         reason = 0
         if faulty_fraction > config.max_faulty_fraction:
             reason = 3
-        elif weight >= 1.0 and max(x[6], x[5]) >= config.min_expected_force:
+        elif (x[7] >= config.settle_time - 1e-9
+              and max(x[6], x[5]) >= config.min_expected_force):
             reason = disagreement(x[5], x[6], config)
         x[1] = x[1] + dt if reason else 0.0
         if reason and x[1] >= config.degrade_time:
