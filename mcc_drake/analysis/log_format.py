@@ -35,6 +35,17 @@ the skin: a pressing normal force has a NEGATIVE z component):
 Per tactile sheet `<S>` of tactile_layout.TACTILE_SHEETS (optional):
 
     tactile_<S>           (T, n_cells) calibrated cell forces [N], the sheet's cell order
+                                       (masked, filled and tared as the controller uses them
+                                       for the sheets of contact limbs)
+
+Per tactile contact limb `<L>` (optional, systems/contact_region_update.py, sheet_health.py):
+
+    region_confidence_<L> (T,)         confidence of the contact region estimate [0, 1]
+    region_replaced_<L>   (T,)         1 when the polygon in use is not the planned one
+    sheet_health_<L>      (T, 6)       [trust 0..1, degraded 0/1, time degraded [s] (NaN:
+                                       never), reason (control/sheet_health.py REASONS),
+                                       filtered sheet normal force [N], filtered balance
+                                       estimate of it [N]]
 
 Further keys may be added by a run; readers ignore keys they do not know.
 """

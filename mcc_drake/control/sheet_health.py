@@ -41,11 +41,13 @@ class SheetHealthConfig:
     enabled: bool = True
     # The sheet disagrees when |measured - expected| > absolute_tolerance
     # + relative_tolerance * expected [N] ... The balance estimate carries the errors of the
-    # other contacts' forces (a position-controlled hand's real force is not its desired one),
-    # of the CoM acceleration and of the feet F/T: 40 % + 25 N is wider than those errors in
-    # the healthy knee runs (README "Sheet health") and narrower than a sheet missing the load.
-    relative_tolerance: float = 0.4
-    absolute_tolerance: float = 25.0
+    # other contacts' forces (a contact without a sensor counts with its desired force), of
+    # the CoM acceleration and of the feet F/T; a sheet also misses what its link carries
+    # beside it (the healthy knee run: 214 N on the sheet, 245 N by the balance). 30 % + 15 N
+    # covers that and a +-20 % gain error of the whole sheet, and is exceeded by a sheet that
+    # misses the load (three dead cells under the knee: 130 N against 240 N).
+    relative_tolerance: float = 0.3
+    absolute_tolerance: float = 15.0
     # ... for longer than degrade_time [s] (an impact or a push is a transient, not a fault).
     degrade_time: float = 0.3
     # The check starts after the limb has been at full plan weight for this long [s]: during
