@@ -36,8 +36,10 @@ class RegionUpdateConfig:
     limit).
     """
 
+    # "off" | "once" | "continuous".
     mode: str = "once"
-    # [s] earliest time of the decision (controller start in the reference).
+    # [s] earliest time of the "once" decision on the scenario (simulation) clock, the clock
+    # of Scenario.controller_start, not the motion clock (ContactRegionUpdate's Context time).
     start_time: float = 2.0
     # Minimum number of contact cells for the estimate to be trusted.
     min_cells: int = 2

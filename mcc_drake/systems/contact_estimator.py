@@ -34,8 +34,6 @@ class ContactEstimatorConfig:
     # 0.2 s is a few periods of the balance (CoM) motion's fastest settling and 40 ticks of
     # per-cell noise averaging.
     region_filter_time: float = 0.2
-    # Period of the filter update [s] (the control period).
-    period: float = 0.005
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.contact_threshold) and self.contact_threshold >= 0.0):
@@ -49,8 +47,6 @@ class ContactEstimatorConfig:
         if not self.region_filter_time >= 0.0:
             raise ConfigError("ContactEstimatorConfig.region_filter_time = "
                               f"{self.region_filter_time!r}: must be >= 0 s")
-        if not self.period > 0.0:
-            raise ConfigError(f"ContactEstimatorConfig.period = {self.period!r}: must be > 0 s")
 
 
 def as_matrix(X) -> np.ndarray:
@@ -73,12 +69,17 @@ class ContactEstimator(LeafSystem):
     `contact_region` (abstract `ContactRegion`: corners_C (4,3), num_cells, cop_C (3,),
     normal_force, instantaneous_force), the rectangle axis-aligned in the sheet frame,
     expressed in C, of the LOW-PASSED cell forces (`region_filter_time`; state: the filtered
-    forces, updated every `period`), and `instantaneous_region` of this tick's forces.
+    forces, updated every control period), and `instantaneous_region` of this tick's forces.
     """
 
-    def __init__(self, sheet, X_LC, config: ContactEstimatorConfig | None = None) -> None:
-        """sheet: a TactileSheet (.X_LS, .pitch, .cell_positions_L(), .cell_normals_L())."""
+    def __init__(self, sheet, X_LC, config: ContactEstimatorConfig | None = None, *,
+                 period: float) -> None:
+        """sheet: a TactileSheet (.X_LS, .pitch, .cell_positions_L(), .cell_normals_L());
+        period [s]: the control period (update of the region's low-pass)."""
         super().__init__()
+        if not period > 0.0:
+            raise ConfigError(f"ContactEstimator period = {period!r}: must be > 0 s")
+        self._period = float(period)
         self._config = config or ContactEstimatorConfig()
         X_LC, X_LS = as_matrix(X_LC), as_matrix(sheet.X_LS)
         p_L = np.asarray(sheet.cell_positions_L(), dtype=float)
@@ -93,7 +94,7 @@ class ContactEstimator(LeafSystem):
         self.cell_forces_input = self.DeclareVectorInputPort("cell_forces", n)
         # Low-passed cell forces (the region's input), NaN until the first update.
         self._filtered = self.DeclareDiscreteState(np.full(n, np.nan))
-        self.DeclarePeriodicDiscreteUpdateEvent(cfg.period, 0.0, self._update_filter)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update_filter)
         self.measured_wrench_output = self.DeclareVectorOutputPort(
             "measured_wrench", 6, self._calc_wrench
         )
@@ -105,6 +106,10 @@ class ContactEstimator(LeafSystem):
         self.instantaneous_region_output = self.DeclareAbstractOutputPort(
             "instantaneous_region", lambda: AbstractValue.Make(ContactRegion.empty()),
             self._calc_instantaneous_region)
+
+    @property
+    def config(self) -> ContactEstimatorConfig:
+        return self._config
 
     @property
     def cell_positions_C(self) -> np.ndarray:
@@ -134,7 +139,7 @@ class ContactEstimator(LeafSystem):
     def _update_filter(self, context, discrete_state) -> None:
         f_now = self._forces(context)
         f = context.get_discrete_state(self._filtered).value()
-        tau, dt = self._config.region_filter_time, self._config.period
+        tau, dt = self._config.region_filter_time, self._period
         new = f_now if not np.isfinite(f).all() or tau <= 0.0 else f + dt / (tau + dt) * (f_now - f)
         discrete_state.get_mutable_vector(self._filtered).SetFromVector(new)
 

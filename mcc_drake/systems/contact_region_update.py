@@ -85,13 +85,15 @@ class ContactRegionUpdate(LeafSystem):
     planned one].
 
     The rule decides per contact phase (control/tactile_region.py): "once" decides when the
-    limb has been at full plan weight for config.settle_time (and t >= config.start_time),
-    from the settled region; the state resets when the limb leaves contact, so a later
-    contact phase is decided anew. Discrete state (17 per limb), periodic update at `period`.
+    limb has been at full plan weight for config.settle_time and t >= config.start_time (t:
+    this system's Context time, the scenario / simulation clock that starts at 0 with the
+    run, not the motion clock that starts at controller_start), from the settled region; the
+    state resets when the limb leaves contact, so a later contact phase is decided anew.
+    Discrete state (17 per limb), periodic update at `period`.
     """
 
     def __init__(self, limbs: Sequence[str], config: RegionUpdateConfig | None = None, *,
-                 period: float = 0.005) -> None:
+                 period: float) -> None:
         super().__init__()
         self._limbs = tuple(limbs)
         self._config = config or RegionUpdateConfig()
@@ -130,6 +132,10 @@ class ContactRegionUpdate(LeafSystem):
     def limbs(self) -> tuple[str, ...]:
         return self._limbs
 
+    @property
+    def config(self) -> RegionUpdateConfig:
+        return self._config
+
     def _limb_state(self, x: np.ndarray, i: int) -> RegionUpdateState:
         s = x[_STATE_SIZE * i : _STATE_SIZE * (i + 1)]
         corners = s[3:15].reshape(4, 3).copy() if s[2] > 0.5 else None
@@ -161,7 +167,7 @@ class ContactRegionUpdate(LeafSystem):
             planned_C = vertices_to_frame(contact.constraint.vertices_W, contact.X_WC)
             force_now = region.instantaneous_force
             state, _ = region_update(
-                self._limb_state(x, i), region, planned_C, plan.t, self._config,
+                self._limb_state(x, i), region, planned_C, context.get_time(), self._config,
                 dt=self._period, min_width=self._min_width[limb], trust=trust,
                 instantaneous_force=None if not np.isfinite(force_now) else force_now)
             block[0], block[1] = float(state.replacing), float(state.decided)
