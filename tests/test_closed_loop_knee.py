@@ -52,6 +52,12 @@ def test_knee_contact_with_tactile_feedback_balances_with_cop_in_region():
     margins = _knee_cop_margins(result.log, KNEE_DOWN + 1.0)
     assert margins.size > 500
     assert margins.min() > -0.002  # inside the region (2 mm of cell-grid slack)
+    # A healthy sheet (issue 14): not degraded by the balance check, the region decided from
+    # the settled load, and the knee's normal force tracks the desired one over the
+    # balancing phase within 15 %.
+    knee = result.summary["tactile"]["left_knee"]
+    assert not knee["degraded"] and knee["region_confidence"] > 0.5
+    assert knee["normal_force_tracking_error"] < 0.15
 
 
 def test_knee_contact_without_tactile_feedback_completes():
