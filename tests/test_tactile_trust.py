@@ -228,3 +228,52 @@ def test_sim_fault_options_reach_the_sensor_model_and_bad_indices_fail():
                        ("sim.tactile_gain_error=1.5", "tactile_gain_error")):
         with pytest.raises(ConfigError, match=match):
             load_scenario("knee-contact", [bad])
+
+
+def _health_system(sheet_force: float, foot_force: float, seconds: float):
+    """SheetHealth on a knee (normal -z in W, pressing down) and a right foot F/T, fixed
+    inputs for `seconds`; returns (system, context)."""
+    from pydrake.common.value import AbstractValue
+    from pydrake.systems.analysis import Simulator
+
+    from mcc_drake.control.contact import ContactConstraint
+    from mcc_drake.control.motion import ContactPlan, LimbTarget, PlannedContact
+    from mcc_drake.systems.sheet_health import SheetHealth
+
+    X_knee = np.eye(4)
+    X_knee[:3, :3] = T.R_FLIP_NORMAL  # z out of the skin points down
+    X_foot = X_knee.copy()
+    V = np.array([[0.03, 0.03, 0], [-0.03, 0.03, 0], [-0.03, -0.03, 0], [0.03, -0.03, 0.0]])
+    knee = ContactConstraint("left_knee", V, np.eye(3), 0.5)
+    foot = ContactConstraint("right_foot", V, np.eye(3), 1.0)
+    targets = {limb: LimbTarget(X, np.zeros(6), np.zeros(6), True)
+               for limb, X in (("left_knee", X_knee), ("right_foot", X_foot))}
+    plan = ContactPlan(0.0, [PlannedContact("left_knee", knee, 1.0, X_knee, True),
+                             PlannedContact("right_foot", foot, 1.0, X_foot, True)],
+                       [], np.zeros((1, 12)), targets, np.zeros(3))
+    n = KNEE.num_cells
+    system = SheetHealth({"left_knee": n}, ["right_foot"], mass=62.4, period=0.005)
+    ctx = system.CreateDefaultContext()
+    system.contact_plan_input.FixValue(ctx, AbstractValue.Make(plan))
+    system.desired_wrenches_input.FixValue(ctx, AbstractValue.Make({}))
+    system.centroidal_state_input.FixValue(ctx, np.zeros(12))
+    # The foot's F/T in its z-out frame: force on the robot up in W is -z in C.
+    system.measured_inputs["right_foot"].FixValue(ctx, [0, 0, 0, 0, 0, -foot_force])
+    system.raw_inputs["left_knee"].FixValue(ctx, np.full(n, sheet_force / n))
+    system.health_inputs["left_knee"].FixValue(ctx, [0, 0, 0, 0, n])
+    sim = Simulator(system, ctx)
+    sim.AdvanceTo(seconds)
+    return system, sim.get_context()
+
+
+def test_sheet_health_system_degrades_a_sheet_that_misses_the_balance():
+    weight = 62.4 * 9.81
+    system, ctx = _health_system(sheet_force=20.0, foot_force=weight - 280.0, seconds=1.5)
+    status = system.status_output.Eval(ctx)
+    assert status[1] == 1.0 and status[3] == 1  # degraded: below the balance estimate
+    assert 0.5 < status[2] < 1.0  # when: after the 0.5 s settling and the 0.3 s window
+    assert status[5] == pytest.approx(280.0, rel=0.02) and status[4] == pytest.approx(20.0)
+    assert system.trust_outputs["left_knee"].Eval(ctx)[0] < 1.0
+    system, ctx = _health_system(sheet_force=270.0, foot_force=weight - 280.0, seconds=1.5)
+    assert system.status_output.Eval(ctx)[1] == 0.0
+    assert system.trust_outputs["left_knee"].Eval(ctx)[0] == 1.0
