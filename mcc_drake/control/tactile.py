@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mcc_drake.control.so3 import cross
-from mcc_drake.errors import ConfigError, SensorError
+from mcc_drake.errors import ConfigError
 
 # Rotation by pi about x: maps the limb contact frame (z out of the skin) to the
 # ContactConstraint frame (z into the robot) and back (it is its own inverse).

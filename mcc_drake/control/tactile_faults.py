@@ -11,6 +11,7 @@ import numpy as np
 from mcc_drake.control.tactile import TactileCalibration, _require, calibrate
 from mcc_drake.errors import SensorError
 
+
 # --------------------------------------------------------------------------------------------
 # Fault monitor (NaN / dead / stuck cells); state is a flat array kept in a Drake Context
 # --------------------------------------------------------------------------------------------

@@ -32,6 +32,7 @@ from mcc_drake.systems.tactile_calibrator import TactileCalibrator
 from mcc_drake.systems.whole_body_ik import WholeBodyIK
 from mcc_drake.systems.wrench_distributor import WrenchDistributorSystem
 
+
 @dataclass
 class ControllerParts:
     """Handles on the stages of a built controller (for tests and tools)."""

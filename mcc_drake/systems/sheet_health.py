@@ -79,8 +79,7 @@ class SheetHealth(LeafSystem):
             k += LIMB_STATE + n
         self._offsets = offsets
         x0 = np.zeros(k)
-        x0[:_ACC] = 0.0
-        for limb, n in self._sheets.items():
+        for limb in self._sheets:
             o = offsets[limb]
             x0[o : o + LIMB_STATE] = initial_limb_state()
         self._state = self.DeclareDiscreteState(x0)
