@@ -28,6 +28,12 @@ def _knee(summary: dict) -> str:
     return f"{region} (conf {k['region_confidence']:.2f}), {deg}, err {e}"
 
 
+def _err(summary: dict) -> str:
+    k = (summary.get("tactile") or {}).get("left_knee") or {}
+    err = k.get("normal_force_tracking_error")
+    return f"{100 * err:.0f} %" if err is not None else "-"
+
+
 def main(root: str) -> None:
     rows = []
     for sweep_dir in sorted(p for p in Path(root).iterdir() if (p / "sweep.json").is_file()):
@@ -42,14 +48,15 @@ def main(root: str) -> None:
             by[(tactile, seed)] = (rec.get("status"), s)
         rows.append((sweep_dir.name, by))
     print("| fault class | seed | tactile on | tactile off | knee with tactile on: region, "
-          "sheet, normal-force error |")
-    print("|---|---|---|---|---|")
+          "sheet, normal-force error | err, tactile off |")
+    print("|---|---|---|---|---|---|")
     for name, by in rows:
         for seed in sorted({k[1] for k in by}):
             on, off = by.get((True, seed)), by.get((False, seed))
             on_s = _cell(on[1]) if on and on[0] != "error" else (on[0] if on else "-")
             off_s = _cell(off[1]) if off and off[0] != "error" else (off[0] if off else "-")
-            print(f"| {name} | {seed} | {on_s} | {off_s} | {_knee(on[1]) if on else ''} |")
+            print(f"| {name} | {seed} | {on_s} | {off_s} | {_knee(on[1]) if on else ''} | "
+                  f"{_err(off[1]) if off else ''} |")
 
 
 if __name__ == "__main__":
