@@ -277,3 +277,20 @@ def test_sheet_health_system_degrades_a_sheet_that_misses_the_balance():
     system, ctx = _health_system(sheet_force=270.0, foot_force=weight - 280.0, seconds=1.5)
     assert system.status_output.Eval(ctx)[1] == 0.0
     assert system.trust_outputs["left_knee"].Eval(ctx)[0] == 1.0
+
+
+def test_a_degraded_limb_stops_its_feedback_and_returns_to_the_no_tactile_pose():
+    from mcc_drake.systems.damping_controller import limb_update
+
+    cfg = DampingConfig()
+    gains = cfg.limb_gains("left_knee").phase_arrays()
+    x = np.r_[0.05, -0.05, 0.0, 0.0, 0.0, 0.02, 1.0, np.zeros(6)]  # tilted, pressed in
+    w_meas = np.r_[0.0, 0.0, 0.0, 0.0, 0.0, -50.0]  # the sheet reads 50 N ...
+    w_des = np.r_[3.0, 3.0, 0.0, 0.0, 0.0, -250.0]  # ... of the 250 N wanted
+    trusted = limb_update(x, 1.0, w_meas, w_des, gains, cfg, 0.005, trust=1.0)
+    assert trusted[5] > x[5]  # full trust: the force loop presses further (+z: outward)
+    y = x.copy()
+    for _ in range(600):  # 3 s at trust 0
+        y = limb_update(y, 1.0, w_meas, w_des, gains, cfg, 0.005, trust=0.0,
+                        bounds=cfg.offset_bounds("left_knee"))
+    np.testing.assert_allclose(y[:6], 0.0, atol=1e-3)

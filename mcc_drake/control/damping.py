@@ -167,6 +167,10 @@ class DampingConfig:
     # - normal [m]: the surface height errors the motions are meant to absorb are a few
     #   centimetres (paper: -0.03..0.04 m); pressing farther than this cannot find a surface.
     tactile_max_normal_offset: float = 0.06
+    # Time constant [s] with which the offset of a limb whose tactile sheet is degraded
+    # (trust 0, systems/sheet_health.py) returns to zero on its feedback axes (the
+    # no-tactile pose); 0.5 s, the trust's own blend time.
+    degraded_offset_decay_time: float = 0.5
 
     def __post_init__(self) -> None:
         if not self.gain_ramp_time > 0.0:
@@ -176,7 +180,8 @@ class DampingConfig:
                 "DampingConfig.wrench_filter_time_constant = "
                 f"{self.wrench_filter_time_constant}: must be >= 0"
             )
-        for name in ("tactile_max_tilt_offset", "tactile_max_normal_offset"):
+        for name in ("tactile_max_tilt_offset", "tactile_max_normal_offset",
+                     "degraded_offset_decay_time"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0.0):
                 raise ConfigError(f"DampingConfig.{name} = {value}: must be > 0")

@@ -50,7 +50,8 @@ def limb_update(
 
     w_meas / w_des (6,) in the desired contact frame, or None when unavailable (then the wrench
     error is zero: the springs act alone). Non-finite measurements are ignored. trust in
-    [0, 1] scales K_f (a degraded tactile sheet blends to the no-tactile gains, K_f = 0);
+    [0, 1] scales K_f and adds a decay of the feedback axes' offset (a degraded tactile sheet
+    blends to the no-tactile behaviour: K_f = 0, offset back to 0);
     bounds (6,) clamp the offset (DampingConfig.offset_bounds).
     """
     dr, s, w_filt = x[:6], float(x[6]), x[7:]
@@ -67,7 +68,14 @@ def limb_update(
         err = w_filt - w_des
     K_d, K_s, K_f = blend_gains(gains, s)
     if trust < 1.0:
-        K_f = K_f * min(max(trust, 0.0), 1.0)
+        trust = min(max(trust, 0.0), 1.0)
+        # No tactile feedback means no offset on the feedback axes (K_f > 0, most with K_s =
+        # 0): with K_f scaled down alone, the offset the sheet's feedback built stays frozen.
+        # A spring of rate (1 - trust) / degraded_offset_decay_time on those axes takes it
+        # back to zero as the trust falls, so a degraded limb converges to the no-tactile pose.
+        decay = np.where(K_f > 0.0, (1.0 - trust) * K_d / config.degraded_offset_decay_time,
+                         0.0)
+        K_s, K_f = K_s + decay, K_f * trust
     dr_new = damping_step(dr, err, np.zeros(6), (K_d, K_s, K_f), dt)
     if not np.isfinite(dr_new).all():
         dr_new = dr
