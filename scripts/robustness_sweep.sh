@@ -24,5 +24,6 @@ for seed in 0 1; do
     --set 'pushes=[{"force": [0.0, 40.0, 0.0], "start": 9.0, "duration": 1.0}]'
   sweep $seed 8-push-back-60N-9.5s \
     --set 'pushes=[{"force": [-60.0, 0.0, 0.0], "start": 9.5, "duration": 1.0}]'
+  sweep $seed 0-nominal
 done
 python scripts/robustness_table.py "$OUT"
