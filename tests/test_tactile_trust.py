@@ -161,7 +161,7 @@ def test_region_decided_after_settling_with_confidence_and_minimum_width():
     cfg = T.RegionUpdateConfig(mode="once", start_time=0.0, settle_time=0.5)
     planned = _knee_region(-0.03, 0.03, -0.03, 0.03).corners_C
     wide = _knee_region(0.0, 0.04, -0.03, 0.03)
-    strip = _knee_region(0.027, 0.043, -0.044, 0.044)  # one row of cells, 1.6 cm
+    strip = _knee_region(0.030, 0.040, -0.044, 0.044)  # a 1 cm line contact
     state = T.RegionUpdateState()
     for _ in range(50):  # 0.25 s at full weight: not settled yet
         state, poly = T.region_update(state, wide, planned, 1.0, cfg, min_width=0.024)
@@ -170,15 +170,20 @@ def test_region_decided_after_settling_with_confidence_and_minimum_width():
         state, poly = T.region_update(state, wide, planned, 1.0, cfg, min_width=0.024)
     assert state.decided and state.replacing and state.confidence == pytest.approx(1.0)
     np.testing.assert_allclose(poly, wide.corners_C)
-    # A strip thinner than the minimum width: no confidence, the plan is kept.
+    # A line contact thinner than the minimum width is widened to it about its centre: the
+    # distributor plans the moments of a 2.4 cm band there, not of the planned 6 cm pad.
     s = T.RegionUpdateState(full_weight_time=1.0)
     s, poly = T.region_update(s, strip, planned, 1.0, cfg, min_width=0.024)
+    assert s.replacing
+    np.testing.assert_allclose(sorted(T.region_sides(poly)), [0.024, 0.088])
+    np.testing.assert_allclose(poly[:, 0].mean(), 0.035)
+    # Too few loaded cells (a point contact): no confidence, the plan is kept.
+    s, poly = T.region_update(T.RegionUpdateState(full_weight_time=1.0),
+                              _knee_region(0.0, 0.016, 0.0, 0.016, n=1), planned, 1.0, cfg)
     assert poly is planned and s.decided and s.confidence == 0.0
     # An unsteady load (impact: now 2x the settled total) lowers the confidence.
-    c = T.region_confidence(wide, cfg, min_width=0.024, instantaneous_force=400.0)
-    assert c == 0.0
-    assert T.region_confidence(wide, cfg, min_width=0.024, instantaneous_force=240.0) == (
-        pytest.approx(0.6))
+    assert T.region_confidence(wide, cfg, instantaneous_force=400.0) == 0.0
+    assert T.region_confidence(wide, cfg, instantaneous_force=240.0) == pytest.approx(0.6)
     # A degraded sheet: planned polygon, even after a replacement.
     s = T.RegionUpdateState(True, True, wide.corners_C.copy(), 1.0, 2.0)
     s, poly = T.region_update(s, wide, planned, 3.0, cfg, trust=0.5)

@@ -305,4 +305,5 @@ from mcc_drake.control.tactile_region import (  # noqa: E402,F401
     region_confidence,
     region_sides,
     region_update,
+    widen_to,
 )

@@ -11,10 +11,12 @@ load and says how much it trusts the estimate:
 - "once" decides when the limb has been at full plan weight for `settle_time` (and
   t >= start_time), not at the first tick with loaded cells;
 - a confidence in [0, 1] (`region_confidence`) combines the load (a light touch says little
-  about where the load will be), its steadiness (filtered vs instantaneous total), the
-  sheet's trust (systems/sheet_health.py) and the shape (a side thinner than `min_width`
-  gives 0: one row of cells is a line, not an area); below `min_confidence` the planned
-  polygon is kept;
+  about where the load will be), its steadiness (filtered vs instantaneous total) and the
+  sheet's trust (systems/sheet_health.py); below `min_confidence` the planned polygon is kept;
+- the region used is never thinner than `min_width`: a thinner side is widened about its
+  centre (`widen_to`). A narrow region is often the real contact (a thigh on a board's edge,
+  a pad on a line), and the distributor must then plan the moments that region can give, so
+  a narrow but confident estimate replaces the planned polygon;
 - "continuous" follows the estimate with hysteresis and moves the corners at most
   `max_corner_speed`, so the distributor's constraints never jump.
 """
@@ -53,9 +55,10 @@ class RegionUpdateConfig:
     # is over and the load has moved to where the balance puts it (the low-pass of the
     # estimator, 0.2 s, has then settled too).
     settle_time: float = 0.5
-    # Smallest side of a trusted region, in cell pitches of the sheet: a region one row of
-    # cells wide (1 pitch with the half-pitch margins) is a line, not an area.
-    min_width_pitches: float = 1.5
+    # Smallest side of the region used, in cell pitches of the sheet (a thinner estimate is
+    # widened to it about its centre): one row of cells with its half-pitch margins, the
+    # narrowest contact the sheet can resolve.
+    min_width_pitches: float = 1.0
     # Normal force [N] at which the load term of the confidence reaches 1.
     full_confidence_force: float = 30.0
     # Relative change of the total force (filtered vs now) at which the steadiness term is 0.
@@ -111,19 +114,32 @@ def region_sides(corners_C: np.ndarray) -> tuple[float, float]:
             float(np.linalg.norm(corners_C[3] - corners_C[0])))
 
 
+def widen_to(corners_C: np.ndarray, min_width: float) -> np.ndarray:
+    """The rectangle (4,3) (counter-clockwise, sides 0-1 and 0-3) with every side shorter than
+    min_width [m] widened to it about the rectangle's centre."""
+    c = corners_C.mean(axis=0)
+    out = corners_C.copy()
+    for i, j in ((1, 3), (3, 1)):  # side 0-i, grown along its own direction
+        d = corners_C[i] - corners_C[0]
+        length = float(np.linalg.norm(d))
+        if length >= min_width or min_width <= 0.0:
+            continue
+        u = d / length if length > 1e-12 else np.eye(3)[0 if i == 1 else 1]
+        for k in range(4):
+            along = (out[k] - c) @ u
+            out[k] = out[k] + (np.sign(along) * 0.5 * min_width - along) * u
+    return out
+
+
 def region_confidence(region: ContactRegion, config: RegionUpdateConfig, *,
-                      min_width: float, trust: float = 1.0,
-                      instantaneous_force: float | None = None) -> float:
+                      trust: float = 1.0, instantaneous_force: float | None = None) -> float:
     """Confidence in [0, 1] that `region` (from settled cell forces) is the real contact.
 
     Product of: load (normal force / full_confidence_force, capped at 1), steadiness
     (1 - |F_now - F_settled| / (steadiness_tolerance F_settled), >= 0; 1 when F_now is not
-    given), the sheet's trust in [0, 1], and shape (0 when fewer than min_cells cells or a side
-    is thinner than min_width [m], else 1).
+    given), the sheet's trust in [0, 1]; 0 with fewer than min_cells loaded cells.
     """
     if region.num_cells < config.min_cells or region.normal_force <= 0.0:
-        return 0.0
-    if min(region_sides(region.corners_C)) < min_width - 1e-12:
         return 0.0
     load = min(region.normal_force / config.full_confidence_force, 1.0)
     steady = 1.0
@@ -172,8 +188,8 @@ def region_update(
     planned_C (k,3) is the planned polygon in the contact frame C (see `vertices_to_frame`);
     region the settled estimate; trust the sheet's trust (a degraded sheet, trust < 1, makes
     the rule fall back to the planned polygon for the rest of the contact phase);
-    instantaneous_force [N] the unfiltered total (steadiness), min_width [m] see
-    `region_confidence`.
+    instantaneous_force [N] the unfiltered total (steadiness), min_width [m] the smallest side
+    of the region used (`widen_to`).
     """
     full_time = state.full_weight_time + dt
     if config.mode == "off":
@@ -186,21 +202,22 @@ def region_update(
             return state, state.corners_C if state.replacing else planned_C
         if t < config.start_time or full_time < config.settle_time - 1e-9:
             return RegionUpdateState(full_weight_time=full_time), planned_C
-    conf = region_confidence(region, config, min_width=min_width, trust=trust,
-                             instantaneous_force=instantaneous_force)
+    conf = region_confidence(region, config, trust=trust, instantaneous_force=instantaneous_force)
     differs = False
-    if conf >= config.min_confidence and region.corners_C.shape == planned_C.shape:
-        log_ratio, dist = polygon_difference(region.corners_C, planned_C)
+    estimate = region.corners_C
+    if conf >= config.min_confidence and estimate.shape == planned_C.shape == (4, 3):
+        estimate = widen_to(estimate, min_width)
+        log_ratio, dist = polygon_difference(estimate, planned_C)
         tol_a, tol_d = np.log1p(config.area_tolerance), config.vertex_tolerance
         if state.replacing and config.mode == "continuous":
             tol_a, tol_d = config.hysteresis * tol_a, config.hysteresis * tol_d
         differs = log_ratio > tol_a or dist > tol_d
     if config.mode == "once":
-        corners = region.corners_C.copy() if differs else None
+        corners = estimate.copy() if differs else None
         return RegionUpdateState(differs, True, corners, conf, full_time), (
             corners if differs else planned_C)
     # continuous: move the polygon in use toward the target at a bounded corner speed.
-    target = region.corners_C if differs else planned_C
+    target = estimate if differs else planned_C
     current = state.corners_C if state.corners_C is not None else planned_C
     if current.shape != target.shape:
         current = target
