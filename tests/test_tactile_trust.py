@@ -127,6 +127,7 @@ def test_sheet_missing_its_load_is_degraded_and_blends_out():
     x = _run_health(measured=5.0, expected=280.0, seconds=2.5)
     assert x[0] == 0.0
     assert _run_health(measured=500.0, expected=280.0, seconds=1.0)[4] == 2
+    assert _run_health(measured=100.0, expected=280.0, seconds=1.0)[4] == 0  # 36 %: coverage
     assert _run_health(measured=280.0, expected=280.0, seconds=1.0, faulty=0.6)[4] == 3
     # A new contact phase starts trusted.
     x = H.health_step(x, t=5.0, dt=0.005, weight=0.0, measured=0, expected=0,
@@ -135,8 +136,9 @@ def test_sheet_missing_its_load_is_degraded_and_blends_out():
 
 
 def test_healthy_or_gain_error_sheet_stays_trusted():
-    # +-20 % on the total, or a lightly loaded contact, is within the tolerance.
-    for measured in (224.0, 336.0):
+    # +-20 % on the total, a sheet that covers half of its link's contact, or a lightly
+    # loaded contact, is within the tolerance.
+    for measured in (224.0, 336.0, 140.0):
         x = _run_health(measured=measured, expected=280.0, seconds=3.0)
         assert x[2] == 0.0 and x[0] == 1.0
     assert _run_health(measured=0.0, expected=20.0, seconds=3.0)[2] == 0.0

@@ -39,14 +39,21 @@ class SheetHealthConfig:
 
     # False: never degrade (trust stays 1; the tare still runs if `tare`).
     enabled: bool = True
-    # The sheet disagrees when |measured - expected| > absolute_tolerance
-    # + relative_tolerance * expected [N] ... The balance estimate carries the errors of the
-    # other contacts' forces (a contact without a sensor counts with its desired force), of
-    # the CoM acceleration and of the feet F/T; a sheet also misses what its link carries
-    # beside it (the healthy knee run: 214 N on the sheet, 245 N by the balance). 30 % + 15 N
-    # covers that and a +-20 % gain error of the whole sheet, and is exceeded by a sheet that
-    # misses the load (three dead cells under the knee: 130 N against 240 N).
-    relative_tolerance: float = 0.3
+    # The sheet disagrees when measured < (1 - below_tolerance) expected - absolute_tolerance
+    # or measured > (1 + above_tolerance) expected + absolute_tolerance [N] ... The balance
+    # estimate carries the errors of the other contacts' forces (a contact without a sensor
+    # counts with its desired force), of the CoM acceleration and of the feet F/T (~15 N). A
+    # sheet covers only part of its link's contact surface and legitimately reads LESS than
+    # the link carries: in the healthy runs the knee sheet reads 62-87 % of the balance
+    # estimate, the sitting thighs' sheets about half (they cover ~3/4 of the pad). So only a
+    # sheet that sees almost nothing of a load the balance puts on it (below 35 %: the issue's
+    # dead cells under a point load, 1-8 N against ~80 N; a knee slid off its sheet, 14 N
+    # against 290 N) is degraded from below; three dead cells inside a spread load (130 N
+    # against 240 N) are not distinguishable from the coverage and stay trusted. Reading MORE
+    # than the balance allows has no such excuse (biased or stuck cells): 30 %, which covers
+    # a +20 % gain error.
+    below_tolerance: float = 0.65
+    above_tolerance: float = 0.3
     absolute_tolerance: float = 15.0
     # ... for longer than degrade_time [s] (an impact or a push is a transient, not a fault).
     degrade_time: float = 0.3
@@ -74,7 +81,7 @@ class SheetHealthConfig:
     tare_max_total: float = 40.0
 
     def __post_init__(self) -> None:
-        for name in ("relative_tolerance", "absolute_tolerance", "degrade_time",
+        for name in ("below_tolerance", "above_tolerance", "absolute_tolerance", "degrade_time",
                      "min_expected_force", "filter_time", "tare_max_force", "tare_max_total",
                      "settle_time"):
             value = getattr(self, name)
@@ -84,6 +91,9 @@ class SheetHealthConfig:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0.0):
                 raise ConfigError(f"SheetHealthConfig.{name} = {value!r}: must be > 0 s")
+        if not self.below_tolerance <= 1.0:
+            raise ConfigError(f"SheetHealthConfig.below_tolerance = {self.below_tolerance!r}: "
+                              "must be in [0, 1]")
         if not 0.0 < self.max_faulty_fraction <= 1.0:
             raise ConfigError("SheetHealthConfig.max_faulty_fraction = "
                               f"{self.max_faulty_fraction!r}: must be in (0, 1]")
@@ -104,10 +114,10 @@ def expected_normal_force(mass: float, com_acceleration_W: np.ndarray, normal_W:
 
 def disagreement(measured: float, expected: float, config: SheetHealthConfig) -> int:
     """Reason code (REASONS) when measured and expected normal forces [N] disagree, else 0."""
-    tolerance = config.absolute_tolerance + config.relative_tolerance * max(expected, 0.0)
-    if measured < expected - tolerance:
+    e = max(expected, 0.0)
+    if measured < (1.0 - config.below_tolerance) * e - config.absolute_tolerance:
         return 1
-    if measured > expected + tolerance:
+    if measured > (1.0 + config.above_tolerance) * e + config.absolute_tolerance:
         return 2
     return 0
 
