@@ -127,7 +127,7 @@ def test_sheet_missing_its_load_is_degraded_and_blends_out():
     x = _run_health(measured=5.0, expected=280.0, seconds=2.5)
     assert x[0] == 0.0
     assert _run_health(measured=500.0, expected=280.0, seconds=1.0)[4] == 2
-    assert _run_health(measured=100.0, expected=280.0, seconds=1.0)[4] == 0  # 36 %: coverage
+    assert _run_health(measured=80.0, expected=280.0, seconds=1.0)[4] == 0  # 29 %: coverage
     assert _run_health(measured=280.0, expected=280.0, seconds=1.0, faulty=0.6)[4] == 3
     # A new contact phase starts trusted.
     x = H.health_step(x, t=5.0, dt=0.005, weight=0.0, measured=0, expected=0,

@@ -45,14 +45,15 @@ class SheetHealthConfig:
     # counts with its desired force), of the CoM acceleration and of the feet F/T (~15 N). A
     # sheet covers only part of its link's contact surface and legitimately reads LESS than
     # the link carries: in the healthy runs the knee sheet reads 62-87 % of the balance
-    # estimate, the sitting thighs' sheets about half (they cover ~3/4 of the pad). So only a
-    # sheet that sees almost nothing of a load the balance puts on it (below 35 %: the issue's
-    # dead cells under a point load, 1-8 N against ~80 N; a knee slid off its sheet, 14 N
-    # against 290 N) is degraded from below; three dead cells inside a spread load (130 N
-    # against 240 N) are not distinguishable from the coverage and stay trusted. Reading MORE
+    # estimate, the sitting thighs' sheets 30-50 % (the rest of the thigh links' contact is
+    # beside the cells). So only a sheet that sees almost nothing of a load the balance puts
+    # on it (below 20 %: the issue's dead cells under a point load, 1-8 N against ~80 N; a
+    # knee slid off its sheet, 14 N against 290 N) is degraded from below; three dead cells
+    # inside a spread load (130 N against 240 N) are not distinguishable from the coverage and
+    # stay trusted. Reading MORE
     # than the balance allows has no such excuse (biased or stuck cells): 30 %, which covers
     # a +20 % gain error.
-    below_tolerance: float = 0.65
+    below_tolerance: float = 0.8
     above_tolerance: float = 0.3
     absolute_tolerance: float = 15.0
     # ... for longer than degrade_time [s] (an impact or a push is a transient, not a fault).
