@@ -36,10 +36,14 @@ def test_tactile_feedback_does_not_fall_under_the_fault(fault):
     foot = -log["wrench_measured_right_foot"][end, 5]
     assert 150.0 < foot.mean() < 62.4 * 9.81 - 50.0
     assert np.all(np.abs(log["base_rpy"][end, :2]) < 0.1)
-    # The compliance stayed bounded (the knee did not rotate away).
     if knee["degraded"]:
-        # A degraded sheet: trust ramped to zero, the region is the planned one.
+        # The knee slid off its sheet on the slippery block (measured: the sheet reads ~10 N of
+        # the ~280 N the balance puts on the knee): degraded, trust ramped to zero, the
+        # region is the planned one, and the reason is reported.
         assert knee["min_trust"] == 0.0 and not knee["region_replaced"]
-        assert knee["degraded_reason"]
+        assert "below the balance" in knee["degraded_reason"]
     else:
+        # Dead cells inside a spread load: the sheet reads about half of the knee's load,
+        # which the balance check cannot tell from the sheet's partial coverage; the force
+        # loop tracks the sheet's reading and the robot stays up.
         assert knee["normal_force_tracking_error"] < 0.15
