@@ -15,8 +15,8 @@ import time
 
 import numpy as np
 import pytest
+from conftest import Emulator, Process, free_port
 from pydrake.systems.analysis import Simulator
-from test_fault_link import Emulator, Process, free_port
 
 from mcc_drake.analysis.log_format import load_log
 from mcc_drake.hardware.interface import HardwareInterfaceConfig, RobotHardwareInterface
@@ -154,7 +154,7 @@ def test_controller_killed_and_restarted(tmp_path):
         # HOLD at its measured posture, then commands it.
         since = len(emulator.events)
         interface = RobotHardwareInterface(HardwareInterfaceConfig(
-            robot_address=f"udp://127.0.0.1:{port}"))
+            robot_address=f"udp://127.0.0.1:{port}"), period=0.005)
         context = interface.CreateDefaultContext()
         command = interface.joint_position_command_port.FixValue(context, np.zeros(32))
         simulator = Simulator(interface, context)
