@@ -97,7 +97,7 @@ def _tactile_system():
     pairs = []
     for limb, sheet in TACTILE_SHEETS.items():
         array = builder.AddSystem(TactileArray(sheet, period=0.005))
-        estimator = builder.AddSystem(ContactEstimator(sheet, LIMB_FRAMES[limb][1]))
+        estimator = builder.AddSystem(ContactEstimator(sheet, LIMB_FRAMES[limb][1], period=0.005))
         builder.Connect(array.cell_forces_output, estimator.cell_forces_input)
         builder.ExportInput(array.raw_input, f"raw_{limb}")
         pairs.append((array, estimator, sheet.num_cells))
