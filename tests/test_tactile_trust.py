@@ -231,7 +231,7 @@ def test_sim_fault_options_reach_the_sensor_model_and_bad_indices_fail():
     assert cfg.sheet_sensors["right_elbow"].stuck_cells == [0]
     assert knee.noise_std == pytest.approx(3.0 / CAL.gain)
     for bad, match in (("sim.dead_cells=[left_knee:36]", "cells 0..35"),
-                       ("sim.dead_cells=[nose:1]", "sheet one of"),
+                       ("sim.dead_cells=[nose:1]", "unknown sheet"),
                        ("sim.tactile_gain_error=1.5", "tactile_gain_error")):
         with pytest.raises(ConfigError, match=match):
             load_scenario("knee-contact", [bad])
