@@ -331,8 +331,12 @@ def test_real_sweep_on_a_process_cluster_equals_serial_runs(tmp_path):
 
 
 def interrupting_runner(scenario: str, overrides: list[str]) -> dict:
-    """The third call presses Ctrl-C (SIGINT to this process) after 0.5 s."""
+    """The third call presses Ctrl-C after 0.5 s: SIGINT to the main thread, as a terminal's
+    Ctrl-C reaches the process (signal.raise_signal from this worker thread would deliver it
+    to the worker itself, and the main thread, blocked waiting for results, would see it only
+    at the next completion: on a loaded machine after the last one)."""
     import signal
+    import threading
     import time
 
     with _LOCK:
@@ -341,7 +345,7 @@ def interrupting_runner(scenario: str, overrides: list[str]) -> dict:
     if n >= 3:
         time.sleep(0.5)  # the first two results reach the client
         if n == 3:
-            signal.raise_signal(signal.SIGINT)
+            signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
         time.sleep(1.5)
     return fake_runner(scenario, overrides)
 
