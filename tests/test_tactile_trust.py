@@ -135,6 +135,50 @@ def test_sheet_missing_its_load_is_degraded_and_blends_out():
     assert x[0] == 1.0 and x[2] == 0.0
 
 
+def test_a_saturated_sheet_is_degraded_after_the_transient_window():
+    cfg = H.SheetHealthConfig()
+
+    def run(seconds, saturated, config=cfg):
+        x = H.initial_limb_state()
+        for k in range(int(seconds / 0.005)):
+            x = H.health_step(x, t=k * 0.005, dt=0.005, weight=1.0, measured=190.0,
+                              expected=300.0, faulty_fraction=0.0, config=config,
+                              saturated=saturated)
+        return x
+
+    assert run(0.25, True)[2] == 0.0  # an impact's spike: shorter than degrade_time
+    x = run(0.5, True)
+    assert x[2] == 1.0 and x[4] == 4 and "lower bound" in H.REASONS[4]
+    assert run(1.0, False)[2] == 0.0  # the same reading, unsaturated: within the coverage
+    assert run(1.0, True, H.SheetHealthConfig(saturation_check=False))[2] == 0.0
+
+
+def test_sheet_health_system_sees_a_cell_at_its_saturation_force():
+    from pydrake.common.value import AbstractValue
+    from pydrake.systems.analysis import Simulator
+
+    system, ctx = _health_system(sheet_force=270.0, foot_force=62.4 * 9.81 - 280.0,
+                                 seconds=0.0)
+    raw = np.zeros(KNEE.num_cells)
+    raw[0] = CAL.saturation_force  # one corner cell pinned, the rest unloaded
+    from mcc_drake.systems.sheet_health import SheetHealth
+
+    sat = SheetHealth({"left_knee": KNEE.num_cells}, ["right_foot"], mass=62.4, period=0.005,
+                      saturation_force=CAL.saturation_force)
+    c = sat.CreateDefaultContext()
+    for port in ("contact_plan_input", "desired_wrenches_input"):
+        getattr(sat, port).FixValue(c, AbstractValue.Make(
+            getattr(system, port).Eval(ctx)))
+    sat.centroidal_state_input.FixValue(c, np.zeros(12))
+    sat.measured_inputs["right_foot"].FixValue(c, system.measured_inputs["right_foot"].Eval(ctx))
+    sat.raw_inputs["left_knee"].FixValue(c, raw)
+    sat.health_inputs["left_knee"].FixValue(c, [0, 0, 0, 0, KNEE.num_cells])
+    sim = Simulator(sat, c)
+    sim.AdvanceTo(0.5)
+    status = sat.status_output.Eval(sim.get_context())
+    assert status[1] == 1.0 and status[3] == 4
+
+
 def test_healthy_or_gain_error_sheet_stays_trusted():
     # +-20 % on the total, a sheet that covers half of its link's contact, or a lightly
     # loaded contact, is within the tolerance.

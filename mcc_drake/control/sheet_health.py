@@ -30,6 +30,7 @@ REASONS = {
     1: "normal force below the balance estimate",
     2: "normal force above the balance estimate",
     3: "too many faulty cells",
+    4: "cells saturated: the reading is only a lower bound",
 }
 
 
@@ -73,6 +74,15 @@ class SheetHealthConfig:
     filter_time: float = 0.1
     # Degrade also when more than this fraction of the sheet's cells is masked as faulty.
     max_faulty_fraction: float = 0.5
+    # Degrade also when a loaded cell reads its saturation force (TactileCalibration.
+    # saturation_force) for longer than degrade_time: a saturated cell reports a lower bound,
+    # not the force, so the measured wrench is then wrong in both magnitude and CoP: the force
+    # loop would drive the limb toward a reading that cannot reach the desired force. Seen in
+    # the knee run under a 120 N front push: the pad rests on one corner cell pinned at 190 N
+    # while the balance puts ~320 N on it (the sheet is degraded at 8.47 s with this check; the
+    # run still falls at 9.6 s, as without the check at 9.55 s, while the same push without
+    # tactile data is withstood: README "Status"). False: no saturation check.
+    saturation_check: bool = True
     # Tare: while the limb is out of contact (plan weight 0) and the sheet's total reading is
     # below tare_max_total [N], each cell's reading (up to tare_max_force [N]) is learned with
     # time constant tare_time_constant [s] and subtracted afterwards.
@@ -135,12 +145,12 @@ def initial_limb_state() -> np.ndarray:
 
 def health_step(x: np.ndarray, *, t: float, dt: float, weight: float, measured: float,
                 expected: float, faulty_fraction: float,
-                config: SheetHealthConfig) -> np.ndarray:
+                config: SheetHealthConfig, saturated: bool = False) -> np.ndarray:
     """Next per-limb state (LIMB_STATE,) after one period dt [s] at time t [s].
 
     weight: the limb's plan weight (0 resets the phase: trust back to 1, timers cleared);
     measured / expected: the sheet's pressing normal force and the balance estimate [N];
-    faulty_fraction: masked cells / cells.
+    faulty_fraction: masked cells / cells; saturated: a cell reads its saturation force.
     """
     x = np.array(x, dtype=float)
     if weight <= 0.0:
@@ -153,6 +163,8 @@ def health_step(x: np.ndarray, *, t: float, dt: float, weight: float, measured: 
         reason = 0
         if faulty_fraction > config.max_faulty_fraction:
             reason = 3
+        elif saturated and config.saturation_check:
+            reason = 4
         elif (x[7] >= config.settle_time - 1e-9
               and max(x[6], x[5]) >= config.min_expected_force):
             reason = disagreement(x[5], x[6], config)

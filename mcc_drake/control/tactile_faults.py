@@ -45,7 +45,8 @@ class TactileFaultConfig:
     noisy_time_constant: float = 0.5
     noisy_factor: float = 4.0
     noisy_min_rms: float = 2.0
-    # A reading above this [N] is a load, not noise: the statistic is not updated then.
+    # A reading above this [N] is a load, not noise: the statistic is not updated when the
+    # reading or the one before it is above it.
     noisy_max_force: float = 20.0
     # A masked (faulty) cell whose valid neighbours carry load reads their mean instead of 0,
     # so that a dead cell under the load does not remove its share from the sheet's total and
@@ -207,9 +208,14 @@ def update_fault_monitor(
     # touch-down or after lift-off) and frozen under a load: a point load rocking on one
     # cell changes that cell alone and would otherwise look like noise (then masking the only
     # loaded cell makes the force loop press on; seen in the closed loop).
+    # Both ends of the change below noisy_max_force: a cell that lets go of a load (190 N ->
+    # 0 when a rigid pad rocks off the single cell it rested on, the seated thighs) unloads,
+    # it is not noisy; learning that drop as noise masked the sitting robot's only loaded
+    # cells and the sheets read ~1 N of a 300 N load.
+    previous = np.where(np.isfinite(f_prev), f_prev, f)
     quiet = ((has.sum(axis=1) >= 2) & (np.where(has, f_nb, 0.0).max(axis=1)
                                        < config.dead_neighbour_force)
-             & (f < config.noisy_max_force))
+             & (f < config.noisy_max_force) & (previous < config.noisy_max_force))
     alpha = dt / (config.noisy_time_constant + dt)
     noise_new = np.where(finite & quiet, noise + alpha * ((change - nb_change) ** 2 - noise),
                          noise)

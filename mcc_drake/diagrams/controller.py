@@ -120,7 +120,8 @@ def MakeControllerDiagram(
     health = builder.AddNamedSystem("sheet_health", SheetHealth(
         {limb: TACTILE_SHEETS[limb].num_cells for limb in tactile_limbs},
         [limb for limb, _ in FOOT_SENSORS], mass=options.mpc.mass, config=options.tactile.health,
-        period=period))
+        period=period, saturation_force=options.tactile.array.calibration.saturation_force,
+        start_time=scenario.controller_start))
     builder.Connect(plan, health.contact_plan_input)
     builder.Connect(distributor.GetOutputPort("desired_contact_wrenches"),
                     health.desired_wrenches_input)

@@ -10,6 +10,15 @@ controller_start: 2.0
 balance_phase_start: 2.0
 controller:
   tactile_feedback: true
+  # The sheet health check (controller.tactile.health, issue 14) is off for the seat: its
+  # premise, that a sheet sees most of its link's contact, does not hold here. The thigh
+  # pads of this model are wider than their sheets (0.10 vs 0.08 m) and rock on the board's
+  # edge, so the sheets legitimately read 1-60 % of the balance's 300-600 N per thigh (a
+  # total-force check cannot tell that from a fault and degraded a healthy sheet at 3.2 s,
+  # after which the seat tilted 2.5 deg). The paper's three variants are compared without it.
+  tactile:
+    health:
+      enabled: false
   # The region is decided at the first tick with enough loaded cells from start_time 0 on
   # (scenario clock): the robot starts seated and still and every stage of this controller
   # (estimator, MPC, damping, IK) runs from t = 0 (controller_start only starts the motion

@@ -53,7 +53,8 @@ class SheetHealth(LeafSystem):
 
     def __init__(self, sheets: Mapping[str, int], measured_limbs: Sequence[str], *,
                  mass: float, config: SheetHealthConfig | None = None,
-                 period: float = 0.005) -> None:
+                 period: float = 0.005, saturation_force: float = np.inf,
+                 start_time: float = 0.0) -> None:
         super().__init__()
         if not mass > 0.0:
             raise ConfigError(f"SheetHealth mass = {mass!r}: must be > 0 kg")
@@ -62,6 +63,15 @@ class SheetHealth(LeafSystem):
         self._limbs = tuple(self._sheets)
         self._measured = tuple(measured_limbs)
         self._mass, self._period = float(mass), float(period)
+        # A cell at or above this force [N] is saturated (the calibration's clip; a reading
+        # within 0.5 % of it counts, the noise being far larger than that).
+        self._saturated_at = 0.995 * float(saturation_force)
+        # Before the controller starts (scenario.controller_start) the servos hold the initial
+        # posture while the robot settles into its contacts (the sitting robot's thighs find
+        # the board, the loads move between pad and cells): nothing the controller does is
+        # being checked, so the sheets are neither judged nor degraded then; the tare and the
+        # c'' filter run.
+        self._start_time = float(start_time)
         self.contact_plan_input = self.DeclareAbstractInputPort(
             "contact_plan", AbstractValue.Make(object()))
         self.desired_wrenches_input = self.DeclareAbstractInputPort(
@@ -168,12 +178,16 @@ class SheetHealth(LeafSystem):
                 expected = expected_normal_force(
                     self._mass, x[3:6], np.asarray(target.X_WL)[:3, 2],
                     self._other_forces_W(context, plan, limb, w_des, totals))
+            if context.get_time() < self._start_time - 1e-9:
+                x[o : o + LIMB_STATE] = initial_limb_state()
+                continue
             health = np.asarray(self.health_inputs[limb].Eval(context), dtype=float)
             faulty = float(health[:4].sum()) / max(float(health.sum()), 1.0)
             x[o : o + LIMB_STATE] = health_step(
                 x[o : o + LIMB_STATE], t=context.get_time(), dt=dt, weight=weight,
                 measured=totals[limb], expected=0.0 if np.isnan(expected) else expected,
-                faulty_fraction=faulty, config=cfg)
+                faulty_fraction=faulty, config=cfg,
+                saturated=bool((raw >= self._saturated_at).any()))
         discrete_state.get_mutable_vector().SetFromVector(x)
 
     def _calc_status(self, context, output: BasicVector) -> None:
