@@ -157,9 +157,15 @@ def _cmd_robot_emulator(args: argparse.Namespace) -> int:
     robot = MujocoRobot(scenario.scene, scene_params=dict(scenario.scene_params),
                         config=robot_config)
     emulator = RobotEmulator(robot, config)
-    for sig in (signal.SIGINT, signal.SIGTERM):  # stop after the tick, print the stats
-        signal.signal(sig, lambda *_: emulator.request_stop())
-    emulator.run()
+    # Stop after the tick and print the stats; the caller's handlers come back afterwards
+    # (main() is also called in-process, by scripts and tests).
+    previous = {sig: signal.signal(sig, lambda *_: emulator.request_stop())
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        emulator.run()
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return 0
 
 
@@ -181,11 +187,15 @@ def _cmd_fault_relay(args: argparse.Namespace) -> int:
         seed=args.seed, intruder_rate=args.intruder_rate, intruder_host=args.intruder_host,
         bind=security.parse_bind(args.bind) if args.bind else None,
         key=security.load_key(args.key_file) if args.key_file else None)
-    for sig in (signal.SIGINT, signal.SIGTERM):  # stop, then print the counters
-        signal.signal(sig, lambda *_: relay.stop())
-    print(json.dumps({"event": "ready", "listen": list(relay.address), "robot": args.robot,
-                      "intruder": relay.intruder_address}), flush=True)
-    stats = relay.run(args.duration if args.duration else float("inf"))
+    previous = {sig: signal.signal(sig, lambda *_: relay.stop())  # stop, print the counters
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        print(json.dumps({"event": "ready", "listen": list(relay.address), "robot": args.robot,
+                          "intruder": relay.intruder_address}), flush=True)
+        stats = relay.run(args.duration if args.duration else float("inf"))
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     print(json.dumps({"event": "stopped", **stats}), flush=True)
     return 0
 

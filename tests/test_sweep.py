@@ -351,6 +351,18 @@ def interrupting_runner(scenario: str, overrides: list[str]) -> dict:
 
 
 def test_ctrl_c_keeps_the_finished_runs_and_the_rerun_does_the_rest(tmp_path, thread_client):
+    import signal
+
+    # Python's own Ctrl-C handler (KeyboardInterrupt), whatever an earlier in-process command
+    # of the suite installed.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        _ctrl_c_and_rerun(tmp_path, thread_client)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _ctrl_c_and_rerun(tmp_path, thread_client):
     spec = SweepSpec("knee-contact", [parse_grid("push_x=0:50:10")])
     CALLS.clear()
     out = execute(spec, tmp_path, client=thread_client, runner=interrupting_runner,
