@@ -191,6 +191,120 @@ def test_config_is_validated():
         EmulatorConfig(max_gain_ratio=0.0)
 
 
+# ---- the emulator's loop, driven tick by tick -------------------------------------------
+def _emulator(**config) -> "RobotEmulator":
+    """An emulator on a free loopback port, not running: the tests call the pieces of its
+    loop (RobotEmulator.run) in order: step() (commands, physics), _handle_commands() (the
+    wait on the socket until the tick's deadline), _publish() (the tick's states)."""
+    import dataclasses
+    import io
+
+    from mcc_drake.diagrams.simulation import mujoco_robot_config
+    from mcc_drake.hardware.emulator import RobotEmulator
+    from mcc_drake.scenario import load_scenario
+    from mcc_drake.sim.mujoco_robot import MujocoRobot
+
+    scenario = load_scenario("knee-contact")
+    robot = MujocoRobot(scenario.scene, scene_params=dict(scenario.scene_params),
+                        config=dataclasses.replace(mujoco_robot_config(scenario),
+                                                   control_period=0.005))
+    return RobotEmulator(robot, EmulatorConfig(port=0, **config), out=io.StringIO())
+
+
+class _Controller:
+    """One controller session on loopback: sends HOLD commands, takes the states addressed
+    to it through the controller's own acceptance (link.accept_state with plausibility)."""
+
+    def __init__(self, emulator):
+        from mcc_drake.hardware import protocol
+        from mcc_drake.hardware.link import Link
+        from mcc_drake.hardware.plausibility import PlausibilityLimits
+        from mcc_drake.hardware.protocol import ProtocolLayout
+        from mcc_drake.hardware.transport import UdpTransport
+
+        self.protocol, self.layout = protocol, ProtocolLayout.default()
+        robot = ("127.0.0.1", emulator.transport.local_address[1])
+        self.transport = UdpTransport(peer=robot, accept_from=robot)
+        self.session, self.seq, self.link = protocol.new_session_id(), 0, Link()
+        self.limits = PlausibilityLimits(LOWER, UPPER)
+        self.states = []  # every state received: (seq, t_robot, last_command_seq)
+
+    def send(self, start=True, robot_session=None):
+        self.seq += 1
+        peer = robot_session if robot_session is not None else (self.link.robot_session or 0)
+        self.transport.send(self.protocol.encode_command(self.layout, JointCommand(
+            seq=self.seq, state_seq=0, t_controller=0.0, mode=Mode.HOLD, q_target=Q0,
+            session=self.session, peer_session=peer, session_start=start),
+            self.protocol.NO_KEY))
+
+    def receive(self):
+        from mcc_drake.hardware import link as links
+
+        for d in self.transport.receive_timed():
+            s = self.protocol.decode_state(self.layout, d.data, self.protocol.NO_KEY)
+            self.states.append((s.seq, s.t_robot, s.last_command_seq))
+            links.accept_state(self.link, s, d.arrival, session=self.session,
+                               limits=self.limits, joint_names=tuple(jvrc1.JOINT_NAMES))
+
+
+def _serve(emulator, wait=0.002):
+    time.sleep(wait)  # the datagram is in the socket
+    emulator._handle_commands()
+
+
+@pytest.mark.parametrize("lockstep", [True, False])
+def test_each_controller_session_gets_one_state_per_tick_with_a_new_robot_time(lockstep):
+    """The session handshake (low_level.py) when requests and the start meet in one tick.
+    A controller that heard nothing within its 10 ms re-sends its session request; on a
+    loaded machine both copies reach the robot within one tick (its loop stalled), and an
+    answer sent at each intake carried that tick's stamp twice: in lockstep, the physics
+    time, so the controller rejected the second genuine state as `robot_time` (what the
+    two-host knee run saw). Answers now go out with the tick's states, at most one per
+    controller session, and none to the session in command, whose state says it all."""
+    emulator = _emulator(lockstep=lockstep)
+    first, second = _Controller(emulator), _Controller(emulator)
+    try:
+        emulator.step()
+        first.send()
+        _serve(emulator)
+        _serve(emulator, wait=emulator.period)  # a period of wall time, the same tick
+        first.send()  # the controller's re-sent request
+        _serve(emulator)
+        emulator._publish()
+        _serve(emulator)
+        first.receive()
+        assert len(first.states) == 1 and first.states[0][2] == 0  # one answer, no ack
+        robot_session = first.link.robot_session
+        assert robot_session == emulator.session
+        # The next tick: a late request and the start meet in the serve window; the tick's
+        # state acknowledges the start, and no answer repeats it.
+        emulator.step()
+        first.send(robot_session=0)
+        first.send(robot_session=robot_session)
+        _serve(emulator)
+        emulator._publish()
+        # A second controller asks while the first commands: its answer is its own.
+        emulator.step()
+        second.send()
+        first.send(start=False)
+        _serve(emulator)
+        emulator._publish()
+        _serve(emulator)
+        first.receive()
+        second.receive()
+    finally:
+        first.transport.close()
+        second.transport.close()
+        emulator.transport.close()
+    assert [ack for _, _, ack in first.states] == [0, 4, 5]
+    assert len(second.states) == 1 and second.states[0][2] == 0
+    times = [t for _, t, _ in first.states]
+    assert np.all(np.diff(times) > 0), first.states
+    assert first.link.rejected == {} and second.link.rejected == {}, first.link.rejected
+    assert first.link.established and emulator.stats["answers"] == 2
+    assert emulator.controller.session == first.session
+
+
 # ---- two processes ---------------------------------------------------------------------
 
 

@@ -13,8 +13,12 @@ burst waits at most that burst.
 Commands are authenticated under the link's key (`key_file`; without one only loopback
 addresses, unless `insecure`: security.py). A controller that is not in command (a session
 request, a command addressed to the robot's previous life) is answered with one state
-addressed to it (at most one per period), from which it learns this robot's session; so a
-controller whose robot restarted finds out at once. A send that fails is printed as a
+addressed to it, from which it learns this robot's session; so a controller whose robot
+restarted finds out at once. The answer goes out with the tick's publication, after its
+physics, and not at all to the session in command (whose state it would repeat): a tick
+sends each controller session at most one state, so the robot times a session receives
+strictly increase (in lockstep the stamp is the tick's physics time, which an answer sent at
+intake would share with the tick's state: docs/hardware_protocol.md "Session start"). A send that fails is printed as a
 `send_error` event (errno, addresses) and counted in the `stopped` event.
 
 State timestamps are the emulator's wall clock (time.monotonic() since start, as a real
@@ -150,7 +154,9 @@ class RobotEmulator:
             kp_max=cfg.max_gain_ratio * gains[:, 0], kd_max=cfg.max_gain_ratio * gains[:, 1])
         self.transport = UdpTransport((cfg.host, cfg.port),
                                       accept_from=(security.resolve_host(cfg.allow_from), 0))
-        self._answered = -math.inf  # robot clock of the last state to a controller not in command
+        # (address, controller session) of the first controller not in command heard from
+        # since the last publication, answered with the next one (_publish).
+        self._answer: tuple[tuple[str, int], int] | None = None
         self._out = out
         self._stop_requested = False
         self._seq = 0
@@ -203,10 +209,8 @@ class RobotEmulator:
                 # Publish to the controller in command, where its newest applied command came
                 # from (a replayed packet from elsewhere never redirects the state).
                 self.transport.set_peer(d.source)
-            elif self.controller.needs_answer and now - self._answered >= self.period:
-                self._answered = now
-                self.stats["answers"] += 1
-                self._send_state(d.source, command.session, answer=True)
+            elif self.controller.needs_answer and self._answer is None:
+                self._answer = (d.source, command.session)
 
     def _measure_round_trip(self, command, now: float) -> None:
         sent = self._sent.get(command.state_seq)
@@ -217,8 +221,18 @@ class RobotEmulator:
             self._round_trip.append(max(now - sent - command.state_age, 0.0))
 
     def _publish(self) -> None:
-        if self.transport.peer is not None:
-            self._send_state(self.transport.peer, self.controller.session or 0)
+        """The tick's states (called once per tick, after its physics): to the controller
+        in command, and the answer to a controller not in command, unless that one is in
+        command now (the tick's state tells it all: one state per session and tick)."""
+        in_command = self.controller.session if self.transport.peer is not None else None
+        if in_command is not None:
+            self._send_state(self.transport.peer, in_command)
+        if self._answer is not None:
+            destination, requester = self._answer
+            self._answer = None
+            if requester != in_command:
+                self.stats["answers"] += 1
+                self._send_state(destination, requester, answer=True)
 
     def _send_state(self, destination, peer_session: int, answer: bool = False) -> None:
         """The state now, addressed to controller session `peer_session` at `destination`
@@ -309,10 +323,12 @@ class RobotEmulator:
                 start = self.clock()
                 if cfg.lockstep:
                     kind = self._lockstep_tick()
-                    if kind == "tick":
-                        deadline = self.clock()
-                        reported = self._report(reported)
                     if kind != "realtime":
+                        # Real-time ticks resume one period from now, not with a burst
+                        # catching up the lockstep ticks and the wait for commands.
+                        deadline = self.clock()
+                        if kind == "tick":
+                            reported = self._report(reported)
                         continue
                 self.step()
                 reported = self._report(reported)
