@@ -269,13 +269,10 @@ def _assert_intrusion_rejected(intruder: Intruder, robot: dict, report: dict) ->
     by_reason = dict(report["rejected_by_reason"])
     assert by_reason.pop("duplicate", 0) + by_reason.pop("out_of_order", 0) == (
         sent["state_replays"])
-    # A genuine state may be rejected as `robot_time` (its robot time equal to the newest
-    # accepted state's): seen in 1 of 3 CI runs (one state) and in 2 of 4 runs by hand.
-    # Suspected cause, not yet confirmed: the robot answers a session request the intruder
-    # replays under the controller's own address with a state at the current lockstep stamp,
-    # which the controller has already seen. The plausibility check rejects it as it should;
-    # the controller keeps its last good state (no safety stop, asserted below).
-    assert by_reason.pop("robot_time", 0) <= 3, report["rejected_by_reason"]
+    # No genuine state is rejected: nothing implausible (robot_time, ...), nothing else. (A
+    # robot_time rejection was the emulator answering two session requests of the connect
+    # within one lockstep tick, both at its stamp: tests/test_emulator.py
+    # test_each_controller_session_gets_one_state_per_tick_with_a_new_robot_time.)
     assert by_reason == {"bad_tag": sent["state_forgeries"]}, report["rejected_by_reason"]
     assert report["safety_stop"] is None
 
@@ -362,8 +359,9 @@ def test_knee_motion_between_two_hosts_with_an_intruder(lan, key_file, tmp_path)
         robot = emulator.stop()
     summary = json.loads((tmp_path / "hw" / "summary.json").read_text())
     hw = summary["hardware"]
-    assert not summary["fell"] and summary["completed"], (summary["fall_reason"],
-                                                          summary["stopped_reason"])
+    assert not summary["fell"] and summary["completed"], (
+        summary["fall_reason"], summary["stopped_reason"], summary["real_time_factor"],
+        hw["events"][:10], [e for e in emulator.events if e["event"] == "mode"][:10])
     assert summary["hardware_authenticated"] and summary["hardware_local_address"].startswith(
         ADDRESS["controller"] + ":")
     assert intruder.done.is_set() and intruder.sent["command_replays"] == 150
@@ -379,4 +377,5 @@ def test_knee_motion_between_two_hosts_with_an_intruder(lan, key_file, tmp_path)
     assert "DAMP" not in [m for m, _ in modes[:-1]]
     print(f"two hosts + intruder: {summary['real_time_factor']:.2f} x real time, max tilt "
           f"{math.degrees(tilt):.2f} deg, intruder {intruder.sent}, robot rejected "
-          f"{robot['reject_reasons']}, controller rejected {hw['rejected_by_reason']}")
+          f"{robot['reject_reasons']}, answers {robot['answers']}, controller rejected "
+          f"{hw['rejected_by_reason']}")

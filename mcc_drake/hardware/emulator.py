@@ -91,7 +91,11 @@ class EmulatorConfig:
     publish_debug_pose: bool = True
     # Test mode, not real time: while commands arrive, advance one tick per command and
     # publish at once (the robot keeps pace with a controller slower than real time, e.g. on
-    # a loaded CI machine); when commands stop for hold_timeout, step in real time again.
+    # a loaded CI machine); the physics waits for the next command however late it is, up to
+    # damp_timeout (a controller process starved of CPU for a moment is no stop of the
+    # commands: stepping in real time after hold_timeout moved the robot without its
+    # controller); when commands stop for damp_timeout, step in real time again (the robot's
+    # watchdog then damps it, as when a real controller stops).
     # The states are then stamped with the physics time (the robot's time runs with its
     # physics, 5 ms per tick, however slow the controller), so that what the controller
     # integrates over robot time (estimator, damping) matches the motion; the controller
@@ -296,14 +300,15 @@ class RobotEmulator:
 
     def _lockstep_tick(self) -> str:
         """Lockstep mode: "tick" (a new command: one tick, published at once), "wait"
-        (commanded, nothing new yet) or "realtime" (no controller, or commands stopped)."""
+        (commanded, nothing new yet) or "realtime" (no controller, or no command for
+        damp_timeout: EmulatorConfig.lockstep)."""
         seq, session = self.controller.last_seq, self.controller.session
         self._handle_commands()
         if (self.controller.last_seq, self.controller.session) != (seq, session):
             self._advance()
             self._publish()
             return "tick"
-        if self.clock() - self.controller.last_command_time <= self.config.hold_timeout:
+        if self.clock() - self.controller.last_command_time <= self.config.damp_timeout:
             self.transport.wait_readable(0.001)
             return "wait"
         return "realtime"
