@@ -56,6 +56,21 @@ def test_state_age_follows_the_robot_clock_not_the_arrival():
     assert links.state_age(link, 100.140) == pytest.approx(0.1297, abs=1e-3)
 
 
+def test_a_lockstep_robot_that_acknowledged_the_newest_command_is_fresh_however_late():
+    """A lockstep robot waits for the next command: the controller's own delay (a process
+    starved of CPU) does not make its state stale; a state not acknowledging the newest
+    command ages from its arrival, so a robot that went silent is stale as ever."""
+    link = Link(robot_clock_ages=False)
+    link.command_seq = 7
+    _accept(link, _state(1, 2.000, last_command_seq=7), 100.0)
+    assert links.state_age(link, 100.8) == 0.0
+    assert links.decide_mode(link, 100.8, STALE, DAMP) == Mode.RUN
+    link.command_seq = 8  # the next command is sent, no acknowledgement comes
+    assert links.state_age(link, 100.9) == pytest.approx(0.9)
+    assert links.decide_mode(link, 100.9, STALE, DAMP) == Mode.HOLD
+    assert links.decide_mode(link, 101.1, STALE, DAMP) == Mode.DAMP  # latched stop
+
+
 def test_a_constant_extra_delay_is_absorbed_only_slowly():
     link = Link()
     t = 0.0

@@ -108,7 +108,8 @@ class HardwareInterfaceConfig:
     connect_timeout: float = 10.0
     # At each receive, wait up to this long for the state acknowledging the last command
     # [s], >= 0 (0: never wait). For a robot in lockstep (the emulator's test mode), whose
-    # clock is its physics time: with sync_timeout > 0 state age is judged by arrival.
+    # clock is its physics time: with sync_timeout > 0 state age is judged by arrival, and a
+    # state acknowledging the newest command is current (link.state_age).
     sync_timeout: float = 0.0
     # Largest change of a joint target between two commands [rad], > 0.
     max_step: float = 0.05

@@ -102,8 +102,8 @@ class Link:
     safety_mode: Mode = Mode.HOLD
     safety_time: float = math.nan
     t0: float = 0.0  # monotonic time of the link's start (event times are relative to it)
-    # Judge the state's age by the robot's clock (False: by its arrival only, for a robot in
-    # lockstep whose clock is its physics time, not real time).
+    # Judge the state's age by the robot's clock (False: for a robot in lockstep, whose clock
+    # is its physics time, not real time: see state_age).
     robot_clock_ages: bool = True
     # Real-time schedule of the control ticks: (monotonic time, controller time) of the first
     # periodic receive, and how far the latest tick started behind that schedule [s].
@@ -146,10 +146,17 @@ LOOP_DELAY_SMOOTHING = 0.05
 
 
 def state_age(link: Link, now: float) -> float:
-    """Age of the newest state [s] by the robot's clock (inf: none yet)."""
+    """Age of the newest state [s] by the robot's clock (inf: none yet).
+
+    A robot in lockstep (robot_clock_ages False) waits for this controller's next command
+    before its physics moves on (EmulatorConfig.lockstep): a state acknowledging the newest
+    command sent is its current state however long this controller took (a process starved
+    of CPU for a moment is no stale link); any other state ages from its arrival."""
     if link.state is None:
         return math.inf
     if not link.robot_clock_ages:
+        if link.command_seq and link.state.last_command_seq == link.command_seq:
+            return 0.0
         return now - link.arrival
     return max(now - (link.state.t_robot + link.clock_offset), now - link.arrival)
 
