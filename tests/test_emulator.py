@@ -184,6 +184,20 @@ def test_commands_for_another_robot_session_are_refused_and_answered():
     assert c.reject_reasons == {"wrong_session": 2, "out_of_order": 1} and not c.needs_answer
 
 
+def test_copies_of_a_session_request_are_old_news():
+    """Before its session starts a controller's request copied or overtaken on the network
+    is counted as a copy is within a session (the fault relay's counts are then exact)."""
+    c = _llc(session=None)
+    assert not c.on_command(_cmd(2, Q0, Mode.HOLD, peer=0, session_start=True), 0.0, Q0)
+    assert c.needs_answer and c.rejected == 0
+    assert not c.on_command(_cmd(2, Q0, Mode.HOLD, peer=0, session_start=True), 0.0, Q0)
+    assert not c.on_command(_cmd(1, Q0, Mode.HOLD, peer=0, session_start=True), 0.0, Q0)
+    assert c.reject_reasons == {"duplicate": 1, "out_of_order": 1} and not c.needs_answer
+    assert not c.on_command(_cmd(1, Q0, Mode.HOLD, session=5, peer=0, session_start=True),
+                            0.0, Q0)
+    assert c.needs_answer  # another controller's request is news
+
+
 def test_config_is_validated():
     with pytest.raises(Exception, match="damp_timeout"):
         EmulatorConfig(hold_timeout=1.0, damp_timeout=0.5)

@@ -7,7 +7,12 @@ again, exactly, in the receiver's counters by reason (the interface's for states
 emulator's for commands); every command the controller sent is finite and inside the joint
 limits (checked at the relay), the emulator never rejected one for a limit or a step, and the
 robot still stands. A blackout makes the controller hold and resume; a long one damps it and
-the stop stays latched. Commands from another host never reach the robot."""
+the stop stays latched. Commands from another host never reach the robot.
+
+No count depends on how fast the machine is: a run lasts until the relay has seen
+MIN_PACKETS packets each way (its own counters), and the faults' seeded decisions are a
+function of the packets' order (relay.FaultInjector), so the faults among the first
+MIN_PACKETS packets (`seeded`) are a lower bound known before the run."""
 
 import dataclasses
 import socket
@@ -24,10 +29,13 @@ from mcc_drake.hardware.interface import (
     RobotHardwareInterface,
 )
 from mcc_drake.hardware.protocol import Mode
-from mcc_drake.hardware.relay import FaultConfig, FaultRelay
+from mcc_drake.hardware.relay import FaultConfig, FaultInjector, FaultRelay
 from mcc_drake.models import jvrc1
 
 Q0 = jvrc1.initial_joint_vector()
+SEED = 1
+MIN_PACKETS = 150  # each way, before a run ends (at least `seconds` of it)
+_STREAM = {"to_robot": 0, "to_controller": 1}
 UNSAFE_REASONS = {"joint limit", "step", "damping", "gains", "foreign session", "wrong_session",
                   "replay", "session start"}
 
@@ -42,19 +50,36 @@ class LinkRun:
     commands: list  # every command the controller sent, decoded at the relay
 
 
+def seeded(config: FaultConfig, direction: str, kind: str, packets: int = MIN_PACKETS) -> int:
+    """How many of the first `packets` packets of a direction get fault `kind` (the relay's
+    seeded decisions, as run_link's relay makes them)."""
+    injector = FaultInjector(config, seed=SEED, stream=_STREAM[direction])
+    for _ in range(packets):
+        injector.process(bytes(64), 0.0)
+    return injector.counts[kind]
+
+
+def _enough(stats: dict, intruder: bool) -> bool:
+    if intruder:
+        return stats["intruder_sent"] >= MIN_PACKETS
+    return min(stats[d]["received"] for d in _STREAM) >= MIN_PACKETS
+
+
 def run_link(seconds: float, *, to_robot=None, to_controller=None, intruder_rate=0.0,
              intruder_host="127.0.0.1", script=(), **config) -> LinkRun:
-    """The interface commands Q0 through the relay for `seconds` of real time. script:
-    (time [s], callable(relay, command_port_value)) run at those times. The end is ordered so
-    that every packet in flight is counted: the controller pauses, the relay stops (its last
-    commands have reached the robot), the interface drains its socket, the emulator stops."""
+    """The interface commands Q0 through the relay for `seconds` (controller time, kept to
+    real time where the machine can), and on until the relay has seen MIN_PACKETS packets
+    each way (or sent as many intruding ones). script: (time [s], callable(relay,
+    command_port_value)) run at those times. The end is ordered so that every packet in
+    flight is counted: the controller pauses, the relay stops (its last commands have
+    reached the robot), the interface drains its socket, the emulator stops."""
     port = free_port()
     emulator = Emulator(port)
     relay = interface = None
     try:
         emulator.wait_for("ready", 30)
         relay = FaultRelay(("127.0.0.1", port), to_robot=to_robot, to_controller=to_controller,
-                           seed=1, intruder_rate=intruder_rate, intruder_host=intruder_host,
+                           seed=SEED, intruder_rate=intruder_rate, intruder_host=intruder_host,
                            record_commands=True).start()
         interface = RobotHardwareInterface(HardwareInterfaceConfig(
             robot_address=f"udp://127.0.0.1:{relay.address[1]}", **config), period=0.005)
@@ -67,6 +92,9 @@ def run_link(seconds: float, *, to_robot=None, to_controller=None, intruder_rate
             simulator.AdvanceTo(t)
             action(relay, command)
         simulator.AdvanceTo(seconds)
+        while not _enough(relay.stats(), intruder_rate > 0) and simulator.get_context(
+                ).get_time() < seconds + 60.0:  # (a guard against a hang only)
+            simulator.AdvanceTo(simulator.get_context().get_time() + 0.05)
         time.sleep(0.03)  # commands in flight reach the robot
         relay_stats = relay.stop()
         simulator.AdvanceTo(seconds + 0.02)  # the next receives drain every state
@@ -105,7 +133,8 @@ def test_duplicates_are_dropped_and_counted():
     run = run_link(1.0, to_robot=faults, to_controller=faults)
     assert run.report["rejected_by_reason"] == {
         "duplicate": run.relay["to_controller"]["duplicate"]}
-    assert run.relay["to_controller"]["duplicate"] > 30
+    assert run.relay["to_controller"]["duplicate"] >= seeded(faults, "to_controller",
+                                                             "duplicate") > 30
     # The robot drops the copies of commands by sequence number too (as it drops replays).
     assert run.robot["reject_reasons"] == {"duplicate": run.relay["to_robot"]["duplicate"]}
     assert run.report["safety_stop"] is None
@@ -115,13 +144,15 @@ def test_duplicates_are_dropped_and_counted():
 def test_reordered_packets_are_dropped_and_counted():
     faults = FaultConfig(reorder=0.2)
     run = run_link(1.0, to_robot=faults, to_controller=faults)
-    held = run.relay["to_controller"]["reorder"]
-    # Each held packet arrives after a newer one; the very last may instead be flushed alone.
-    assert held - 1 <= run.report["rejected_by_reason"].get("out_of_order", 0) <= held
-    assert set(run.report["rejected_by_reason"]) == {"out_of_order"} and held > 20
-    held = run.relay["to_robot"]["reorder"]
-    assert held - 1 <= run.robot["reject_reasons"].get("out_of_order", 0) <= held
-    assert set(run.robot["reject_reasons"]) == {"out_of_order"}
+    # A held packet released after a newer one arrives out of order (reorder_late); one that
+    # went out alone after REORDER_HOLD without a next packet, or was still held at the end,
+    # does not.
+    late = run.relay["to_controller"]["reorder_late"]
+    assert run.report["rejected_by_reason"] == {"out_of_order": late}
+    assert run.relay["to_controller"]["reorder"] >= seeded(faults, "to_controller",
+                                                           "reorder") > 20
+    assert late >= run.relay["to_controller"]["reorder"] // 2  # most had a next packet
+    assert run.robot["reject_reasons"] == {"out_of_order": run.relay["to_robot"]["reorder_late"]}
     assert_safe(run)
 
 
@@ -135,17 +166,19 @@ def test_damaged_packets_are_rejected_and_counted_by_reason(kind, reasons):
     run = run_link(1.0, to_robot=faults, to_controller=faults)
     by_reason = run.report["rejected_by_reason"]
     assert set(by_reason) <= reasons
-    assert sum(by_reason.values()) == run.relay["to_controller"][kind] > 5
+    assert sum(by_reason.values()) == run.relay["to_controller"][kind]
+    assert run.relay["to_controller"][kind] >= seeded(faults, "to_controller", kind) > 5
     robot = _malformed(run.robot)
     assert set(robot) <= reasons
-    assert sum(robot.values()) == run.robot["rejected"] == run.relay["to_robot"][kind] > 5
+    assert sum(robot.values()) == run.robot["rejected"] == run.relay["to_robot"][kind]
+    assert run.relay["to_robot"][kind] >= seeded(faults, "to_robot", kind) > 5
     assert run.status["packets_rejected"] == run.report["rejected_total"]
     assert_safe(run)
 
 
 def test_packets_from_another_address_are_rejected_and_counted():
     run = run_link(1.0, intruder_rate=300.0)
-    assert run.relay["intruder_sent"] > 100
+    assert run.relay["intruder_sent"] >= MIN_PACKETS
     assert run.report["rejected_by_reason"] == {"wrong_source": run.relay["intruder_sent"]}
     assert_safe(run)
 
@@ -157,7 +190,7 @@ def test_packets_from_another_host_are_rejected_and_counted():
         pytest.skip(f"127.0.0.2 is not a local address here: {e}")
     run = run_link(0.6, intruder_rate=300.0, intruder_host="127.0.0.2")
     assert run.report["rejected_by_reason"] == {"wrong_source": run.relay["intruder_sent"]}
-    assert run.relay["intruder_sent"] > 50
+    assert run.relay["intruder_sent"] >= MIN_PACKETS
 
 
 def test_unsafe_controller_output_never_reaches_the_robot():

@@ -249,6 +249,14 @@ class Intruder(threading.Thread):
             own.close()
 
 
+def udp_receive_drops(lan: Lan, role: str) -> int:
+    """Datagrams the kernel of a host dropped for a full socket buffer (RcvbufErrors)."""
+    text = subprocess.run([*lan.prefix(role), "cat", "/proc/net/snmp"], capture_output=True,
+                          text=True).stdout
+    names, values = [line.split()[1:] for line in text.splitlines() if line.startswith("Udp:")]
+    return int(values[names.index("RcvbufErrors")])
+
+
 def _emulator(lan: Lan, key_file: str, *extra: str) -> Process:
     return Process("robot-emulator", "--scenario", "knee-contact", "--bind",
                    f"{ADDRESS['robot']}:{PORT}", "--allow-from", ADDRESS["controller"],
@@ -256,9 +264,14 @@ def _emulator(lan: Lan, key_file: str, *extra: str) -> Process:
                    prefix=lan.prefix("robot"))
 
 
-def _assert_intrusion_rejected(intruder: Intruder, robot: dict, report: dict) -> None:
+def _assert_intrusion_rejected(intruder: Intruder, robot: dict, report: dict,
+                               lan: Lan) -> None:
     """Every intruding packet counted by reason at its receiver, nothing else rejected."""
     assert intruder.error is None, intruder.error
+    # Exact counts need every datagram delivered: none dropped by a host's kernel for a full
+    # socket buffer (a receiver starved of CPU for a moment).
+    assert {r: udp_receive_drops(lan, r) for r in ("robot", "controller")} == {
+        "robot": 0, "controller": 0}
     sent = intruder.sent
     assert sent["command_replays"] == intruder.rounds > 0
     reasons = dict(robot["reject_reasons"])
@@ -315,7 +328,7 @@ def test_an_intruder_on_the_robots_network_cannot_command_it(lan, key_file):
         robot = emulator.stop()
     assert local[0] == ADDRESS["controller"]  # bound the address that routes to the robot
     assert [e["session"] for e in emulator.events if e["event"] == "session"] == [session]
-    _assert_intrusion_rejected(intruder, robot, report)
+    _assert_intrusion_rejected(intruder, robot, report, lan)
     modes = [e["mode"] for e in emulator.events if e["event"] == "mode"]
     assert "DAMP" not in modes
     assert robot["base_pose"][2] > 0.8  # still standing
@@ -365,7 +378,7 @@ def test_knee_motion_between_two_hosts_with_an_intruder(lan, key_file, tmp_path)
     assert summary["hardware_authenticated"] and summary["hardware_local_address"].startswith(
         ADDRESS["controller"] + ":")
     assert intruder.done.is_set() and intruder.sent["command_replays"] == 150
-    _assert_intrusion_rejected(intruder, robot, hw)
+    _assert_intrusion_rejected(intruder, robot, hw, lan)
     log = load_log(tmp_path / "hw" / "log.npz")
     assert log["t"][-1] >= 11.0 - 1e-9 and np.all(np.isfinite(log["base_position"]))
     tilt = np.abs(log["base_rpy"][:, :2]).max()

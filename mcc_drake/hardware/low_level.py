@@ -14,7 +14,8 @@ the robot emulator runs it and as a real robot's joint-level controller behaves:
   else `wrong_session`;
 - within the session, a command whose sequence number is not newer than the newest one is
   dropped and counted (`duplicate`, `out_of_order`: network copies and replays alike; also a
-  late session request of the controller in command);
+  late session request of the controller in command, and a session request not newer than
+  the newest request of its controller session);
 - gains in a command beyond `kp_max` / `kd_max` are refused (`gains`), the robot holds;
 - RUN commands are applied only inside the joint limits and within `max_step` per command
   `period` of the current target (a joint speed limit: after lost or late commands the
@@ -76,6 +77,8 @@ class LowLevelController:
     events: list[tuple[float, str, str]] = field(default_factory=list)  # (t, mode, reason)
     session_events: list[tuple[float, int]] = field(default_factory=list)  # (t, session id)
     _gains: tuple[np.ndarray, np.ndarray] | None = None
+    # (controller session, sequence number) of the newest session request taken in.
+    _request: tuple[int, int] = (0, 0)
 
     def _set_mode(self, mode: Mode, now: float, reason: str) -> None:
         if mode != self.mode:
@@ -106,7 +109,12 @@ class LowLevelController:
             if command.peer_session == 0 and command.session_start:  # a session request
                 if command.session == self.session and command.seq <= self.last_seq:
                     self._count_old(command.seq)  # the one in command asked before: old news
+                elif (command.session == self._request[0]
+                      and command.seq <= self._request[1]):  # a copy or an older request
+                    self._count("duplicate" if command.seq == self._request[1]
+                                else "out_of_order")
                 else:
+                    self._request = (command.session, command.seq)
                     self.needs_answer = True
                 return False
             self.needs_answer = True

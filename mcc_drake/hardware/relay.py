@@ -89,8 +89,11 @@ class FaultConfig:
 class FaultInjector:
     """The fate of each packet of one direction (pure: no sockets, no clock of its own)."""
 
+    #: reorder: packets held back; reorder_late: of those, released just after a newer one
+    #: (each arrives out of order); the others went out alone after REORDER_HOLD without a
+    #: next packet (in order), or were still held when the relay stopped.
     COUNTS = ("received", "dropped", "delivered", "corrupt", "truncate", "wrong_version",
-              "duplicate", "reorder")
+              "duplicate", "reorder", "reorder_late")
 
     def __init__(self, config: FaultConfig, *, seed: int = 0, stream: int = 0):
         self.config = config
@@ -139,6 +142,7 @@ class FaultInjector:
             out = out[1:]  # the original waits for the next packet; a duplicate goes now
         if held is not None:  # released just after this packet
             out.append((max(t for t, _ in out) + 1e-6 if out else now + c.delay, held[1]))
+            self.counts["reorder_late"] += 1
         self.counts["delivered"] += len(out)
         return out
 
