@@ -243,13 +243,14 @@ class _Controller:
         self.limits = PlausibilityLimits(LOWER, UPPER)
         self.states = []  # every state received: (seq, t_robot, last_command_seq)
 
-    def send(self, start=True, robot_session=None):
+    def send(self, start=True, robot_session=None, mode=Mode.HOLD, q=Q0, state_age=math.nan):
         self.seq += 1
         peer = robot_session if robot_session is not None else (self.link.robot_session or 0)
+        s = self.link.state
         self.transport.send(self.protocol.encode_command(self.layout, JointCommand(
-            seq=self.seq, state_seq=0, t_controller=0.0, mode=Mode.HOLD, q_target=Q0,
-            session=self.session, peer_session=peer, session_start=start),
-            self.protocol.NO_KEY))
+            seq=self.seq, state_seq=0 if s is None else s.seq, t_controller=0.0, mode=mode,
+            q_target=q, session=self.session, peer_session=peer, session_start=start,
+            state_age=state_age), self.protocol.NO_KEY))
 
     def receive(self):
         from mcc_drake.hardware import link as links
@@ -319,13 +320,58 @@ def test_each_controller_session_gets_one_state_per_tick_with_a_new_robot_time(l
     assert emulator.controller.session == first.session
 
 
+def test_a_command_between_ticks_is_taken_in_at_once_and_in_force_from_the_next_tick():
+    """The robot's tick (step: commands, physics), its wait on the socket until the deadline,
+    its publication: a command arriving in the wait is taken in there (the state published
+    at the deadline acknowledges it), its target drives the next tick's physics, not the
+    finished one's, and the robot's round-trip sample is its whole loop minus the
+    controller's hold that the command reports (state_age)."""
+    emulator = _emulator()
+    controller = _Controller(emulator)
+    command_port = emulator.robot.joint_position_command_port
+    try:
+        emulator.step()
+        controller.send()  # the session request
+        _serve(emulator)
+        emulator._publish()
+        controller.receive()
+        emulator.step()
+        controller.send(robot_session=controller.link.robot_session)  # the session start
+        _serve(emulator)
+        emulator._publish()
+        controller.receive()
+        assert controller.link.established
+        emulator.step()  # the tick's physics is done; the robot waits for its deadline
+        target = Q0.copy()
+        target[0] += 0.02
+        controller.send(start=False, mode=Mode.RUN, q=target, state_age=0.003)
+        _serve(emulator)
+        np.testing.assert_array_equal(emulator.controller.q_target, target)  # taken in
+        np.testing.assert_array_equal(command_port.Eval(emulator._context), Q0)
+        emulator._publish()
+        controller.receive()
+        emulator.step()
+        np.testing.assert_array_equal(command_port.Eval(emulator._context), target)
+    finally:
+        controller.transport.close()
+        emulator.transport.close()
+    seq, _, ack = controller.states[-1]
+    assert ack == controller.seq and controller.link.state.robot_mode == Mode.RUN
+    assert controller.link.state.command_age >= 0.0
+    assert emulator._round_trip[-1] == pytest.approx(emulator._state_to_command[-1] - 0.003)
+    assert controller.link.rejected == {} and emulator.controller.rejected == 0
+
+
 # ---- two processes ---------------------------------------------------------------------
 
 
-def test_emulator_takes_commands_in_between_its_ticks():
-    """A command is taken in when it arrives, not at the next 5 ms tick: answering each state
-    after a random hold of 0..4 ms, the round trip (both ends' holds removed) stays far below
-    a tick, measured by the robot (its `stopped` event) and by the controller side here."""
+def test_the_emulator_process_acknowledges_commands_between_its_ticks():
+    """The emulator process with a controller answering each state after a random hold of
+    0..4 ms: the handshake, every acknowledged command answering a state published before
+    it, the round trip measured at both ends, a replay from another port dropped, gains
+    beyond the bound refused. How short the round trip is, is a benchmark
+    (benchmarks/bench_hardware.py `hardware_round_trip`), not asserted: the machine's speed
+    swings. The mechanism is tested tick by tick above."""
     from mcc_drake.hardware import protocol
     from mcc_drake.hardware.protocol import ProtocolLayout
     from mcc_drake.hardware.transport import UdpTransport
@@ -334,14 +380,15 @@ def test_emulator_takes_commands_in_between_its_ticks():
     port = free_port()
     emulator = Emulator(port)
     rng = np.random.default_rng(0)
-    sent, client_rtt = {}, []
+    sent, client_rtt, answered = {}, [], {}  # command seq -> the state seq it answered
+    acks = []  # (state seq, command seq it acknowledges)
     try:
         emulator.wait_for("ready", 60)
         with UdpTransport(peer=("127.0.0.1", port), accept_from=("127.0.0.1", port)) as link:
             session, seq = protocol.new_session_id(), 0
             robot_session, established = 0, False  # the session handshake (low_level.py)
-            deadline = time.monotonic() + 2.0
-            while time.monotonic() < deadline:
+            deadline = time.monotonic() + 60.0  # a guard against a hang only
+            while seq < 400 and time.monotonic() < deadline:
                 if not link.wait_readable(0.05):
                     state = None
                 else:
@@ -349,6 +396,7 @@ def test_emulator_takes_commands_in_between_its_ticks():
                     state = protocol.decode_state(layout, d.data, protocol.NO_KEY)
                     robot_session = state.session
                     established = established or state.last_command_seq > 0
+                    acks.append((state.seq, state.last_command_seq))
                     if state.last_command_seq in sent and math.isfinite(state.command_age):
                         client_rtt.append(d.arrival - sent.pop(state.last_command_seq)
                                           - state.command_age)
@@ -362,6 +410,7 @@ def test_emulator_takes_commands_in_between_its_ticks():
                     state_age=math.nan if state is None else now - d.arrival), protocol.NO_KEY)
                 link.send(data)
                 sent[seq] = now
+                answered[seq] = 0 if state is None else state.seq
             # The newest command replayed from another port of the allowed host: old news,
             # counted, and the robot keeps publishing to its controller, not to the sender.
             with UdpTransport(peer=("127.0.0.1", port)) as stranger:
@@ -381,8 +430,16 @@ def test_emulator_takes_commands_in_between_its_ticks():
         stats = emulator.stop()
     assert stats["sessions"] == 1
     assert stats["reject_reasons"] == {"duplicate": 1, "gains": 1}, stats["reject_reasons"]
+    assert seq == 400
+    # Every acknowledgement names a command that answered an earlier state, and the
+    # acknowledged command never goes back.
+    acked = [(s, c) for s, c in acks if c]
+    assert all(answered[c] < s for s, c in acked)
+    assert all(b >= a for (_, a), (_, b) in zip(acked, acked[1:]))
+    # Most commands are acknowledged (one is not when the next one reaches the robot in the
+    # same tick) and give a round-trip sample at both ends; the whole loop includes the
+    # controller's hold, which the round trip subtracts.
     robot = stats["round_trip"]
-    assert robot["n"] > 200 and robot["median_ms"] < 1.0, robot
-    # The full loop includes the client's 0..4 ms hold: it is what the round trip subtracts.
-    assert stats["state_to_command"]["median_ms"] > robot["median_ms"] + 1.0
-    assert len(client_rtt) > 200 and np.median(client_rtt) < 1e-3, np.median(client_rtt)
+    assert len(client_rtt) > 200 and robot["n"] >= len(client_rtt), (robot, len(client_rtt))
+    assert stats["state_to_command"]["n"] == robot["n"]
+    assert stats["state_to_command"]["median_ms"] >= robot["median_ms"]

@@ -28,6 +28,11 @@ from mcc_drake.errors import ConfigError
 # Datagrams drained per receive call at most (bounds the time one call can take).
 _MAX_DRAIN = 256
 _RECV_BUFFER = 65536
+# Socket receive buffer asked of the kernel [bytes] (it grants up to net.core.rmem_max). The
+# default (208 KiB) holds only ~90 datagrams of a state's or a command's size: a receiver
+# descheduled for 0.2-0.5 s on a loaded machine lost datagrams in the kernel, uncounted
+# (seen as missing replays in the two-host test); 2 MiB holds ~900, a few seconds of the link.
+_SOCKET_RECEIVE_BUFFER = 1 << 21
 # SO_TIMESTAMPNS: Python does not export it; 35 on the Linux architectures that use the
 # generic socket constants (x86, arm, arm64, riscv).
 _SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35 if sys.platform == "linux" else None)
@@ -138,6 +143,10 @@ class UdpTransport(Transport):
             self._sock.close()
             raise ConfigError(f"cannot bind UDP {local[0]}:{local[1]}: {e}") from None
         self._sock.setblocking(False)
+        try:
+            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, _SOCKET_RECEIVE_BUFFER)
+        except OSError:
+            pass  # the system default then
         self.kernel_timestamps = False
         if _SO_TIMESTAMPNS is not None:
             try:
