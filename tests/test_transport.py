@@ -100,3 +100,22 @@ def test_arrival_time_is_when_the_datagram_arrived_not_when_it_was_read():
         else:  # no kernel timestamps on this platform: the read time
             assert read - 0.01 <= d.arrival <= read
         assert not b.wait_readable(0.01)
+
+
+def test_a_receiver_away_for_a_moment_loses_no_datagram():
+    """Datagrams of a state's size sent while the receiver does not read (a process starved
+    of CPU for ~1 s at the link's rates) all wait in the socket (the default buffer held ~90)."""
+    import socket
+
+    with open("/proc/sys/net/core/rmem_max") as f:
+        if int(f.read()) < 1 << 21:
+            pytest.skip("net.core.rmem_max below 2 MiB: the kernel grants less")
+    with UdpTransport() as receiver, UdpTransport(peer=receiver.local_address) as sender:
+        for _ in range(500):
+            assert sender.send(bytes(1460))
+        received = 0
+        while batch := receiver.receive_all():
+            received += len(batch)
+        assert received == 500
+        assert receiver._sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF) >= 1 << 21
+

@@ -31,7 +31,8 @@ _RECV_BUFFER = 65536
 # Socket receive buffer asked of the kernel [bytes] (it grants up to net.core.rmem_max). The
 # default (208 KiB) holds only ~90 datagrams of a state's or a command's size: a receiver
 # descheduled for 0.2-0.5 s on a loaded machine lost datagrams in the kernel, uncounted
-# (seen as missing replays in the two-host test); 2 MiB holds ~900, a few seconds of the link.
+# (the likely cause of replays missing at the robot in one two-host run); 2 MiB holds
+# ~900 (where rmem_max allows), a few seconds of the link's traffic.
 _SOCKET_RECEIVE_BUFFER = 1 << 21
 # SO_TIMESTAMPNS: Python does not export it; 35 on the Linux architectures that use the
 # generic socket constants (x86, arm, arm64, riscv).
