@@ -97,7 +97,8 @@ def run_link(seconds: float, *, to_robot=None, to_controller=None, intruder_rate
             simulator.AdvanceTo(simulator.get_context().get_time() + 0.05)
         time.sleep(0.03)  # commands in flight reach the robot
         relay_stats = relay.stop()
-        simulator.AdvanceTo(seconds + 0.02)  # the next receives drain every state
+        simulator.AdvanceTo(simulator.get_context().get_time() + 0.02)  # the next receives
+        # drain every state
         st = interface.GetOutputPort("hardware_status").Eval(context)
         report = interface.link_report(context)
         time.sleep(0.02)
