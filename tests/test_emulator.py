@@ -206,7 +206,7 @@ def test_config_is_validated():
 
 
 # ---- the emulator's loop, driven tick by tick -------------------------------------------
-def _emulator(**config) -> "RobotEmulator":
+def _emulator(**config):
     """An emulator on a free loopback port, not running: the tests call the pieces of its
     loop (RobotEmulator.run) in order: step() (commands, physics), _handle_commands() (the
     wait on the socket until the tick's deadline), _publish() (the tick's states)."""
@@ -435,7 +435,7 @@ def test_the_emulator_process_acknowledges_commands_between_its_ticks():
     # acknowledged command never goes back.
     acked = [(s, c) for s, c in acks if c]
     assert all(answered[c] < s for s, c in acked)
-    assert all(b >= a for (_, a), (_, b) in zip(acked, acked[1:]))
+    assert all(b >= a for (_, a), (_, b) in zip(acked, acked[1:], strict=False))
     # Most commands are acknowledged (one is not when the next one reaches the robot in the
     # same tick) and give a round-trip sample at both ends; the whole loop includes the
     # controller's hold, which the round trip subtracts.

@@ -18,8 +18,9 @@ restarted finds out at once. The answer goes out with the tick's publication, af
 physics, and not at all to the session in command (whose state it would repeat): a tick
 sends each controller session at most one state, so the robot times a session receives
 strictly increase (in lockstep the stamp is the tick's physics time, which an answer sent at
-intake would share with the tick's state: docs/hardware_protocol.md "Session start"). A send that fails is printed as a
-`send_error` event (errno, addresses) and counted in the `stopped` event.
+intake would share with the tick's state: docs/hardware_protocol.md "Session start"). A
+send that fails is printed as a `send_error` event (errno, addresses) and counted in the
+`stopped` event.
 
 State timestamps are the emulator's wall clock (time.monotonic() since start, as a real
 robot's clock), so the controller's staleness check sees real ages; the physics time is
