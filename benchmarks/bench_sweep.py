@@ -22,7 +22,7 @@ from __future__ import annotations
 import tempfile
 import time
 
-from mcc_drake.analysis.sweep import PUSH_X, Axis, SweepSpec, dask_client, execute
+from mcc_drake.studies.sweep import PUSH_X, Axis, SweepSpec, dask_client, execute
 from mcc_drake.scenario import load_scenario
 
 RUNS = 4

@@ -201,7 +201,7 @@ def _cmd_fault_relay(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from mcc_drake.analysis.compare import ALL_VARIANTS, compare, paper_variants
+    from mcc_drake.studies.compare import ALL_VARIANTS, compare, paper_variants
 
     load_scenario(args.scenario, list(args.set or []))  # bad names and values fail first
     variants = ALL_VARIANTS if args.all else paper_variants(args.scenario)
@@ -224,8 +224,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from mcc_drake.analysis.report import command_line, write_report
-    from mcc_drake.analysis.sweep import SweepSpec, Variant, execute, parse_compare, parse_grid
+    from mcc_drake.studies.report import command_line, write_report
+    from mcc_drake.studies.sweep import SweepSpec, Variant, execute, parse_compare, parse_grid
 
     spec = SweepSpec(args.scenario, [parse_grid(g) for g in args.grid or []],
                      parse_compare(args.compare) if args.compare else [Variant("default")],
@@ -255,7 +255,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from mcc_drake.analysis.report import write_report
+    from mcc_drake.studies.report import write_report
 
     rep = write_report(args.dir)
     print(", ".join(f"{k} {v}" for k, v in rep["counts"].items() if v))
@@ -272,11 +272,11 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from mcc_drake.analysis.report import command_line, reproduce
+    from mcc_drake.studies.report import command_line, reproduce
 
     out_dir = args.out or ("runs/reproduce-quick" if args.quick else "runs/reproduce")
     if args.dry_run:
-        from mcc_drake.analysis.report import reproduce_sweeps
+        from mcc_drake.studies.report import reproduce_sweeps
 
         sweeps = reproduce_sweeps(args.quick)
         for _, spec in sweeps.values():
@@ -305,7 +305,7 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare_backends(args: argparse.Namespace) -> int:
-    from mcc_drake.analysis import cross_check
+    from mcc_drake.studies import cross_check
 
     if args.dry_run:
         for backend in BACKENDS:

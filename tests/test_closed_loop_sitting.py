@@ -1,5 +1,5 @@
 """Closed-loop runs of the sitting scenario in MuJoCo (paper Fig. 8, METHOD.md §10 C), via
-`mcc-drake compare`'s code path (analysis/compare.py): the paper's three variants on the
+`mcc-drake compare`'s code path (studies/compare.py): the paper's three variants on the
 reference's hinged seat board (thighs only, feet hanging, m g h = 125 N m/rad > 100 N m/rad).
 
 Measured (10 s runs, README "Sitting"): with the region updated from the sheets the robot stays
@@ -14,7 +14,7 @@ short (the three variants' distinguishing behaviour shows within 3-6 s) to keep 
 import numpy as np
 import pytest
 
-from mcc_drake.analysis.compare import PAPER_VARIANTS, compare
+from mcc_drake.studies.compare import PAPER_VARIANTS, compare
 
 pytestmark = pytest.mark.slow
 

@@ -1,4 +1,4 @@
-"""Sweeps (analysis/sweep.py) and their reports (analysis/report.py): grid syntax and
+"""Sweeps (studies/sweep.py) and their reports (studies/report.py): grid syntax and
 validation, stable run ids, atomic records, resuming, crashed and killed runs recorded as
 errors, report regeneration, and one real 2-run sweep on a 1-worker process cluster equal to
 the same runs done serially."""
@@ -13,9 +13,9 @@ import threading
 import cloudpickle
 import pytest
 
-from mcc_drake.analysis import report, sweep
+from mcc_drake.studies import report, sweep
 from mcc_drake.analysis.jsonio import json_default
-from mcc_drake.analysis.sweep import PUSH_X, Axis, SweepSpec, Variant, execute, parse_grid
+from mcc_drake.studies.sweep import PUSH_X, Axis, SweepSpec, Variant, execute, parse_grid
 from mcc_drake.cli import main
 from mcc_drake.errors import ConfigError
 
@@ -145,7 +145,7 @@ def test_run_ids_are_stable_and_distinct():
 def test_run_id_is_the_same_in_another_interpreter():
     import subprocess
 
-    code = ("from mcc_drake.analysis.sweep import run_id; "
+    code = ("from mcc_drake.studies.sweep import run_id; "
             "print(run_id('knee-contact', ['a=1', 'b=2']))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, env={**os.environ, "PYTHONHASHSEED": "123"})

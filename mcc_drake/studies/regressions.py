@@ -1,7 +1,7 @@
 """Where tactile data makes a sweep worse, and what the logs of those runs say.
 
 For a 1-D sweep comparing "with tactile feedback" and "without tactile feedback"
-(analysis/report.py TACTILE), `tactile_regressions` lists every grid value at which the variant
+(studies/report.py TACTILE), `tactile_regressions` lists every grid value at which the variant
 with tactile data succeeds in fewer seeds than the one without, and for each failed run with
 tactile data the evidence its record holds (runs/<run_id>.json summary): when and why it fell,
 the touch-downs that were not on time (early, late, still waiting), and the smallest CoP margin
@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from mcc_drake.analysis.sweep import SweepSpec, load_record
+from mcc_drake.studies.sweep import SweepSpec, load_record
 
 WITH, WITHOUT = "with tactile feedback", "without tactile feedback"
 

@@ -14,7 +14,7 @@ overrides) and returns one row of metrics per backend; `format_table(rows)` prin
   region (negative: outside; with the knee loaded the feet-only ZMP leaves the foot).
 
 CLI hook (for the lead): `mcc-drake compare-backends [SCENARIO] [--set k=v ...] [--out DIR]`
-calls `main([...])` of this module, or run `python -m mcc_drake.analysis.cross_check`.
+calls `main([...])` of this module, or run `python -m mcc_drake.studies.cross_check`.
 """
 
 from __future__ import annotations
