@@ -22,8 +22,8 @@ from __future__ import annotations
 import tempfile
 import time
 
-from mcc_drake.studies.sweep import PUSH_X, Axis, SweepSpec, dask_client, execute
 from mcc_drake.scenario import load_scenario
+from mcc_drake.studies.sweep import PUSH_X, Axis, SweepSpec, dask_client, execute
 
 RUNS = 4
 DURATION = 2.0

@@ -5,11 +5,11 @@ wrenches that reach the contact sequence's touch-down detection (METHOD.md §9).
 import numpy as np
 import pytest
 
-from mcc_drake.studies.compare import PAPER_VARIANTS, TACTILE_VARIANTS, paper_variants
 from mcc_drake.cli import build_parser, run_overrides
 from mcc_drake.diagrams.controller import MakeControllerDiagram
 from mcc_drake.models.tactile_layout import TACTILE_SHEETS
 from mcc_drake.scenario import load_scenario
+from mcc_drake.studies.compare import PAPER_VARIANTS, TACTILE_VARIANTS, paper_variants
 from mcc_drake.systems.contact_wrench_collector import ContactWrenchCollector
 
 
@@ -104,9 +104,9 @@ def test_compare_runs_the_papers_variants_per_scenario():
 
 
 def test_compare_command_runs_the_papers_variants_or_all_four(tmp_path, monkeypatch, capsys):
+    from mcc_drake.cli import main
     from mcc_drake.studies import compare as compare_module
     from mcc_drake.studies.compare import ALL_VARIANTS
-    from mcc_drake.cli import main
 
     seen = []
 

@@ -13,11 +13,11 @@ import threading
 import cloudpickle
 import pytest
 
-from mcc_drake.studies import report, sweep
 from mcc_drake.analysis.jsonio import json_default
-from mcc_drake.studies.sweep import PUSH_X, Axis, SweepSpec, Variant, execute, parse_grid
 from mcc_drake.cli import main
 from mcc_drake.errors import ConfigError
+from mcc_drake.studies import report, sweep
+from mcc_drake.studies.sweep import PUSH_X, Axis, SweepSpec, Variant, execute, parse_grid
 
 # Runners defined here travel to worker processes by value.
 cloudpickle.register_pickle_by_value(sys.modules[__name__])

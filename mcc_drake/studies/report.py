@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mcc_drake.errors import ConfigError
 from mcc_drake.studies.regressions import tactile_regressions
 from mcc_drake.studies.sweep import (
     PUSH_X,
@@ -36,7 +37,6 @@ from mcc_drake.studies.sweep import (
     load_record,
     versions,
 )
-from mcc_drake.errors import ConfigError
 
 CSV_COLUMNS = ("run_id", "variant", "seed", "status", "success", "fell", "fall_time_s",
                "fall_reason", "simulated_s", "wall_s", "error")
