@@ -13,6 +13,7 @@ import numpy as np
 from benchmarks.harness import time_call
 from mcc_drake.control.centroidal_mpc import CentroidalMpc, CentroidalMpcConfig
 from mcc_drake.control.contact import ContactConstraint
+from mcc_drake.control.mpc_step import solve
 from mcc_drake.control.preview_control import PreviewControlConfig, PreviewPlanner
 from mcc_drake.control.so3 import rpy_to_matrix
 
@@ -43,13 +44,14 @@ def _warm_tick(mpc: CentroidalMpc):
     x_ref = _reference(mpc.N)
     x0 = x_ref[0].copy()
     x0[1] = 0.0
-    state = {"sol": mpc.solve(x0, contacts, x_ref)}
+    state = {"sol": solve(mpc, x0, contacts, x_ref)}
     layout = mpc.pack(contacts)
 
     def tick():
         sol = state["sol"]
         x = mpc.next_state(sol.xs[0], layout, sol.us[0], CONTROL_PERIOD)
-        state["sol"] = mpc.solve(x, contacts, x_ref, sol, time_shift_s=CONTROL_PERIOD, iterations=1)
+        state["sol"] = solve(mpc, x, contacts, x_ref, sol, time_shift_s=CONTROL_PERIOD,
+                             iterations=1)
 
     return tick
 
@@ -59,7 +61,7 @@ def _cold_solve(mpc: CentroidalMpc):
     x_ref = _reference(mpc.N)
     x0 = x_ref[0].copy()
     x0[1] = 0.0
-    return lambda: mpc.solve(x0, contacts, x_ref)
+    return lambda: solve(mpc, x0, contacts, x_ref)
 
 
 def _preview_tick():

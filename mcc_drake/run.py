@@ -22,6 +22,7 @@ from mcc_drake.analysis.metrics import (
     cop_from_wrench,
     fall_reason,
 )
+from mcc_drake.control.region_layout import region_status_layout, regions_used_layout
 from mcc_drake.control.so3 import matrix_to_rpy
 from mcc_drake.errors import ConfigError
 from mcc_drake.models import jvrc1
@@ -86,6 +87,8 @@ class _Recorder:
         self._cells = {s: diagram.GetOutputPort(f"controller_cell_forces_{s}")
                        for s in TACTILE_SHEETS}
         self._region_limbs = diagram.controller.parts.tactile_limbs
+        self._regions_used = regions_used_layout(self._region_limbs)
+        self._region_status = region_status_layout(self._region_limbs)
         # Ground truth of the latest sample that is not logged row by row (simulation only).
         self.last: dict = {}
 
@@ -154,8 +157,7 @@ class _Recorder:
             planned = _planned_region_C(planned_by_limb.get(limb))
             self._add(f"region_planned_{limb}", planned)
             if limb in self._region_limbs:
-                i = self._region_limbs.index(limb)
-                used = regions[8 * i: 8 * i + 8].reshape(4, 2)
+                used = self._regions_used.get(regions, limb)
                 self._add(f"region_{limb}", used if active else planned)
             else:
                 self._add(f"region_{limb}", planned)
@@ -171,8 +173,9 @@ class _Recorder:
         health = (self.eval("controller_sheet_health")
                   if "controller_sheet_health" in self._ports else None)
         for i, limb in enumerate(self._region_limbs):
-            self._add(f"region_confidence_{limb}", status[2 * i])
-            self._add(f"region_replaced_{limb}", status[2 * i + 1])
+            for field_ in ("confidence", "replaced"):
+                value = self._region_status.get(status, f"{field_}_{limb}")
+                self._add(f"region_{field_}_{limb}", value)
             if health is not None and health.size >= 6 * (i + 1):
                 self._add(f"sheet_health_{limb}", health[6 * i : 6 * i + 6])
 

@@ -8,6 +8,7 @@ from mcc_drake.control import centroidal_model as cm
 from mcc_drake.control import ddp
 from mcc_drake.control.centroidal_mpc import CentroidalMpc, CentroidalMpcConfig
 from mcc_drake.control.contact import ContactConstraint, resultant_wrench_matrix, stack_inputs
+from mcc_drake.control.mpc_step import solve
 from mcc_drake.control.so3 import rpy_to_matrix
 from mcc_drake.errors import ConfigError, SolverError
 
@@ -62,7 +63,7 @@ def test_converged_ddp_matches_bounded_quasi_newton(small):
     x_ref = _reference(4, y=-0.08)
     x0 = x_ref[0].copy()
     x0[1], x0[7] = 0.0, 0.1
-    sol = small.solve(x0, knots, x_ref)
+    sol = solve(small, x0, knots, x_ref)
     assert sol.converged
     z_ddp = np.concatenate(sol.lambdas)
 
@@ -102,7 +103,7 @@ def test_time_varying_contacts_with_flight_knot():
     knots = [feet + [elbow]] * 3 + [feet] * 3 + [[]] + [feet[:1]] * 3
     x_ref = _reference(10)
     x0 = x_ref[0].copy()
-    sol = mpc.solve(x0, knots, x_ref)
+    sol = solve(mpc, x0, knots, x_ref)
     assert [len(lam) for lam in sol.lambdas] == [48] * 3 + [32] * 3 + [0] + [16] * 3
     assert all(np.all(lam >= 0) for lam in sol.lambdas)
     xs = cm.rollout(mpc.config.model(), x0, [stack_inputs(k) for k in knots], sol.lambdas)
@@ -115,7 +116,7 @@ def test_warm_start_shift_by_one_knot_and_contact_change():
     mpc = CentroidalMpc(CentroidalMpcConfig(horizon_steps=6))
     feet, elbow = _feet(), _elbow()
     x_ref = _reference(6)
-    sol = mpc.solve(x_ref[0], [feet] * 6, x_ref)
+    sol = solve(mpc, x_ref[0], [feet] * 6, x_ref)
     knots = [feet] * 5 + [feet + [elbow]]
     layout = mpc.pack(knots)
     us = mpc.initial_inputs(layout, x_ref, (sol.us, sol.nu, sol.sig), mpc.config.dt)
@@ -134,13 +135,13 @@ def test_receding_horizon_is_stable_and_tracks():
     x_ref = _reference(mpc.N)
     x = x_ref[0].copy()
     x[1] = 0.0
-    sol = mpc.solve(x, contacts, x_ref)
+    sol = solve(mpc, x, contacts, x_ref)
     layout = mpc.pack(contacts)
     for i in range(300):
         x = mpc.next_state(x, layout, sol.us[0], 0.005)
         if i == 100:
             x[6] += 0.2  # push of the planned state
-        sol = mpc.solve(x, contacts, x_ref, sol, time_shift_s=0.005)
+        sol = solve(mpc, x, contacts, x_ref, sol, time_shift_s=0.005)
         assert np.all(np.isfinite(sol.xs)) and sol.iterations == 1
     assert abs(x[1] + 0.05) < 0.03 and np.abs(x[3:6]).max() < 0.05 and sol.failures == 0
 
@@ -148,23 +149,23 @@ def test_receding_horizon_is_stable_and_tracks():
 def test_failure_returns_last_good_solution(monkeypatch, small):
     knots = [_feet()] * 4
     x_ref = _reference(4)
-    sol = small.solve(x_ref[0], knots, x_ref)
+    sol = solve(small, x_ref[0], knots, x_ref)
 
     def broken(*args):
         args[-2][:] = np.nan
 
     monkeypatch.setattr(ddp, "solve_kernel", broken)
-    failed = small.solve(x_ref[0], knots, x_ref, sol, time_shift_s=0.005)
+    failed = solve(small, x_ref[0], knots, x_ref, sol, time_shift_s=0.005)
     assert failed.failures == 1 and failed.xs is sol.xs and not failed.converged
     with pytest.raises(SolverError):
-        small.solve(x_ref[0], knots, x_ref)
+        solve(small, x_ref[0], knots, x_ref)
 
 
 def test_grasp_upper_bound_is_respected(small):
     hand = ContactConstraint.grasp("right_hand", [0.3, -0.3, 1.0], np.eye(3), max_ridge_force=5.0)
     knots = [[_feet()[0], hand]] * 4
     x_ref = _reference(4, y=-0.2)
-    sol = small.solve(x_ref[0], knots, x_ref)
+    sol = solve(small, x_ref[0], knots, x_ref)
     assert all(np.all(lam[16:] <= 5.0 + 1e-12) for lam in sol.lambdas)
     assert max(lam[16:].max() for lam in sol.lambdas) > 1.0
 
@@ -191,13 +192,13 @@ def test_bad_inputs_raise(small):
     x_ref = _reference(4)
     knots = [_feet()] * 4
     with pytest.raises(ConfigError):
-        small.solve(np.full(12, np.nan), knots, x_ref)
+        solve(small, np.full(12, np.nan), knots, x_ref)
     with pytest.raises(ConfigError):
-        small.solve(x_ref[0], knots[:3], x_ref)
+        solve(small, x_ref[0], knots[:3], x_ref)
     with pytest.raises(ConfigError):
-        small.solve(x_ref[0], knots, x_ref[:3])
+        solve(small, x_ref[0], knots, x_ref[:3])
     with pytest.raises(ConfigError):
-        small.solve(x_ref[0], [_feet() * 3] * 4, x_ref)  # 96 inputs > max_inputs
+        solve(small, x_ref[0], [_feet() * 3] * 4, x_ref)  # 96 inputs > max_inputs
 
 
 def test_layout_cache_repacks_only_a_changed_horizon(small):

@@ -8,6 +8,7 @@ from pydrake.systems.analysis import Simulator
 
 from mcc_drake.control.centroidal_mpc import CentroidalMpc, CentroidalMpcConfig
 from mcc_drake.control.contact import ContactConstraint, resultant_wrench_matrix
+from mcc_drake.control.mpc_step import solve
 from mcc_drake.control.preview_control import PreviewPlanner
 from mcc_drake.control.so3 import rpy_to_matrix
 from mcc_drake.systems.centroidal_mpc import CentroidalMpcSystem
@@ -71,7 +72,7 @@ def test_first_tick_matches_pure_planner(with_elbow):
     context = _context(system, plan, x_est)
     _tick(system, context)
     mpc = CentroidalMpc(config)
-    sol = mpc.solve(x_est, plan.horizon_contacts, plan.x_ref)
+    sol = solve(mpc, x_est, plan.horizon_contacts, plan.x_ref)
     layout = mpc.pack(plan.horizon_contacts)
     x_next = mpc.next_state(x_est, layout, sol.us[0], 0.005)
     x_d = system.desired_state_output.Eval(context)
@@ -95,13 +96,13 @@ def test_warm_ticks_follow_the_pure_receding_horizon():
     context = _context(system, plan, x_est)
     mpc = CentroidalMpc(config)
     layout = mpc.pack(plan.horizon_contacts)
-    sol = mpc.solve(x_est, plan.horizon_contacts, plan.x_ref)
+    sol = solve(mpc, x_est, plan.horizon_contacts, plan.x_ref)
     x = mpc.next_state(x_est, layout, sol.us[0], 0.005)
     _tick(system, context)
     for k in range(1, 4):
         context.SetTime(0.005 * k)
         _tick(system, context)
-        sol = mpc.solve(x, plan.horizon_contacts, plan.x_ref, sol, time_shift_s=0.005)
+        sol = solve(mpc, x, plan.horizon_contacts, plan.x_ref, sol, time_shift_s=0.005)
         x = mpc.next_state(x, layout, sol.us[0], 0.005)
         np.testing.assert_allclose(system.desired_state_output.Eval(context), x, atol=1e-9)
     assert system.mpc_info_output.Eval(context)[1] == 1
@@ -201,3 +202,37 @@ def test_late_ticks_skip_every_other_ddp_iteration():
         contexts[1].SetTime(0.005 * k)
         _tick(late, contexts[1])
         assert late.mpc_info_output.Eval(contexts[1])[1] == 1
+
+
+def test_system_ticks_are_the_pure_step():
+    """The system's update is `mpc_step` on the state decoded from its Context: the same
+    ticks run as a plain loop over MpcState give the same outputs and state, late ticks and
+    the encode/decode round trip included."""
+    from mcc_drake.control.mpc_step import MPC_INFO, encode, initial_state, mpc_step
+
+    config = CentroidalMpcConfig(horizon_steps=N)
+    system = CentroidalMpcSystem(config, period=0.005, schedule_input=True)
+    plan = _plan(True)
+    x_est = plan.x_ref[0].copy()
+    x_est[1] = -0.01
+    context = _context(system, plan, x_est)
+    mpc = CentroidalMpc(config)
+    state = initial_state(mpc.N, mpc.n_max)
+    iterations = []
+    for k, lag in enumerate([0.0, 0.02, 0.02, 0.0]):
+        system.schedule_lag_input.FixValue(context, [lag])
+        context.SetTime(0.005 * k)
+        _tick(system, context)
+        state = mpc_step(mpc, state, x_est=x_est, horizon_contacts=plan.horizon_contacts,
+                         x_ref=plan.x_ref, t=0.005 * k, period=0.005, late=lag > 0.005)
+        np.testing.assert_array_equal(system.desired_state_output.Eval(context), state.x_des)
+        np.testing.assert_array_equal(system.mpc_lambda_output.Eval(context), state.lambda0)
+        info = system.mpc_info_output.Eval(context)
+        assert info[MPC_INFO.index("iterations")] == state.iterations
+        iterations.append(state.iterations)
+        assert info[MPC_INFO.index("failures")] == 0
+        ours = encode(system._layout, state)
+        theirs = context.get_discrete_state(0).get_value()
+        skip_time = system._layout.index("solve_time_s")
+        np.testing.assert_array_equal(np.delete(theirs, skip_time), np.delete(ours, skip_time))
+    assert iterations[0] > 1 and iterations[1:] == [0, 1, 1]

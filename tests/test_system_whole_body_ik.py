@@ -6,9 +6,10 @@ from conftest import StandInPlan, feet_contacts
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 
+from mcc_drake.control.ik import IK_INFO, ik_step
 from mcc_drake.errors import ConfigError
 from mcc_drake.models import jvrc1
-from mcc_drake.systems.whole_body_ik import IK_INFO_SIZE, WholeBodyIK
+from mcc_drake.systems.whole_body_ik import WholeBodyIK
 
 
 @dataclass
@@ -49,7 +50,7 @@ def setup(ik, com_offset=(0.0, 0.0, 0.0), swing=None):
 def test_ports(ik):
     assert ik.joint_position_command_output.get_name() == "joint_position_command"
     assert ik.joint_position_command_output.size() == jvrc1.NUM_JOINTS
-    assert ik.ik_info_output.size() == IK_INFO_SIZE
+    assert ik.ik_info_output.size() == IK_INFO.size
     names = [ik.get_input_port(i).get_name() for i in range(ik.num_input_ports())]
     assert names == [
         "desired_centroidal_state",
@@ -63,8 +64,9 @@ def test_com_moves_to_its_target_with_the_feet_held(ik):
     context, _, _, _ = setup(ik, com_offset=np.array([0.02, 0.03, -0.03]))
     Simulator(ik, context).AdvanceTo(0.5)
     info = ik.ik_info_output.Eval(context)
-    assert np.linalg.norm(info[:3]) < 2e-3
-    assert info[6] < 1e-4 and info[7] < 1e-3
+    assert np.linalg.norm(IK_INFO.get(info, "com_error")) < 2e-3
+    assert IK_INFO.get(info, "limb_position_error") < 1e-4
+    assert IK_INFO.get(info, "limb_rotation_error") < 1e-3
     command = ik.joint_position_command_output.Eval(context)
     kin = ik.kinematics()
     assert np.all(command >= kin.joint_lower) and np.all(command <= kin.joint_upper)
@@ -79,7 +81,7 @@ def test_swing_foot_follows_its_plan_target(ik):
     )
     ik.contact_plan_input.FixValue(context, AbstractValue.Make(plan))
     Simulator(ik, context).AdvanceTo(0.5)
-    assert ik.ik_info_output.Eval(context)[6] < 2e-3
+    assert IK_INFO.get(ik.ik_info_output.Eval(context), "limb_position_error") < 2e-3
 
 
 def test_nan_input_holds_the_last_command(ik):
@@ -93,12 +95,36 @@ def test_nan_input_holds_the_last_command(ik):
     simulator.AdvanceTo(0.2)
     np.testing.assert_array_equal(ik.joint_position_command_output.Eval(context), held)
     info = ik.ik_info_output.Eval(context)
-    assert info[9] == 1.0 and info[10] >= 19
+    assert IK_INFO.get(info, "held") == 1.0 and IK_INFO.get(info, "rejected") >= 19
     ik.desired_centroidal_state_input.FixValue(context, x_d)
     bad_pose = np.full((4, 4), np.nan)
     ik.compliance_poses_input.FixValue(context, AbstractValue.Make({"left_foot": bad_pose}))
     simulator.AdvanceTo(0.25)
     np.testing.assert_array_equal(ik.joint_position_command_output.Eval(context), held)
+
+
+def test_system_ticks_are_the_pure_step(ik):
+    """The system's update is `ik_step` on the state in its Context (first tick from the
+    estimate, then floating; a held tick on a NaN target)."""
+    from mcc_drake.systems.whole_body_ik import limb_tasks
+
+    context, x_d, feet, q = setup(ik, com_offset=np.array([0.01, 0.0, 0.0]))
+    targets = {f: LimbTarget(X) for f, X in feet.items()}
+    state = ik.state(context)
+    for k in range(3):
+        x_tick = x_d.copy()
+        if k == 2:
+            x_tick[0] = np.nan
+        ik.desired_centroidal_state_input.FixValue(context, x_tick)
+        before = ik.state(context)
+        state = ik_step(ik._ik, before, x_d=x_tick, q_est=q,
+                        limbs=limb_tasks(feet, Plan(targets), ik.kinematics().limb_frame_id))
+        context.SetDiscreteState(ik.EvalUniquePeriodicDiscreteUpdate(context))
+        after = ik.state(context)
+        np.testing.assert_array_equal(after.q_c, state.q_c)
+        np.testing.assert_array_equal(after.info, state.info)
+        assert after.initialized
+    assert IK_INFO.get(state.info, "held") == 1.0 and IK_INFO.get(state.info, "rejected") == 1
 
 
 def test_unknown_limb_is_rejected(ik):

@@ -1,5 +1,6 @@
 """WrenchDistributorSystem: build, FixValue, Eval against the pure function; warm-start state."""
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -7,6 +8,7 @@ from pydrake.common.value import AbstractValue
 
 from mcc_drake.control.contact import ContactConstraint, wrench_about
 from mcc_drake.control.distribution import WrenchDistributor, wrench_in_contact_frame
+from mcc_drake.control.distribution_state import DISTRIBUTION_INFO, DistributorState, remember
 from mcc_drake.control.so3 import rpy_to_matrix
 from mcc_drake.systems.wrench_distributor import WrenchDistributorSystem
 
@@ -76,10 +78,10 @@ def test_outputs_match_the_pure_function():
                                    atol=1e-9)
         # Limb frame z is the outward skin normal: the normal force on the robot is along -z.
         assert local[p.limb][5] < -40.0
-    info = system.distribution_info_output.Eval(context)
-    np.testing.assert_allclose(info[:6], expected.wrench_W, atol=1e-9)
-    np.testing.assert_allclose(info[:6], W_DES, atol=1e-3)
-    assert info[6] == 1.0 and info[7] == 0.0 and info[10] == 0.0
+    info = DISTRIBUTION_INFO.unpack(system.distribution_info_output.Eval(context))
+    np.testing.assert_allclose(info["wrench_W"], expected.wrench_W, atol=1e-9)
+    np.testing.assert_allclose(info["wrench_W"], W_DES, atol=1e-3)
+    assert info["success"] == 1.0 and info["no_contact"] == 0.0 and info["failures"] == 0.0
 
 
 def test_update_stores_the_warm_start():
@@ -87,8 +89,14 @@ def test_update_stores_the_warm_start():
     context = _fixed(system, _plan())
     info = system.distribution_info_output.Eval(context)
     state = system.EvalUniquePeriodicDiscreteUpdate(context).get_vector().get_value()
-    assert state[0] == 48 and state[1] == 0
     context.SetDiscreteState(state)
+    stored = system.state(context)
+    assert stored.lambda_.size == 48 and stored.failures == 0
+    # the stored solution is the pure solve's, the warm start of the next tick
+    plan = _plan()
+    expected = WrenchDistributor().solve([p.constraint for p in plan.contacts], W_DES, X_DES[:3],
+                                         weights=[p.weight for p in plan.contacts])
+    np.testing.assert_allclose(stored.lambda_, expected.lambda_, atol=1e-9)
     info_warm = system.distribution_info_output.Eval(context)
     np.testing.assert_allclose(info_warm[:6], info[:6], atol=1e-6)
 
@@ -97,6 +105,20 @@ def test_no_contact_gives_empty_wrenches_and_a_flag():
     system = WrenchDistributorSystem(period=0.005)
     context = _fixed(system, _Plan([]))
     assert system.desired_contact_wrenches_output.Eval(context) == {}
-    info = system.distribution_info_output.Eval(context)
-    np.testing.assert_array_equal(info[:6], 0.0)
-    assert info[7] == 1.0
+    info = DISTRIBUTION_INFO.unpack(system.distribution_info_output.Eval(context))
+    np.testing.assert_array_equal(info["wrench_W"], 0.0)
+    assert info["no_contact"] == 1.0
+
+
+def test_remember_keeps_the_last_good_solution_and_counts_failures():
+    plan = _plan()
+    good = WrenchDistributor().solve([p.constraint for p in plan.contacts], W_DES, X_DES[:3],
+                                     weights=[p.weight for p in plan.contacts])
+    state = remember(DistributorState(np.zeros(0)), good, max_variables=64)
+    assert state.failures == 0 and state.warm_start is not None
+    failed = dataclasses.replace(good, lambda_=np.zeros(3), success=False)
+    after = remember(state, failed, max_variables=64)
+    np.testing.assert_array_equal(after.lambda_, good.lambda_)
+    assert after.failures == 1
+    too_big = remember(state, dataclasses.replace(good, lambda_=np.ones(65)), max_variables=64)
+    np.testing.assert_array_equal(too_big.lambda_, good.lambda_)

@@ -3,13 +3,12 @@
 x = [c [m], alpha (rpy) [rad], v [m/s], omega (world) [rad/s]] (12,), input lambda >= 0
 (ridge forces [N], stacked per knot as in mcc_drake.control.contact). The hot loop lives in
 mcc_drake.control.ddp (numba); this module packs the horizon into padded arrays, warm-starts
-(shifted in time), validates and reports. A failed solve never yields NaN: the previous good
-solution is returned and the failure counted.
+(shifted in time) and validates; control/mpc_step.py holds the planner's state between ticks,
+the tick itself (`mpc_step`) and the offline `solve`.
 """
 
-import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import nnls
@@ -18,7 +17,7 @@ from mcc_drake.control import ddp
 from mcc_drake.control.centroidal_model import GRAVITY_W, CentroidalModel
 from mcc_drake.control.contact import ContactConstraint
 from mcc_drake.control.preview_control import PreviewControlConfig
-from mcc_drake.errors import ConfigError, SolverError
+from mcc_drake.errors import ConfigError
 
 # Fixed projection vectors of the per-knot layout signature (detects contact-set changes).
 _SIG_A = np.array([0.1370, 0.7310, 0.4190])
@@ -118,28 +117,6 @@ class HorizonLayout:
     PxR: np.ndarray
     umax: np.ndarray
     sig: np.ndarray
-
-
-@dataclass
-class MpcSolution:
-    """Result of one MPC call.
-
-    xs (N+1, 12) planned states; lambdas per knot (n_l,) [N]; cost of eq. 4; iterations run;
-    solve_time_s [s] wall time of the DDP; converged; failures (cumulative failed calls);
-    us (N, n_max), nu (N,), sig (N,), reg (2,) the padded warm start data.
-    """
-
-    xs: np.ndarray
-    lambdas: list[np.ndarray]
-    cost: float
-    iterations: int
-    solve_time_s: float
-    converged: bool
-    failures: int
-    us: np.ndarray
-    nu: np.ndarray
-    sig: np.ndarray
-    reg: np.ndarray
 
 
 def _knot_arrays(contacts: Sequence[ContactConstraint], n_max: int):
@@ -385,59 +362,6 @@ class CentroidalMpc:
                 f"base pitch {x0[4]} rad outside [-{_MAX_PITCH}, {_MAX_PITCH}] (rpy singularity)"
             )
         return x0, x_ref
-
-    def solve(
-        self,
-        x0: np.ndarray,
-        contacts_per_knot: Sequence[Sequence[ContactConstraint]],
-        x_ref: np.ndarray,
-        warm_start: MpcSolution | None = None,
-        *,
-        time_shift_s: float = 0.0,
-        iterations: int | None = None,
-    ) -> MpcSolution:
-        """Plan over the horizon (eq. 4) from x0 (12,), contacts per knot l = 0..N-1 and x_ref
-        (N+1, 12); warm_start is the previous solution, time_shift_s [s] the time since it.
-        iterations: None = config.iterations_per_call when warm-started, else
-        config.max_iterations (solve to convergence). On a non-finite result the warm start
-        is returned with failures + 1 (SolverError if there is none)."""
-        x0, x_ref = self.validate(x0, x_ref)
-        layout = self.pack(contacts_per_knot)
-        cold = warm_start is None
-        if iterations is None:
-            iterations = self.config.max_iterations if cold else self.config.iterations_per_call
-        if cold:
-            prev, reg, failures = None, np.array([self.config.regularization_init, 1.0]), 0
-        else:
-            w = warm_start
-            prev, reg, failures = (w.us, w.nu, w.sig, w.xs), w.reg.copy(), w.failures
-        t0 = time.perf_counter()
-        xs, us, info = self.plan(x0, layout, x_ref, prev, reg, time_shift_s, iterations)
-        elapsed = time.perf_counter() - t0
-        if not (np.isfinite(info[0]) and np.isfinite(xs).all() and np.isfinite(us).all()):
-            if cold:
-                raise SolverError("centroidal DDP produced non-finite values on a cold start")
-            return replace(
-                warm_start,
-                iterations=0,
-                solve_time_s=elapsed,
-                converged=False,
-                failures=failures + 1,
-            )
-        lambdas = [us[l, : layout.nu[l]].copy() for l in range(self.N)]
-        return MpcSolution(
-            xs,
-            lambdas,
-            float(info[0]),
-            int(info[1]),
-            elapsed,
-            bool(info[2]),
-            failures,
-            us,
-            layout.nu,
-            layout.sig,
-            reg,
-        )
 
 
 class _WarmUpView(CentroidalMpc):

@@ -26,6 +26,8 @@ import pinocchio as pin
 
 from mcc_drake.control import ik_kernels
 from mcc_drake.control.kinematics import RobotKinematics
+from mcc_drake.control.so3 import rpy_to_matrix
+from mcc_drake.control.vector_layout import VectorLayout
 from mcc_drake.errors import ConfigError
 
 _ZERO6 = np.zeros(6)  # no feed-forward (read only by the kernel; writeable: one numba type)
@@ -298,3 +300,56 @@ def reanchor_base(
     q = np.array(q_c, float)
     q[:7] = pin.SE3ToXYZQUAT(X_new)
     return q
+
+
+# The `ik_info` port: task errors at the start of the tick, com (3,) [m], base rotation (3,)
+# [rad], the largest limb position [m] and rotation [rad] errors, joints at a bound; held (1
+# while the inputs are non-finite and the last command is held), rejected ticks so far.
+IK_INFO = VectorLayout([
+    ("com_error", 3), ("base_rotation_error", 3), ("limb_position_error", 1),
+    ("limb_rotation_error", 1), ("active_bounds", 1), ("held", 1), ("rejected", 1),
+])
+
+
+@dataclass
+class IkState:
+    """What the IK keeps between ticks: q_c (nq,) the commanded configuration (Pinocchio q),
+    initialized (q_c started from the estimate), info (IK_INFO.size,) of the last tick."""
+
+    q_c: np.ndarray
+    initialized: bool
+    info: np.ndarray
+
+
+def ik_state_layout(nq: int) -> VectorLayout:
+    """The flat layout of an IkState (the WholeBodyIK system's discrete state)."""
+    return VectorLayout([("q_c", nq), ("initialized", 1), ("info", IK_INFO.size)])
+
+
+def ik_step(ik: WholeBodyIk, s: IkState, *, x_d: np.ndarray, q_est: np.ndarray,
+            limbs: dict[str, LimbTask] | None) -> IkState:
+    """One tick: q_c integrated toward x^d (12,) [c m, base rpy rad, v_c m/s, omega_W rad/s]
+    and the limb tasks. The first tick starts from the estimate q_est (nq,) (clamped into the
+    limits); later ticks float the base of q_c, re-anchored toward q_est by
+    config.base_reanchor_gain. Non-finite inputs (limbs None) hold q_c and count the tick."""
+    info = np.array(s.info, dtype=float)
+    if limbs is None or not (np.isfinite(x_d).all() and np.isfinite(q_est).all()):
+        info[IK_INFO.index("held")] = 1.0
+        info[IK_INFO.index("rejected")] += 1.0
+        return IkState(np.array(s.q_c, dtype=float), s.initialized, info)
+    if not s.initialized:
+        q_c = ik.clamp_to_limits(q_est)
+    else:
+        q_c = reanchor_base(ik.kin, np.array(s.q_c, dtype=float), q_est,
+                            ik.config.base_reanchor_gain)
+    targets = IkTargets(com_W=x_d[:3], R_WB=rpy_to_matrix(x_d[3:6]), com_velocity_W=x_d[6:9],
+                        omega_W=x_d[9:12], limbs=limbs)
+    result = ik.solve(q_c, targets)
+    errors = list(result.limb_errors.values())
+    info = IK_INFO.pack(
+        com_error=result.com_error, base_rotation_error=result.base_rotation_error,
+        limb_position_error=max((np.linalg.norm(e[3:]) for e in errors), default=0.0),
+        limb_rotation_error=max((np.linalg.norm(e[:3]) for e in errors), default=0.0),
+        active_bounds=result.active_bounds, held=0.0,
+        rejected=info[IK_INFO.index("rejected")])
+    return IkState(result.q_next, True, info)

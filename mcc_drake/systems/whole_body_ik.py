@@ -7,20 +7,16 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from mcc_drake.control.ik import (
-    IkTargets,
+    IK_INFO,
+    IkState,
     LimbTask,
     WholeBodyIk,
     WholeBodyIkConfig,
-    reanchor_base,
+    ik_state_layout,
+    ik_step,
 )
 from mcc_drake.control.kinematics import RobotKinematics
-from mcc_drake.control.so3 import rpy_to_matrix
 from mcc_drake.errors import ConfigError
-
-# ik_info layout: com error (3) [m], base rotation error (3) [rad], max limb position error [m],
-# max limb rotation error [rad], joints at a bound, held (1 while inputs are non-finite),
-# count of rejected ticks.
-IK_INFO_SIZE = 11
 
 
 def _finite(a) -> bool:
@@ -61,8 +57,10 @@ class WholeBodyIK(LeafSystem):
     in_contact)), `estimated_configuration` (nq,) Pinocchio q (first tick: q^c starts there;
     then the base of q^c floats, optionally re-anchored by `base_reanchor_gain`).
     Outputs: `joint_position_command` (n,) [rad] JOINT_NAMES order, always within the URDF
-    limits and finite (non-finite inputs hold the last command); `ik_info` (IK_INFO_SIZE,).
-    State: q^c (nq) | initialized | ik_info. Outputs read the state (a zero-order hold).
+    limits and finite (non-finite inputs hold the last command); `ik_info` (IK_INFO.size,)
+    named slices IK_INFO (control/ik.py).
+    State: an IkState in the named slices of `ik_state_layout` (q^c, initialized, ik_info);
+    each tick is `ik_step`. Outputs read the state (a zero-order hold).
     """
 
     def __init__(
@@ -84,9 +82,9 @@ class WholeBodyIK(LeafSystem):
         self._ik = WholeBodyIk(self._kin, self._kin.joints(q_initial), self._config,
                                period=period)
         nq, n = self._kin.model.nq, self._kin.num_joints
-        self._nq = nq
-        x0 = np.concatenate((self._ik.clamp_to_limits(q_initial), [0.0], np.zeros(IK_INFO_SIZE)))
-        self._state = self.DeclareDiscreteState(x0)
+        self._layout = ik_state_layout(nq)
+        self._state = self.DeclareDiscreteState(
+            self._layout.pack(q_c=self._ik.clamp_to_limits(q_initial)))
         self.DeclarePeriodicDiscreteUpdateEvent(self._ik.period, 0.0, self._update)
 
         self.desired_centroidal_state_input = self.DeclareVectorInputPort(
@@ -108,54 +106,34 @@ class WholeBodyIK(LeafSystem):
             prerequisites_of_calc={self.xd_ticket()},
         )
         self.ik_info_output = self.DeclareVectorOutputPort(
-            "ik_info", IK_INFO_SIZE, self._calc_info, prerequisites_of_calc={self.xd_ticket()}
+            "ik_info", IK_INFO.size, self._calc_info, prerequisites_of_calc={self.xd_ticket()}
         )
 
     def kinematics(self) -> RobotKinematics:
         return self._kin
 
+    def state(self, context) -> IkState:
+        """The IK state held in context (views: do not modify)."""
+        x = context.get_discrete_state(self._state).get_value()
+        g = self._layout.get
+        return IkState(g(x, "q_c"), g(x, "initialized") > 0.0, g(x, "info"))
+
     def _update(self, context, discrete_state) -> None:
-        x = np.array(context.get_discrete_state(self._state).get_value())
-        q_c, info = x[: self._nq], x[self._nq + 1 :]
-        x_d = self.desired_centroidal_state_input.Eval(context)
-        q_est = self.estimated_configuration_input.Eval(context)
-        tasks = limb_tasks(
+        limbs = limb_tasks(
             self.compliance_poses_input.Eval(context),
             self.contact_plan_input.Eval(context),
             self._kin.limb_frame_id,
         )
-        if tasks is None or not (_finite(x_d) and _finite(q_est)):
-            info[9] = 1.0
-            info[10] += 1.0
-            discrete_state.get_mutable_vector(self._state).set_value(x)
-            return
-        if x[self._nq] < 0.5:
-            q_c = self._ik.clamp_to_limits(q_est)
-            x[self._nq] = 1.0
-        else:
-            q_c = reanchor_base(self._kin, q_c, q_est, self._config.base_reanchor_gain)
-        targets = IkTargets(
-            com_W=x_d[:3],
-            R_WB=rpy_to_matrix(x_d[3:6]),
-            com_velocity_W=x_d[6:9],
-            omega_W=x_d[9:12],
-            limbs=tasks,
-        )
-        result = self._ik.solve(q_c, targets)
-        x[: self._nq] = result.q_next
-        info[:3] = result.com_error
-        info[3:6] = result.base_rotation_error
-        limb_errors = list(result.limb_errors.values())
-        info[6] = max((np.linalg.norm(e[3:]) for e in limb_errors), default=0.0)
-        info[7] = max((np.linalg.norm(e[:3]) for e in limb_errors), default=0.0)
-        info[8] = result.active_bounds
-        info[9] = 0.0
-        discrete_state.get_mutable_vector(self._state).set_value(x)
+        new = ik_step(self._ik, self.state(context),
+                      x_d=self.desired_centroidal_state_input.Eval(context),
+                      q_est=self.estimated_configuration_input.Eval(context), limbs=limbs)
+        discrete_state.get_mutable_vector(self._state).set_value(self._layout.pack(
+            q_c=new.q_c, initialized=float(new.initialized), info=new.info))
 
     def _calc_command(self, context, output: BasicVector) -> None:
         x = context.get_discrete_state(self._state).get_value()
-        output.SetFromVector(self._kin.joints(x[: self._nq]))
+        output.SetFromVector(self._kin.joints(self._layout.get(x, "q_c")))
 
     def _calc_info(self, context, output: BasicVector) -> None:
         x = context.get_discrete_state(self._state).get_value()
-        output.SetFromVector(x[self._nq + 1 :])
+        output.SetFromVector(self._layout.get(x, "info"))

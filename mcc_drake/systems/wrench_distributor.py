@@ -13,10 +13,16 @@ from mcc_drake.control.distribution import (
     WrenchDistributorConfig,
     wrench_in_contact_frame,
 )
+from mcc_drake.control.distribution_state import (
+    DISTRIBUTION_INFO,
+    DistributorState,
+    decode,
+    distribution_info,
+    distributor_state_layout,
+    encode,
+    remember,
+)
 from mcc_drake.errors import ConfigError
-
-# distribution_info: [wrench_W (6), success, no_contact, iterations, solve_time_s, failures].
-INFO_SIZE = 11
 
 
 class WrenchDistributorSystem(LeafSystem):
@@ -34,11 +40,13 @@ class WrenchDistributorSystem(LeafSystem):
       frame (what the DampingController compares with the measured wrench).
     - `desired_contact_wrenches_world` (abstract dict limb -> (6,)) the same wrenches in W,
       about the contact-frame origin (the convention of the robots' `true_contact_wrenches`).
-    - `distribution_info` (11,): [achieved resultant G lambda (6) about c^d in W, success (0/1),
-      no_contact (0/1), solver iterations, solve time [s], failures so far (count)].
+    - `distribution_info` (11,) named slices DISTRIBUTION_INFO (control/distribution_state.py):
+      achieved resultant G lambda (6) about c^d in W, success (0/1), no_contact (0/1), solver
+      iterations, solve time [s], failures so far (count).
     All outputs are direct feed-through (the solve is one cache entry shared by them).
-    State: [n, failures, lambda (max_variables)]: the last good solution, used as warm start
-    and as the fallback on a solver failure; stored every `period` [s].
+    State: a DistributorState (the last good solution, used as warm start and as the fallback
+    on a solver failure; failures) in the named slices of `distributor_state_layout`, updated
+    by `remember` every `period` [s].
 
     The WrenchDistributor (and its OSQP program) lives on self: it is a solver workspace whose
     coefficients, bounds and initial guess are all re-set by every solve, and the warm start
@@ -58,7 +66,8 @@ class WrenchDistributorSystem(LeafSystem):
         )
         self.desired_wrench_input = self.DeclareVectorInputPort("desired_wrench", 6)
         self.desired_state_input = self.DeclareVectorInputPort("desired_centroidal_state", 12)
-        self._state = self.DeclareDiscreteState(2 + self._max_variables)
+        self._layout = distributor_state_layout(self._max_variables)
+        self._state = self.DeclareDiscreteState(self._layout.size)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._store_solution)
         prerequisites = {
             self.input_port_ticket(port.get_index())
@@ -81,19 +90,22 @@ class WrenchDistributorSystem(LeafSystem):
             self._calc_world_wrenches, prerequisites_of_calc=solution_ticket,
         )
         self.distribution_info_output = self.DeclareVectorOutputPort(
-            "distribution_info", INFO_SIZE, self._calc_info, prerequisites_of_calc=solution_ticket
+            "distribution_info", DISTRIBUTION_INFO.size, self._calc_info,
+            prerequisites_of_calc=solution_ticket
         )
+
+    def state(self, context) -> DistributorState:
+        """The distributor state held in context (views: do not modify)."""
+        return decode(self._layout, context.get_discrete_state(self._state).get_value())
 
     def _calc_solution(self, context, value) -> None:
         plan = self.contact_plan_input.Eval(context)
         c_d = self.desired_state_input.Eval(context)[:3]
         w_des = self.desired_wrench_input.Eval(context)
-        state = context.get_discrete_state(self._state).get_value()
-        n_prev = int(state[0])
-        warm_start = state[2 : 2 + n_prev] if n_prev > 0 else None
         result = self._distributor.solve(
             [p.constraint for p in plan.contacts], w_des, c_d,
-            weights=[p.weight for p in plan.contacts], warm_start=warm_start,
+            weights=[p.weight for p in plan.contacts],
+            warm_start=self.state(context).warm_start,
         )
         value.set_value((plan, np.array(c_d), result))
 
@@ -102,14 +114,8 @@ class WrenchDistributorSystem(LeafSystem):
 
     def _store_solution(self, context, discrete_state) -> None:
         _, _, result = self._eval(context)
-        old = context.get_discrete_state(self._state).get_value()
-        new = old.copy()
-        new[1] += 0.0 if result.success else 1.0
-        n = result.lambda_.size
-        if result.success and n <= self._max_variables:
-            new[0] = n
-            new[2 : 2 + n] = result.lambda_
-        discrete_state.get_mutable_vector(self._state).SetFromVector(new)
+        new = remember(self.state(context), result, self._max_variables)
+        discrete_state.get_mutable_vector(self._state).SetFromVector(encode(self._layout, new))
 
     def _calc_contact_frame_wrenches(self, context, output) -> None:
         plan, c_d, result = self._eval(context)
@@ -127,10 +133,4 @@ class WrenchDistributorSystem(LeafSystem):
 
     def _calc_info(self, context, output) -> None:
         _, _, result = self._eval(context)
-        failures = context.get_discrete_state(self._state).get_value()[1]
-        failures += 0.0 if result.success else 1.0
-        output.SetFromVector(np.concatenate([
-            result.wrench_W,
-            [float(result.success), float(result.no_contact), result.iterations,
-             result.solve_time_s, failures],
-        ]))
+        output.SetFromVector(distribution_info(result, self.state(context)))
