@@ -3,7 +3,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 
 from mcc_drake.control.contact import ContactConstraint
-from mcc_drake.control.motion import ContactPlan, PlannedContact
+from mcc_drake.control.contact_plan import ContactPlan, PlannedContact
 from mcc_drake.control.tactile import R_FLIP_NORMAL, ContactRegion, RegionUpdateConfig
 from mcc_drake.systems.contact_region_update import ContactRegionUpdate
 

@@ -7,15 +7,9 @@ import numpy as np
 import pytest
 import yaml
 
-from mcc_drake.control.motion import (
-    ContactPlan,
-    SequenceState,
-    contact_normal_force,
-    detect_touch_down,
-    load_motion,
-    parse_motion,
-    plan_at,
-)
+from mcc_drake.control.contact_plan import ContactPlan, SequenceState
+from mcc_drake.control.motion import load_motion, parse_motion, plan_at
+from mcc_drake.control.touch_down import contact_normal_force, detect_touch_down
 from mcc_drake.errors import ConfigError
 
 SOLE = [np.pi, 0.0, 0.0]  # rpy of a sole contact frame on the floor (z out of the sole, down)

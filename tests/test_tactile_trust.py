@@ -288,7 +288,7 @@ def _health_system(sheet_force: float, foot_force: float, seconds: float):
     from pydrake.systems.analysis import Simulator
 
     from mcc_drake.control.contact import ContactConstraint
-    from mcc_drake.control.motion import ContactPlan, LimbTarget, PlannedContact
+    from mcc_drake.control.contact_plan import ContactPlan, LimbTarget, PlannedContact
     from mcc_drake.systems.sheet_health import SheetHealth
 
     X_knee = np.eye(4)

@@ -12,14 +12,9 @@ from pydrake.systems.framework import (
     LeafSystem,
 )
 
-from mcc_drake.control.motion import (
-    ContactPlan,
-    Motion,
-    SequenceState,
-    TouchDown,
-    detect_touch_down,
-    plan_at,
-)
+from mcc_drake.control.contact_plan import ContactPlan, SequenceState, TouchDown
+from mcc_drake.control.motion import Motion, plan_at
+from mcc_drake.control.touch_down import detect_touch_down
 from mcc_drake.errors import ConfigError
 
 _ROW = 18  # state numbers per swing (see ContactSequence)
@@ -34,7 +29,7 @@ class ContactSequence(LeafSystem):
     limb is detected as touched down early when its swing has at most 0.2 s left, its swing pose
     is within 5 cm of the target and its normal force -f_z(C) >= 50 N (the motion file's
     `touch_down` section); with late touch-down handling on, a limb that reads no contact at
-    its swing end waits for it (control/motion.py TouchDownSpec). The touch-down state lives
+    its swing end waits for it (control/motion_file.py TouchDownSpec). The touch-down state lives
     in the Context as a discrete vector of 18 numbers per swing of the motion, [detection time
     (NaN: none); X_WL row-major (16); waiting for a late touch-down (0/1)]
     (sequence_state() decodes it into a SequenceState): a discrete update is simultaneous with
