@@ -12,9 +12,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
-from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.common.yaml import yaml_dump_typed
 
-from mcc_drake import yaml_io
+from mcc_drake import typed_yaml
 from mcc_drake.analysis.metrics import FallCriteria
 from mcc_drake.control.centroidal_mpc import CentroidalMpcConfig
 from mcc_drake.control.damping import DampingConfig
@@ -27,7 +27,6 @@ from mcc_drake.errors import ConfigError
 from mcc_drake.systems.contact_estimator import ContactEstimatorConfig
 from mcc_drake.systems.state_estimator import StateEstimatorConfig
 from mcc_drake.systems.tactile_array import TactileArrayConfig
-from mcc_drake.validation import check_finite
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 MOTION_DIR = Path(__file__).resolve().parent / "models" / "motions"
@@ -305,7 +304,7 @@ def available_scenarios() -> dict[str, Path]:
 
 def _parse_value(text: str) -> object:
     try:
-        return yaml_io.load(text)
+        return typed_yaml.load(text)
     except yaml.YAMLError as e:
         raise ConfigError(f"--set value {text!r} is not valid YAML: {e}") from None
 
@@ -363,7 +362,7 @@ def load_scenario(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()
     if not path.is_file():
         raise ConfigError(f"scenario file {path} does not exist")
     try:
-        data = yaml_io.load(path.read_text()) or {}
+        data = typed_yaml.load(path.read_text()) or {}
     except yaml.YAMLError as e:
         raise ConfigError(f"{path}: not valid YAML: {e}") from None
     if not isinstance(data, dict):
@@ -388,81 +387,15 @@ def load_scenario(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()
     return scenario_from_dict(data, source=str(path), origin=_Origin(str(path), overridden))
 
 
-def _check_types(value: object, tp: object, key: str, source) -> None:
-    """Walk the raw data against the schema so that a wrong type names its key; `source`:
-    key -> where the value came from."""
-
-    def fail(expected: str) -> None:
-        where = source(key)
-        raise ConfigError(f"{where}{' ' if where.startswith('--') else ': '}"
-                          f"{key or 'top level'}={value!r}: not {expected}")
-
-    origin = typing.get_origin(tp)
-    if dataclasses.is_dataclass(tp):
-        if not isinstance(value, dict):
-            fail("a mapping")
-        hints = typing.get_type_hints(tp)
-        for k, v in value.items():
-            if k not in hints:
-                where = source(f"{key}.{k}" if key else k)
-                raise ConfigError(f"{where}{' ' if where.startswith('--') else ': '}unknown key "
-                                  f"{(key + '.' if key else '') + k!r} "
-                                  f"(known: {', '.join(hints)})")
-            _check_types(v, hints[k], f"{key}.{k}" if key else k, source)
-    elif origin is list:
-        if not isinstance(value, list):
-            fail("a list")
-        for i, v in enumerate(value):
-            _check_types(v, typing.get_args(tp)[0], f"{key}[{i}]", source)
-    elif origin is dict:
-        if not isinstance(value, dict):
-            fail("a mapping")
-        for k, v in value.items():
-            _check_types(v, typing.get_args(tp)[1], f"{key}.{k}", source)
-    elif tp is float and (isinstance(value, bool) or not isinstance(value, (int, float))):
-        fail("a number")
-    elif tp is int and (isinstance(value, bool) or not isinstance(value, int)):
-        fail("an integer")
-    elif tp is bool and not isinstance(value, bool):
-        fail("true or false")
-    elif tp is str and not isinstance(value, str):
-        fail("a string")
-
-
 def scenario_from_dict(data: dict, *, source: str = "<dict>", origin=None) -> Scenario:
-    """Typed load of a raw dict: our own type walk names the key, then yaml_load_typed, then
-    validate(). origin: key -> where its value came from (default: `source` for every key)."""
+    """Typed load of a raw dict (typed_yaml.read_typed: types, keys, finite numbers, every
+    stage's own checks), then validate(). origin: key -> where its value came from (default:
+    `source` for every key)."""
     origin = origin or (lambda key: source)
-    _check_types(data, Scenario, "", origin)
-    try:
-        scenario = yaml_load_typed(schema=Scenario, data=yaml.safe_dump(data))
-    except (RuntimeError, ValueError, TypeError) as e:
-        raise ConfigError(f"{source}: {e}") from None
-    check_finite(scenario, origin)  # before the stages' own checks, which compare numbers
-    _revalidate(scenario, "", origin)
-    return validate(scenario, origin)
+    return validate(typed_yaml.read_typed(data, Scenario, origin), origin)
 
 
 def scenario_to_yaml(scenario: Scenario) -> str:
     """The resolved scenario, every key with its value (defaults included), as YAML that
     `scenario_from_dict` reads back to the same Scenario (`mcc-drake run --print-config`)."""
     return yaml_dump_typed(scenario)
-
-
-def _revalidate(obj: object, key: str, source) -> None:
-    """Run every nested dataclass's own __post_init__ validation on the loaded values
-    (yaml_load_typed assigns fields after construction, so it never runs them)."""
-    if not dataclasses.is_dataclass(obj):
-        return
-    for f in dataclasses.fields(obj):
-        value = getattr(obj, f.name)
-        items = value if isinstance(value, list) else [value]
-        for i, item in enumerate(items):
-            sub = f"{key}.{f.name}" if key else f.name
-            _revalidate(item, sub if not isinstance(value, list) else f"{sub}[{i}]", source)
-    post_init = getattr(obj, "__post_init__", None)
-    if post_init is not None:
-        try:
-            post_init()
-        except ConfigError as e:
-            raise ConfigError(f"{source(key)}: {key or 'scenario'}: {e}") from None

@@ -10,7 +10,8 @@ first problem, one line naming the key and where its value came from (`origin(ke
    >= 0, an explicit push start within the run, forces within PUSH_MAX_FORCE, noise within
    the sensor's plausible range, tactile cells against their sheet). No controller key is
    checked by name here: the controller's sections validate their own ranges in their
-   config dataclasses (run by scenario._revalidate), pass 1 checks their numbers.
+   config dataclasses (run by their constructors in typed_yaml.read_typed); pass 1 checks
+   their numbers.
 """
 
 from __future__ import annotations

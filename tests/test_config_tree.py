@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import yaml
 
-from mcc_drake import cli, yaml_io
+from mcc_drake import cli, typed_yaml
 from mcc_drake.diagrams.controller import MakeControllerDiagram
 from mcc_drake.errors import ConfigError
 from mcc_drake.scenario import ControllerOptions, load_scenario, scenario_from_dict
@@ -149,8 +149,8 @@ def test_the_hardware_diagram_runs_at_the_control_period():
 
 
 def test_yaml_off_is_a_mode_not_a_boolean():
-    assert yaml_io.load("mode: off") == {"mode": "off"}
-    assert yaml_io.load("a: true\nb: False") == {"a": True, "b": False}
+    assert typed_yaml.load("mode: off") == {"mode": "off"}
+    assert typed_yaml.load("a: true\nb: False") == {"a": True, "b": False}
     s = load_scenario("knee-contact", ["controller.region.mode=off"])
     assert s.controller.region.mode == "off"
     with pytest.raises(ConfigError, match="mode"):
@@ -175,7 +175,7 @@ def test_print_config_prints_the_resolved_tree_and_does_not_simulate(tmp_path, c
                      "--no-region-update"])
     assert code == 0
     assert not out.exists()
-    data = yaml_io.load(capsys.readouterr().out)
+    data = typed_yaml.load(capsys.readouterr().out)
     assert data["controller"]["tactile"]["contact"]["contact_threshold"] == 4.5
     assert data["controller"]["region"]["mode"] == "off"
     assert data["controller"]["damping"]["gains"]["knee"]["contact"]["kd_linear"] == \

@@ -24,6 +24,10 @@ def test_defaults_and_nested_values_load():
     ({"sim": {"backend": "bullet"}}, "sim.backend"),
     ({"motion": "no_such_motion.yaml"}, "motion"),
     ({"controller": {"control_period": 0.0055}}, "control_period"),
+    ({"controller": {"mpc": {"horizon_steps": 2.5}}}, "controller.mpc.horizon_steps=2.5: not an "
+     "integer"),
+    ({"sim": {"gyro_bias": [float("nan"), 0.0, 0.0]}}, "sim.gyro_bias[0]=nan: not a finite"),
+    ({"controller": {"mpc": []}}, "controller.mpc=[]: not a mapping"),
 ])
 def test_bad_values_name_their_key(bad, needle):
     with pytest.raises(ConfigError, match=needle.replace("[", r"\[").replace("]", r"\]")):
@@ -71,3 +75,24 @@ def test_exponent_numbers_are_floats_in_files_and_overrides(tmp_path):
     assert load_scenario(str(path)).controller.mpc.w_lambda == 5e-6
     with pytest.raises(ConfigError, match="controller.ik.com_weight"):
         load_scenario("knee-contact", ["controller.ik.com_weight=1e4x"])
+
+
+def test_scenario_and_motion_files_share_one_reader(tmp_path):
+    """The same typed reader (typed_yaml.read_typed) reads both kinds of file: the same kind
+    of mistake gives the same kind of one-line message, with the file and the key."""
+    from mcc_drake.control.motion import load_motion
+
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text("motion: knee_contact.yaml\nduration: [1.0]\n")
+    motion = tmp_path / "m.yaml"
+    motion.write_text("duration: [1.0]\ncom: {targets: [{time: 0, position: [0, 0, 1]}]}\n"
+                      "limbs: {}\n")
+    with pytest.raises(ConfigError) as s_info:
+        load_scenario(str(scenario))
+    with pytest.raises(ConfigError) as m_info:
+        load_motion(motion)
+    assert str(s_info.value) == f"{scenario}: duration=[1.0]: not a number"
+    assert str(m_info.value) == f"{motion}: duration=[1.0]: not a number"
+    motion.write_text("duraton: 1.0\n")
+    with pytest.raises(ConfigError, match=r"m.yaml: unknown key 'duraton' \(known: name, "):
+        load_motion(motion)

@@ -1,9 +1,9 @@
 """The phases of a scenario's motion, for summaries and plots: settling, each limb's swing and
 touch-down or lift-off, support, the final balancing phase and the pushes.
 
-Pure: from the motion file's commands (control/motion_file.py) and the scenario's times. A phase is a
-dict {"start_s", "end_s", "kind", "label"}; kind is one of PHASE_KINDS. A touch-down is an
-instant (start_s == end_s) at the end of an `add` command.
+Pure: from the motion file's commands (control/motion_file.py) and the scenario's times. A
+phase is a dict {"start_s", "end_s", "kind", "label"}; kind is one of PHASE_KINDS. A
+touch-down is an instant (start_s == end_s) at the end of an `add` command.
 """
 
 from __future__ import annotations

@@ -10,20 +10,18 @@ from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from mcc_drake import yaml_io
+from mcc_drake import typed_yaml
 from mcc_drake.control.contact_plan import ContactPlan, PlannedContact, SequenceState, TouchDown
 from mcc_drake.control.motion_file import (
     MOTIONS_DIR,
-    FieldError,
     MotionSpec,
     check_times,
-    convert,
     initial_q,
 )
 from mcc_drake.control.motion_timeline import Timeline
 from mcc_drake.errors import ConfigError
+from mcc_drake.typed_yaml import FieldError
 
 
 class Motion:
@@ -44,7 +42,7 @@ class Motion:
             self._q_initial = (None if spec.initial_configuration is None
                                else initial_q(spec.initial_configuration))
         except FieldError as e:
-            raise ConfigError(f"{source}: {e.key}: {e.problem}") from None
+            raise ConfigError(typed_yaml.message(lambda key: source, e)) from None
         self._timelines: dict[tuple, Timeline] = {((), ()): self.nominal}
 
     @property
@@ -60,7 +58,7 @@ class Motion:
         try:
             return Timeline(self.spec, touchdowns, self._initial_poses, pending)
         except FieldError as e:
-            raise ConfigError(f"{self.source}: {e.key}: {e.problem}") from None
+            raise ConfigError(typed_yaml.message(lambda key: self.source, e)) from None
 
     def timeline(self, state: SequenceState | None) -> Timeline:
         """The precomputed plan under a touch-down state (memoized: states are immutable)."""
@@ -75,11 +73,11 @@ def parse_motion(
     data: object, source: str = "<motion>", initial_poses: Mapping[str, np.ndarray] | None = None
 ) -> Motion:
     """Motion from plain YAML data; ConfigError names the source, the key and the problem."""
+    spec = typed_yaml.read_typed(data, MotionSpec, lambda key: source)
     try:
-        spec = convert(data, MotionSpec, "")
         check_times(spec)
     except FieldError as e:
-        raise ConfigError(f"{source}: {e.key or '<root>'}: {e.problem}") from None
+        raise ConfigError(typed_yaml.message(lambda key: source, e)) from None
     return Motion(spec, source, initial_poses)
 
 
@@ -88,11 +86,7 @@ def load_motion(path: str | Path, initial_poses: Mapping[str, np.ndarray] | None
     path = Path(path)
     if not path.exists() and not path.is_absolute():
         path = MOTIONS_DIR / (path.name if path.suffix else f"{path.name}.yaml")
-    try:
-        data = yaml_io.load(path.read_text())
-    except (OSError, yaml.YAMLError) as e:
-        raise ConfigError(f"{path}: cannot read motion file: {e}") from None
-    return parse_motion(data, str(path), initial_poses)
+    return parse_motion(typed_yaml.read_text(path, "motion file"), str(path), initial_poses)
 
 
 def plan_at(

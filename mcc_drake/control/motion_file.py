@@ -31,9 +31,6 @@ until `end` by `withdraw_offset` along -z_L (or to the free `pose` given). A con
 MPC horizon at every knot where its weight is > 0. The plan is built by control/motion.py.
 """
 
-import dataclasses
-import types
-import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -42,8 +39,8 @@ import numpy as np
 from mcc_drake.control.contact import ContactConstraint
 from mcc_drake.control.so3 import rpy_to_matrix
 from mcc_drake.control.swing import SwingParams, pose
-from mcc_drake.errors import ConfigError
 from mcc_drake.models.jvrc1 import SOLE_HALF_SIZE
+from mcc_drake.typed_yaml import FieldError
 
 MOTIONS_DIR = Path(__file__).resolve().parents[1] / "models" / "motions"
 
@@ -215,61 +212,6 @@ class MotionSpec:
     limbs: dict[str, LimbSpec] = field(default_factory=dict, metadata=_REQUIRED)
     # Start configuration; None = jvrc1.initial_configuration() (standing).
     initial_configuration: InitialConfigurationSpec | None = None
-
-
-# ------------------------------------------------------------------------ strict conversion
-class FieldError(Exception):
-    """A bad value at `key` of a motion file (the caller adds the file name)."""
-
-    def __init__(self, key: str, problem: str) -> None:
-        super().__init__(key, problem)
-        self.key, self.problem = key, problem
-
-
-def convert(value: object, tp: object, key: str) -> object:
-    """value (plain YAML data) -> tp, failing on unknown keys, missing keys and wrong types."""
-    origin, args = typing.get_origin(tp), typing.get_args(tp)
-    if origin in (typing.Union, types.UnionType):
-        if value is None and type(None) in args:
-            return None
-        (inner,) = [a for a in args if a is not type(None)]
-        return convert(value, inner, key)
-    if dataclasses.is_dataclass(tp):
-        return _convert_dataclass(value, tp, key)
-    if origin is list:
-        if not isinstance(value, list):
-            raise FieldError(key, f"expected a list, got {value!r}")
-        return [convert(v, args[0], f"{key}[{i}]") for i, v in enumerate(value)]
-    if origin is dict:
-        if not isinstance(value, dict):
-            raise FieldError(key, f"expected a mapping, got {value!r}")
-        return {str(k): convert(v, args[1], f"{key}.{k}") for k, v in value.items()}
-    if tp is float and isinstance(value, int | float) and not isinstance(value, bool):
-        return float(value)
-    if tp in (bool, str) and isinstance(value, tp):
-        return value
-    raise FieldError(key, f"expected {getattr(tp, '__name__', tp)}, got {value!r}")
-
-
-def _convert_dataclass(value: object, cls: type, key: str) -> object:
-    if not isinstance(value, dict):
-        raise FieldError(key, f"expected a mapping ({cls.__name__}), got {value!r}")
-    hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(map(str, value)) - set(fields))
-    if unknown:
-        raise FieldError(key, f"unknown key(s) {unknown}; allowed: {sorted(fields)}")
-    kwargs = {}
-    for name, f in fields.items():
-        sub = f"{key}.{name}" if key else name
-        if name in value:
-            kwargs[name] = convert(value[name], hints[name], sub)
-        elif f.metadata.get("required"):
-            raise FieldError(sub, "missing required key")
-    try:
-        return cls(**kwargs)
-    except ConfigError as e:
-        raise FieldError(key, str(e)) from None
 
 
 # ------------------------------------------------------------------------------ validation

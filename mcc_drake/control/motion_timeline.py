@@ -15,7 +15,6 @@ from scipy.optimize import nnls
 from mcc_drake.control.contact import ContactConstraint
 from mcc_drake.control.contact_plan import LimbTarget, TouchDown
 from mcc_drake.control.motion_file import (
-    FieldError,
     LimbCommand,
     MotionSpec,
     make_constraint,
@@ -26,6 +25,7 @@ from mcc_drake.control.so3 import cross
 from mcc_drake.control.swing import LimbTrajectory, make_straight, make_swing
 from mcc_drake.control.touch_down import approach_trajectory
 from mcc_drake.models.jvrc1 import FEET
+from mcc_drake.typed_yaml import FieldError
 
 
 @dataclass(frozen=True, eq=False)

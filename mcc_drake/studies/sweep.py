@@ -42,7 +42,7 @@ from pathlib import Path
 
 import yaml
 
-from mcc_drake import yaml_io
+from mcc_drake import typed_yaml
 from mcc_drake.analysis.jsonio import write_json_atomic
 from mcc_drake.errors import ConfigError
 
@@ -154,7 +154,7 @@ class SweepSpec:
 
 def _number(text: str, what: str) -> int | float:
     try:
-        value = yaml_io.load(text)
+        value = typed_yaml.load(text)
     except yaml.YAMLError:
         value = None
     if isinstance(value, bool) or not isinstance(value, (int, float)):
