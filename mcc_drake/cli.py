@@ -313,8 +313,9 @@ def _cmd_compare_backends(args: argparse.Namespace) -> int:
         print(f"compare-backends {args.scenario}: valid; would run it on "
               f"{' and '.join(BACKENDS)} (nothing written)")
         return 0
-    argv = [args.scenario] + [f"--set={kv}" for kv in args.set]
-    return cross_check.main(argv + (["--out", args.out] if args.out else []))
+    rows = cross_check.compare_backends(args.scenario, list(args.set), out_dir=args.out)
+    print(cross_check.format_table(rows))
+    return 1 if any(r["fell"] for r in rows) else 0
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -184,10 +184,14 @@ class MeshcatRecorder:
                         contact_forces: dict | None = None, **kwargs) -> bool:  # fmt: skip
         """add_frame() if at least one frame period has passed since the last frame; returns
         whether a frame was added. Call it every control tick."""
-        if t < self._next_time - 1e-9:
+        if not self.due(t):
             return False
         self.add_frame(t, q_pin, tactile_forces, contact_forces, **kwargs)
         return True
+
+    def due(self, t: float) -> bool:
+        """Whether a frame at sim time t [s] is due (one frame period since the last)."""
+        return t >= self._next_time - 1e-9
 
     def add_frame(
         self,

@@ -13,13 +13,12 @@ overrides) and returns one row of metrics per backend; `format_table(rows)` prin
 - feet-only ZMP margin [mm]: smallest margin of the feet-only ZMP in the feet's support
   region (negative: outside; with the knee loaded the feet-only ZMP leaves the foot).
 
-CLI hook (for the lead): `mcc-drake compare-backends [SCENARIO] [--set k=v ...] [--out DIR]`
-calls `main([...])` of this module, or run `python -m mcc_drake.studies.cross_check`.
+From the command line: `mcc-drake compare-backends [SCENARIO] [--set k=v ...] [--out DIR]`
+(cli.py calls `compare_backends` and prints `format_table`).
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
@@ -117,19 +116,3 @@ def format_table(rows: list[dict]) -> str:
         cells = ["-" if r.get(key) is None else fmt.format(r[key]) for r in rows]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="mcc-drake compare-backends",
-                                     description="run a scenario on MuJoCo and Drake")
-    parser.add_argument("scenario", nargs="?", default="knee-contact")
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    parser.add_argument("--out", default=None, help="write both runs and the table here")
-    args = parser.parse_args(argv)
-    rows = compare_backends(args.scenario, args.set, out_dir=args.out)
-    print(format_table(rows))
-    return 1 if any(r["fell"] for r in rows) else 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
