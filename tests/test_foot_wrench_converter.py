@@ -1,6 +1,6 @@
 import numpy as np
 
-from mcc_drake.control.spatial import inverse, transform_wrench
+from mcc_drake.control.so3 import inverse_transform, transform_wrench
 from mcc_drake.systems.foot_wrench_converter import FootWrenchConverter
 
 
@@ -12,7 +12,7 @@ def test_transform_wrench_round_trip_and_moment_arm():
     X[:3, :3] = exp_so3(rng.normal(size=3))
     X[:3, 3] = rng.normal(size=3)
     w = rng.normal(size=6)
-    np.testing.assert_allclose(transform_wrench(inverse(X), transform_wrench(X, w)), w,
+    np.testing.assert_allclose(transform_wrench(inverse_transform(X), transform_wrench(X, w)), w,
                                atol=1e-12)
     # A pure force at B's origin has moment p_AB x f about A.
     T = np.eye(4)

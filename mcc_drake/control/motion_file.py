@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from mcc_drake.control.contact import ContactConstraint
-from mcc_drake.control.so3 import rpy_to_matrix
+from mcc_drake.control.so3 import R_FLIP_NORMAL, rpy_to_matrix
 from mcc_drake.control.swing import SwingParams, pose
 from mcc_drake.models.jvrc1 import SOLE_HALF_SIZE
 from mcc_drake.typed_yaml import FieldError
@@ -55,8 +55,6 @@ DEFAULT_HALF_SIZES = {
 }  # fmt: skip
 # Default friction coefficients (METHOD.md §1: 0.5, 1.0 for thighs and hand grasps).
 DEFAULT_MU = {"foot": 0.5, "knee": 0.5, "thigh": 1.0, "elbow": 0.5, "hand": 1.0}
-# R_LC: the constraint frame C (z into the robot) is L turned by pi about x.
-_R_LC = np.diag([1.0, -1.0, -1.0])
 _REQUIRED = {"required": True}
 
 
@@ -247,7 +245,7 @@ def make_constraint(limb: str, spec: ContactSpec, X_WL: np.ndarray, key: str):
     mu = DEFAULT_MU[_kind(limb)] if spec.mu is None else spec.mu
     if not mu > 0.0:
         raise FieldError(f"{key}.mu", f"must be > 0, got {mu}")
-    R_WC = X_WL[:3, :3] @ _R_LC
+    R_WC = X_WL[:3, :3] @ R_FLIP_NORMAL  # C (z into the robot) is L turned by pi about x
     if spec.grasp:
         return ContactConstraint.grasp(limb, X_WL[:3, 3], R_WC, mu=mu)
     vertices_W = _vertices_L(limb, spec, key) @ X_WL[:3, :3].T + X_WL[:3, 3]

@@ -1,4 +1,6 @@
-"""Rotation helpers on SO(3): skew, exp/log maps, roll-pitch-yaw (all numpy, no engine types).
+"""Rotations and rigid transforms, the one hand-written frames module: SO(3) skew, exp/log
+maps, roll-pitch-yaw; 4x4 transforms (inverse), wrench re-expression ([moment; force]) and
+the contact-frame flip R_FLIP_NORMAL (all numpy, no engine types).
 
 Quaternions never appear here: mcc_drake/conventions.py owns every quaternion ordering.
 """
@@ -9,6 +11,11 @@ import numpy as np
 
 _I3 = np.eye(3)  # the identity, read-only
 _I3.flags.writeable = False
+
+# A limb's contact frame L has z = the outward skin normal; the contact constraint frame C
+# (control/contact.py) has z into the robot: R_LC = R_FLIP_NORMAL, a turn by pi about x.
+R_FLIP_NORMAL = np.diag([1.0, -1.0, -1.0])
+R_FLIP_NORMAL.flags.writeable = False
 
 
 def skew(w: np.ndarray) -> np.ndarray:
@@ -84,3 +91,21 @@ def matrix_to_rpy(R: np.ndarray) -> np.ndarray:
     roll = np.arctan2(R[2, 1], R[2, 2])
     yaw = np.arctan2(R[1, 0], R[0, 0])
     return np.array([roll, pitch, yaw])
+
+
+def inverse_transform(X_AB: np.ndarray) -> np.ndarray:
+    """X_BA of a rigid transform X_AB (4x4)."""
+    X_BA = np.eye(4)
+    X_BA[:3, :3] = X_AB[:3, :3].T
+    X_BA[:3, 3] = -X_AB[:3, :3].T @ X_AB[:3, 3]
+    return X_BA
+
+
+def transform_wrench(X_AB: np.ndarray, w_B: np.ndarray) -> np.ndarray:
+    """A wrench (6,) expressed in B about B's origin, re-expressed in A about A's origin.
+
+    f_A = R_AB f_B, tau_A = R_AB tau_B + p_AB x f_A (the moment arm from A's origin to B's).
+    """
+    R_AB, p_AB = X_AB[:3, :3], X_AB[:3, 3]
+    f_A = R_AB @ w_B[3:]
+    return np.concatenate([R_AB @ w_B[:3] + cross(p_AB, f_A), f_A])

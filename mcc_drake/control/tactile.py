@@ -22,12 +22,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mcc_drake.control.so3 import cross
+# R_FLIP_NORMAL (limb frame z out of the skin <-> constraint frame z into the robot) and
+# inverse_transform are the frames module's, named here for this module's readers.
+from mcc_drake.control.so3 import R_FLIP_NORMAL, cross, inverse_transform
 from mcc_drake.errors import ConfigError
-
-# Rotation by pi about x: maps the limb contact frame (z out of the skin) to the
-# ContactConstraint frame (z into the robot) and back (it is its own inverse).
-R_FLIP_NORMAL = np.diag([1.0, -1.0, -1.0])
 
 
 def _require(ok: bool, name: str, allowed: str, value: object) -> None:
@@ -162,14 +160,6 @@ def simulate_raw_intensities(
 def transform_points(X_AB: np.ndarray, p_B: np.ndarray) -> np.ndarray:
     """Points (k,3) of frame B expressed in A, X_AB a 4x4 homogeneous transform."""
     return p_B @ X_AB[:3, :3].T + X_AB[:3, 3]
-
-
-def inverse_transform(X_AB: np.ndarray) -> np.ndarray:
-    """X_BA from X_AB (4x4)."""
-    X_BA = np.eye(4)
-    X_BA[:3, :3] = X_AB[:3, :3].T
-    X_BA[:3, 3] = -X_AB[:3, :3].T @ X_AB[:3, 3]
-    return X_BA
 
 
 def cells_in_frame(

@@ -4,7 +4,7 @@ import numpy as np
 import pinocchio as pin
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from mcc_drake.control.spatial import inverse, transform_wrench
+from mcc_drake.control.so3 import inverse_transform, transform_wrench
 from mcc_drake.models import jvrc1
 
 # F/T sensor frame of each foot in the URDF, in the order of the `foot_wrenches` port.
@@ -23,7 +23,7 @@ def sole_from_sensor_transforms() -> dict[str, np.ndarray]:
         link, X_LC = jvrc1.LIMB_FRAMES[limb]
         X_WL = data.oMf[model.getFrameId(link)].homogeneous
         X_WS = data.oMf[model.getFrameId(sensor)].homogeneous
-        out[limb] = inverse(X_WL @ np.asarray(X_LC)) @ X_WS
+        out[limb] = inverse_transform(X_WL @ np.asarray(X_LC)) @ X_WS
     return out
 
 
