@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
+from mcc_drake.control import box_qp, centroidal_kernels, ddp, ddp_reference
 from mcc_drake.control import centroidal_model as cm
-from mcc_drake.control import ddp, ddp_reference
 from mcc_drake.control.centroidal_mpc import CentroidalMpc, CentroidalMpcConfig
 from mcc_drake.control.contact import ContactConstraint, stack_inputs, upper_bounds
 from mcc_drake.control.so3 import rpy_to_matrix
@@ -67,12 +67,13 @@ def test_numba_step_and_linearization_match_numpy():
     for _ in range(3):
         x, lam = _random_state(rng), rng.uniform(0, 20, n)
         out = np.empty(12)
-        ddp.step_into(
+        centroidal_kernels.step_into(
             x, n, Rho, PxR, lam, MODEL.mass, I_W, np.linalg.inv(I_W), cm.GRAVITY_W, MODEL.dt, out
         )
         np.testing.assert_allclose(out, cm.step(MODEL, x, P, Rho, lam), atol=1e-12)
         A, Bs = np.empty((12, 12)), np.empty((6, n))
-        ddp._linearize(x, n, Rho, PxR, lam, MODEL.mass, I_W, np.linalg.inv(I_W), MODEL.dt, A, Bs)
+        centroidal_kernels._linearize(x, n, Rho, PxR, lam, MODEL.mass, I_W, np.linalg.inv(I_W),
+                                      MODEL.dt, A, Bs)
         A_ref, B_ref = cm.step_derivatives(MODEL, x, P, Rho, lam)
         np.testing.assert_allclose(A, A_ref, atol=1e-12)
         np.testing.assert_allclose(Bs, B_ref[6:], atol=1e-12)
@@ -91,7 +92,7 @@ def test_box_qp_is_optimal(r):
     x = np.zeros(n)
     free = np.zeros(n, dtype=np.bool_)
     T, C, piv = np.empty((6, 6)), np.empty((6, 6)), np.empty(6, np.int64)
-    assert ddp.box_qp(n, r, S, Bs, g, lo, hi, x, free, T, piv, C)
+    assert box_qp.box_qp(n, r, S, Bs, g, lo, hi, x, free, T, piv, C)
     H = r * np.eye(n) + Bs.T @ S @ Bs
 
     def f(z):
@@ -134,7 +135,7 @@ def test_backward_and_forward_pass_match_dense_reference(mu):
     xs = np.empty((9, 12))
     wx, wxN, wl = mpc._wx, mpc._wxN, cfg.w_lambda
     args = (layout.nu, layout.Rho, layout.PxR)
-    ddp.rollout_cost(
+    centroidal_kernels.rollout_cost(
         x0,
         us,
         *args,

@@ -156,10 +156,12 @@ def test_ticks_compile_nothing_after_the_warm_up():
     kernel compiled at the second tick stalls a robot's controller for half a second."""
     from numba.core.registry import CPUDispatcher
 
-    from mcc_drake.control import ddp
+    from mcc_drake.control import box_qp, centroidal_kernels, ddp, ddp_warm_start
 
     system = CentroidalMpcSystem(CentroidalMpcConfig(horizon_steps=N), period=0.005)
-    kernels = {name: f for name, f in vars(ddp).items() if isinstance(f, CPUDispatcher)}
+    modules = (ddp, box_qp, centroidal_kernels, ddp_warm_start)
+    kernels = {f"{m.__name__}.{name}": f for m in modules for name, f in vars(m).items()
+               if isinstance(f, CPUDispatcher)}
     before = {name: len(f.signatures) for name, f in kernels.items()}
     plan = _plan(True)
     context = _context(system, plan, plan.x_ref[0])

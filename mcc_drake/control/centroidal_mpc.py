@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import nnls
 
-from mcc_drake.control import ddp
+from mcc_drake.control import centroidal_kernels, ddp, ddp_warm_start
 from mcc_drake.control.centroidal_model import GRAVITY_W, CentroidalModel
 from mcc_drake.control.contact import ContactConstraint
 from mcc_drake.control.preview_control import PreviewControlConfig
@@ -244,7 +244,7 @@ class CentroidalMpc:
             prev = (us, np.zeros(0, np.int64), np.zeros(0))
         shift = max(float(time_shift_s), 0.0) / self.config.dt
         reinit = np.zeros(self.N, dtype=np.bool_)
-        ddp.shift_warm_start(
+        ddp_warm_start.shift_warm_start(
             _read_only(prev[0]),
             _read_only(prev[1]),
             _read_only(prev[2]),
@@ -287,7 +287,7 @@ class CentroidalMpc:
         xs = np.empty((self.N + 1, 12))
         if prev is not None:
             shift = max(float(time_shift_s), 0.0) / self.config.dt
-            ddp.shift_states(_read_only(prev[3]), shift, xs)
+            ddp_warm_start.shift_states(_read_only(prev[3]), shift, xs)
         info = np.empty(4)
         cfg = self.config
         ddp.solve_kernel(
@@ -320,7 +320,7 @@ class CentroidalMpc:
         """State (12,) after `period` [s] from x0 under the first knot's inputs (Euler, eq. 3):
         the target of the next control tick (x[1] when period equals the knot period)."""
         out = np.empty(12)
-        ddp.step_into(
+        centroidal_kernels.step_into(
             x0,
             int(layout.nu[0]),
             layout.Rho[0],

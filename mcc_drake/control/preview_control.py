@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-from mcc_drake.control import ddp
+from mcc_drake.control import box_qp
 from mcc_drake.control.centroidal_model import GRAVITY_W, rpy_rates
 from mcc_drake.control.contact import ContactConstraint
 from mcc_drake.errors import ConfigError, SolverError
@@ -201,7 +201,7 @@ def project_wrench(
     umax = np.concatenate([np.full(k.num_inputs, k.max_ridge_force) for k in contacts])
     c = np.ascontiguousarray(c, dtype=float)
     lambda_ = np.zeros(Rho.shape[0])
-    if not ddp.project_wrench_kernel(
+    if not box_qp.project_wrench_kernel(
         Rho, PxR, umax, c, np.ascontiguousarray(w, dtype=float), max(regularization, 1e-12), lambda_
     ):
         raise SolverError("wrench projection failed (singular contact matrix)")
