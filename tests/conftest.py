@@ -5,7 +5,9 @@
   `free_port`): test_emulator, test_fault_link, test_fault_closed_loop;
 - stand-ins of the ContactPlan fields the estimator and the IK read (`StandInConstraint`,
   `StandInContact`, `StandInPlan`, `feet_contacts`): test_system_state_estimator,
-  test_system_whole_body_ik.
+  test_system_whole_body_ik;
+- the MPC tests' contacts (`mpc_feet`, `mpc_elbow`): test_centroidal_mpc,
+  test_system_centroidal_mpc.
 """
 
 import json
@@ -115,3 +117,27 @@ def feet_contacts(poses: dict[str, np.ndarray]) -> list[StandInContact]:
     corners = np.array([[hx, hy, 0], [-hx, hy, 0], [-hx, -hy, 0], [hx, -hy, 0]])
     return [StandInContact(foot, StandInConstraint(corners @ X[:3, :3].T + X[:3, 3]), 1.0, X)
             for foot, X in poses.items()]
+
+
+# ---- MPC contacts ------------------------------------------------------------------------
+def mpc_feet() -> list:
+    """Two 0.2 x 0.08 m soles at y = +-0.1 m on the floor (ContactConstraint, mu 0.5)."""
+    from mcc_drake.control.contact import ContactConstraint
+
+    feet = []
+    for name, y in (("left_foot", 0.1), ("right_foot", -0.1)):
+        X = np.eye(4)
+        X[:3, 3] = [0.0, y, 0.0]
+        feet.append(ContactConstraint.rectangle(name, X, 0.1, 0.04, 0.5))
+    return feet
+
+
+def mpc_elbow():
+    """A 0.1 x 0.06 m elbow contact on a wall to the right, tilted by 45 deg (mu 0.5)."""
+    from mcc_drake.control.contact import ContactConstraint
+    from mcc_drake.control.so3 import rpy_to_matrix
+
+    X = np.eye(4)
+    X[:3, :3] = rpy_to_matrix([-np.pi / 4, 0.0, 0.0])
+    X[:3, 3] = [0.1, -0.65, 1.0]
+    return ContactConstraint.rectangle("right_elbow", X, 0.05, 0.03, 0.5)

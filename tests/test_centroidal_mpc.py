@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import mpc_elbow, mpc_feet
 from scipy.optimize import minimize
 
 from mcc_drake.control import centroidal_model as cm
@@ -9,24 +10,7 @@ from mcc_drake.control import ddp
 from mcc_drake.control.centroidal_mpc import CentroidalMpc, CentroidalMpcConfig
 from mcc_drake.control.contact import ContactConstraint, resultant_wrench_matrix, stack_inputs
 from mcc_drake.control.mpc_step import solve
-from mcc_drake.control.so3 import rpy_to_matrix
 from mcc_drake.errors import ConfigError, SolverError
-
-
-def _feet():
-    feet = []
-    for name, y in (("left_foot", 0.1), ("right_foot", -0.1)):
-        X = np.eye(4)
-        X[:3, 3] = [0.0, y, 0.0]
-        feet.append(ContactConstraint.rectangle(name, X, 0.1, 0.04, 0.5))
-    return feet
-
-
-def _elbow():
-    X = np.eye(4)
-    X[:3, :3] = rpy_to_matrix([-np.pi / 4, 0.0, 0.0])
-    X[:3, 3] = [0.1, -0.65, 1.0]
-    return ContactConstraint.rectangle("right_elbow", X, 0.05, 0.03, 0.5)
 
 
 def _reference(n, y=-0.05):
@@ -59,7 +43,7 @@ def _cost_and_gradient(mpc, x0, knots, x_ref, z):
 
 
 def test_converged_ddp_matches_bounded_quasi_newton(small):
-    knots = [_feet() + [_elbow()], _feet() + [_elbow()], _feet(), _feet()]
+    knots = [mpc_feet() + [mpc_elbow()], mpc_feet() + [mpc_elbow()], mpc_feet(), mpc_feet()]
     x_ref = _reference(4, y=-0.08)
     x0 = x_ref[0].copy()
     x0[1], x0[7] = 0.0, 0.1
@@ -99,7 +83,7 @@ def test_converged_ddp_matches_bounded_quasi_newton(small):
 
 def test_time_varying_contacts_with_flight_knot():
     mpc = CentroidalMpc(CentroidalMpcConfig(horizon_steps=10))
-    feet, elbow = _feet(), _elbow()
+    feet, elbow = mpc_feet(), mpc_elbow()
     knots = [feet + [elbow]] * 3 + [feet] * 3 + [[]] + [feet[:1]] * 3
     x_ref = _reference(10)
     x0 = x_ref[0].copy()
@@ -114,7 +98,7 @@ def test_time_varying_contacts_with_flight_knot():
 
 def test_warm_start_shift_by_one_knot_and_contact_change():
     mpc = CentroidalMpc(CentroidalMpcConfig(horizon_steps=6))
-    feet, elbow = _feet(), _elbow()
+    feet, elbow = mpc_feet(), mpc_elbow()
     x_ref = _reference(6)
     sol = solve(mpc, x_ref[0], [feet] * 6, x_ref)
     knots = [feet] * 5 + [feet + [elbow]]
@@ -131,7 +115,7 @@ def test_warm_start_shift_by_one_knot_and_contact_change():
 
 def test_receding_horizon_is_stable_and_tracks():
     mpc = CentroidalMpc(CentroidalMpcConfig())
-    contacts = [_feet() + [_elbow()]] * mpc.N
+    contacts = [mpc_feet() + [mpc_elbow()]] * mpc.N
     x_ref = _reference(mpc.N)
     x = x_ref[0].copy()
     x[1] = 0.0
@@ -147,7 +131,7 @@ def test_receding_horizon_is_stable_and_tracks():
 
 
 def test_failure_returns_last_good_solution(monkeypatch, small):
-    knots = [_feet()] * 4
+    knots = [mpc_feet()] * 4
     x_ref = _reference(4)
     sol = solve(small, x_ref[0], knots, x_ref)
 
@@ -163,7 +147,7 @@ def test_failure_returns_last_good_solution(monkeypatch, small):
 
 def test_grasp_upper_bound_is_respected(small):
     hand = ContactConstraint.grasp("right_hand", [0.3, -0.3, 1.0], np.eye(3), max_ridge_force=5.0)
-    knots = [[_feet()[0], hand]] * 4
+    knots = [[mpc_feet()[0], hand]] * 4
     x_ref = _reference(4, y=-0.2)
     sol = solve(small, x_ref[0], knots, x_ref)
     assert all(np.all(lam[16:] <= 5.0 + 1e-12) for lam in sol.lambdas)
@@ -190,7 +174,7 @@ def test_bad_config_raises(kwargs):
 
 def test_bad_inputs_raise(small):
     x_ref = _reference(4)
-    knots = [_feet()] * 4
+    knots = [mpc_feet()] * 4
     with pytest.raises(ConfigError):
         solve(small, np.full(12, np.nan), knots, x_ref)
     with pytest.raises(ConfigError):
@@ -198,13 +182,13 @@ def test_bad_inputs_raise(small):
     with pytest.raises(ConfigError):
         solve(small, x_ref[0], knots, x_ref[:3])
     with pytest.raises(ConfigError):
-        solve(small, x_ref[0], [_feet() * 3] * 4, x_ref)  # 96 inputs > max_inputs
+        solve(small, x_ref[0], [mpc_feet() * 3] * 4, x_ref)  # 96 inputs > max_inputs
 
 
 def test_layout_cache_repacks_only_a_changed_horizon(small):
     from mcc_drake.control.centroidal_mpc import HorizonLayoutCache
 
-    feet, elbow = _feet(), _elbow()
+    feet, elbow = mpc_feet(), mpc_elbow()
     cache = HorizonLayoutCache(size=2)
     plans = [[feet] * small.N, [feet + [elbow]] * small.N,
              [feet] * (small.N // 2) + [feet + [elbow]] * (small.N - small.N // 2)]

@@ -4,13 +4,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
+from conftest import mpc_elbow, mpc_feet
 from pydrake.systems.analysis import Simulator
 
 from mcc_drake.control.centroidal_mpc import CentroidalMpc, CentroidalMpcConfig
-from mcc_drake.control.contact import ContactConstraint, resultant_wrench_matrix
+from mcc_drake.control.contact import resultant_wrench_matrix
 from mcc_drake.control.mpc_step import solve
 from mcc_drake.control.preview_control import PreviewPlanner
-from mcc_drake.control.so3 import rpy_to_matrix
 from mcc_drake.systems.centroidal_mpc import CentroidalMpcSystem
 
 N = 10
@@ -26,24 +26,10 @@ class StandInPlan:
     contacts: list = field(default_factory=list)
 
 
-def _feet():
-    feet = []
-    for name, y in (("left_foot", 0.1), ("right_foot", -0.1)):
-        X = np.eye(4)
-        X[:3, 3] = [0.0, y, 0.0]
-        feet.append(ContactConstraint.rectangle(name, X, 0.1, 0.04, 0.5))
-    return feet
-
-
-def _elbow():
-    X = np.eye(4)
-    X[:3, :3] = rpy_to_matrix([-np.pi / 4, 0.0, 0.0])
-    X[:3, 3] = [0.1, -0.65, 1.0]
-    return ContactConstraint.rectangle("right_elbow", X, 0.05, 0.03, 0.5)
 
 
 def _plan(with_elbow: bool) -> StandInPlan:
-    contacts = _feet() + ([_elbow()] if with_elbow else [])
+    contacts = mpc_feet() + ([mpc_elbow()] if with_elbow else [])
     x_ref = np.zeros((N + 1, 12))
     # With the elbow, the reference CoM lies outside the feet (y < -0.14): only the wall
     # contact can hold it there.
