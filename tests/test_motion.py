@@ -7,15 +7,9 @@ import numpy as np
 import pytest
 import yaml
 
-from mcc_drake.control.motion import (
-    ContactPlan,
-    SequenceState,
-    contact_normal_force,
-    detect_touch_down,
-    load_motion,
-    parse_motion,
-    plan_at,
-)
+from mcc_drake.control.contact_plan import ContactPlan, SequenceState
+from mcc_drake.control.motion import load_motion, parse_motion, plan_at
+from mcc_drake.control.touch_down import contact_normal_force, detect_touch_down
 from mcc_drake.errors import ConfigError
 
 SOLE = [np.pi, 0.0, 0.0]  # rpy of a sole contact frame on the floor (z out of the sole, down)
@@ -105,8 +99,13 @@ def _left(data):
             "limbs.left_foot.commands[1].contact.vertices",
             "at least one vertex",
         ),
-        (lambda d: _left(d)[0].update(start="soon"), "limbs.left_foot.commands[0].start", "float"),
-        (lambda d: d.update(duration=[1.0]), "duration", "expected float"),
+        (lambda d: _left(d)[0].update(start="soon"), "limbs.left_foot.commands[0].start",
+         "='soon': not a number"),
+        (lambda d: d.update(duration=[1.0]), "duration", "=[1.0]: not a number"),
+        (lambda d: d.update(duration=float("nan")), "duration", "not a finite number"),
+        (lambda d: d["touch_down"].update(enabled="yes") if "touch_down" in d
+         else d.update(touch_down={"enabled": "yes"}), "touch_down.enabled", "not true or false"),
+        (lambda d: d.update(limbs=[]), "limbs", "not a mapping"),
         (lambda d: _left(d)[0].update(speed=1.0), "limbs.left_foot.commands[0]", "unknown key"),
         (lambda d: _left(d)[1].pop("contact"), "limbs.left_foot.commands[1].contact", "needs a"),
         (lambda d: _left(d)[0].update(action="jump"), "commands[0].action", "unknown action"),
