@@ -3,17 +3,16 @@
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from mcc_drake.control.tactile import (
     TactileCalibration,
     TactileFaultConfig,
-    calibrate,
     initial_monitor_state,
-    masked_cell_forces,
     neighbour_table,
-    update_fault_monitor,
 )
+from mcc_drake.control.tactile_kernels import SheetKernel
 from mcc_drake.errors import ConfigError
 
 HEALTH_SIZE = 5  # [non-finite, dead, stuck, noisy, valid] cell counts
@@ -47,7 +46,10 @@ class TactileArray(LeafSystem):
     `cell_health` (5,) counts of [non-finite, dead (configured or detected), stuck, noisy, valid]
     cells. The fault monitor (control/tactile_faults.py `initial_monitor_state`) lives in
     the discrete state, updated every `period`; outputs use the current raw input with the
-    flags of the last update (no extra latency on the forces).
+    flags of the last update (no extra latency on the forces). Both outputs read one cache
+    entry (the masked forces and counts are computed once per input / state change), and
+    calibration, masking and monitor update are one compiled call each
+    (control/tactile_kernels.py, equal to the numpy functions of control/tactile_faults.py).
     """
 
     def __init__(self, sheet, config: TactileArrayConfig | None = None, *,
@@ -71,27 +73,23 @@ class TactileArray(LeafSystem):
         self._neighbours = neighbour_table(
             positions, self._config.neighbour_radius_pitches * sheet.pitch
         )
+        self._kernel = SheetKernel(self._config.calibration, self._config.faults,
+                                   self._neighbours, positions)
         self.raw_input = self.DeclareVectorInputPort("raw", n)
         self._state = self.DeclareDiscreteState(initial_monitor_state(n))
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
+        self._masked_cache = self.DeclareCacheEntry(
+            "masked cell forces and health counts",
+            ValueProducer(allocate=AbstractValue.Make((np.zeros(n), np.zeros(HEALTH_SIZE))).Clone,
+                          calc=self._calc_masked),
+            {self.input_port_ticket(self.raw_input.get_index()),
+             self.discrete_state_ticket(self._state)},
+        )
+        cached = {self._masked_cache.ticket()}
         self.cell_forces_output = self.DeclareVectorOutputPort(
-            "cell_forces",
-            n,
-            self._calc_forces,
-            prerequisites_of_calc={
-                self.input_port_ticket(self.raw_input.get_index()),
-                self.discrete_state_ticket(self._state),
-            },
-        )
+            "cell_forces", n, self._calc_forces, prerequisites_of_calc=cached)
         self.cell_health_output = self.DeclareVectorOutputPort(
-            "cell_health",
-            HEALTH_SIZE,
-            self._calc_health,
-            prerequisites_of_calc={
-                self.input_port_ticket(self.raw_input.get_index()),
-                self.discrete_state_ticket(self._state),
-            },
-        )
+            "cell_health", HEALTH_SIZE, self._calc_health, prerequisites_of_calc=cached)
 
     @property
     def num_cells(self) -> int:
@@ -105,23 +103,20 @@ class TactileArray(LeafSystem):
     def config(self) -> TactileArrayConfig:
         return self._config
 
-    def _masked(self, context) -> tuple[np.ndarray, np.ndarray]:
+    def _calc_masked(self, context, value) -> None:
         raw = self.raw_input.Eval(context)
         state = context.get_discrete_state(self._state).value()
-        return masked_cell_forces(raw, state, self._config.calibration, self._config.faults,
-                                  self._neighbours)
+        out, counts, _ = self._kernel.masked(raw, state)
+        value.set_value((out, counts))
 
     def _calc_forces(self, context, output: BasicVector) -> None:
-        output.SetFromVector(self._masked(context)[0])
+        output.SetFromVector(self._masked_cache.Eval(context)[0])
 
     def _calc_health(self, context, output: BasicVector) -> None:
-        output.SetFromVector(self._masked(context)[1])
+        output.SetFromVector(self._masked_cache.Eval(context)[1])
 
     def _update(self, context, discrete_state) -> None:
-        raw = np.asarray(self.raw_input.Eval(context), dtype=float)
+        raw = self.raw_input.Eval(context)
         state = context.get_discrete_state(self._state).value()
-        forces = calibrate(raw, self._config.calibration)
-        new = update_fault_monitor(
-            state, raw, forces, self._neighbours, self._config.faults, self._period,
-            self._positions)
+        new = self._kernel.update(state, raw, self._period)
         discrete_state.get_mutable_vector(self._state).SetFromVector(new)
