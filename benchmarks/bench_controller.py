@@ -40,9 +40,10 @@ SCENARIO = "knee-contact"
 # [s] end of the recorded closed loop: past the knee touch-down (~6.3 s), into the balance.
 END_TIME = 7.5
 
-# Stage name of each controller LeafSystem class (TactileArray, ContactEstimator and
-# TactileCalibrator are the tactile pipeline of every sheet: a sheet without a contact
-# estimator has only its calibrator; the F/T converter is reported on its own).
+# Stage name of each controller LeafSystem class (TactileArray, SheetHealth, ContactEstimator
+# and TactileCalibrator are the tactile pipeline of every sheet: a sheet without a contact
+# estimator has only its calibrator; the F/T converter and the collector of the measured
+# wrenches for the touch-down detection are reported on their own).
 STAGES = {
     "ContactSequence": "contact_sequence",
     "ContactRegionUpdate": "region_update",
@@ -54,6 +55,8 @@ STAGES = {
     "TactileArray": "tactile",
     "ContactEstimator": "tactile",
     "TactileCalibrator": "tactile",
+    "SheetHealth": "tactile",
+    "ContactWrenchCollector": "contact_wrench_collector",
     "WholeBodyIK": "ik",
     "FootWrenchConverter": "foot_wrench_converter",
 }
