@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from mcc_drake import conventions
 from mcc_drake.control.so3 import cross
@@ -196,6 +197,26 @@ def _shift(F_P_W: np.ndarray, p_P: np.ndarray, p_Q: np.ndarray) -> np.ndarray:
     return np.hstack([F_P_W[:, :3] + cross(p_P - p_Q, F_P_W[:, 3:]), F_P_W[:, 3:]])
 
 
+@njit(cache=True, error_model="numpy")
+def shifted_sum(F_P_W, p_P, links, link, p_Q):
+    """_shift(F_P_W[rows], p_P[rows], p_Q).sum(axis=0) with rows = links == link, in one
+    compiled pass (the same arithmetic, rows summed in order): the wrench (6,) [M about Q; f]
+    of the contacts of one link."""
+    out = np.zeros(6)
+    for i in range(links.shape[0]):
+        if links[i] != link:
+            continue
+        f0, f1, f2 = F_P_W[i, 3], F_P_W[i, 4], F_P_W[i, 5]
+        r0, r1, r2 = p_P[i, 0] - p_Q[0], p_P[i, 1] - p_Q[1], p_P[i, 2] - p_Q[2]
+        out[0] += F_P_W[i, 0] + (r1 * f2 - r2 * f1)
+        out[1] += F_P_W[i, 1] + (r2 * f0 - r0 * f2)
+        out[2] += F_P_W[i, 2] + (r0 * f1 - r1 * f0)
+        out[3] += f0
+        out[4] += f1
+        out[5] += f2
+    return out
+
+
 def measure_contacts(index: RobotIndex, data, contacts: ContactSnapshot) -> ContactTruth:
     """Wrenches applied BY the environment ON the robot, per limb link / body and per foot."""
     robot = index.robot_bodies
@@ -203,24 +224,23 @@ def measure_contacts(index: RobotIndex, data, contacts: ContactSnapshot) -> Cont
     on2 = robot[contacts.body2] & ~robot[contacts.body1]
     on1 = robot[contacts.body1] & ~robot[contacts.body2]
     idx = np.flatnonzero(on1 | on2)
-    F_W = contacts.F_2_W[idx] * np.where(on2[idx], 1.0, -1.0)[:, None]
-    links = np.where(on2[idx], link2[idx], link1[idx])
-    p_c = contacts.p_W[idx]
+    F_W = np.ascontiguousarray(contacts.F_2_W[idx] * np.where(on2[idx], 1.0, -1.0)[:, None])
+    links = np.ascontiguousarray(np.where(on2[idx], link2[idx], link1[idx]), dtype=np.int64)
+    p_c = np.ascontiguousarray(contacts.p_W[idx], dtype=float)
     wrenches, bodies = {}, []
-    for link in np.unique(links):
-        rows = links == link
+    touching = np.unique(links)
+    for link in touching:
         R_WL, p_WL = data.xmat[link].reshape(3, 3), data.xpos[link]
         limb = index.limb_of_link.get(int(link))
         p_ref = p_WL + R_WL @ index.limbs[limb][1] if limb else p_WL
-        F_ref = _shift(F_W[rows], p_c[rows], p_ref).sum(axis=0)
+        F_ref = shifted_sum(F_W, p_c, links, int(link), np.asarray(p_ref, dtype=float))
         wrenches[limb or index.body_names[link]] = F_ref
         bodies.append(index.body_names[link])
     foot = np.zeros(12)
     for side, link in enumerate(index.foot_links):
-        rows = links == link
-        if rows.any():
+        if link in touching:
             R_WF, p_WF = index.foot_frame_pose(data, side)
-            F_Fo_W = _shift(F_W[rows], p_c[rows], p_WF).sum(axis=0)
+            F_Fo_W = shifted_sum(F_W, p_c, links, int(link), np.asarray(p_WF, dtype=float))
             foot[6 * side : 6 * side + 3] = R_WF.T @ F_Fo_W[:3]
             foot[6 * side + 3 : 6 * side + 6] = R_WF.T @ F_Fo_W[3:]
     return ContactTruth(foot, wrenches, tuple(sorted(bodies)))
