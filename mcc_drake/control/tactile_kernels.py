@@ -229,6 +229,11 @@ class SheetKernel:
         self._dead[list(faults.dead_cells)] = True
         self._basis = (np.zeros((2, 3)) if self._positions is None
                        else sheet_plane_basis(self._positions))
+        # Compile (or load from numba's cache) now, at construction, not at the first tick
+        # of a real-time run; the inputs are always passed as writeable float64 copies, so
+        # that this is the only signature.
+        self.masked(np.zeros(n), np.zeros(STATE_BLOCKS * n))
+        self.update(np.zeros(STATE_BLOCKS * n), np.zeros(n), 0.005)
 
     def _check(self, raw: np.ndarray, state: np.ndarray) -> None:
         if raw.shape != (self._n,) or state.shape != (STATE_BLOCKS * self._n,):
@@ -237,7 +242,7 @@ class SheetKernel:
 
     def masked(self, raw, state) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(masked forces, health counts, calibrated forces) = masked_cell_forces + calibrate."""
-        raw, state = np.asarray(raw, dtype=float), np.asarray(state, dtype=float)
+        raw, state = np.array(raw, dtype=float), np.array(state, dtype=float)
         self._check(raw, state)
         c = self._faults
         return masked_forces(raw, state, *self._cal, self._neighbours, self._dead,
@@ -247,7 +252,7 @@ class SheetKernel:
 
     def update(self, state, raw, dt: float) -> np.ndarray:
         """update_fault_monitor(state, raw, calibrate(raw), neighbours, faults, dt, positions)."""
-        raw, state = np.asarray(raw, dtype=float), np.asarray(state, dtype=float)
+        raw, state = np.array(raw, dtype=float), np.array(state, dtype=float)
         self._check(raw, state)
         c = self._faults
         use = self._positions is not None

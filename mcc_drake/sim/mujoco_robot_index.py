@@ -178,6 +178,10 @@ class RobotIndex:
         self.limb_of_link = {i: limb for limb, (i, _) in link_ids.items()}
         self.body_names = [model.body(b).name for b in range(model.nbody)]
         self.foot_links = [link_ids["left_foot"][0], link_ids["right_foot"][0]]
+        # Compile (or load from numba's cache) the contact read-out now, not at the first
+        # step of a real-time run (the robot emulator).
+        shifted_sum(np.zeros((1, 6)), np.zeros((1, 3)), np.zeros(1, dtype=np.int64), 0,
+                    np.zeros(3))
 
     def foot_frame_pose(self, data, side: int) -> tuple[np.ndarray, np.ndarray]:
         return _frame_pose(data, self._foot_frames[side])
