@@ -36,7 +36,6 @@ def _loads(sheet, ticks: int, rng) -> np.ndarray:
 
 def _raw_sequence(sheet, ticks: int, seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
-    n = sheet.num_cells
     p = sheet.cell_positions_L()
     inner = np.argsort(np.linalg.norm(p - p.mean(axis=0), axis=1))
     model = T.TactileSensorModel(noise_std=4.0, quantization=1.0, dead_cells=list(inner[:3]),
