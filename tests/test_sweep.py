@@ -11,6 +11,7 @@ import sys
 import threading
 
 import cloudpickle
+import numpy as np
 import pytest
 
 from mcc_drake.analysis import report, sweep
@@ -247,6 +248,60 @@ def test_robust_interval():
     # an isolated success beyond a failure is outside the interval
     iv = report.robust_interval([0, 1, 2, 3], [1, 1, 0, 1])
     assert (iv.hi, iv.fails_above) == (1, 2)
+
+
+def flaky_runner(scenario: str, overrides: list[str]) -> dict:
+    """fake_runner, plus: seed 1 falls at +40 N (a value with 2/3 successes) and every seed
+    succeeds again at +160 N (beyond two failed values: never run by the outward walk)."""
+    summary = fake_runner(scenario, overrides)
+    push = _push(overrides)
+    if push == 40.0 and "sim.seed=1" in overrides:
+        summary.update(fell=True, completed=False, fall_time_s=8.6)
+    if push == 160.0:
+        summary.update(fell=False, completed=True, fall_time_s=None)
+    return summary
+
+
+def test_adaptive_grid_walks_outward_and_stops_after_two_failed_values(tmp_path,
+                                                                       thread_client):
+    spec = SweepSpec("knee-contact", [parse_grid("push_x=-160:160:20")],
+                     [Variant("with", ("controller.use_tactile=true",)),
+                      Variant("without", ("controller.use_tactile=false",))],
+                     seeds=3, stop_after_failures=2)
+    CALLS.clear()
+    out = execute(spec, tmp_path, client=thread_client, runner=flaky_runner, progress=False)
+    ran = {(("controller.use_tactile=false" in ov), _push(ov)) for _, ov in CALLS}
+    # with (limit 100 N): every value up to +-100 N (+40 N at 2/3 does not count as failed),
+    # then +-120 and +-140 fail 0/3 and the walk stops: +160 N, which would succeed, and
+    # -160 N are not run.
+    assert {p for w, p in ran if not w} == set(range(-140, 141, 20))
+    # without (limit 60 N): up to +-60, then +-80 and +-100 fail; nothing beyond them runs.
+    assert {p for w, p in ran if w} == set(range(-100, 101, 20))
+    assert out.ran == len(CALLS) == 3 * (15 + 11)
+    rep = report.write_report(tmp_path)
+    assert rep["counts"]["pruned"] == 3 * (2 + 6)
+    assert rep["counts"]["missing"] == 0
+    ivs = rep["intervals"]
+    # every seed must succeed inside the robust interval: +40 N (2/3) ends it
+    assert (ivs["with"].lo, ivs["with"].hi, ivs["with"].fails_above) == (-100, 20, 40)
+    assert (ivs["without"].lo, ivs["without"].fails_below) == (-60, -80)
+    # success rate per value at the grid's resolution, seeds included: 2/3 at +40 N
+    rates = report.success_rates(spec, rep["rows"])
+    assert rates["with"][(40,)] == pytest.approx(2 / 3)
+    assert np.isnan(rates["with"][(160,)])  # pruned: not a measured failure
+    # resuming runs nothing; the manifest keeps the rule
+    CALLS.clear()
+    assert execute(spec, tmp_path, client=thread_client, runner=flaky_runner,
+                   progress=False).ran == 0 and not CALLS
+    assert report.load_sweep(tmp_path)[0].stop_after_failures == 2
+
+
+def test_adaptive_grid_is_one_dimensional():
+    spec = SweepSpec("knee-contact", [parse_grid("push_x=0:10:10"),
+                                      parse_grid("scene_params.block_height_error=0,0.01")],
+                     stop_after_failures=2)
+    with pytest.raises(ConfigError, match="1-D grids only"):
+        spec.validate()
 
 
 def test_reproduce_writes_the_results_document(tmp_path, thread_client):

@@ -2,7 +2,8 @@
 paper's comparisons as one reproducible report (`mcc-drake reproduce`, docs/results.md).
 
 From a sweep folder (analysis/sweep.py) `write_report` writes:
-- `results.csv`: one row per run of the sweep (status ok / fell / stopped / error / missing,
+- `results.csv`: one row per run of the sweep (status ok / fell / stopped / error / missing /
+  pruned: left out by an adaptive sweep's stop rule, analysis/sweep.py,
   variant, axis values, seed, fall time and reason, simulated and wall time, error message).
 - `success.png`: 1-D grid: success rate (over seeds) vs the parameter, one line per variant,
   the robust interval of each variant as a bar under the curves; 2-D grid: a success map per
@@ -32,6 +33,7 @@ from mcc_drake.analysis.sweep import (
     Axis,
     SweepSpec,
     Variant,
+    adaptive_plan,
     execute,
     load_record,
     versions,
@@ -57,11 +59,14 @@ def load_sweep(out_dir: str | Path) -> tuple[SweepSpec, dict, list[dict]]:
         raise ConfigError(f"{out_dir}: not a sweep folder (no readable {SWEEP_FILE}: {e})") \
             from None
     spec = SweepSpec.from_dict(manifest)
+    records = {r.run_id: rec for r in spec.runs()
+               if (rec := load_record(out_dir, r.run_id)) is not None}
+    _, pruned = adaptive_plan(spec, records)
     rows = []
     for r in spec.runs():
-        rec = load_record(out_dir, r.run_id)
+        rec = records.get(r.run_id)
         s = (rec or {}).get("summary") or {}
-        status = rec["status"] if rec else "missing"
+        status = rec["status"] if rec else ("pruned" if r.run_id in pruned else "missing")
         row = {"run_id": r.run_id, "variant": r.variant, "seed": r.seed, "status": status,
                "success": status == "ok", "fell": s.get("fell"),
                "fall_time_s": s.get("fall_time_s"), "fall_reason": s.get("fall_reason"),
@@ -108,7 +113,7 @@ def success_rates(spec: SweepSpec, rows: list[dict]) -> dict[str, dict[tuple, fl
     for row in rows:
         point = tuple(row[k] for k in keys)
         out[row["variant"]].setdefault(point, [])
-        if row["status"] != "missing":
+        if row["status"] not in ("missing", "pruned"):
             out[row["variant"]][point].append(1.0 if row["success"] else 0.0)
     return {v: {p: (float(np.mean(s)) if s else float("nan")) for p, s in pts.items()}
             for v, pts in out.items()}
@@ -139,7 +144,11 @@ def intervals(spec: SweepSpec, rows: list[dict]) -> dict[str, Interval]:
     out = {}
     for v in spec.variants:
         vr = [r for r in rows if r["variant"] == v.name]
-        pts = rates[v.name]
+        pts = {p: x for p, x in rates[v.name].items() if not np.isnan(x)}  # not pruned
+        if not pts:
+            out[v.name] = Interval(None, None, None, None,
+                                   sum(r["status"] == "missing" for r in vr), 0)
+            continue
         out[v.name] = robust_interval(
             [p[0] for p in pts], list(pts.values()),
             missing=sum(r["status"] == "missing" for r in vr),
@@ -172,7 +181,7 @@ def plot(path: Path, spec: SweepSpec, rows: list[dict], title: str | None = None
         ivs = intervals(spec, rows)
         fig, ax = plt.subplots(figsize=(7.5, 4.2))
         for i, name in enumerate(names):
-            pts = sorted(rates[name].items())
+            pts = sorted((p, r) for p, r in rates[name].items() if not np.isnan(r))
             x = [p[0] for p, _ in pts]
             y = [r for _, r in pts]
             line, = ax.plot(x, y, "o-", label=name, alpha=0.85)
@@ -258,7 +267,7 @@ def write_report(out_dir: str | Path) -> dict:
     plot(out_dir / "success.png", spec, rows)
     ivs = intervals(spec, rows)
     counts = {s: sum(r["status"] == s for r in rows)
-              for s in ("ok", "fell", "stopped", "error", "missing")}
+              for s in ("ok", "fell", "stopped", "error", "missing", "pruned")}
     lines = [f"# Sweep of {spec.scenario}", "",
              f"Runs: {len(rows)} ({', '.join(f'{k} {v}' for k, v in counts.items() if v)})", ""]
     if manifest.get("command"):
@@ -307,29 +316,37 @@ PAPER = {
 }
 
 
+#: The full grids stop walking a direction after this many consecutive values at which no
+#: seed succeeded (a failure 2 steps beyond the robust limit is final in every sweep run so far).
+FULL_STOP_AFTER = 2
+
+
 def reproduce_sweeps(quick: bool) -> dict[str, tuple[str, SweepSpec]]:
     """name -> (what it reproduces, the sweep). Full: push every 10 N, wall height error every
-    0.01 m, 3 noise seeds (sim.seed) per value and variant. Quick: coarse grids, one seed."""
+    0.01 m, 3 noise seeds (sim.seed) per value and variant, each grid walked outward from 0
+    per variant and direction until FULL_STOP_AFTER consecutive values with 0/3 successes
+    (analysis/sweep.py; the grid ends are caps). Quick: coarse grids, one seed, every value."""
     if quick:
         push = tuple(range(-160, 161, 20))
         height = (-0.12, -0.09, -0.06, -0.03, 0.0, 0.03, 0.06, 0.09)
-        seeds = 1
+        seeds, stop = 1, 0
     else:
         push = tuple(range(-150, 151, 10))
         height = tuple(round(-0.14 + 0.01 * i, 10) for i in range(24))  # -0.14..0.09
-        seeds = 3
+        seeds, stop = 3, FULL_STOP_AFTER
     return {
         "knee-push": ("(B) knee on a block: 1 s front/back push on the base at the balancing "
                       "phase, with and without tactile feedback",
                       SweepSpec("knee-contact", [Axis(PUSH_X, push)], list(TACTILE),
-                                seeds=seeds)),
+                                seeds=seeds, stop_after_failures=stop)),
         "sitting": ("(C) sitting on the hinged seat board: the three variants",
                     SweepSpec("sitting", [], list(SITTING), seeds=seeds)),
         "elbow-wall-height": ("(A) elbow on the 45-degree wall, wall height error, with and "
                               "without tactile feedback",
                               SweepSpec("elbow-wall",
                                         [Axis("scene_params.wall_height_error", height)],
-                                        list(TACTILE), seeds=seeds)),
+                                        list(TACTILE), seeds=seeds,
+                                        stop_after_failures=stop)),
     }
 
 
@@ -354,23 +371,24 @@ def reproduce(out_dir: str | Path, *, quick: bool, doc_path: str | Path, schedul
         if client is None:
             client = stack.enter_context(dask_client(scheduler, workers))
         n_workers = len(client.scheduler_info().get("workers", {}))
+        doc_path = Path(doc_path)
+        fig_dir = doc_path.parent / "results"
+        fig_dir.mkdir(parents=True, exist_ok=True)
+        reports = {}
+        # The document is rewritten after each experiment (the ones not run yet say so), so
+        # a long full reproduce leaves a valid partial document at every stage.
         for name, (_, spec) in sweeps.items():
             out = execute(spec, out_dir / name, client=client, progress=progress,
                           command=command, validate=False, runner=runner or simulate)
             ran += out.ran
             if out.interrupted:
                 raise KeyboardInterrupt
-    elapsed = time.perf_counter() - t0
-    doc_path = Path(doc_path)
-    fig_dir = doc_path.parent / "results"
-    fig_dir.mkdir(parents=True, exist_ok=True)
-    reports = {}
-    for name in sweeps:
-        reports[name] = write_report(out_dir / name)
-        shutil.copyfile(out_dir / name / "success.png", fig_dir / f"{name}.png")
-    doc_path.write_text(results_markdown(sweeps, reports, quick=quick, command=command,
-                                         elapsed_s=elapsed, n_workers=n_workers, ran=ran,
-                                         out_dir=out_dir, fig_rel=f"{fig_dir.name}"))
+            reports[name] = write_report(out_dir / name)
+            shutil.copyfile(out_dir / name / "success.png", fig_dir / f"{name}.png")
+            doc_path.write_text(results_markdown(
+                sweeps, reports, quick=quick, command=command,
+                elapsed_s=time.perf_counter() - t0, n_workers=n_workers, ran=ran,
+                out_dir=out_dir, fig_rel=f"{fig_dir.name}"))
     return doc_path
 
 
@@ -401,8 +419,11 @@ def _falls(spec: SweepSpec, rows: list[dict]) -> list[str]:
 def results_markdown(sweeps, reports, *, quick, command, elapsed_s, n_workers, out_dir,
                      fig_rel, ran=None) -> str:
     v = versions()
-    total = sum(len(r["rows"]) for r in reports.values())
+    total = sum(sum(r["status"] != "pruned" for r in rep["rows"]) for rep in reports.values())
     busy = sum(r["wall_s"] or 0.0 for rep in reports.values() for r in rep["rows"])
+    pending = [LABELS[name] for name in sweeps if name not in reports]
+    adaptive = {spec.stop_after_failures for _, spec in sweeps.values() if spec.axes}
+    stop = max(adaptive) if adaptive else 0
     lines = [
         "# Results: the paper's comparisons, reproduced",
         "",
@@ -413,7 +434,15 @@ def results_markdown(sweeps, reports, *, quick, command, elapsed_s, n_workers, o
         "run succeeded; 'fails at' are the nearest tested values outside it, so the true limit "
         "lies between. The paper's values are from METHOD.md §10 (MuJoCo, JVRC1).",
         "",
-        f"Grid: {'quick (coarse, 1 seed)' if quick else 'full'}; {total} runs, whose "
+        f"Code: commit {v.get('git_commit', '?')}.",
+        "",
+        f"Grid: {'quick (coarse, 1 seed, every value)' if quick else 'full'}; "
+        + (f"adaptive: per variant the grid is walked outward from 0 in each direction and a "
+           f"direction stops after {stop} consecutive values at which no seed succeeded "
+           "(the values beyond are not run: 'pruned'; an isolated success farther out would "
+           "be missed, the robust interval and its nearest failures are not affected); "
+           if stop else "")
+        + f"{total} runs, whose "
         f"simulations take {busy / 60:.1f} min of one core in total; "
         + (f"this invocation ran {total if ran is None else ran} of them on {n_workers} dask "
            f"worker(s) in {elapsed_s / 60:.1f} min (runs already on disk are not re-run)."
@@ -423,12 +452,21 @@ def results_markdown(sweeps, reports, *, quick, command, elapsed_s, n_workers, o
         "|---|---|---|---|",
     ]
     for name, (_what, spec) in sweeps.items():
-        rep = reports[name]
+        rep = reports.get(name)
         for var in spec.variants:
+            if rep is None:
+                lines.append(f"| {LABELS[name]} | {var.name} | not run yet | "
+                             f"{PAPER[name].get(var.name, '')} |")
+                continue
             lines.append(f"| {LABELS[name]} | {var.name} | {_measured(name, rep, var.name)}"
                          f" | {PAPER[name].get(var.name, '')} |")
     lines.append("")
+    if pending:
+        lines += [f"**Partial document**: not run yet: {', '.join(pending)} (the reproduce "
+                  "command was still running or was interrupted; run it again to finish).", ""]
     for name, (what, spec) in sweeps.items():
+        if name not in reports:
+            continue
         rep = reports[name]
         c = rep["counts"]
         axes = ", ".join(f"`{a.key}` in {{{', '.join(_num(x) for x in a.values)}}}"
@@ -436,7 +474,9 @@ def results_markdown(sweeps, reports, *, quick, command, elapsed_s, n_workers, o
         lines += [f"## {what}", "",
                   f"Scenario `{spec.scenario}`; {axes}; variants: "
                   + "; ".join(f"{x.name} (`{' '.join(x.overrides)}`)" for x in spec.variants)
-                  + f"; seeds: {spec.seeds}.",
+                  + f"; seeds: {spec.seeds}; code at commit "
+                  f"{(rep['manifest'].get('versions') or {}).get('git_commit', '?')} when "
+                  "this sweep (re)started.",
                   "",
                   "Runs: " + ", ".join(f"{k} {n}" for k, n in c.items() if n) + ".", ""]
         lines += _falls(spec, rep["rows"])

@@ -18,6 +18,14 @@ Output folder (DIR):
   that is interrupted and started again with the same arguments runs only what is missing
   (`retry_errors=True` also re-runs the errors).
 
+Adaptive 1-D grids (`SweepSpec.stop_after_failures` = N > 0): per variant, the grid is walked
+outward from the value nearest 0 (the nominal push or error) in each direction, one value (all
+its seeds) at a time, and a direction stops after N consecutive values at which no seed
+succeeded; the values beyond are not run (status "pruned" in the report). The success rate of
+every value up to the stop is measured at the grid's resolution, so the robust interval and
+the nearest failures are the full grid's whenever the success rate does not come back after N
+total failures.
+
 The special axis key `push_x` is a front (+) / back (-) push on the base [N] at the scenario's
 balance_phase_start for 1 s (the `pushes` override); any other dotted scenario key is set
 directly (`--set` syntax).
@@ -100,6 +108,9 @@ class SweepSpec:
     variants: list[Variant] = field(default_factory=lambda: [Variant("default")])
     seeds: int = 1
     base_overrides: tuple[str, ...] = ()  # applied to every run, before the axes
+    # 1-D grids: stop walking a direction after this many consecutive values with no success
+    # (module docstring); 0: run the whole grid.
+    stop_after_failures: int = 0
 
     def runs(self) -> list[RunSpec]:
         """Every run, variant-major, then grid points (first axis slowest), then seeds."""
@@ -123,6 +134,7 @@ class SweepSpec:
             "variants": [{"name": v.name, "overrides": list(v.overrides)} for v in self.variants],
             "seeds": self.seeds,
             "base_overrides": list(self.base_overrides),
+            "stop_after_failures": self.stop_after_failures,
         }
 
     @classmethod
@@ -130,13 +142,19 @@ class SweepSpec:
         return cls(scenario=d["scenario"],
                    axes=[Axis(a["key"], tuple(a["values"])) for a in d["axes"]],
                    variants=[Variant(v["name"], tuple(v["overrides"])) for v in d["variants"]],
-                   seeds=int(d["seeds"]), base_overrides=tuple(d.get("base_overrides", ())))
+                   seeds=int(d["seeds"]), base_overrides=tuple(d.get("base_overrides", ())),
+                   stop_after_failures=int(d.get("stop_after_failures", 0)))
 
     def validate(self) -> None:
         """Load (not simulate) every run's scenario: a wrong key or value raises ConfigError
         naming it before anything runs."""
         if self.seeds < 1:
             raise ConfigError(f"--seeds {self.seeds}: must be >= 1")
+        if self.stop_after_failures < 0:
+            raise ConfigError(f"stop_after_failures {self.stop_after_failures}: must be >= 0")
+        if self.stop_after_failures and len(self.axes) != 1:
+            raise ConfigError("stop_after_failures applies to 1-D grids only "
+                              f"({len(self.axes)} axes given)")
         names = [v.name for v in self.variants]
         if len(set(names)) != len(names):
             raise ConfigError(f"compared variants have repeated names: {names}")
@@ -150,6 +168,44 @@ class SweepSpec:
             except ConfigError as e:
                 raise ConfigError(f"sweep of {spec.scenario} ({spec.variant}, "
                                   f"{' '.join(spec.overrides)}): {e}") from None
+
+
+def adaptive_plan(spec: SweepSpec, records: dict[str, dict]
+                  ) -> tuple[list[RunSpec], set[str]]:
+    """The outward walk of an adaptive 1-D sweep (module docstring) given the records so far:
+    (the runs to do next, the run ids the stop rule leaves out). Without a stop rule: (every
+    run without a record, no pruned run). A value counts as failed when every seed has a
+    record and none succeeded (status "ok")."""
+    runs = spec.runs()
+    if not spec.stop_after_failures:
+        return [r for r in runs if r.run_id not in records], set()
+    values = sorted(spec.axes[0].values)
+    i0 = min(range(len(values)), key=lambda i: abs(values[i]))
+    todo: list[RunSpec] = []
+    pruned: set[str] = set()
+    for variant in spec.variants:
+        at = {v: [r for r in runs if r.variant == variant.name and r.point[0] == v]
+              for v in values}
+
+        def missing(v):
+            return [r for r in at[v] if r.run_id not in records]  # noqa: B023
+
+        todo += missing(values[i0])
+        for step in (-1, 1):
+            failed = 0
+            i = i0 + step
+            while 0 <= i < len(values):
+                if missing(values[i]):
+                    todo += missing(values[i])
+                    break
+                ok = sum(records[r.run_id].get("status") == "ok" for r in at[values[i]])
+                failed = failed + 1 if ok == 0 else 0
+                i += step
+                if failed >= spec.stop_after_failures:
+                    while 0 <= i < len(values):
+                        pruned |= {r.run_id for r in at[values[i]]}
+                        i += step
+    return todo, pruned
 
 
 def _number(text: str, what: str) -> int | float:
@@ -291,6 +347,11 @@ def versions() -> dict:
         out["git_commit"] = subprocess.run(
             ["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True,
             text=True, timeout=5).stdout.strip() or "?"
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True, text=True, timeout=5).stdout.strip()
+        if dirty and out["git_commit"] != "?":
+            out["git_commit"] += " (with uncommitted changes)"
     except Exception:  # noqa: BLE001
         out["git_commit"] = "?"
     return out
@@ -363,20 +424,23 @@ def execute(spec: SweepSpec, out_dir: str | Path, *, client=None,
     write_json_atomic(out_dir / SWEEP_FILE, {**spec.to_dict(), "run_ids": ids,
                                              "command": command, "versions": versions()})
     records: dict[str, dict] = {}
-    todo: list[RunSpec] = []
     for r in runs:
         rec = load_record(out_dir, r.run_id)
         if rec is not None and not (retry_errors and rec.get("status") == "error"):
             records[r.run_id] = rec
-        else:
-            todo.append(r)
-    outcome = SweepOutcome(records, ran=0, skipped=len(runs) - len(todo))
+    todo, pruned = adaptive_plan(spec, records)
+    outcome = SweepOutcome(records, ran=0, skipped=len(records))
     if not todo:
         return outcome
     with contextlib.ExitStack() as stack:
         if client is None:
             client = stack.enter_context(dask_client(scheduler, workers))
-        _run_tasks(client, spec, todo, out_dir, runner, outcome, progress, len(runs))
+        # Adaptive: one wave per step of the outward walk (the next value of every variant
+        # and direction), until the walk has stopped everywhere; else a single wave.
+        while todo and not outcome.interrupted:
+            _run_tasks(client, spec, todo, out_dir, runner, outcome, progress,
+                       len(runs) - len(pruned))
+            todo, pruned = adaptive_plan(spec, outcome.records)
     return outcome
 
 
@@ -398,7 +462,7 @@ def _run_tasks(client, spec, todo, out_dir, runner, outcome, progress, total) ->
                             key=f"mcc-run-{r.run_id}-{time.time_ns()}")
         by_key[fut.key] = r
         futures.append(fut)
-    bar = tqdm(total=total, initial=outcome.skipped, unit="run", disable=not progress,
+    bar = tqdm(total=total, initial=len(outcome.records), unit="run", disable=not progress,
                desc=spec.scenario, dynamic_ncols=True)
     try:
         for fut in as_completed(futures):
