@@ -282,7 +282,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         for _, spec in sweeps.values():
             spec.validate()
         n = sum(len(spec.runs()) for _, spec in sweeps.values())
-        print(f"reproduce{' --quick' if args.quick else ''}: valid; would run {n} runs in "
+        print(f"reproduce{' --quick' if args.quick else ''}: valid; would run {n} runs "
+              f"({'at most: the full grids stop walking early' if not args.quick else 'all'}) in "
               f"{len(sweeps)} sweeps into {out_dir} and write {args.doc} (nothing written)")
         return 0
     try:
