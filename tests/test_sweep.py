@@ -9,6 +9,7 @@ import json
 import os
 import sys
 import threading
+from pathlib import Path
 
 import cloudpickle
 import numpy as np
@@ -318,6 +319,48 @@ def test_reproduce_writes_the_results_document(tmp_path, thread_client):
     for name in ("knee-push", "sitting", "elbow-wall-height"):
         assert (tmp_path / "docs" / "results" / f"{name}.png").exists()
         assert f"results/{name}.png" in text
+
+
+SEEN_DOC: list[str] = []
+
+
+def doc_reading_runner(scenario: str, overrides: list[str]) -> dict:
+    """fake_runner that keeps the results document as it is at the first elbow-wall run."""
+    if scenario == "elbow-wall" and not SEEN_DOC:
+        SEEN_DOC.append((Path(os.environ["MCC_TEST_DOC"])).read_text())
+    return fake_runner(scenario, overrides)
+
+
+def test_full_reproduce_is_adaptive_and_writes_the_document_as_it_goes(tmp_path, thread_client,
+                                                                      monkeypatch):
+    doc_path = tmp_path / "docs" / "results.md"
+    monkeypatch.setenv("MCC_TEST_DOC", str(doc_path))
+    full = report.reproduce_sweeps
+
+    def smaller(quick):  # the full grids' rule and seeds; fewer elbow-wall values (CI time)
+        sweeps = full(quick)
+        what, spec = sweeps["elbow-wall-height"]
+        spec.axes = [Axis(spec.axes[0].key, (-0.02, -0.01, 0.0, 0.01, 0.02))]
+        return sweeps
+
+    monkeypatch.setattr(report, "reproduce_sweeps", smaller)
+    monkeypatch.setattr(SweepSpec, "validate", lambda self: None)  # tested above
+    SEEN_DOC.clear()
+    CALLS.clear()
+    report.reproduce(tmp_path / "runs", quick=False, doc_path=doc_path, client=thread_client,
+                     runner=doc_reading_runner, progress=False)
+    # knee: with (limit 100 N) -120..120 N, without (60 N) -80..80 N, 3 seeds each
+    knee = [ov for sc, ov in CALLS if sc == "knee-contact"]
+    assert len(knee) == 3 * (25 + 17)
+    text = doc_path.read_text()
+    assert "walked outward from 0" in text and "pruned" in text
+    assert "| (B) knee on a block, push [N] | with tactile feedback | -100..100 N" in text
+    assert "Partial document" not in text
+    # while the elbow-wall sweep ran, the document already held the two finished experiments
+    (partial,) = SEEN_DOC
+    assert "Partial document" in partial and "-100..100 N" in partial
+    assert "| (A) elbow on a wall, height error [m] | with tactile feedback | not run yet |" \
+        in partial
 
 
 def regressing_runner(scenario: str, overrides: list[str]) -> dict:

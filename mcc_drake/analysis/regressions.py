@@ -20,7 +20,7 @@ WITH, WITHOUT = "with tactile feedback", "without tactile feedback"
 
 
 def _rate(rows: list[dict]) -> float | None:
-    done = [r for r in rows if r["status"] != "missing"]
+    done = [r for r in rows if r["status"] not in ("missing", "pruned")]  # pruned: not run
     return sum(r["success"] for r in done) / len(done) if done else None
 
 

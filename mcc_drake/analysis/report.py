@@ -319,6 +319,9 @@ PAPER = {
 #: The full grids stop walking a direction after this many consecutive values at which no
 #: seed succeeded (a failure 2 steps beyond the robust limit is final in every sweep run so far).
 FULL_STOP_AFTER = 2
+#: While an experiment is swept, its progress is written into the document after a wave of
+#: runs at most this often [s] (a wave of the full grids takes minutes).
+PROGRESS_DOC_PERIOD = 60.0
 
 
 def reproduce_sweeps(quick: bool) -> dict[str, tuple[str, SweepSpec]]:
@@ -377,18 +380,28 @@ def reproduce(out_dir: str | Path, *, quick: bool, doc_path: str | Path, schedul
         reports = {}
         # The document is rewritten after each experiment (the ones not run yet say so), so
         # a long full reproduce leaves a valid partial document at every stage.
-        for name, (_, spec) in sweeps.items():
-            out = execute(spec, out_dir / name, client=client, progress=progress,
-                          command=command, validate=False, runner=runner or simulate)
-            ran += out.ran
-            if out.interrupted:
-                raise KeyboardInterrupt
+        last_write = [time.perf_counter()]
+
+        def write_doc(name, in_progress):
+            if in_progress and time.perf_counter() - last_write[0] < PROGRESS_DOC_PERIOD:
+                return
+            last_write[0] = time.perf_counter()
             reports[name] = write_report(out_dir / name)
             shutil.copyfile(out_dir / name / "success.png", fig_dir / f"{name}.png")
             doc_path.write_text(results_markdown(
                 sweeps, reports, quick=quick, command=command,
-                elapsed_s=time.perf_counter() - t0, n_workers=n_workers, ran=ran,
-                out_dir=out_dir, fig_rel=f"{fig_dir.name}"))
+                elapsed_s=time.perf_counter() - t0, n_workers=n_workers,
+                ran=None if in_progress else ran,
+                out_dir=out_dir, fig_rel=f"{fig_dir.name}", in_progress=in_progress))
+
+        for name, (_, spec) in sweeps.items():
+            out = execute(spec, out_dir / name, client=client, progress=progress,
+                          command=command, validate=False, runner=runner or simulate,
+                          on_wave=lambda name=name: write_doc(name, name))
+            ran += out.ran
+            if out.interrupted:
+                raise KeyboardInterrupt
+            write_doc(name, None)
     return doc_path
 
 
@@ -417,11 +430,17 @@ def _falls(spec: SweepSpec, rows: list[dict]) -> list[str]:
 
 
 def results_markdown(sweeps, reports, *, quick, command, elapsed_s, n_workers, out_dir,
-                     fig_rel, ran=None) -> str:
+                     fig_rel, ran=None, in_progress: str | None = None) -> str:
+    """The results document; `in_progress`: the experiment still being swept (its numbers
+    are those of the runs done so far), the ones after it not run yet."""
     v = versions()
-    total = sum(sum(r["status"] != "pruned" for r in rep["rows"]) for rep in reports.values())
+    total = sum(sum(r["status"] not in ("pruned", "missing") for r in rep["rows"])
+                for rep in reports.values())
     busy = sum(r["wall_s"] or 0.0 for rep in reports.values() for r in rep["rows"])
     pending = [LABELS[name] for name in sweeps if name not in reports]
+    if in_progress:
+        pending.insert(0, f"{LABELS[in_progress]} (in progress: the values shown are the "
+                          "runs done so far; the walk outward has not reached its stops)")
     adaptive = {spec.stop_after_failures for _, spec in sweeps.values() if spec.axes}
     stop = max(adaptive) if adaptive else 0
     lines = [
@@ -462,7 +481,7 @@ def results_markdown(sweeps, reports, *, quick, command, elapsed_s, n_workers, o
                          f" | {PAPER[name].get(var.name, '')} |")
     lines.append("")
     if pending:
-        lines += [f"**Partial document**: not run yet: {', '.join(pending)} (the reproduce "
+        lines += [f"**Partial document**: not finished: {'; '.join(pending)} (the reproduce "
                   "command was still running or was interrupted; run it again to finish).", ""]
     for name, (what, spec) in sweeps.items():
         if name not in reports:

@@ -405,11 +405,13 @@ class SweepOutcome:
 def execute(spec: SweepSpec, out_dir: str | Path, *, client=None,
             runner: Callable[[str, list[str]], dict] = simulate, scheduler: str | None = None,
             workers: int | None = None, progress: bool = True, retry_errors: bool = False,
-            command: str | None = None, validate: bool = True) -> SweepOutcome:
+            command: str | None = None, validate: bool = True,
+            on_wave: Callable[[], None] | None = None) -> SweepOutcome:
     """Run every run of `spec` that has no record in out_dir yet, each as a dask task, writing
     its record as it completes. `client`: an existing dask Client (else one is made from
     scheduler/workers). Ctrl-C stops submitting and returns (interrupted=True) with every
-    finished run written."""
+    finished run written. `on_wave`: called after each wave of an adaptive sweep that leaves
+    runs to do (progress reports)."""
     out_dir = Path(out_dir)
     if validate:
         spec.validate()
@@ -441,6 +443,8 @@ def execute(spec: SweepSpec, out_dir: str | Path, *, client=None,
             _run_tasks(client, spec, todo, out_dir, runner, outcome, progress,
                        len(runs) - len(pruned))
             todo, pruned = adaptive_plan(spec, outcome.records)
+            if todo and on_wave is not None and not outcome.interrupted:
+                on_wave()
     return outcome
 
 
