@@ -2,13 +2,13 @@
 `mcc-drake compare`'s code path (analysis/compare.py): the paper's three variants on the
 reference's hinged seat board (thighs only, feet hanging, m g h = 125 N m/rad > 100 N m/rad).
 
-Measured (10 s runs, README "Sitting"): with the region updated from the sheets the robot stays
-seated, the sheets carry the body and the base pitch stays within 1 deg; with the full sheet as
-region the damping control turns the thighs onto their pads' edges trying to make moments the
-board cannot give: within 2 s the sheets lose the load (the contacts are not maintained);
-without tactile data the board tips backward at a growing rate (the fall criterion, 30 deg, is
-reached later, ~18 s: the hinge's damping and armature make the tipping slow). The runs are
-short (the three variants' distinguishing behaviour shows within 3-6 s) to keep CI cost low.
+Measured (35-45 s runs, README "Sitting"): with the region updated from the sheets the robot
+stays seated, the sheets carry the body and the base pitch stays within 1 deg; with the full
+sheet as region it stays seated too (unlike the paper): the balance never asks the thighs for
+a CoP beyond a few millimetres, well inside the board's +-0.05 m, so the overestimated region
+is never used; without tactile data the board tips backward at a growing rate and the robot
+falls at 31 s (the hinge's damping and armature make the unstable mode slow). The runs here
+are short (each variant's distinguishing behaviour shows within 3-14 s) to keep CI cost low.
 """
 
 import numpy as np
@@ -20,6 +20,7 @@ pytestmark = pytest.mark.slow
 
 WEIGHT = 62.4 * 9.81  # [N]
 THIGHS = ("left_thigh", "right_thigh")
+BOARD_HALF_DEPTH = 0.05  # [m] the board's +-x in the sheet frame (motions/sitting.yaml)
 
 
 def _run(tmp_path, variant, duration):
@@ -42,31 +43,40 @@ def test_region_update_keeps_the_contact_and_the_seat_level(tmp_path):
     pitch = _pitch_deg(log)
     assert np.max(np.abs(pitch - pitch[0])) < 1.5
     t = log["t"]
-    after = t > 0.5
-    # The sheets keep the contact all along: measured since the issue-14 merge, they carry
-    # 50 / 155 / 350 N (10th / 50th / 90th percentile) of the 612 N weight, the rest resting on
-    # the pads beyond the cells (before it: 300-560 N; README "Status").
-    assert np.percentile(_sheet_force(log)[after], 10) > 0.05 * WEIGHT
-    assert np.median(_sheet_force(log)[after]) > 0.15 * WEIGHT
-    # The region was decided at the controller's initiation: smaller than the full sheet
-    # (x +-0.09 m) from 0.5 s on, and never changed after.
+    after = t > 0.6
+    # The thigh pads are the sheets' cell area (models/jvrc1.py): the sheets carry the whole
+    # seated weight (measured 590-660 N of the 612 N) and the health check, on, keeps trusting
+    # them.
+    assert np.percentile(_sheet_force(log)[after], 10) > 0.85 * WEIGHT
+    for limb in THIGHS:
+        assert np.all(log[f"sheet_health_{limb}"][after, 0] == 1.0)
+    # The region was decided at the controller's initiation (after the 0.5 s settling window):
+    # the loaded cells over the board (x +-0.045 m), smaller than the full sheet (x +-0.09 m),
+    # never changed after.
     region_x = log["region_right_thigh"][after, :, 0]
     assert np.all(np.ptp(region_x, axis=1) < 0.12)
     assert np.allclose(region_x, region_x[0])
 
 
-def test_full_sheet_region_loses_the_thigh_contacts(tmp_path):
-    row, log = _run(tmp_path, PAPER_VARIANTS[1], 3.0)
+def test_full_sheet_region_keeps_the_contacts_because_the_cop_stays_on_the_board(tmp_path):
+    """The paper's second variant falls; here it does not (README "Sitting"): the planned
+    region overestimates the contact, but the balance never asks for a CoP outside the real
+    support, and the sheets see the whole load."""
+    row, log = _run(tmp_path, PAPER_VARIANTS[1], 4.0)
+    assert not row["fell"]
     np.testing.assert_allclose(log["region_right_thigh"], log["region_planned_right_thigh"])
-    late = log["t"] > 2.0
-    assert np.mean(_sheet_force(log)[late]) < 0.15 * WEIGHT  # the sheets lost the load
-    assert row["final_tactile_normal_force_N"] < 0.15 * WEIGHT
+    late = log["t"] > 1.0
+    assert np.percentile(_sheet_force(log)[late], 10) > 0.85 * WEIGHT
+    for limb in THIGHS:
+        w = log[f"wrench_desired_{limb}"][late]
+        cop_x = -w[:, 1] / w[:, 5]  # desired CoP along the thigh in the contact frame
+        assert np.max(np.abs(cop_x)) < 0.5 * BOARD_HALF_DEPTH
 
 
 def test_without_tactile_data_the_board_tips_backward_at_a_growing_rate(tmp_path):
-    row, log = _run(tmp_path, PAPER_VARIANTS[0], 8.0)
+    row, log = _run(tmp_path, PAPER_VARIANTS[0], 14.0)
     assert row["use_tactile"] is False
     t, pitch = log["t"], _pitch_deg(log)
-    assert pitch[-1] < -1.0  # backward (base pitch < 0: leaning back)
-    rate = [np.polyfit(t[w], pitch[w], 1)[0] for w in ((t > 4) & (t < 6), (t > 6) & (t <= 8))]
-    assert rate[1] < rate[0] < 0.0  # diverging: the tilt rate grows
+    assert pitch[-1] < -0.4  # backward (base pitch < 0: leaning back); measured -0.68 deg
+    rate = [np.polyfit(t[w], pitch[w], 1)[0] for w in ((t > 6) & (t < 10), (t > 10) & (t <= 14))]
+    assert rate[1] < 1.3 * rate[0] < 0.0  # diverging: the tilt rate grows (measured x1.7)

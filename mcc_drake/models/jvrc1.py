@@ -128,7 +128,15 @@ def _limb_primitives(s: str) -> list[CollisionPrimitive]:
     P = CollisionPrimitive
     return [
         P(f"{s}_HIP_Y_S", f"{s}_thigh", "capsule", (0.01, 0.0, -0.21), (0.06, 0.20)),
-        P(f"{s}_HIP_Y_S", f"{s}_thigh_pad", "box", (-0.0525, 0.0, -0.20), (0.0125, 0.05, 0.10)),
+        # The thigh pad is the flat skin the thigh's tactile sheet lies on (its cells' normals
+        # are the pad's outward face normal): its face is the sheet's cell area, 9 rows x 4
+        # columns of 2 cm hexagonal cells (tactile_layout.py), half sizes 4 * 0.02 * sqrt(3)/2
+        # + 0.02/sqrt(3) = 0.081 m along the thigh and 1.75 * 0.02 + 0.01 = 0.045 m across, as
+        # the paper's e-skin covers the link's contact surface. A rigid face wider than the
+        # sheet would let the thigh rest on an edge no cell can feel (a contact the tactile
+        # controller cannot see); the round thigh capsule stays 15 mm behind the face and
+        # reaches a flat surface only at a roll > 70 deg.
+        P(f"{s}_HIP_Y_S", f"{s}_thigh_pad", "box", (-0.0525, 0.0, -0.20), (0.0125, 0.045, 0.081)),
         P(f"{s}_KNEE_S", f"{s}_shin", "capsule", (0.03, 0.0, -0.19), (0.05, 0.22)),
         P(f"{s}_KNEE_S", f"{s}_knee_pad", "box", (0.085, 0.0, -0.06), (0.015, 0.05, 0.05)),
         P(f"{s}_ANKLE_P_S", f"{s}_foot", "box", (0.031, 0.0, SOLE_Z + 0.02), (0.126, 0.05, 0.02)),

@@ -3,28 +3,24 @@
 description: Seated on the hinged seat board, tactile feedback, full sheet as region (paper Fig. 8 ablation)
 motion: sitting.yaml
 scene: sitting
-# 15 s: without tactile data the board tips slowly (hinge damping, armature) and the robot
-# falls backward at ~14 s.
-duration: 15.0
+# 35 s, one window for the three variants: long enough for the seat's unstable mode to reach
+# the fall criterion. Without tactile data the board tips slowly (hinge damping and armature;
+# m g h - k = 25 N m/rad against 200 N m s/rad: board-alone time constant ~8 s): base pitch
+# -0.8 deg at 15 s, -3.9 at 24 s, -10.9 at 30 s, fall (tilt 30 deg) at 31.3 s (measured).
+duration: 35.0
 controller_start: 2.0
 balance_phase_start: 2.0
 controller:
   tactile_feedback: true
-  # The sheet health check (controller.tactile.health, issue 14) is off for the seat: its
-  # premise, that a sheet sees most of its link's contact, does not hold here. The thigh
-  # pads of this model are wider than their sheets (0.10 vs 0.08 m) and rock on the board's
-  # edge, so the sheets legitimately read 1-60 % of the balance's 300-600 N per thigh (a
-  # total-force check cannot tell that from a fault and degraded a healthy sheet at 3.2 s,
-  # after which the seat tilted 2.5 deg). The paper's three variants are compared without it.
-  tactile:
-    health:
-      enabled: false
-  # The region is decided at the first tick with enough loaded cells from start_time 0 on
-  # (scenario clock): the robot starts seated and still and every stage of this controller
-  # (estimator, MPC, damping, IK) runs from t = 0 (controller_start only starts the motion
-  # clock), so this is the controller's initiation, where the reference decides it. Deciding
-  # at 2.0 s instead would run the full-sheet variant's first 2 s, in which the thigh
-  # contacts are already lost (README "Sitting").
+  # The sheet health check (controller.tactile.health) runs as in every scenario: since the
+  # thigh pads are the sheets' cell area (models/jvrc1.py), the sheets carry the whole seated
+  # weight (~300 N each against ~310 N planned) and a sheet reading far below the balance
+  # estimate is a fault again (with the earlier pads, 0.10 x 0.20 m, wider than the sheets,
+  # the thighs rested on edges no cell felt and the check had to be off).
+  # The region may be decided from start_time 0 on (scenario clock): the robot starts seated
+  # and still and every stage of this controller (estimator, MPC, damping, IK) runs from
+  # t = 0 (controller_start only starts the motion clock), so this is the controller's
+  # initiation, where the reference decides it.
   region:
     mode: off
     start_time: 0.0

@@ -3,21 +3,21 @@
 description: Seated on the hinged seat board without tactile feedback (paper Fig. 8 ablation)
 motion: sitting.yaml
 scene: sitting
-# 15 s: without tactile data the board tips slowly (hinge damping, armature) and the robot
-# falls backward at ~14 s.
-duration: 15.0
+# 35 s, one window for the three variants: long enough for the seat's unstable mode to reach
+# the fall criterion. Without tactile data the board tips slowly (hinge damping and armature;
+# m g h - k = 25 N m/rad against 200 N m s/rad: board-alone time constant ~8 s): base pitch
+# -0.8 deg at 15 s, -3.9 at 24 s, -10.9 at 30 s, fall (tilt 30 deg) at 31.3 s (measured).
+duration: 35.0
 controller_start: 2.0
 balance_phase_start: 2.0
 controller:
   # No tactile data at all (the paper's first variant): CLI --no-tactile.
   use_tactile: false
   tactile_feedback: false
-  # The region is decided at the first tick with enough loaded cells from start_time 0 on
-  # (scenario clock): the robot starts seated and still and every stage of this controller
-  # (estimator, MPC, damping, IK) runs from t = 0 (controller_start only starts the motion
-  # clock), so this is the controller's initiation, where the reference decides it. Deciding
-  # at 2.0 s instead would run the full-sheet variant's first 2 s, in which the thigh
-  # contacts are already lost (README "Sitting").
+  # The region may be decided from start_time 0 on (scenario clock): the robot starts seated
+  # and still and every stage of this controller (estimator, MPC, damping, IK) runs from
+  # t = 0 (controller_start only starts the motion clock), so this is the controller's
+  # initiation, where the reference decides it.
   region:
     mode: off
     start_time: 0.0

@@ -11,11 +11,12 @@
 #   WAIST_P 0.3 (torso leaning slightly forward), shoulders pitched -0.5 (arms forward, hands
 #   outside the board at y = +-0.38), the other joints as in INITIAL_JOINT_POSITIONS. Then:
 #   - the thigh sheets' centres (contact frames) are at (0.2, +-0.096, 0.735), over the board
-#     centre as in the reference: each 0.18 m sheet spans x in [0.11, 0.29], the board supports
-#     only its middle x in [0.15, 0.25] (sheet frame x in [-0.05, 0.05], 56 %, both board edges
-#     inside the cell area, so the sheet measures the whole support): the full-sheet polygon
-#     planned below (+-0.09 x +-0.03) overestimates the real contact at both ends, the paper's
-#     partial thigh contact (the reference plans the board-sized +-0.05 x +-0.03);
+#     centre as in the reference: each sheet's cells (and its pad, models/jvrc1.py) span
+#     x in [0.119, 0.281] (+-0.081 m), the board supports only its middle x in [0.15, 0.25]
+#     (sheet frame x in [-0.05, 0.05], 62 %, both board edges inside the cell area, so the
+#     sheet measures the whole support): the full-sheet polygon planned below (the reference's
+#     full-sheet size, +-0.09 x +-0.03) overestimates the real contact at both ends, the
+#     paper's partial thigh contact (the reference plans the board-sized +-0.05 x +-0.03);
 #   - the CoM is at (0.1994, 0, 0.9292), over the hinge (the reference's target: (0.2, 0, 1.0)),
 #     h = 0.204 m above it: the weight's tipping stiffness m g h = 62.4 * 9.81 * 0.204 =
 #     125 N m/rad exceeds the spring's 100 N m/rad, so the seat is unstable unless the thigh
