@@ -348,7 +348,8 @@ def versions() -> dict:
             ["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True,
             text=True, timeout=5).stdout.strip() or "?"
         dirty = subprocess.run(
-            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no", "--",
+             "mcc_drake", "pyproject.toml"],  # the code only (not docs/results.md itself)
             capture_output=True, text=True, timeout=5).stdout.strip()
         if dirty and out["git_commit"] != "?":
             out["git_commit"] += " (with uncommitted changes)"
