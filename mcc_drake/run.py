@@ -34,6 +34,7 @@ from mcc_drake.run_output import (
 )
 from mcc_drake.run_summary import feet_quantities, run_margins, scenario_phases
 from mcc_drake.scenario import Scenario
+from mcc_drake.systems.sheet_health import STATUS_SIZE as HEALTH_SIZE
 
 
 @dataclass
@@ -173,8 +174,9 @@ class _Recorder:
         for i, limb in enumerate(self._region_limbs):
             self._add(f"region_confidence_{limb}", status[2 * i])
             self._add(f"region_replaced_{limb}", status[2 * i + 1])
-            if health is not None and health.size >= 6 * (i + 1):
-                self._add(f"sheet_health_{limb}", health[6 * i : 6 * i + 6])
+            if health is not None and health.size >= HEALTH_SIZE * (i + 1):
+                self._add(f"sheet_health_{limb}",
+                          health[HEALTH_SIZE * i : HEALTH_SIZE * (i + 1)])
 
     def arrays(self) -> dict[str, np.ndarray]:
         out = {k: np.asarray(v) for k, v in self.rows.items()}
@@ -359,6 +361,14 @@ def _tactile_summary(log: dict, tactile_limbs, balance_start: float) -> dict:
                                               f"{health[k, 4]:.0f} N, balance {health[k, 5]:.0f}"
                                               " N"))
             entry["min_trust"] = float(health[:, 0].min())
+            if health.shape[1] >= 8:
+                cop = health[:, 6]
+                checked = np.isfinite(cop)
+                entry["cop_check_fraction"] = float(checked.mean())
+                entry["cop_disagreement_max_m"] = (float(cop[checked].max()) if checked.any()
+                                                   else None)
+                entry["cop_min_margin_m"] = (float((health[checked, 7] - cop[checked]).min())
+                                             if checked.any() else None)
         phase = active & (t >= balance_start)
         f_meas = -log[f"wrench_measured_{limb}"][phase, 5]
         f_des = -log[f"wrench_desired_{limb}"][phase, 5]

@@ -237,9 +237,19 @@ def test_sim_fault_options_reach_the_sensor_model_and_bad_indices_fail():
             load_scenario("knee-contact", [bad])
 
 
-def _health_system(sheet_force: float, foot_force: float, seconds: float):
+def _knee_cells_C():
+    """The knee cells' positions and normals in its limb contact frame C (as the estimator)."""
+    from mcc_drake.models import jvrc1
+
+    _, X_LC = jvrc1.LIMB_FRAMES["left_knee"]
+    return T.cells_in_frame(np.asarray(X_LC), KNEE.cell_positions_L(), KNEE.cell_normals_L())
+
+
+def _health_system(sheet_force: float, foot_force: float, seconds: float, cells=None,
+                   config=None):
     """SheetHealth on a knee (normal -z in W, pressing down) and a right foot F/T, fixed
-    inputs for `seconds`; returns (system, context)."""
+    inputs for `seconds`; returns (system, context). cells (n,) [N]: the sheet's cell
+    forces (default: sheet_force spread evenly), whose eq. 11 wrench is the sheet wrench."""
     from pydrake.common.value import AbstractValue
     from pydrake.systems.analysis import Simulator
 
@@ -259,14 +269,19 @@ def _health_system(sheet_force: float, foot_force: float, seconds: float):
                              PlannedContact("right_foot", foot, 1.0, X_foot, True)],
                        [], np.zeros((1, 12)), targets, np.zeros(3))
     n = KNEE.num_cells
-    system = SheetHealth({"left_knee": n}, ["right_foot"], mass=62.4, period=0.005)
+    system = SheetHealth({"left_knee": n}, ["right_foot"], mass=62.4, config=config,
+                         period=0.005)
     ctx = system.CreateDefaultContext()
     system.contact_plan_input.FixValue(ctx, AbstractValue.Make(plan))
     system.desired_wrenches_input.FixValue(ctx, AbstractValue.Make({}))
     system.centroidal_state_input.FixValue(ctx, np.zeros(12))
     # The foot's F/T in its z-out frame: force on the robot up in W is -z in C.
     system.measured_inputs["right_foot"].FixValue(ctx, [0, 0, 0, 0, 0, -foot_force])
-    system.raw_inputs["left_knee"].FixValue(ctx, np.full(n, sheet_force / n))
+    cells = np.full(n, sheet_force / n) if cells is None else np.asarray(cells, dtype=float)
+    system.raw_inputs["left_knee"].FixValue(ctx, cells)
+    # Knee and foot frames coincide with the CoM's vertical: the balance CoP is C's origin.
+    p_C, n_C = _knee_cells_C()
+    system.wrench_inputs["left_knee"].FixValue(ctx, T.tactile_wrench(cells, p_C, n_C))
     system.health_inputs["left_knee"].FixValue(ctx, [0, 0, 0, 0, n])
     sim = Simulator(system, ctx)
     sim.AdvanceTo(seconds)
@@ -301,3 +316,72 @@ def test_a_degraded_limb_stops_its_feedback_and_returns_to_the_no_tactile_pose()
         y = limb_update(y, 1.0, w_meas, w_des, gains, cfg, 0.005, trust=0.0,
                         bounds=cfg.offset_bounds("left_knee"))
     np.testing.assert_allclose(y[:6], 0.0, atol=1e-3)
+
+
+def test_cop_of_the_residual_wrench_by_hand():
+    """62.4 kg, CoM at (0, 0, 0.8) at rest, a foot at (0.1, 0, 0) carrying 300 N up with no
+    moment: the rest, 612.1 - 300 = 312.1 N, must act at x with 300 * 0.1 + 312.1 x = 0."""
+    m, g = 62.4, H.GRAVITY
+    X_WC = np.eye(4)
+    X_WC[:3, :3] = T.R_FLIP_NORMAL  # the contact's outward normal points down
+    X_WC[:3, 3] = [-0.2, 0.05, 0.0]
+    foot = (np.array([0.1, 0.0, 0.0]), np.zeros(3), np.array([0.0, 0.0, 300.0]))
+    w = H.residual_wrench_C(m, [0.0, 0.0, 0.8], np.zeros(3), X_WC, [foot])
+    rest = m * g - 300.0
+    np.testing.assert_allclose(w[3:], [0.0, 0.0, -rest])  # pressing: -z in C
+    x_W = -300.0 * 0.1 / rest
+    # CoP in C: x along W x from -0.2, y of C = -y of W from 0.05.
+    np.testing.assert_allclose(H.cop_of_wrench(w), [x_W + 0.2, 0.05], atol=1e-12)
+    # A pure force at a point has that point as its CoP; no normal force has none.
+    p, f = np.array([0.02, -0.03, 0.0]), np.array([5.0, -2.0, -80.0])
+    np.testing.assert_allclose(H.cop_of_wrench(np.r_[np.cross(p, f), f]), p[:2])
+    assert np.isnan(H.cop_of_wrench(np.r_[1.0, 0.0, 0.0, 3.0, 0.0, 0.0])).all()
+
+
+def test_cop_disagreement_degrades_only_beyond_the_tolerance():
+    def run(offset, cfg=None, measured=280.0):
+        x = H.initial_limb_state()
+        for k in range(200):  # 1 s at full weight
+            x = H.health_step(x, t=k * 0.005, dt=0.005, weight=1.0, measured=measured,
+                              expected=280.0, faulty_fraction=0.0,
+                              config=cfg or H.SheetHealthConfig(), cop_offset=offset)
+        return x
+    tol = H.SheetHealthConfig().cop_tolerance
+    x = run([1.5 * tol, 0.0])
+    assert x[2] == 1.0 and x[4] == 4 and 0.75 <= x[3] < 0.85  # 0.5 s settle + 0.3 s
+    assert "centre of pressure" in H.REASONS[4]
+    assert H.cop_distance(x) == pytest.approx(1.5 * tol)
+    assert run([0.6 * tol, 0.6 * tol])[2] == 0.0  # |d| = 0.85 tol: within
+    assert run([1.5 * tol, 0.0], H.SheetHealthConfig(cop_check=False))[2] == 0.0
+    # The sheet reads 80 N (no force fault) but below the minimum for a CoP: not compared.
+    x = run([1.5 * tol, 0.0], H.SheetHealthConfig(cop_min_sheet_force=100.0), measured=80.0)
+    assert x[2] == 0.0 and np.isnan(H.cop_distance(x))
+    assert run([np.nan, np.nan])[2] == 0.0  # no sheet wrench: no CoP check
+
+
+def test_sheet_health_system_degrades_a_sheet_whose_cop_misses_the_balance():
+    """The real load is at C's origin (the balance CoP); the sheet reads the full force but
+    from a biased cluster at its +y edge. With a tolerance below that offset the sheet is
+    degraded for its CoP; at the centre, or with the offset inside the tolerance, it is not."""
+    weight = 62.4 * 9.81
+    p, _ = _knee_cells_C()
+    np.testing.assert_allclose(p.mean(axis=0), 0.0, atol=1e-9)  # C is at the sheet's centre
+    edge = p[:, 1] > p[:, 1].max() - 0.5 * KNEE.pitch
+    cells = np.where(edge, 280.0 / edge.sum(), 0.0)
+    cop_edge = float(p[edge, 1].mean())
+    assert cop_edge > 0.03  # the edge cluster's CoP, 4.4 cm from the centre
+    cfg = H.SheetHealthConfig(cop_tolerance=0.5 * cop_edge)
+    system, ctx = _health_system(280.0, weight - 280.0, 1.5, cells=cells, config=cfg)
+    status = system.status_output.Eval(ctx)
+    assert status[1] == 1.0 and status[3] == 4
+    assert status[6] == pytest.approx(cop_edge, rel=0.02) and status[7] == cfg.cop_tolerance
+    assert system.trust_outputs["left_knee"].Eval(ctx)[0] < 1.0
+    wide = H.SheetHealthConfig(cop_tolerance=1.5 * cop_edge)
+    system, ctx = _health_system(280.0, weight - 280.0, 1.5, cells=cells, config=wide)
+    assert system.status_output.Eval(ctx)[1] == 0.0
+    centre = np.zeros(len(p))
+    near = np.argsort(np.linalg.norm(p[:, :2], axis=1))[:4]  # the 4 central cells
+    centre[near] = 70.0
+    system, ctx = _health_system(280.0, weight - 280.0, 1.5, cells=centre, config=cfg)
+    status = system.status_output.Eval(ctx)
+    assert status[1] == 0.0 and status[6] < 0.01

@@ -42,10 +42,11 @@ Per tactile contact limb `<L>` (optional, systems/contact_region_update.py, shee
 
     region_confidence_<L> (T,)         confidence of the contact region estimate [0, 1]
     region_replaced_<L>   (T,)         1 when the polygon in use is not the planned one
-    sheet_health_<L>      (T, 6)       [trust 0..1, degraded 0/1, time degraded [s] (NaN:
+    sheet_health_<L>      (T, 8)       [trust 0..1, degraded 0/1, time degraded [s] (NaN:
                                        never), reason (control/sheet_health.py REASONS),
                                        filtered sheet normal force [N], filtered balance
-                                       estimate of it [N]]
+                                       estimate of it [N], filtered CoP disagreement sheet
+                                       vs balance [m] (NaN: not checked), its tolerance [m]]
 
 Further keys may be added by a run; readers ignore keys they do not know.
 """

@@ -12,6 +12,12 @@ reading; a persistent disagreement beyond a tolerance marks the sheet DEGRADED f
 of the contact phase: its trust ramps smoothly to 0 (the limb's damping control blends to the
 no-tactile gains) and its contact region falls back to the planned polygon.
 
+The same balance gives the moment this sheet should carry (issue 14 item 3): the contact
+moments about the CoM sum to the rate of the centroidal angular momentum, which is neglected
+here (a quasi-static posture: L' is a few N m, against the ~100 N m the contact forces make
+about the CoM); subtracting the other contacts' moments leaves this contact's, and the centre
+of pressure of that residual wrench on the contact plane is compared with the sheet's own CoP.
+
 A per-cell zero-point drift (bias) is removed by a tare while the limb is out of contact:
 the e-skin's usual practice of zeroing before touch-down.
 """
@@ -30,6 +36,7 @@ REASONS = {
     1: "normal force below the balance estimate",
     2: "normal force above the balance estimate",
     3: "too many faulty cells",
+    4: "centre of pressure away from the balance estimate",
 }
 
 
@@ -80,11 +87,33 @@ class SheetHealthConfig:
     tare_time_constant: float = 0.5
     tare_max_force: float = 10.0
     tare_max_total: float = 40.0
+    # CoP check (reason 4): the sheet's centre of pressure (from the ContactEstimator's
+    # measured wrench) against the CoP of the residual wrench the balance leaves to the
+    # contact, both on the contact plane of the planned limb frame. Only a disagreement the
+    # other errors cannot explain counts, so the tolerance [m] is the sum of:
+    #  - CoM estimate error e_c times the force ratio: the residual moment about the sheet
+    #    carries e_c x (total weight), i.e. a CoP error e_c * m g / f_n (e_c ~ 1.5 cm, m g
+    #    612 N, f_n >= 200 N: ~4.5 cm);
+    #  - neglected L' (~5 N m / 200 N: ~2.5 cm) and the feet F/T moment error (~2 N m per
+    #    foot, ~2 cm);
+    #  - the part of the link's contact surface beyond the sheet: the healthy knee sheet reads
+    #    62-87 % of the balance force, the rest presses beside the cells, up to the sheet's
+    #    half-length (~5 cm) away (its CoP shifts the link's by up to ~0.35 * 5 cm ~ 2 cm)
+    #    and the limb's compliance offset from its planned frame (bounded to ~2 cm);
+    # ~13 cm linear sum, rounded up to 0.15 m. The check runs only where a CoP is defined:
+    # balance normal force above cop_min_balance_force [N] (at 200 N the e_c term above
+    # stays 4.5 cm) and the sheet's reading above cop_min_sheet_force [N] (its contact
+    # threshold times a few cells).
+    cop_check: bool = True
+    cop_tolerance: float = 0.15
+    cop_min_balance_force: float = 200.0
+    cop_min_sheet_force: float = 30.0
 
     def __post_init__(self) -> None:
         for name in ("below_tolerance", "above_tolerance", "absolute_tolerance", "degrade_time",
                      "min_expected_force", "filter_time", "tare_max_force", "tare_max_total",
-                     "settle_time"):
+                     "settle_time", "cop_tolerance", "cop_min_balance_force",
+                     "cop_min_sheet_force"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0.0):
                 raise ConfigError(f"SheetHealthConfig.{name} = {value!r}: must be >= 0")
@@ -113,6 +142,39 @@ def expected_normal_force(mass: float, com_acceleration_W: np.ndarray, normal_W:
     return float(-np.asarray(normal_W, dtype=float) @ (total - rest))
 
 
+def cop_of_wrench(w_C: np.ndarray) -> np.ndarray:
+    """CoP (2,) [m] on the plane z = 0 of C of a wrench [moment about C's origin; force] (C).
+
+    A force f at p = (x, y, 0) makes the moment p x f, so n_x = y f_z and n_y = -x f_z; NaN
+    when f_z = 0 (no CoP: the caller requires a normal force large enough).
+    """
+    w = np.asarray(w_C, dtype=float)
+    if not abs(w[5]) > 1e-9:
+        return np.full(2, np.nan)
+    return np.array([-w[1] / w[5], w[0] / w[5]])
+
+
+def residual_wrench_C(mass: float, com_W: np.ndarray, com_acceleration_W: np.ndarray,
+                      X_WC: np.ndarray, other_wrenches_W: list[tuple]) -> np.ndarray:
+    """Wrench (6,) [moment about C's origin; force] in C the balance leaves to contact C.
+
+    The contact forces sum to m (c'' + g e_z) and their moments about the CoM c to L' ~ 0
+    (neglected: quasi-static). other_wrenches_W: (p_W (3,), moment about p_W (3,), force
+    (3,)) in W of every other contact on the robot.
+    """
+    c = np.asarray(com_W, dtype=float)
+    f = mass * (np.asarray(com_acceleration_W, dtype=float) + [0.0, 0.0, GRAVITY])
+    n_c = np.zeros(3)  # about the CoM
+    for p, n, f_i in other_wrenches_W:
+        f_i = np.asarray(f_i, dtype=float)
+        f = f - f_i
+        n_c = n_c - np.asarray(n, dtype=float) - np.cross(np.asarray(p, dtype=float) - c, f_i)
+    X = np.asarray(X_WC, dtype=float)
+    R, p_C = X[:3, :3], X[:3, 3]
+    n_at_C = n_c + np.cross(c - p_C, f)
+    return np.concatenate([R.T @ n_at_C, R.T @ f])
+
+
 def disagreement(measured: float, expected: float, config: SheetHealthConfig) -> int:
     """Reason code (REASONS) when measured and expected normal forces [N] disagree, else 0."""
     e = max(expected, 0.0)
@@ -125,22 +187,29 @@ def disagreement(measured: float, expected: float, config: SheetHealthConfig) ->
 
 # Per-limb state: [trust, disagreement time [s], degraded, time degraded [s] (NaN: never),
 # reason, filtered measured [N], filtered expected [N] (NaN until the first sample), time at
-# full plan weight [s]].
-LIMB_STATE = 8
+# full plan weight [s], filtered CoP disagreement (sheet - balance) (2,) [m] in C (NaN while
+# no CoP is defined)].
+LIMB_STATE = 10
 
 
 def initial_limb_state() -> np.ndarray:
-    return np.array([1.0, 0.0, 0.0, np.nan, 0.0, np.nan, np.nan, 0.0])
+    return np.array([1.0, 0.0, 0.0, np.nan, 0.0, np.nan, np.nan, 0.0, np.nan, np.nan])
+
+
+def cop_distance(x: np.ndarray) -> float:
+    """|filtered CoP disagreement| [m] of a limb state, NaN while the check does not apply."""
+    return float(np.hypot(x[8], x[9]))
 
 
 def health_step(x: np.ndarray, *, t: float, dt: float, weight: float, measured: float,
                 expected: float, faulty_fraction: float,
-                config: SheetHealthConfig) -> np.ndarray:
+                config: SheetHealthConfig, cop_offset=None) -> np.ndarray:
     """Next per-limb state (LIMB_STATE,) after one period dt [s] at time t [s].
 
     weight: the limb's plan weight (0 resets the phase: trust back to 1, timers cleared);
     measured / expected: the sheet's pressing normal force and the balance estimate [N];
-    faulty_fraction: masked cells / cells.
+    faulty_fraction: masked cells / cells; cop_offset: the sheet's CoP minus the balance's
+    (2,) [m] on the contact plane this tick (None / NaN: not available).
     """
     x = np.array(x, dtype=float)
     if weight <= 0.0:
@@ -149,6 +218,12 @@ def health_step(x: np.ndarray, *, t: float, dt: float, weight: float, measured: 
     for k, v in ((5, measured), (6, expected)):
         x[k] = v if not np.isfinite(x[k]) else x[k] + alpha * (v - x[k])
     x[7] = x[7] + dt if weight >= 1.0 else 0.0
+    d = np.full(2, np.nan) if cop_offset is None else np.asarray(cop_offset, dtype=float)
+    if (config.cop_check and np.isfinite(d).all() and x[6] >= config.cop_min_balance_force
+            and x[5] >= config.cop_min_sheet_force):
+        x[8:10] = d if not np.isfinite(x[8:10]).all() else x[8:10] + alpha * (d - x[8:10])
+    else:
+        x[8:10] = np.nan
     if config.enabled and x[2] < 0.5:
         reason = 0
         if faulty_fraction > config.max_faulty_fraction:
@@ -156,6 +231,8 @@ def health_step(x: np.ndarray, *, t: float, dt: float, weight: float, measured: 
         elif (x[7] >= config.settle_time - 1e-9
               and max(x[6], x[5]) >= config.min_expected_force):
             reason = disagreement(x[5], x[6], config)
+            if not reason and cop_distance(x) > config.cop_tolerance:
+                reason = 4
         x[1] = x[1] + dt if reason else 0.0
         if reason and x[1] >= config.degrade_time:
             x[2], x[3], x[4] = 1.0, t, float(reason)

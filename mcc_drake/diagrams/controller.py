@@ -198,6 +198,9 @@ def MakeControllerDiagram(
             sheet, X_LC, options.tactile.contact, period=period))
         builder.Connect(health.cell_forces_outputs[name], estimator_i.cell_forces_input)
         builder.Connect(estimator_i.contact_region_output, region.region_inputs[name])
+        # The sheet's measured wrench gives its CoP to the balance check (read by the update
+        # only: no algebraic loop through the tared cell forces).
+        builder.Connect(estimator_i.measured_wrench_output, health.wrench_inputs[name])
         builder.Connect(estimator_i.measured_wrench_output,
                         damping.measured_wrench_inputs[name])
         if name in collector.measured_wrench_inputs:

@@ -2,7 +2,8 @@
 
 Sits between each sheet's TactileArray and its ContactEstimator: tares the cells while the limb
 is out of contact, compares the sheet's total normal force with what the rest of the robot
-says (m (c'' + g) minus the feet F/T and the other contacts), and when they disagree marks
+says (m (c'' + g) minus the feet F/T and the other contacts) and its CoP with the CoP of the
+residual wrench the balance leaves to it, and when they disagree marks
 the sheet degraded: its trust ramps to 0 (DampingController blends that limb to the
 no-tactile gains, ContactRegionUpdate falls back to the planned polygon).
 """
@@ -16,16 +17,21 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from mcc_drake.control.sheet_health import (
     LIMB_STATE,
     SheetHealthConfig,
+    cop_distance,
+    cop_of_wrench,
     expected_normal_force,
     health_step,
     initial_limb_state,
+    residual_wrench_C,
     tare_step,
 )
 from mcc_drake.errors import ConfigError
 
 #: Status per limb: [trust, degraded, time degraded [s] (NaN never), reason code,
-#: filtered measured normal force [N], filtered expected normal force [N]].
-STATUS_SIZE = 6
+#: filtered measured normal force [N], filtered expected normal force [N], filtered CoP
+#: disagreement |sheet - balance| [m] (NaN while the CoP check does not apply), its tolerance
+#: [m]].
+STATUS_SIZE = 8
 
 _ACC = 7  # common state: [previous CoM velocity (3), filtered c'' (3), initialized]
 
@@ -45,9 +51,11 @@ class SheetHealth(LeafSystem):
     `estimated_centroidal_state` (12,) [c, rpy, v_c, omega], `measured_wrench_<foot>` (6,) per
     entry of `measured_limbs` (F/T limbs: wrench on the robot in the limb frame),
     `raw_cell_forces_<limb>` (n,) [N] and `cell_health_<limb>` (5,) of each sheet's
-    TactileArray.
+    TactileArray, optional `sheet_wrench_<limb>` (6,) its ContactEstimator's measured wrench
+    (in the limb frame, on the robot; read only by the update: no feedthrough, no loop)
+    for the CoP check (unconnected: no CoP check for that sheet).
     Outputs: `cell_forces_<limb>` (n,) [N] the tared cell forces (feed-through),
-    `sheet_trust_<limb>` (1,) in [0, 1], `sheet_health` (6 per limb, STATUS_SIZE).
+    `sheet_trust_<limb>` (1,) in [0, 1], `sheet_health` (STATUS_SIZE per limb).
     State: c'' filter (7), per limb LIMB_STATE + n tare values; update every `period`.
     """
 
@@ -70,11 +78,12 @@ class SheetHealth(LeafSystem):
         self.measured_inputs = {
             limb: self.DeclareVectorInputPort(f"measured_wrench_{limb}", 6)
             for limb in self._measured}
-        self.raw_inputs, self.health_inputs = {}, {}
+        self.raw_inputs, self.health_inputs, self.wrench_inputs = {}, {}, {}
         offsets, k = {}, _ACC
         for limb, n in self._sheets.items():
             self.raw_inputs[limb] = self.DeclareVectorInputPort(f"raw_cell_forces_{limb}", n)
             self.health_inputs[limb] = self.DeclareVectorInputPort(f"cell_health_{limb}", 5)
+            self.wrench_inputs[limb] = self.DeclareVectorInputPort(f"sheet_wrench_{limb}", 6)
             offsets[limb] = k
             k += LIMB_STATE + n
         self._offsets = offsets
@@ -116,10 +125,19 @@ class SheetHealth(LeafSystem):
         bias = self._bias(context.get_discrete_state_vector().value(), limb)
         return np.maximum(f - bias, 0.0)
 
-    def _other_forces_W(self, context, plan, limb: str, w_des: Mapping,
-                        sheet_totals: Mapping[str, float]) -> list[np.ndarray]:
-        """Forces on the robot [N] (W) of every contact but `limb`: F/T where measured, the
-        other sheets' readings (along their normals) when trusted, else the desired force."""
+    def _sheet_wrench(self, context, limb: str) -> np.ndarray | None:
+        port = self.wrench_inputs[limb]
+        if not port.HasValue(context):
+            return None
+        w = np.asarray(port.Eval(context), dtype=float)
+        return w if np.isfinite(w).all() else None
+
+    def _other_wrenches_W(self, context, plan, limb: str, w_des: Mapping,
+                          sheet_totals: Mapping[str, float]) -> list[tuple]:
+        """(p_W, moment about p_W, force) [m, N m, N] in W on the robot of every contact but
+        `limb`, at its planned frame: F/T where measured, the other sheets' readings when
+        trusted (their measured wrench, else their total along the normal), else the desired
+        wrench."""
         out = []
         for other in self._measured:
             port = self.measured_inputs[other]
@@ -127,7 +145,8 @@ class SheetHealth(LeafSystem):
             if port.HasValue(context) and target is not None:
                 w = np.asarray(port.Eval(context), dtype=float)
                 if np.isfinite(w).all():
-                    out.append(np.asarray(target.X_WL)[:3, :3] @ w[3:])
+                    X = np.asarray(target.X_WL)
+                    out.append((X[:3, 3], X[:3, :3] @ w[:3], X[:3, :3] @ w[3:]))
         for contact in plan.contacts:
             other = contact.limb
             if other == limb or other in self._measured or contact.weight <= 0.0:
@@ -135,18 +154,23 @@ class SheetHealth(LeafSystem):
             target = plan.limb_targets.get(other)
             if target is None:
                 continue
-            R = np.asarray(target.X_WL)[:3, :3]
+            X = np.asarray(target.X_WL)
+            R = X[:3, :3]
             if other in sheet_totals and self._limb_x(context, other)[0] >= 1.0:
-                out.append(-sheet_totals[other] * R[:, 2])
+                w = self._sheet_wrench(context, other)
+                out.append((X[:3, 3], np.zeros(3), -sheet_totals[other] * R[:, 2]) if w is None
+                           else (X[:3, 3], R @ w[:3], R @ w[3:]))
             elif other in w_des:
-                out.append(R @ np.asarray(w_des[other], dtype=float)[3:])
+                w = np.asarray(w_des[other], dtype=float)
+                out.append((X[:3, 3], R @ w[:3], R @ w[3:]))
         return out
 
     def _update(self, context, discrete_state) -> None:
         plan = self.contact_plan_input.Eval(context)
         x = context.get_discrete_state_vector().value().copy()
         cfg, dt = self._config, self._period
-        v = np.asarray(self.centroidal_state_input.Eval(context), dtype=float)[6:9]
+        centroidal = np.asarray(self.centroidal_state_input.Eval(context), dtype=float)
+        com, v = centroidal[:3], centroidal[6:9]
         if x[6] > 0.5 and np.isfinite(v).all():
             acc = (v - x[:3]) / dt
             x[3:6] += dt / (cfg.filter_time + dt) * (acc - x[3:6])
@@ -163,22 +187,28 @@ class SheetHealth(LeafSystem):
             bias = self._bias(x, limb)
             x[o + LIMB_STATE : o + LIMB_STATE + len(bias)] = tare_step(bias, raw, weight, dt, cfg)
             target = plan.limb_targets.get(limb)
-            expected = np.nan
+            expected, cop_offset = np.nan, None
             if target is not None and weight > 0.0:
-                expected = expected_normal_force(
-                    self._mass, x[3:6], np.asarray(target.X_WL)[:3, 2],
-                    self._other_forces_W(context, plan, limb, w_des, totals))
+                X_WC = np.asarray(target.X_WL)
+                others = self._other_wrenches_W(context, plan, limb, w_des, totals)
+                expected = expected_normal_force(self._mass, x[3:6], X_WC[:3, 2],
+                                                 [f for _, _, f in others])
+                w_sheet = self._sheet_wrench(context, limb)
+                if cfg.cop_check and w_sheet is not None and np.isfinite(com).all():
+                    w_bal = residual_wrench_C(self._mass, com, x[3:6], X_WC, others)
+                    cop_offset = cop_of_wrench(w_sheet) - cop_of_wrench(w_bal)
             health = np.asarray(self.health_inputs[limb].Eval(context), dtype=float)
             faulty = float(health[:4].sum()) / max(float(health.sum()), 1.0)
             x[o : o + LIMB_STATE] = health_step(
                 x[o : o + LIMB_STATE], t=context.get_time(), dt=dt, weight=weight,
                 measured=totals[limb], expected=0.0 if np.isnan(expected) else expected,
-                faulty_fraction=faulty, config=cfg)
+                faulty_fraction=faulty, config=cfg, cop_offset=cop_offset)
         discrete_state.get_mutable_vector().SetFromVector(x)
 
     def _calc_status(self, context, output: BasicVector) -> None:
         out = np.zeros(STATUS_SIZE * len(self._limbs))
         for i, limb in enumerate(self._limbs):
             x = self._limb_x(context, limb)
-            out[STATUS_SIZE * i : STATUS_SIZE * (i + 1)] = [x[0], x[2], x[3], x[4], x[5], x[6]]
+            out[STATUS_SIZE * i : STATUS_SIZE * (i + 1)] = [
+                x[0], x[2], x[3], x[4], x[5], x[6], cop_distance(x), self._config.cop_tolerance]
         output.SetFromVector(out)
