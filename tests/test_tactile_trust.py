@@ -357,6 +357,8 @@ def test_cop_disagreement_degrades_only_beyond_the_tolerance():
     x = run([1.5 * tol, 0.0], H.SheetHealthConfig(cop_min_sheet_force=100.0), measured=80.0)
     assert x[2] == 0.0 and np.isnan(H.cop_distance(x))
     assert run([np.nan, np.nan])[2] == 0.0  # no sheet wrench: no CoP check
+    with pytest.raises(ConfigError, match="cop_tolerance"):
+        H.SheetHealthConfig(cop_tolerance=-0.01)
 
 
 def test_sheet_health_system_degrades_a_sheet_whose_cop_misses_the_balance():

@@ -90,23 +90,28 @@ class SheetHealthConfig:
     # CoP check (reason 4): the sheet's centre of pressure (from the ContactEstimator's
     # measured wrench) against the CoP of the residual wrench the balance leaves to the
     # contact, both on the contact plane of the planned limb frame. Only a disagreement the
-    # other errors cannot explain counts, so the tolerance [m] is the sum of:
-    #  - CoM estimate error e_c times the force ratio: the residual moment about the sheet
-    #    carries e_c x (total weight), i.e. a CoP error e_c * m g / f_n (e_c ~ 1.5 cm, m g
-    #    612 N, f_n >= 200 N: ~4.5 cm);
-    #  - neglected L' (~5 N m / 200 N: ~2.5 cm) and the feet F/T moment error (~2 N m per
-    #    foot, ~2 cm);
-    #  - the part of the link's contact surface beyond the sheet: the healthy knee sheet reads
-    #    62-87 % of the balance force, the rest presses beside the cells, up to the sheet's
-    #    half-length (~5 cm) away (its CoP shifts the link's by up to ~0.35 * 5 cm ~ 2 cm)
-    #    and the limb's compliance offset from its planned frame (bounded to ~2 cm);
-    # ~13 cm linear sum, rounded up to 0.15 m. The check runs only where a CoP is defined:
-    # balance normal force above cop_min_balance_force [N] (at 200 N the e_c term above
-    # stays 4.5 cm) and the sheet's reading above cop_min_sheet_force [N] (its contact
-    # threshold times a few cells).
+    # other errors cannot explain counts, so the tolerance [m] is their (linear) sum:
+    #  - the CoM estimate error e_c times the force ratio: the residual moment carries
+    #    e_c x (m g), a CoP error e_c m g / f_n; knee-contact: e_c up to 1.6 cm (estimated vs
+    #    true CoM, lateral), m g / f_n ~ 612 / 245 N = 2.5: ~4 cm;
+    #  - the link's contact surface beyond the sheet: the healthy knee sheet reads 62-87 %
+    #    of the balance force, the rest presses beside the 7 x 9 cm sheet, ~5 cm beyond its
+    #    CoP: up to 0.38 * 5 cm ~ 2 cm;
+    #  - the neglected L' and the feet F/T moment errors (a few N m over ~250 N) and the
+    #    limb's compliance offset from its planned frame (the balance CoP is taken at the
+    #    planned frame): ~1-2 cm.
+    # ~8 cm. Measured in the healthy knee-contact runs (nominal, tactile_noise=3) once the
+    # check applies: below 2 cm (see the report of issue 14b). A CoP, unlike a force, cannot
+    # leave its sheet, so on the 7 x 9 cm knee sheet this check sees only a balance CoP that
+    # lies well off the sheet (the load taken beside it, e.g. a sheet slid off its pad);
+    # a bias inside the sheet (<= 4.4 cm from the centre) is below what is distinguishable.
+    # The check runs only where a CoP is defined and settled: after settle_time at full
+    # weight, with the balance normal force above cop_min_balance_force [N] (the e_c term
+    # grows as 1 / f_n: at 150 N it is 6.5 cm) and the sheet's reading above
+    # cop_min_sheet_force [N] (a few cells above the estimator's 3 N contact threshold).
     cop_check: bool = True
-    cop_tolerance: float = 0.15
-    cop_min_balance_force: float = 200.0
+    cop_tolerance: float = 0.08
+    cop_min_balance_force: float = 150.0
     cop_min_sheet_force: float = 30.0
 
     def __post_init__(self) -> None:
@@ -219,8 +224,8 @@ def health_step(x: np.ndarray, *, t: float, dt: float, weight: float, measured: 
         x[k] = v if not np.isfinite(x[k]) else x[k] + alpha * (v - x[k])
     x[7] = x[7] + dt if weight >= 1.0 else 0.0
     d = np.full(2, np.nan) if cop_offset is None else np.asarray(cop_offset, dtype=float)
-    if (config.cop_check and np.isfinite(d).all() and x[6] >= config.cop_min_balance_force
-            and x[5] >= config.cop_min_sheet_force):
+    if (config.cop_check and np.isfinite(d).all() and x[7] >= config.settle_time - 1e-9
+            and x[6] >= config.cop_min_balance_force and x[5] >= config.cop_min_sheet_force):
         x[8:10] = d if not np.isfinite(x[8:10]).all() else x[8:10] + alpha * (d - x[8:10])
     else:
         x[8:10] = np.nan

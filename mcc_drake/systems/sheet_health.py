@@ -136,7 +136,7 @@ class SheetHealth(LeafSystem):
                           sheet_totals: Mapping[str, float]) -> list[tuple]:
         """(p_W, moment about p_W, force) [m, N m, N] in W on the robot of every contact but
         `limb`, at its planned frame: F/T where measured, the other sheets' readings when
-        trusted (their measured wrench, else their total along the normal), else the desired
+        trusted (their total along the normal, their measured moment), else the desired
         wrench."""
         out = []
         for other in self._measured:
@@ -157,9 +157,11 @@ class SheetHealth(LeafSystem):
             X = np.asarray(target.X_WL)
             R = X[:3, :3]
             if other in sheet_totals and self._limb_x(context, other)[0] >= 1.0:
+                # The force as the force check counts it (total along the normal), the
+                # moment from the sheet's measured wrench when connected.
                 w = self._sheet_wrench(context, other)
-                out.append((X[:3, 3], np.zeros(3), -sheet_totals[other] * R[:, 2]) if w is None
-                           else (X[:3, 3], R @ w[:3], R @ w[3:]))
+                out.append((X[:3, 3], np.zeros(3) if w is None else R @ w[:3],
+                            -sheet_totals[other] * R[:, 2]))
             elif other in w_des:
                 w = np.asarray(w_des[other], dtype=float)
                 out.append((X[:3, 3], R @ w[:3], R @ w[3:]))
