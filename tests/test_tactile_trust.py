@@ -357,6 +357,12 @@ def test_cop_disagreement_degrades_only_beyond_the_tolerance():
     x = run([1.5 * tol, 0.0], H.SheetHealthConfig(cop_min_sheet_force=100.0), measured=80.0)
     assert x[2] == 0.0 and np.isnan(H.cop_distance(x))
     assert run([np.nan, np.nan])[2] == 0.0  # no sheet wrench: no CoP check
+    # A sheet reading half the balance may see its CoP shifted by the unseen half beside it.
+    cfg = H.SheetHealthConfig()
+    assert run([1.2 * tol, 0.0], measured=140.0)[2] == 0.0
+    assert H.cop_tolerance(run([0.0, 0.0], measured=140.0), cfg) == pytest.approx(
+        tol + 0.5 * cfg.cop_uncovered_distance, rel=1e-6)
+    assert run([tol + 0.6 * cfg.cop_uncovered_distance, 0.0], measured=140.0)[4] == 4
     with pytest.raises(ConfigError, match="cop_tolerance"):
         H.SheetHealthConfig(cop_tolerance=-0.01)
 
@@ -376,7 +382,7 @@ def test_sheet_health_system_degrades_a_sheet_whose_cop_misses_the_balance():
     system, ctx = _health_system(280.0, weight - 280.0, 1.5, cells=cells, config=cfg)
     status = system.status_output.Eval(ctx)
     assert status[1] == 1.0 and status[3] == 4
-    assert status[6] == pytest.approx(cop_edge, rel=0.02) and status[7] == cfg.cop_tolerance
+    assert status[6] == pytest.approx(cop_edge, rel=0.02) and status[7] == pytest.approx(cfg.cop_tolerance, abs=2e-3)
     assert system.trust_outputs["left_knee"].Eval(ctx)[0] < 1.0
     wide = H.SheetHealthConfig(cop_tolerance=1.5 * cop_edge)
     system, ctx = _health_system(280.0, weight - 280.0, 1.5, cells=cells, config=wide)

@@ -90,34 +90,40 @@ class SheetHealthConfig:
     # CoP check (reason 4): the sheet's centre of pressure (from the ContactEstimator's
     # measured wrench) against the CoP of the residual wrench the balance leaves to the
     # contact, both on the contact plane of the planned limb frame. Only a disagreement the
-    # other errors cannot explain counts, so the tolerance [m] is their (linear) sum:
-    #  - the CoM estimate error e_c times the force ratio: the residual moment carries
-    #    e_c x (m g), a CoP error e_c m g / f_n; knee-contact: e_c up to 1.6 cm (estimated vs
-    #    true CoM, lateral), m g / f_n ~ 612 / 245 N = 2.5: ~4 cm;
-    #  - the link's contact surface beyond the sheet: the healthy knee sheet reads 62-87 %
-    #    of the balance force, the rest presses beside the 7 x 9 cm sheet, ~5 cm beyond its
-    #    CoP: up to 0.38 * 5 cm ~ 2 cm;
-    #  - the neglected L' and the feet F/T moment errors (a few N m over ~250 N) and the
-    #    limb's compliance offset from its planned frame (the balance CoP is taken at the
-    #    planned frame): ~1-2 cm.
-    # ~8 cm. Measured in the healthy knee-contact runs (nominal, tactile_noise=3) once the
-    # check applies: below 2 cm (see the report of issue 14b). A CoP, unlike a force, cannot
-    # leave its sheet, so on the 7 x 9 cm knee sheet this check sees only a balance CoP that
-    # lies well off the sheet (the load taken beside it, e.g. a sheet slid off its pad);
-    # a bias inside the sheet (<= 4.4 cm from the centre) is below what is distinguishable.
+    # other errors cannot explain counts; the tolerance [m] is cop_tolerance
+    # + (1 - r) cop_uncovered_distance, r = sheet / balance normal force in [0, 1]:
+    #  - cop_tolerance, the balance's own error: the CoM estimate error e_c times the force
+    #    ratio (the residual moment carries e_c x m g, a CoP error e_c m g / f_n;
+    #    knee-contact: e_c up to 1.6 cm lateral, m g / f_n ~ 612 / 245 N: ~4 cm), the
+    #    neglected L' and the feet F/T moment errors (a few N m over ~250 N: ~1 cm), the
+    #    limb's compliance offset from its planned frame where the balance CoP is taken
+    #    (~1 cm) and the lag of c'' and L' while the load still settles at the check's start
+    #    (knee-contact: the disagreement peaks at 5.5 cm in the 0.3 s after settle_time, then
+    #    stays below 2 cm): 0.10 m;
+    #  - the link's contact surface beyond the sheet: the part (1 - r) of the load the sheet
+    #    does not see presses beside its cells, up to cop_uncovered_distance from its CoP,
+    #    and moves the link's CoP by up to (1 - r) times that (the healthy knee sheet reads
+    #    62-87 %, the sitting thighs' sheets 10-80 %: their pads are wider than the sheets and
+    #    the seat carries only the middle of them; measured thigh disagreement 4.6 cm median,
+    #    7.7 cm max at r = 0.41): 0.10 m, about a pad's width.
+    # A CoP, unlike a force, cannot leave its sheet, so on the 7 x 9 cm knee sheet this check
+    # sees only a balance CoP well off the sheet (the load taken beside it); a bias inside
+    # the sheet (<= 4.4 cm from its centre) is not distinguishable from these errors.
     # The check runs only where a CoP is defined and settled: after settle_time at full
     # weight, with the balance normal force above cop_min_balance_force [N] (the e_c term
-    # grows as 1 / f_n: at 150 N it is 6.5 cm) and the sheet's reading above
-    # cop_min_sheet_force [N] (a few cells above the estimator's 3 N contact threshold).
+    # grows as 1 / f_n: ~6.5 cm at 150 N) and the sheet's reading above cop_min_sheet_force
+    # [N] (a few cells above the estimator's 3 N contact threshold).
     cop_check: bool = True
-    cop_tolerance: float = 0.08
+    cop_tolerance: float = 0.10
+    cop_uncovered_distance: float = 0.10
     cop_min_balance_force: float = 150.0
     cop_min_sheet_force: float = 30.0
 
     def __post_init__(self) -> None:
         for name in ("below_tolerance", "above_tolerance", "absolute_tolerance", "degrade_time",
                      "min_expected_force", "filter_time", "tare_max_force", "tare_max_total",
-                     "settle_time", "cop_tolerance", "cop_min_balance_force",
+                     "settle_time", "cop_tolerance", "cop_uncovered_distance",
+                     "cop_min_balance_force",
                      "cop_min_sheet_force"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0.0):
@@ -201,6 +207,12 @@ def initial_limb_state() -> np.ndarray:
     return np.array([1.0, 0.0, 0.0, np.nan, 0.0, np.nan, np.nan, 0.0, np.nan, np.nan])
 
 
+def cop_tolerance(x: np.ndarray, config: SheetHealthConfig) -> float:
+    """CoP tolerance [m] of a limb state: the balance's error plus the uncovered part."""
+    r = x[5] / x[6] if np.isfinite(x[5]) and np.isfinite(x[6]) and x[6] > 0.0 else 0.0
+    return config.cop_tolerance + (1.0 - min(max(r, 0.0), 1.0)) * config.cop_uncovered_distance
+
+
 def cop_distance(x: np.ndarray) -> float:
     """|filtered CoP disagreement| [m] of a limb state, NaN while the check does not apply."""
     return float(np.hypot(x[8], x[9]))
@@ -236,7 +248,7 @@ def health_step(x: np.ndarray, *, t: float, dt: float, weight: float, measured: 
         elif (x[7] >= config.settle_time - 1e-9
               and max(x[6], x[5]) >= config.min_expected_force):
             reason = disagreement(x[5], x[6], config)
-            if not reason and cop_distance(x) > config.cop_tolerance:
+            if not reason and cop_distance(x) > cop_tolerance(x, config):
                 reason = 4
         x[1] = x[1] + dt if reason else 0.0
         if reason and x[1] >= config.degrade_time:

@@ -19,6 +19,7 @@ from mcc_drake.control.sheet_health import (
     SheetHealthConfig,
     cop_distance,
     cop_of_wrench,
+    cop_tolerance,
     expected_normal_force,
     health_step,
     initial_limb_state,
@@ -30,7 +31,7 @@ from mcc_drake.errors import ConfigError
 #: Status per limb: [trust, degraded, time degraded [s] (NaN never), reason code,
 #: filtered measured normal force [N], filtered expected normal force [N], filtered CoP
 #: disagreement |sheet - balance| [m] (NaN while the CoP check does not apply), its tolerance
-#: [m]].
+#: [m] (control/sheet_health.py cop_tolerance)].
 STATUS_SIZE = 8
 
 _ACC = 7  # common state: [previous CoM velocity (3), filtered c'' (3), initialized]
@@ -212,5 +213,5 @@ class SheetHealth(LeafSystem):
         for i, limb in enumerate(self._limbs):
             x = self._limb_x(context, limb)
             out[STATUS_SIZE * i : STATUS_SIZE * (i + 1)] = [
-                x[0], x[2], x[3], x[4], x[5], x[6], cop_distance(x), self._config.cop_tolerance]
+                x[0], x[2], x[3], x[4], x[5], x[6], cop_distance(x), cop_tolerance(x, self._config)]
         output.SetFromVector(out)
