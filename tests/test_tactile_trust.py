@@ -382,7 +382,8 @@ def test_sheet_health_system_degrades_a_sheet_whose_cop_misses_the_balance():
     system, ctx = _health_system(280.0, weight - 280.0, 1.5, cells=cells, config=cfg)
     status = system.status_output.Eval(ctx)
     assert status[1] == 1.0 and status[3] == 4
-    assert status[6] == pytest.approx(cop_edge, rel=0.02) and status[7] == pytest.approx(cfg.cop_tolerance, abs=2e-3)
+    assert status[6] == pytest.approx(cop_edge, rel=0.02)
+    assert status[7] == pytest.approx(cfg.cop_tolerance, abs=2e-3)
     assert system.trust_outputs["left_knee"].Eval(ctx)[0] < 1.0
     wide = H.SheetHealthConfig(cop_tolerance=1.5 * cop_edge)
     system, ctx = _health_system(280.0, weight - 280.0, 1.5, cells=cells, config=wide)
