@@ -392,8 +392,8 @@ def test_cop_disagreement_degrades_only_beyond_the_tolerance():
         return x
     tol = H.SheetHealthConfig().cop_tolerance
     x = run([1.5 * tol, 0.0])
-    assert x[2] == 1.0 and x[4] == 4 and 0.75 <= x[3] < 0.85  # 0.5 s settle + 0.3 s
-    assert "centre of pressure" in H.REASONS[4]
+    assert x[2] == 1.0 and x[4] == 5 and 0.75 <= x[3] < 0.85  # 0.5 s settle + 0.3 s
+    assert "centre of pressure" in H.REASONS[5]
     assert H.cop_distance(x) == pytest.approx(1.5 * tol)
     assert run([0.6 * tol, 0.6 * tol])[2] == 0.0  # |d| = 0.85 tol: within
     assert run([1.5 * tol, 0.0], H.SheetHealthConfig(cop_check=False))[2] == 0.0
@@ -406,7 +406,7 @@ def test_cop_disagreement_degrades_only_beyond_the_tolerance():
     assert run([1.2 * tol, 0.0], measured=140.0)[2] == 0.0
     assert H.cop_tolerance(run([0.0, 0.0], measured=140.0), cfg) == pytest.approx(
         tol + 0.5 * cfg.cop_uncovered_distance, rel=1e-6)
-    assert run([tol + 0.6 * cfg.cop_uncovered_distance, 0.0], measured=140.0)[4] == 4
+    assert run([tol + 0.6 * cfg.cop_uncovered_distance, 0.0], measured=140.0)[4] == 5
     with pytest.raises(ConfigError, match="cop_tolerance"):
         H.SheetHealthConfig(cop_tolerance=-0.01)
 
@@ -425,7 +425,7 @@ def test_sheet_health_system_degrades_a_sheet_whose_cop_misses_the_balance():
     cfg = H.SheetHealthConfig(cop_tolerance=0.5 * cop_edge)
     system, ctx = _health_system(280.0, weight - 280.0, 1.5, cells=cells, config=cfg)
     status = system.status_output.Eval(ctx)
-    assert status[1] == 1.0 and status[3] == 4
+    assert status[1] == 1.0 and status[3] == 5
     assert status[6] == pytest.approx(cop_edge, rel=0.02)
     assert status[7] == pytest.approx(cfg.cop_tolerance, abs=2e-3)
     assert system.trust_outputs["left_knee"].Eval(ctx)[0] < 1.0
