@@ -230,10 +230,21 @@ def test_region_decided_after_settling_with_confidence_and_minimum_width():
     # An unsteady load (impact: now 2x the settled total) lowers the confidence.
     assert T.region_confidence(wide, cfg, instantaneous_force=400.0) == 0.0
     assert T.region_confidence(wide, cfg, instantaneous_force=240.0) == pytest.approx(0.6)
-    # A degraded sheet: planned polygon, even after a replacement.
+    # A degraded sheet: back to the planned polygon, even after a replacement, with the
+    # corners moving at max_corner_speed (the widest move here is 3 cm: 0.6 s at 5 cm/s).
     s = T.RegionUpdateState(True, True, wide.corners_C.copy(), 1.0, 2.0)
     s, poly = T.region_update(s, wide, planned, 3.0, cfg, trust=0.5)
-    assert poly is planned and not s.replacing
+    step = cfg.max_corner_speed * 0.005
+    assert s.replacing and s.confidence == 0.0
+    assert np.linalg.norm(poly - wide.corners_C, axis=1).max() == pytest.approx(step)
+    for k in range(200):
+        s, poly = T.region_update(s, wide, planned, 3.0, cfg, trust=0.0)
+        if poly is planned:
+            break
+    assert poly is planned and not s.replacing and s.decided
+    assert 0.55 < (k + 2) * 0.005 < 0.65
+    s, poly = T.region_update(s, wide, planned, 3.0, cfg, trust=1.0)  # stays decided
+    assert poly is planned
 
 
 def test_continuous_region_is_rate_limited():
@@ -438,3 +449,53 @@ def test_sheet_health_system_degrades_a_sheet_whose_cop_misses_the_balance():
     system, ctx = _health_system(280.0, weight - 280.0, 1.5, cells=centre, config=cfg)
     status = system.status_output.Eval(ctx)
     assert status[1] == 0.0 and status[6] < 0.01
+
+
+def test_a_saturated_reading_is_a_lower_bound_for_the_force_loop():
+    """One corner cell pinned at its clip (190 N) while 300 N are desired (the knee under a
+    120 N push): the extra load the cell may carry explains the shortfall, so the loop does not
+    press, and the tilt is held. A reading above the desired force is still unloaded; with no
+    saturated cell the error is fed back as before."""
+    from mcc_drake.control.damping import lower_bound_error
+    from mcc_drake.systems.damping_controller import limb_update
+
+    cfg = DampingConfig()
+    gains = cfg.limb_gains("left_knee").phase_arrays()
+    p = np.array([-0.035, -0.028, 0.0])
+    a = np.r_[np.cross(p, [0.0, 0.0, -1.0]), 0.0, 0.0, -1.0]  # unit pressing force at p
+    w_meas = np.r_[np.cross(p, [0.0, 0.0, -190.0]), 0.0, 0.0, -190.0]
+    w_des = np.r_[np.cross(p + [0.005, 0.005, 0.0], [0.0, 0.0, -300.0]), 0.0, 0.0, -300.0]
+    err = lower_bound_error(w_meas - w_des, a, gains.contact)
+    assert err[5] == pytest.approx(0.0, abs=1e-9)  # the shortfall is closed at the cell
+    np.testing.assert_allclose(err[:3], 0.0)  # where the load is is not known: tilt held
+    over = w_des.copy()
+    over[5] = -350.0  # reads more than desired: the truth is higher still, unload
+    assert lower_bound_error(over - w_des, a, gains.contact)[5] == pytest.approx(-50.0)
+    np.testing.assert_allclose(lower_bound_error(w_meas - w_des, np.zeros(6), gains.contact),
+                               w_meas - w_des)
+    x = np.r_[np.zeros(6), 1.0, np.full(6, np.nan)]
+    free = limb_update(x, 1.0, w_meas, w_des, gains, cfg, 0.005)
+    held = limb_update(x, 1.0, w_meas, w_des, gains, cfg, 0.005, saturation=a)
+    assert free[5] > 1e-3 * 0.005  # unsaturated: the 110 N shortfall presses (+z)
+    assert held[5] == pytest.approx(0.0, abs=1e-12)  # saturated: no press
+    assert np.abs(free[:2]).max() > 0.0 and np.abs(held[:2]).max() == 0.0
+
+
+def test_contact_estimator_gives_the_wrench_of_its_saturated_cells():
+    from mcc_drake.models import jvrc1
+    from mcc_drake.systems.contact_estimator import ContactEstimator
+
+    _, X_LC = jvrc1.LIMB_FRAMES["left_knee"]
+    est = ContactEstimator(KNEE, X_LC, period=0.005)
+    ctx = est.CreateDefaultContext()
+    forces = np.zeros(KNEE.num_cells)
+    forces[0] = CAL.saturation_force
+    est.cell_forces_input.FixValue(ctx, forces)
+    np.testing.assert_allclose(est.saturation_wrench_output.Eval(ctx), 0.0)  # unconnected
+    mask = np.zeros(KNEE.num_cells)
+    mask[0] = 1.0
+    est.saturated_cells_input.FixValue(ctx, mask)
+    a = est.saturation_wrench_output.Eval(ctx)
+    np.testing.assert_allclose(a * CAL.saturation_force, est.measured_wrench_output.Eval(ctx),
+                               atol=1e-9)  # the only loaded cell is the saturated one
+    assert a[5] == pytest.approx(-1.0)  # a unit force into the skin (on the robot: -z)

@@ -312,6 +312,40 @@ def bound_offset(dr: np.ndarray, bounds: np.ndarray | None) -> np.ndarray:
     return np.minimum(np.maximum(dr, -bounds), bounds)
 
 
+def lower_bound_error(err: np.ndarray, direction: np.ndarray | None,
+                      gains: GainArrays) -> np.ndarray:
+    """The wrench error (6,) w^a - w^d ([moment; force]) of a reading that is only a LOWER
+    BOUND along one wrench direction: err + e a, e >= 0 the extra force that closes the
+    shortfall of the fed-back force axes (K_f > 0; the normal at a tactile limb).
+
+    A saturated tactile cell reports its clip, not its force: the true wrench is the reading
+    plus e >= 0 times the unit wrench `direction` a (6,) of a normal force at the saturated
+    cells (ContactEstimator `saturation_wrench`). The sheet cannot tell e. A reading short of
+    the desired normal force is then consistent with the desired force carried (the rest at
+    the saturated cells), so the loop does not press for it (issue 14: under a 120 N push the
+    knee pad stood on one corner cell reading 190 N while ~300 N were desired; the loop
+    pressed and tilted the knee further until the robot fell). A reading ABOVE the desired
+    force is acted on as before (the truth is higher still): e = 0. The moment error is
+    zeroed (see below). direction None or zero, or gains without force feedback: err
+    unchanged.
+    """
+    if direction is None:
+        return err
+    a = np.asarray(direction, dtype=float)
+    fed = np.r_[np.zeros(3), gains[2][3:] > 0.0]  # fed-back force axes
+    aa = float(np.sum(fed * a * a))
+    if not (np.isfinite(aa) and aa > 1e-12):
+        return err
+    e = max(0.0, -float(np.sum(fed * a * err)) / aa)
+    out = err + e * a
+    # The moment: a saturated cell on the sheet's border often stands for load beyond the
+    # sheet (the pad's own edge, 1 cm past the outer cells at the knee), so where the load
+    # is cannot be told either; the tilt feedback is held (zero error) while a cell is
+    # saturated, rather than tilting the pad further onto the edge it already stands on.
+    out[:3] = 0.0
+    return out
+
+
 def damping_step(
     dr: np.ndarray, w_meas: np.ndarray, w_des: np.ndarray, gains: GainArrays, dt: float
 ) -> np.ndarray:

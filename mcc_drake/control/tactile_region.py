@@ -65,7 +65,8 @@ class RegionUpdateConfig:
     steadiness_tolerance: float = 0.5
     # Below this confidence the planned polygon is kept, in (0, 1].
     min_confidence: float = 0.5
-    # "continuous": largest speed of a corner of the region in use [m/s].
+    # Largest speed of a corner of the region in use [m/s] ("continuous"; and, in every mode,
+    # the return of a measured region to the planned polygon when the sheet degrades).
     max_corner_speed: float = 0.05
 
     def __post_init__(self) -> None:
@@ -195,7 +196,17 @@ def region_update(
     if config.mode == "off":
         return RegionUpdateState(full_weight_time=full_time), planned_C
     if trust < 1.0:  # degraded sheet: planned polygon, no later decision in this phase
-        return RegionUpdateState(False, True, None, 0.0, full_time), planned_C
+        # A region in use moves back to the planned polygon at max_corner_speed, not in one
+        # tick: a sheet degrades in the middle of a disturbance (a push that saturates it), and
+        # a jump of the distributor's and the MPC's constraints then would be one more
+        # disturbance (issue 14: the knee's desired force jumped 260 -> 140 -> 280 N in 0.2 s).
+        current = state.corners_C
+        if current is None or current.shape != planned_C.shape:
+            return RegionUpdateState(False, True, None, 0.0, full_time), planned_C
+        corners = _rate_limited(current, planned_C, config.max_corner_speed * dt)
+        if np.abs(corners - planned_C).max(initial=0.0) < 1e-9:
+            return RegionUpdateState(False, True, None, 0.0, full_time), planned_C
+        return RegionUpdateState(True, True, corners, 0.0, full_time), corners
     if config.mode == "once":
         if state.decided:
             state.full_weight_time = full_time

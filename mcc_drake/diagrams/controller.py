@@ -204,6 +204,11 @@ def MakeControllerDiagram(
         builder.Connect(estimator_i.measured_wrench_output, health.wrench_inputs[name])
         builder.Connect(estimator_i.measured_wrench_output,
                         damping.measured_wrench_inputs[name])
+        # Saturated cells: the damping control treats the reading as a lower bound there.
+        builder.Connect(health.saturated_outputs[name], estimator_i.saturated_cells_input)
+        if name in damping.saturation_inputs:
+            builder.Connect(estimator_i.saturation_wrench_output,
+                            damping.saturation_inputs[name])
         if name in collector.measured_wrench_inputs:
             builder.Connect(estimator_i.measured_wrench_output,
                             collector.measured_wrench_inputs[name])

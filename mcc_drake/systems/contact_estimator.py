@@ -66,6 +66,8 @@ class ContactEstimator(LeafSystem):
     normal). Input: `cell_forces` (n,) [N] (TactileArray). Outputs (stateless, feedthrough):
     `measured_wrench` (6,) [moment about C's origin [N m]; force [N]] expressed in C, applied
     BY the environment ON the robot (eq. 11; a pressing contact has force z < 0 in C);
+    `saturation_wrench` (6,) the same for a unit force at every cell flagged by the optional
+    input `saturated_cells` (n,) (zero when none or unconnected);
     `contact_region` (abstract `ContactRegion`: corners_C (4,3), num_cells, cop_C (3,),
     normal_force, instantaneous_force), the rectangle axis-aligned in the sheet frame,
     expressed in C, of the LOW-PASSED cell forces (`region_filter_time`; state: the filtered
@@ -92,11 +94,20 @@ class ContactEstimator(LeafSystem):
         self._margin = cfg.margin_pitches * sheet.pitch if cfg.extend_half_pitch else 0.0
         n = len(p_L)
         self.cell_forces_input = self.DeclareVectorInputPort("cell_forces", n)
+        # 1 for a cell reading its saturation force (SheetHealth `saturated_cells`), else 0;
+        # unconnected: no cell saturated.
+        self.saturated_cells_input = self.DeclareVectorInputPort("saturated_cells", n)
         # Low-passed cell forces (the region's input), NaN until the first update.
         self._filtered = self.DeclareDiscreteState(np.full(n, np.nan))
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update_filter)
         self.measured_wrench_output = self.DeclareVectorOutputPort(
             "measured_wrench", 6, self._calc_wrench
+        )
+        # The wrench of a unit normal force at every saturated cell (zero when none): the
+        # direction along which `measured_wrench` is only a lower bound (a saturated cell
+        # carries its clip or more), for the damping control's lower-bound error.
+        self.saturation_wrench_output = self.DeclareVectorOutputPort(
+            "saturation_wrench", 6, self._calc_saturation_wrench
         )
         self.contact_region_output = self.DeclareAbstractOutputPort(
             "contact_region", lambda: AbstractValue.Make(ContactRegion.empty()), self._calc_region
@@ -127,6 +138,14 @@ class ContactEstimator(LeafSystem):
 
     def _calc_wrench(self, context, output: BasicVector) -> None:
         output.SetFromVector(self._A @ self._forces(context))
+
+    def _calc_saturation_wrench(self, context, output: BasicVector) -> None:
+        port = self.saturated_cells_input
+        if not port.HasValue(context):
+            output.SetFromVector(np.zeros(6))
+            return
+        mask = np.asarray(port.Eval(context), dtype=float)
+        output.SetFromVector(self._A @ np.where(np.isfinite(mask) & (mask > 0.5), 1.0, 0.0))
 
     def _rectangle(self, forces: np.ndarray) -> ContactRegion:
         return contact_rectangle(forces, self._p_S, self._X_CS, self._config.contact_threshold,

@@ -13,6 +13,7 @@ from mcc_drake.control.damping import (
     bound_offset,
     compliance_pose,
     damping_step,
+    lower_bound_error,
     lowpass_step,
 )
 from mcc_drake.errors import ConfigError
@@ -44,6 +45,7 @@ def limb_update(
     *,
     trust: float = 1.0,
     bounds: np.ndarray | None = None,
+    saturation: np.ndarray | None = None,
 ) -> np.ndarray:
     """Next per-limb state (13,) from the state x (13,) and this tick's inputs, after dt [s]
     (one control period, or the robot time since the last measurement).
@@ -52,7 +54,9 @@ def limb_update(
     error is zero: the springs act alone). Non-finite measurements are ignored. trust in
     [0, 1] scales K_f and adds a decay of the feedback axes' offset (a degraded tactile sheet
     blends to the no-tactile behaviour: K_f = 0, offset back to 0);
-    bounds (6,) clamp the offset (DampingConfig.offset_bounds).
+    bounds (6,) clamp the offset (DampingConfig.offset_bounds); saturation (6,): the unit
+    wrench of the sheet's saturated cells in the same frame (zero or None: none saturated),
+    along which the measurement is only a lower bound (`lower_bound_error`).
     """
     dr, s, w_filt = x[:6], float(x[6]), x[7:]
     s = blend_weight_step(s, weight, dt, config.gain_ramp_time)
@@ -67,6 +71,8 @@ def limb_update(
     if have_meas and w_des is not None and np.isfinite(w_des).all():
         err = w_filt - w_des
     K_d, K_s, K_f = blend_gains(gains, s)
+    if saturation is not None and np.isfinite(saturation).all():
+        err = lower_bound_error(err, saturation, (K_d, K_s, K_f))
     if trust < 1.0:
         trust = min(max(trust, 0.0), 1.0)
         # No tactile feedback means no offset on the feedback axes (K_f > 0, most with K_s =
@@ -103,6 +109,9 @@ class DampingController(LeafSystem):
       order.
     - `tactile_trust_<limb>` (1,) per tactile limb (optional, unconnected = 1): scales that
       limb's K_f (SheetHealth: a degraded sheet blends to the no-tactile behaviour).
+    - `saturation_wrench_<limb>` (6,) per tactile limb (optional, unconnected: none): the
+      unit wrench of the sheet's saturated cells (ContactEstimator), along which the measured
+      wrench is a lower bound (control/damping.py `lower_bound_error`).
     - Optional `measurement_time` (1,) [s] (measurement_time_input=True): the robot clock of
       the measurements (RobotHardwareInterface `robot_time`). Each update then integrates
       over the robot time since the last measurement used (robot_clock.robot_time_step)
@@ -142,6 +151,12 @@ class DampingController(LeafSystem):
         self.trust_inputs = {
             limb: self.DeclareVectorInputPort(f"tactile_trust_{limb}", 1)
             for limb in self._limbs if self._config.offset_bounds(limb) is not None
+        }
+        # Unit wrench of each tactile limb's saturated cells (ContactEstimator
+        # `saturation_wrench`, same frame as the measured wrench); unconnected: none.
+        self.saturation_inputs = {
+            limb: self.DeclareVectorInputPort(f"saturation_wrench_{limb}", 6)
+            for limb in self.trust_inputs
         }
         self._bounds = {limb: self._config.offset_bounds(limb) for limb in self._limbs}
         self.measurement_time_input = (
@@ -187,6 +202,12 @@ class DampingController(LeafSystem):
         port = self.measured_wrench_inputs[limb]
         return np.asarray(port.Eval(context)) if port.HasValue(context) else None
 
+    def _saturation(self, context, limb: str) -> np.ndarray | None:
+        port = self.saturation_inputs.get(limb)
+        if port is None or not port.HasValue(context):
+            return None
+        return np.asarray(port.Eval(context), dtype=float)
+
     def _initialize(self, context, discrete_state) -> None:
         """Start each limb's gain blend at its current contact weight (no start-up ramp)."""
         plan = self.contact_plan_input.Eval(context)
@@ -227,6 +248,7 @@ class DampingController(LeafSystem):
                 dt,
                 trust=trust,
                 bounds=self._bounds[limb],
+                saturation=self._saturation(context, limb),
             )
         discrete_state.get_mutable_vector(self._state).SetFromVector(np.append(new.ravel(), t_used))
 

@@ -106,7 +106,15 @@ class SheetHealth(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
         self.cell_forces_outputs = {}
         self.trust_outputs = {}
+        self.saturated_outputs = {}
         for limb, n in self._sheets.items():
+            # 1 where the raw cell force reads the saturation (ContactEstimator
+            # `saturated_cells`: the measured wrench is a lower bound there).
+            self.saturated_outputs[limb] = self.DeclareVectorOutputPort(
+                f"saturated_cells_{limb}", n, lambda c, o, limb=limb: o.SetFromVector(
+                    (np.asarray(self.raw_inputs[limb].Eval(c)) >= self._saturated_at)
+                    .astype(float)),
+                prerequisites_of_calc={self.raw_inputs[limb].ticket()})
             self.cell_forces_outputs[limb] = self.DeclareVectorOutputPort(
                 f"cell_forces_{limb}", n, lambda c, o, limb=limb: o.SetFromVector(
                     self._tared(c, limb)),
