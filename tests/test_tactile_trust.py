@@ -454,8 +454,9 @@ def test_sheet_health_system_degrades_a_sheet_whose_cop_misses_the_balance():
 def test_a_saturated_reading_is_a_lower_bound_for_the_force_loop():
     """One corner cell pinned at its clip (190 N) while 300 N are desired (the knee under a
     120 N push): the extra load the cell may carry explains the shortfall, so the loop does not
-    press, and the tilt is held. A reading above the desired force is still unloaded; with no
-    saturated cell the error is fed back as before."""
+    press; the moment error left is the one with that extra at the corner cell. A reading
+    above the desired force is still unloaded; with no saturated cell the error is fed back
+    as before."""
     from mcc_drake.control.damping import lower_bound_error
     from mcc_drake.systems.damping_controller import limb_update
 
@@ -467,7 +468,9 @@ def test_a_saturated_reading_is_a_lower_bound_for_the_force_loop():
     w_des = np.r_[np.cross(p + [0.005, 0.005, 0.0], [0.0, 0.0, -300.0]), 0.0, 0.0, -300.0]
     err = lower_bound_error(w_meas - w_des, a, gains.contact)
     assert err[5] == pytest.approx(0.0, abs=1e-9)  # the shortfall is closed at the cell
-    np.testing.assert_allclose(err[:3], 0.0)  # where the load is is not known: tilt held
+    # What is left: 300 N at p against 300 N at p + 5 mm (the CoP offset the sheet can see).
+    np.testing.assert_allclose(err[:2], np.cross(-np.array([0.005, 0.005, 0.0]),
+                                                 [0.0, 0.0, -300.0])[:2], atol=1e-9)
     over = w_des.copy()
     over[5] = -350.0  # reads more than desired: the truth is higher still, unload
     assert lower_bound_error(over - w_des, a, gains.contact)[5] == pytest.approx(-50.0)
@@ -478,7 +481,7 @@ def test_a_saturated_reading_is_a_lower_bound_for_the_force_loop():
     held = limb_update(x, 1.0, w_meas, w_des, gains, cfg, 0.005, saturation=a)
     assert free[5] > 1e-3 * 0.005  # unsaturated: the 110 N shortfall presses (+z)
     assert held[5] == pytest.approx(0.0, abs=1e-12)  # saturated: no press
-    assert np.abs(free[:2]).max() > 0.0 and np.abs(held[:2]).max() == 0.0
+    assert np.abs(held[:2]).max() < np.abs(free[:2]).max()
 
 
 def test_contact_estimator_gives_the_wrench_of_its_saturated_cells():

@@ -324,10 +324,10 @@ def lower_bound_error(err: np.ndarray, direction: np.ndarray | None,
     the desired normal force is then consistent with the desired force carried (the rest at
     the saturated cells), so the loop does not press for it (issue 14: under a 120 N push the
     knee pad stood on one corner cell reading 190 N while ~300 N were desired; the loop
-    pressed and tilted the knee further until the robot fell). A reading ABOVE the desired
-    force is acted on as before (the truth is higher still): e = 0. The moment error is
-    zeroed (see below). direction None or zero, or gains without force feedback: err
-    unchanged.
+    pressed and tilted the knee further until the robot fell). The moment error is the one
+    left with that extra load at the saturated cells (where the reading says the load is). A
+    reading ABOVE the desired force is acted on as before (the truth is higher still): e = 0.
+    direction None or zero, or gains without force feedback: err unchanged.
     """
     if direction is None:
         return err
@@ -337,13 +337,7 @@ def lower_bound_error(err: np.ndarray, direction: np.ndarray | None,
     if not (np.isfinite(aa) and aa > 1e-12):
         return err
     e = max(0.0, -float(np.sum(fed * a * err)) / aa)
-    out = err + e * a
-    # The moment: a saturated cell on the sheet's border often stands for load beyond the
-    # sheet (the pad's own edge, 1 cm past the outer cells at the knee), so where the load
-    # is cannot be told either; the tilt feedback is held (zero error) while a cell is
-    # saturated, rather than tilting the pad further onto the edge it already stands on.
-    out[:3] = 0.0
-    return out
+    return err + e * a
 
 
 def damping_step(
