@@ -86,9 +86,10 @@ class SheetHealthConfig:
     # not the force, so the measured wrench is then wrong in both magnitude and CoP: the force
     # loop would drive the limb toward a reading that cannot reach the desired force. Seen in
     # the knee run under a 120 N front push: the pad rests on one corner cell pinned at 190 N
-    # while the balance puts ~320 N on it (the sheet is degraded at 8.47 s with this check; the
-    # run still falls at 9.6 s, as without the check at 9.55 s, while the same push without
-    # tactile data is withstood: README "Status"). False: no saturation check.
+    # while the balance puts ~320 N on it (the sheet is degraded at 8.45 s with this check; the
+    # force loop also takes a saturated reading as a lower bound from the first tick,
+    # control/damping.py lower_bound_error; the run still falls at 10.1 s while the same push
+    # without tactile feedback is withstood: README "Status"). False: no saturation check.
     saturation_check: bool = True
     # Tare: while the limb is out of contact (plan weight 0) and the sheet's total reading is
     # below tare_max_total [N], each cell's reading (up to tare_max_force [N]) is learned with
