@@ -230,10 +230,21 @@ def test_region_decided_after_settling_with_confidence_and_minimum_width():
     # An unsteady load (impact: now 2x the settled total) lowers the confidence.
     assert T.region_confidence(wide, cfg, instantaneous_force=400.0) == 0.0
     assert T.region_confidence(wide, cfg, instantaneous_force=240.0) == pytest.approx(0.6)
-    # A degraded sheet: planned polygon, even after a replacement.
+    # A degraded sheet: back to the planned polygon, even after a replacement, with the
+    # corners moving at max_corner_speed (the widest move here is 3 cm: 0.6 s at 5 cm/s).
     s = T.RegionUpdateState(True, True, wide.corners_C.copy(), 1.0, 2.0)
     s, poly = T.region_update(s, wide, planned, 3.0, cfg, trust=0.5)
-    assert poly is planned and not s.replacing
+    step = cfg.max_corner_speed * 0.005
+    assert s.replacing and s.confidence == 0.0
+    assert np.linalg.norm(poly - wide.corners_C, axis=1).max() == pytest.approx(step)
+    for _ in range(200):
+        s, poly = T.region_update(s, wide, planned, 3.0, cfg, trust=0.0)
+        if poly is planned:
+            break
+    assert poly is planned and not s.replacing and s.decided
+    assert 0.55 < (k + 2) * 0.005 < 0.65
+    s, poly = T.region_update(s, wide, planned, 3.0, cfg, trust=1.0)  # stays decided
+    assert poly is planned
 
 
 def test_continuous_region_is_rate_limited():
@@ -281,9 +292,19 @@ def test_sim_fault_options_reach_the_sensor_model_and_bad_indices_fail():
             load_scenario("knee-contact", [bad])
 
 
-def _health_system(sheet_force: float, foot_force: float, seconds: float):
+def _knee_cells_C():
+    """The knee cells' positions and normals in its limb contact frame C (as the estimator)."""
+    from mcc_drake.models import jvrc1
+
+    _, X_LC = jvrc1.LIMB_FRAMES["left_knee"]
+    return T.cells_in_frame(np.asarray(X_LC), KNEE.cell_positions_L(), KNEE.cell_normals_L())
+
+
+def _health_system(sheet_force: float, foot_force: float, seconds: float, cells=None,
+                   config=None):
     """SheetHealth on a knee (normal -z in W, pressing down) and a right foot F/T, fixed
-    inputs for `seconds`; returns (system, context)."""
+    inputs for `seconds`; returns (system, context). cells (n,) [N]: the sheet's cell
+    forces (default: sheet_force spread evenly), whose eq. 11 wrench is the sheet wrench."""
     from pydrake.common.value import AbstractValue
     from pydrake.systems.analysis import Simulator
 
@@ -303,14 +324,19 @@ def _health_system(sheet_force: float, foot_force: float, seconds: float):
                              PlannedContact("right_foot", foot, 1.0, X_foot, True)],
                        [], np.zeros((1, 12)), targets, np.zeros(3))
     n = KNEE.num_cells
-    system = SheetHealth({"left_knee": n}, ["right_foot"], mass=62.4, period=0.005)
+    system = SheetHealth({"left_knee": n}, ["right_foot"], mass=62.4, config=config,
+                         period=0.005)
     ctx = system.CreateDefaultContext()
     system.contact_plan_input.FixValue(ctx, AbstractValue.Make(plan))
     system.desired_wrenches_input.FixValue(ctx, AbstractValue.Make({}))
     system.centroidal_state_input.FixValue(ctx, np.zeros(12))
     # The foot's F/T in its z-out frame: force on the robot up in W is -z in C.
     system.measured_inputs["right_foot"].FixValue(ctx, [0, 0, 0, 0, 0, -foot_force])
-    system.raw_inputs["left_knee"].FixValue(ctx, np.full(n, sheet_force / n))
+    cells = np.full(n, sheet_force / n) if cells is None else np.asarray(cells, dtype=float)
+    system.raw_inputs["left_knee"].FixValue(ctx, cells)
+    # Knee and foot frames coincide with the CoM's vertical: the balance CoP is C's origin.
+    p_C, n_C = _knee_cells_C()
+    system.wrench_inputs["left_knee"].FixValue(ctx, T.tactile_wrench(cells, p_C, n_C))
     system.health_inputs["left_knee"].FixValue(ctx, [0, 0, 0, 0, n])
     sim = Simulator(system, ctx)
     sim.AdvanceTo(seconds)
@@ -345,3 +371,134 @@ def test_a_degraded_limb_stops_its_feedback_and_returns_to_the_no_tactile_pose()
         y = limb_update(y, 1.0, w_meas, w_des, gains, cfg, 0.005, trust=0.0,
                         bounds=cfg.offset_bounds("left_knee"))
     np.testing.assert_allclose(y[:6], 0.0, atol=1e-3)
+
+
+def test_cop_of_the_residual_wrench_by_hand():
+    """62.4 kg, CoM at (0, 0, 0.8) at rest, a foot at (0.1, 0, 0) carrying 300 N up with no
+    moment: the rest, 612.1 - 300 = 312.1 N, must act at x with 300 * 0.1 + 312.1 x = 0."""
+    m, g = 62.4, H.GRAVITY
+    X_WC = np.eye(4)
+    X_WC[:3, :3] = T.R_FLIP_NORMAL  # the contact's outward normal points down
+    X_WC[:3, 3] = [-0.2, 0.05, 0.0]
+    foot = (np.array([0.1, 0.0, 0.0]), np.zeros(3), np.array([0.0, 0.0, 300.0]))
+    w = H.residual_wrench_C(m, [0.0, 0.0, 0.8], np.zeros(3), X_WC, [foot])
+    rest = m * g - 300.0
+    np.testing.assert_allclose(w[3:], [0.0, 0.0, -rest])  # pressing: -z in C
+    x_W = -300.0 * 0.1 / rest
+    # CoP in C: x along W x from -0.2, y of C = -y of W from 0.05.
+    np.testing.assert_allclose(H.cop_of_wrench(w), [x_W + 0.2, 0.05], atol=1e-12)
+    # A pure force at a point has that point as its CoP; no normal force has none.
+    p, f = np.array([0.02, -0.03, 0.0]), np.array([5.0, -2.0, -80.0])
+    np.testing.assert_allclose(H.cop_of_wrench(np.r_[np.cross(p, f), f]), p[:2])
+    assert np.isnan(H.cop_of_wrench(np.r_[1.0, 0.0, 0.0, 3.0, 0.0, 0.0])).all()
+
+
+def test_cop_disagreement_degrades_only_beyond_the_tolerance():
+    def run(offset, cfg=None, measured=280.0):
+        x = H.initial_limb_state()
+        for k in range(200):  # 1 s at full weight
+            x = H.health_step(x, t=k * 0.005, dt=0.005, weight=1.0, measured=measured,
+                              expected=280.0, faulty_fraction=0.0,
+                              config=cfg or H.SheetHealthConfig(), cop_offset=offset)
+        return x
+    tol = H.SheetHealthConfig().cop_tolerance
+    x = run([1.5 * tol, 0.0])
+    assert x[2] == 1.0 and x[4] == 5 and 0.75 <= x[3] < 0.85  # 0.5 s settle + 0.3 s
+    assert "centre of pressure" in H.REASONS[5]
+    assert H.cop_distance(x) == pytest.approx(1.5 * tol)
+    assert run([0.6 * tol, 0.6 * tol])[2] == 0.0  # |d| = 0.85 tol: within
+    assert run([1.5 * tol, 0.0], H.SheetHealthConfig(cop_check=False))[2] == 0.0
+    # The sheet reads 80 N (no force fault) but below the minimum for a CoP: not compared.
+    x = run([1.5 * tol, 0.0], H.SheetHealthConfig(cop_min_sheet_force=100.0), measured=80.0)
+    assert x[2] == 0.0 and np.isnan(H.cop_distance(x))
+    assert run([np.nan, np.nan])[2] == 0.0  # no sheet wrench: no CoP check
+    # A sheet reading half the balance may see its CoP shifted by the unseen half beside it.
+    cfg = H.SheetHealthConfig()
+    assert run([1.2 * tol, 0.0], measured=140.0)[2] == 0.0
+    assert H.cop_tolerance(run([0.0, 0.0], measured=140.0), cfg) == pytest.approx(
+        tol + 0.5 * cfg.cop_uncovered_distance, rel=1e-6)
+    assert run([tol + 0.6 * cfg.cop_uncovered_distance, 0.0], measured=140.0)[4] == 5
+    with pytest.raises(ConfigError, match="cop_tolerance"):
+        H.SheetHealthConfig(cop_tolerance=-0.01)
+
+
+def test_sheet_health_system_degrades_a_sheet_whose_cop_misses_the_balance():
+    """The real load is at C's origin (the balance CoP); the sheet reads the full force but
+    from a biased cluster at its +y edge. With a tolerance below that offset the sheet is
+    degraded for its CoP; at the centre, or with the offset inside the tolerance, it is not."""
+    weight = 62.4 * 9.81
+    p, _ = _knee_cells_C()
+    np.testing.assert_allclose(p.mean(axis=0), 0.0, atol=1e-9)  # C is at the sheet's centre
+    edge = p[:, 1] > p[:, 1].max() - 0.5 * KNEE.pitch
+    cells = np.where(edge, 280.0 / edge.sum(), 0.0)
+    cop_edge = float(p[edge, 1].mean())
+    assert cop_edge > 0.03  # the edge cluster's CoP, 4.4 cm from the centre
+    cfg = H.SheetHealthConfig(cop_tolerance=0.5 * cop_edge)
+    system, ctx = _health_system(280.0, weight - 280.0, 1.5, cells=cells, config=cfg)
+    status = system.status_output.Eval(ctx)
+    assert status[1] == 1.0 and status[3] == 5
+    assert status[6] == pytest.approx(cop_edge, rel=0.02)
+    assert status[7] == pytest.approx(cfg.cop_tolerance, abs=2e-3)
+    assert system.trust_outputs["left_knee"].Eval(ctx)[0] < 1.0
+    wide = H.SheetHealthConfig(cop_tolerance=1.5 * cop_edge)
+    system, ctx = _health_system(280.0, weight - 280.0, 1.5, cells=cells, config=wide)
+    assert system.status_output.Eval(ctx)[1] == 0.0
+    centre = np.zeros(len(p))
+    near = np.argsort(np.linalg.norm(p[:, :2], axis=1))[:4]  # the 4 central cells
+    centre[near] = 70.0
+    system, ctx = _health_system(280.0, weight - 280.0, 1.5, cells=centre, config=cfg)
+    status = system.status_output.Eval(ctx)
+    assert status[1] == 0.0 and status[6] < 0.01
+
+
+def test_a_saturated_reading_is_a_lower_bound_for_the_force_loop():
+    """One corner cell pinned at its clip (190 N) while 300 N are desired (the knee under a
+    120 N push): the extra load the cell may carry explains the shortfall, so the loop does not
+    press; the moment error left is the one with that extra at the corner cell. A reading
+    above the desired force is still unloaded; with no saturated cell the error is fed back
+    as before."""
+    from mcc_drake.control.damping import lower_bound_error
+    from mcc_drake.systems.damping_controller import limb_update
+
+    cfg = DampingConfig()
+    gains = cfg.limb_gains("left_knee").phase_arrays()
+    p = np.array([-0.035, -0.028, 0.0])
+    a = np.r_[np.cross(p, [0.0, 0.0, -1.0]), 0.0, 0.0, -1.0]  # unit pressing force at p
+    w_meas = np.r_[np.cross(p, [0.0, 0.0, -190.0]), 0.0, 0.0, -190.0]
+    w_des = np.r_[np.cross(p + [0.005, 0.005, 0.0], [0.0, 0.0, -300.0]), 0.0, 0.0, -300.0]
+    err = lower_bound_error(w_meas - w_des, a, gains.contact)
+    assert err[5] == pytest.approx(0.0, abs=1e-9)  # the shortfall is closed at the cell
+    # What is left: 300 N at p against 300 N at p + 5 mm (the CoP offset the sheet can see).
+    np.testing.assert_allclose(err[:2], np.cross(-np.array([0.005, 0.005, 0.0]),
+                                                 [0.0, 0.0, -300.0])[:2], atol=1e-9)
+    over = w_des.copy()
+    over[5] = -350.0  # reads more than desired: the truth is higher still, unload
+    assert lower_bound_error(over - w_des, a, gains.contact)[5] == pytest.approx(-50.0)
+    np.testing.assert_allclose(lower_bound_error(w_meas - w_des, np.zeros(6), gains.contact),
+                               w_meas - w_des)
+    x = np.r_[np.zeros(6), 1.0, np.full(6, np.nan)]
+    free = limb_update(x, 1.0, w_meas, w_des, gains, cfg, 0.005)
+    held = limb_update(x, 1.0, w_meas, w_des, gains, cfg, 0.005, saturation=a)
+    assert free[5] > 1e-3 * 0.005  # unsaturated: the 110 N shortfall presses (+z)
+    assert held[5] == pytest.approx(0.0, abs=1e-12)  # saturated: no press
+    assert np.abs(held[:2]).max() < np.abs(free[:2]).max()
+
+
+def test_contact_estimator_gives_the_wrench_of_its_saturated_cells():
+    from mcc_drake.models import jvrc1
+    from mcc_drake.systems.contact_estimator import ContactEstimator
+
+    _, X_LC = jvrc1.LIMB_FRAMES["left_knee"]
+    est = ContactEstimator(KNEE, X_LC, period=0.005)
+    ctx = est.CreateDefaultContext()
+    forces = np.zeros(KNEE.num_cells)
+    forces[0] = CAL.saturation_force
+    est.cell_forces_input.FixValue(ctx, forces)
+    np.testing.assert_allclose(est.saturation_wrench_output.Eval(ctx), 0.0)  # unconnected
+    mask = np.zeros(KNEE.num_cells)
+    mask[0] = 1.0
+    est.saturated_cells_input.FixValue(ctx, mask)
+    a = est.saturation_wrench_output.Eval(ctx)
+    np.testing.assert_allclose(a * CAL.saturation_force, est.measured_wrench_output.Eval(ctx),
+                               atol=1e-9)  # the only loaded cell is the saturated one
+    assert a[5] == pytest.approx(-1.0)  # a unit force into the skin (on the robot: -z)

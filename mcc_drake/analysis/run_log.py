@@ -16,6 +16,7 @@ from mcc_drake.control.region_layout import region_status_layout, regions_used_l
 from mcc_drake.control.so3 import matrix_to_rpy
 from mcc_drake.models import jvrc1
 from mcc_drake.models.tactile_layout import TACTILE_SHEETS
+from mcc_drake.systems.sheet_health import STATUS_SIZE as HEALTH_SIZE
 
 
 class RunRecorder:
@@ -135,8 +136,9 @@ class RunRecorder:
             for field_ in ("confidence", "replaced"):
                 value = self._region_status.get(status, f"{field_}_{limb}")
                 self._add(f"region_{field_}_{limb}", value)
-            if health is not None and health.size >= 6 * (i + 1):
-                self._add(f"sheet_health_{limb}", health[6 * i : 6 * i + 6])
+            if health is not None and health.size >= HEALTH_SIZE * (i + 1):
+                self._add(f"sheet_health_{limb}",
+                          health[HEALTH_SIZE * i : HEALTH_SIZE * (i + 1)])
 
     def arrays(self) -> dict[str, np.ndarray]:
         out = {k: np.asarray(v) for k, v in self.rows.items()}
@@ -221,6 +223,14 @@ def tactile_summary(log: dict, tactile_limbs, balance_start: float) -> dict:
                                               f"{health[k, 4]:.0f} N, balance {health[k, 5]:.0f}"
                                               " N"))
             entry["min_trust"] = float(health[:, 0].min())
+            if health.shape[1] >= 8:
+                cop = health[:, 6]
+                checked = np.isfinite(cop)
+                entry["cop_check_fraction"] = float(checked.mean())
+                entry["cop_disagreement_max_m"] = (float(cop[checked].max()) if checked.any()
+                                                   else None)
+                entry["cop_min_margin_m"] = (float((health[checked, 7] - cop[checked]).min())
+                                             if checked.any() else None)
         phase = active & (t >= balance_start)
         f_meas = -log[f"wrench_measured_{limb}"][phase, 5]
         f_des = -log[f"wrench_desired_{limb}"][phase, 5]

@@ -199,8 +199,16 @@ def MakeControllerDiagram(
             sheet, X_LC, options.tactile.contact, period=period))
         builder.Connect(health.cell_forces_outputs[name], estimator_i.cell_forces_input)
         builder.Connect(estimator_i.contact_region_output, region.region_inputs[name])
+        # The sheet's measured wrench gives its CoP to the balance check (read by the update
+        # only: no algebraic loop through the tared cell forces).
+        builder.Connect(estimator_i.measured_wrench_output, health.wrench_inputs[name])
         builder.Connect(estimator_i.measured_wrench_output,
                         damping.measured_wrench_inputs[name])
+        # Saturated cells: the damping control treats the reading as a lower bound there.
+        builder.Connect(health.saturated_outputs[name], estimator_i.saturated_cells_input)
+        if name in damping.saturation_inputs:
+            builder.Connect(estimator_i.saturation_wrench_output,
+                            damping.saturation_inputs[name])
         if name in collector.measured_wrench_inputs:
             builder.Connect(estimator_i.measured_wrench_output,
                             collector.measured_wrench_inputs[name])
