@@ -237,7 +237,7 @@ def test_region_decided_after_settling_with_confidence_and_minimum_width():
     step = cfg.max_corner_speed * 0.005
     assert s.replacing and s.confidence == 0.0
     assert np.linalg.norm(poly - wide.corners_C, axis=1).max() == pytest.approx(step)
-    for _ in range(200):
+    for k in range(200):  # noqa: B007 (k, the step it returned, is read below)
         s, poly = T.region_update(s, wide, planned, 3.0, cfg, trust=0.0)
         if poly is planned:
             break
