@@ -399,8 +399,10 @@ def test_cop_disagreement_degrades_only_beyond_the_tolerance():
         for k in range(200):  # 1 s at full weight
             x = H.health_step(x, t=k * 0.005, dt=0.005, weight=1.0, measured=measured,
                               expected=280.0, faulty_fraction=0.0,
-                              config=cfg or H.SheetHealthConfig(), cop_offset=offset)
+                              config=cfg or H.SheetHealthConfig(cop_check=True),
+                              cop_offset=offset)
         return x
+    assert not H.SheetHealthConfig().cop_check  # off by default (the reason is in the config)
     tol = H.SheetHealthConfig().cop_tolerance
     x = run([1.5 * tol, 0.0])
     assert x[2] == 1.0 and x[4] == 5 and 0.75 <= x[3] < 0.85  # 0.5 s settle + 0.3 s
@@ -409,7 +411,8 @@ def test_cop_disagreement_degrades_only_beyond_the_tolerance():
     assert run([0.6 * tol, 0.6 * tol])[2] == 0.0  # |d| = 0.85 tol: within
     assert run([1.5 * tol, 0.0], H.SheetHealthConfig(cop_check=False))[2] == 0.0
     # The sheet reads 80 N (no force fault) but below the minimum for a CoP: not compared.
-    x = run([1.5 * tol, 0.0], H.SheetHealthConfig(cop_min_sheet_force=100.0), measured=80.0)
+    x = run([1.5 * tol, 0.0], H.SheetHealthConfig(cop_check=True, cop_min_sheet_force=100.0),
+            measured=80.0)
     assert x[2] == 0.0 and np.isnan(H.cop_distance(x))
     assert run([np.nan, np.nan])[2] == 0.0  # no sheet wrench: no CoP check
     # A sheet reading half the balance may see its CoP shifted by the unseen half beside it.
@@ -433,14 +436,14 @@ def test_sheet_health_system_degrades_a_sheet_whose_cop_misses_the_balance():
     cells = np.where(edge, 280.0 / edge.sum(), 0.0)
     cop_edge = float(p[edge, 1].mean())
     assert cop_edge > 0.03  # the edge cluster's CoP, 4.4 cm from the centre
-    cfg = H.SheetHealthConfig(cop_tolerance=0.5 * cop_edge)
+    cfg = H.SheetHealthConfig(cop_check=True, cop_tolerance=0.5 * cop_edge)
     system, ctx = _health_system(280.0, weight - 280.0, 1.5, cells=cells, config=cfg)
     status = system.status_output.Eval(ctx)
     assert status[1] == 1.0 and status[3] == 5
     assert status[6] == pytest.approx(cop_edge, rel=0.02)
     assert status[7] == pytest.approx(cfg.cop_tolerance, abs=2e-3)
     assert system.trust_outputs["left_knee"].Eval(ctx)[0] < 1.0
-    wide = H.SheetHealthConfig(cop_tolerance=1.5 * cop_edge)
+    wide = H.SheetHealthConfig(cop_check=True, cop_tolerance=1.5 * cop_edge)
     system, ctx = _health_system(280.0, weight - 280.0, 1.5, cells=cells, config=wide)
     assert system.status_output.Eval(ctx)[1] == 0.0
     centre = np.zeros(len(p))

@@ -124,7 +124,14 @@ class SheetHealthConfig:
     # weight, with the balance normal force above cop_min_balance_force [N] (the e_c term
     # grows as 1 / f_n: ~6.5 cm at 150 N) and the sheet's reading above cop_min_sheet_force
     # [N] (a few cells above the estimator's 3 N contact threshold).
-    cop_check: bool = True
+    # Off by default, as measured (robustness set, 2026-12-17): it caught none of the
+    # injected faults (dead, stuck, noisy, biased cells, gain errors are all found by the
+    # force and cell checks first) and it degraded healthy knee sheets under base pushes
+    # (back 60 N, -100 N, +110 N: a push is an unmeasured external force and makes L' large,
+    # both of which the balance's residual moment leaves out), which turns tactile feedback
+    # off exactly when a push needs it. On (controller.tactile.health.cop_check=true) it
+    # still guards against a sheet whose load sits well off its cells in quiet phases.
+    cop_check: bool = False
     cop_tolerance: float = 0.10
     cop_uncovered_distance: float = 0.10
     cop_min_balance_force: float = 150.0
