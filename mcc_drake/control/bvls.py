@@ -235,3 +235,12 @@ def bvls_kernel(A, b, lo, hi, reg, x0, has_x0, max_iterations, block_pivoting_st
             return x, True, iterations + pivots
         free[j] = True
     return x, False, iterations + max_iterations
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) bvls_kernel with the argument types of
+    `distribution.bounded_least_squares` (C float64 arrays, float, bool, ints), so that no
+    compile happens at the first tick of a real-time run."""
+    A = np.ones((6, 2))
+    lo, hi = np.zeros(2), np.ones(2)
+    bvls_kernel(A, np.ones(6), lo, hi, 1e-6, lo.copy(), True, 50, 4)

@@ -88,3 +88,12 @@ def update(R, b_g, P, accel, gate, sigma) -> bool:
     # One Newton step toward the nearest rotation: enough for the 1e-16 drift per tick.
     R[:, :] = 0.5 * R @ (3.0 * np.eye(3) - np.ascontiguousarray(R.T) @ R)
     return True
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) predict and update with the argument types of
+    `estimation.ImuOrientationEkf` (writeable C float64 arrays, floats), so that no compile
+    happens at the first tick of a real-time run."""
+    R, b, P = np.eye(3), np.zeros(3), np.eye(6)
+    predict(R, b, P, np.zeros(3), 0.005, 1e-6, 1e-8)
+    update(R, b, P, np.array([0.0, 0.0, GRAVITY]), 1.0, 0.1)

@@ -70,3 +70,14 @@ def limb_task_rows(X_target, X, J, gain_over_dt, V_ff, w_rot, w_pos, A_rows, b_r
             A_rows[i, k] = J[i, k] * s_pos
             A_rows[3 + i, k] = J[3 + i, k] * s_rot
     return e
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the kernels with the argument types of
+    `mcc_drake.control.ik` (writeable C float64 arrays, floats; the task rows are slices of
+    the task matrix), so that no compile happens at the first tick of a real-time run."""
+    X = np.eye(4)
+    pose_error(X, X.copy())
+    log3(np.eye(3))
+    A, b = np.zeros((6, 8)), np.zeros(6)
+    limb_task_rows(X, X.copy(), np.zeros((6, 8)), 1.0, np.zeros(6), 1.0, 1.0, A[0:6], b[0:6])

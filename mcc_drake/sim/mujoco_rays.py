@@ -69,3 +69,14 @@ def ray_distances(geom_type, pos, mat, size, starts, directions, out) -> None:
     for s in range(starts.shape[0]):
         lp, lv = _to_local(pos, mat, starts[s], directions[s])
         out[s] = _ray_plane(size, lp, lv) if geom_type == PLANE else _ray_box(size, lp, lv)
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) ray_distances with the argument types of
+    `mcc_drake.sim.mujoco_tactile.ray_overlaps` (int geom type; rows of MjData / MjModel
+    arrays; C float64 arrays), so that no compile happens in a real-time run."""
+    starts, directions = np.zeros((1, 3)), np.array([[0.0, 0.0, -1.0]])
+    out = np.empty(1)
+    for geom_type in (PLANE, BOX):
+        ray_distances(geom_type, np.zeros(3), np.eye(3).ravel(), np.ones(3), starts,
+                      directions, out)

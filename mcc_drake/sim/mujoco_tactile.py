@@ -257,6 +257,7 @@ class MujocoTactile:
         """robot_bodies: (nbody,) bool mask of the robot's bodies; every other geom is
         environment (see `robot_body_mask`)."""
         self.config = config or TactileSimConfig()
+        mujoco_rays.warm_up()  # no compile in a real-time run (the robot emulator)
         self._robot_bodies = np.asarray(robot_bodies, dtype=bool)
         self._sheets = []
         for name, sheet in sheets.items():

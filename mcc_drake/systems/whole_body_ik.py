@@ -6,6 +6,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from mcc_drake.control import ik_kernels
 from mcc_drake.control.ik import (
     IK_INFO,
     IkState,
@@ -72,6 +73,7 @@ class WholeBodyIK(LeafSystem):
         q_initial: np.ndarray | None = None,
     ) -> None:
         super().__init__()
+        ik_kernels.warm_up()  # no compile at the first tick of a real-time run
         self._config = config or WholeBodyIkConfig()
         self._kin = kinematics or RobotKinematics.jvrc1()
         if q_initial is None:

@@ -6,6 +6,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
+from mcc_drake.control import bvls
 from mcc_drake.control.contact import wrench_about
 from mcc_drake.control.distribution import (
     DistributionResult,
@@ -60,6 +61,7 @@ class WrenchDistributorSystem(LeafSystem):
         if not (np.isfinite(period) and period > 0.0):
             raise ConfigError(f"WrenchDistributorSystem period must be > 0 [s], got {period}")
         self._distributor = WrenchDistributor(config)
+        bvls.warm_up()  # no compile at the first tick of a real-time run
         self._max_variables = int(self._distributor.config.max_variables)
         self.contact_plan_input = self.DeclareAbstractInputPort(
             "contact_plan", AbstractValue.Make(object())
