@@ -16,6 +16,7 @@ from mcc_drake.models import jvrc1
 from mcc_drake.sim.disturbance import ExternalForce
 from mcc_drake.sim.drake_robot import DrakeRobot, DrakeRobotConfig
 from mcc_drake.sim.mujoco_robot import MujocoRobot
+from mcc_drake.sim.robot_config import SensorNoiseConfig
 
 WEIGHT = jvrc1.TOTAL_MASS * 9.81
 
@@ -92,8 +93,9 @@ def test_a_push_moves_the_base_forward():
 
 
 def test_noise_is_reproducible_per_tick_and_the_gyro_bias_is_applied():
-    cfg = DrakeRobotConfig(gyro_noise_std=0.01, gyro_bias=[0.1, 0.0, 0.0], settle_time=0.0,
-                           joint_position_noise_std=0.001)
+    noise = SensorNoiseConfig(gyro_noise_std=0.01, gyro_bias=[0.1, 0.0, 0.0],
+                              joint_position_noise_std=0.001)
+    cfg = DrakeRobotConfig(sensors=noise, settle_time=0.0)
     robot = DrakeRobot("flat", config=cfg)
     a, b = robot.CreateDefaultContext(), robot.CreateDefaultContext()
     for name in ("imu", "joint_positions"):
@@ -105,8 +107,12 @@ def test_noise_is_reproducible_per_tick_and_the_gyro_bias_is_applied():
 def test_bad_config_is_rejected():
     with pytest.raises(ConfigError, match="control_period"):
         DrakeRobotConfig(control_period=0.0025)
-    with pytest.raises(ConfigError, match="gyro_noise_std"):
-        DrakeRobotConfig(gyro_noise_std=-1.0)
+    with pytest.raises(ConfigError, match="DrakeRobotConfig.settle_time"):
+        DrakeRobotConfig(settle_time=-1.0)
+    with pytest.raises(ConfigError, match="SensorNoiseConfig.gyro_noise_std"):
+        DrakeRobotConfig(sensors=SensorNoiseConfig(gyro_noise_std=-1.0))
+    with pytest.raises(ConfigError, match="SensorNoiseConfig.gyro_bias"):
+        SensorNoiseConfig(gyro_bias=[0.1, 0.0])
 
 
 def test_meshcat_gets_drakes_visualizer_and_contact_visualizer():

@@ -9,6 +9,7 @@ from mcc_drake.models import jvrc1
 from mcc_drake.models.tactile_layout import TACTILE_SHEETS
 from mcc_drake.sim.disturbance import ExternalForce
 from mcc_drake.sim.mujoco_robot import MujocoRobot, MujocoRobotConfig, _build_model
+from mcc_drake.sim.robot_config import SensorNoiseConfig
 
 G = 9.81
 
@@ -74,7 +75,7 @@ def test_foot_moment_locates_the_cop_under_the_sole(standing):
 
 
 def test_imu_reads_gravity_up_and_the_configured_bias(flat_model):
-    robot = _robot(flat_model, gyro_bias=[0.01, -0.02, 0.03])
+    robot = _robot(flat_model, sensors=SensorNoiseConfig(gyro_bias=[0.01, -0.02, 0.03]))
     context = _run(robot, 0.3)
     imu = robot.GetOutputPort("imu").Eval(context)
     assert np.linalg.norm(imu[:4]) == pytest.approx(1.0)
@@ -96,7 +97,7 @@ def test_servo_tracks_a_joint_command(flat_model):
 
 
 def test_two_contexts_do_not_interfere_and_runs_replay(flat_model):
-    robot = _robot(flat_model, gyro_noise_std=0.01)
+    robot = _robot(flat_model, sensors=SensorNoiseConfig(gyro_noise_std=0.01))
     a, b = robot.CreateDefaultContext(), robot.CreateDefaultContext()
     before = robot.GetOutputPort("imu").Eval(b).copy()
     _run(robot, 0.1, a)

@@ -106,9 +106,10 @@ def test_matches_mujoco_ground_truth_standing():
 
     from mcc_drake.conventions import quat_wxyz_to_matrix
     from mcc_drake.sim.mujoco_robot import MujocoRobot, MujocoRobotConfig
+    from mcc_drake.sim.robot_config import SensorNoiseConfig
 
     builder = DiagramBuilder()
-    config = MujocoRobotConfig(gyro_bias=[0.01, -0.01, 0.005])
+    config = MujocoRobotConfig(sensors=SensorNoiseConfig(gyro_bias=[0.01, -0.01, 0.005]))
     robot = builder.AddSystem(MujocoRobot("flat", config=config))
     # The robot stands still with no controller: a 1 s standing calibration learns the bias.
     estimator = builder.AddSystem(StateEstimator(

@@ -19,6 +19,7 @@ from mcc_drake.sim.disturbance import ExternalForce
 from mcc_drake.sim.mujoco_robot import MujocoRobot, MujocoRobotConfig
 from mcc_drake.sim.mujoco_robot_index import RobotIndex
 from mcc_drake.sim.mujoco_tactile import TactileSimConfig
+from mcc_drake.sim.robot_config import SensorNoiseConfig
 from mcc_drake.systems.sample_clock import SampleClock
 
 
@@ -66,10 +67,11 @@ def mujoco_robot_config(scenario: Scenario) -> MujocoRobotConfig:
     """MujocoRobot settings from the scenario's sim options."""
     sim = scenario.sim
     tactile = tactile_sim_config(scenario)
+    sensors = SensorNoiseConfig(gyro_noise_std=sim.gyro_noise, gyro_bias=list(sim.gyro_bias),
+                                accel_noise_std=sim.accel_noise)
     return MujocoRobotConfig(
         control_period=scenario.controller.control_period, time_step=sim.timestep,
-        seed=sim.seed, gyro_noise_std=sim.gyro_noise, gyro_bias=list(sim.gyro_bias),
-        accel_noise_std=sim.accel_noise, tactile=tactile, disturbances=disturbances_of(scenario))
+        seed=sim.seed, sensors=sensors, tactile=tactile, disturbances=disturbances_of(scenario))
 
 
 def ConnectRobotAndController(builder: DiagramBuilder, robot, controller) -> None:
@@ -145,8 +147,7 @@ def drake_robot_config(scenario: Scenario):
                                  sheet_sensors=dict(mj.tactile.sheet_sensors))
     return DrakeRobotConfig(
         control_period=mj.control_period, time_step=mj.time_step, seed=mj.seed,
-        gyro_noise_std=mj.gyro_noise_std, gyro_bias=list(mj.gyro_bias),
-        accel_noise_std=mj.accel_noise_std, tactile=tactile, contact=scenario.sim.drake,
+        sensors=mj.sensors, tactile=tactile, contact=scenario.sim.drake,
         settle_time=mj.settle_time, disturbances=mj.disturbances)
 
 

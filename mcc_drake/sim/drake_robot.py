@@ -66,58 +66,21 @@ from mcc_drake.errors import ConfigError
 from mcc_drake.models import jvrc1
 from mcc_drake.models.drake_model import add_jvrc1, add_scene, check_joint_order
 from mcc_drake.scenario import DrakeContactOptions
-from mcc_drake.sim.disturbance import ExternalForce
 from mcc_drake.sim.drake_readout import RobotReadout
 from mcc_drake.sim.drake_sensors import CommandHold, PeriodMeanImu, PlantPushes
 from mcc_drake.sim.drake_tactile import DrakeTactile, DrakeTactileConfig
+from mcc_drake.sim.robot_config import SimRobotConfig
 
 
 @dataclass
-class DrakeRobotConfig:
-    """Stepping, contact and sensor imperfections of the Drake robot (MujocoRobotConfig's
-    sensor fields, same meaning and units)."""
+class DrakeRobotConfig(SimRobotConfig):
+    """Stepping, contact and sensor imperfections of the Drake robot (SimRobotConfig, as
+    MujocoRobotConfig: time_step is the plant's discrete step)."""
 
-    # Controller period [s], a positive multiple of time_step.
-    control_period: float = 0.005
-    # Plant discrete step [s], > 0.
-    time_step: float = 0.001
-    # Seed of every random draw.
-    seed: int = 0
-    # Joint encoder noise [rad] and velocity noise [rad/s] standard deviations, >= 0.
-    joint_position_noise_std: float = 0.0
-    joint_velocity_noise_std: float = 0.0
-    # Gyro white noise [rad/s], constant bias (3,) [rad/s] + a random one of this std, >= 0.
-    gyro_noise_std: float = 0.0
-    gyro_bias: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    gyro_bias_std: float = 0.0
-    # Accelerometer white noise [m/s^2], >= 0.
-    accel_noise_std: float = 0.0
     # Pressure-field tactile sheets and their sensor model.
     tactile: DrakeTactileConfig = field(default_factory=DrakeTactileConfig)
     # Hydroelastic skin, dissipation, friction.
     contact: DrakeContactOptions = field(default_factory=DrakeContactOptions)
-    # Time the robot settles in its initial posture before t = 0 [s], >= 0.
-    settle_time: float = 0.5
-    # Timed external forces (pushes).
-    disturbances: list[ExternalForce] = field(default_factory=list)
-
-    def __post_init__(self) -> None:
-        if not self.time_step > 0.0:
-            raise ConfigError(f"DrakeRobotConfig.time_step = {self.time_step}: must be > 0 [s]")
-        ratio = self.control_period / self.time_step
-        if not (self.control_period > 0.0 and ratio >= 1.0 and abs(ratio - round(ratio)) < 1e-6):
-            raise ConfigError(f"DrakeRobotConfig.control_period = {self.control_period}: must "
-                              f"be a positive multiple of time_step = {self.time_step} [s]")
-        for name in ("joint_position_noise_std", "joint_velocity_noise_std", "gyro_noise_std",
-                     "gyro_bias_std", "accel_noise_std", "settle_time"):
-            if not getattr(self, name) >= 0.0:
-                raise ConfigError(f"DrakeRobotConfig.{name} = {getattr(self, name)}: must be >= 0")
-        if np.asarray(self.gyro_bias).shape != (3,):
-            raise ConfigError(f"DrakeRobotConfig.gyro_bias = {self.gyro_bias}: must be 3 numbers")
-
-    @property
-    def substeps(self) -> int:
-        return round(self.control_period / self.time_step)
 
 
 def _medial_depth(shape) -> float:
@@ -229,19 +192,18 @@ class DrakeRobot(Diagram):
             q_hold, cfg.control_period, cfg.control_period - cfg.time_step))
         builder.Connect(hold.desired_state_output, plant.get_desired_state_input_port(robot))
         builder.ExportInput(hold.command_input, "joint_position_command")
-        bias_rng = np.random.default_rng([cfg.seed, 0x6B1A5])
-        gyro_bias = np.asarray(cfg.gyro_bias, float) + bias_rng.normal(0.0, cfg.gyro_bias_std, 3)
+        noise = cfg.sensors
         imu = builder.AddNamedSystem("imu", PeriodMeanImu(
-            plant, robot, period=cfg.control_period, seed=cfg.seed, gyro_bias=gyro_bias,
-            gyro_noise_std=cfg.gyro_noise_std,
-            accel_noise_std=cfg.accel_noise_std))
+            plant, robot, period=cfg.control_period, seed=cfg.seed,
+            gyro_bias=noise.drawn_gyro_bias(cfg.seed), gyro_noise_std=noise.gyro_noise_std,
+            accel_noise_std=noise.accel_noise_std))
         builder.Connect(plant.get_state_output_port(robot), imu.state_input)
         self.tactile = DrakeTactile(plant, sheets, robot_bodies=set(plant.GetBodyIndices(robot)),
                                     config=cfg.tactile)
         self._readout = readout = builder.AddNamedSystem("readout", RobotReadout(
             plant, self.scene_graph, robot, self.tactile, period=cfg.control_period,
-            seed=cfg.seed, joint_position_noise_std=cfg.joint_position_noise_std,
-            joint_velocity_noise_std=cfg.joint_velocity_noise_std))
+            seed=cfg.seed, joint_position_noise_std=noise.joint_position_noise_std,
+            joint_velocity_noise_std=noise.joint_velocity_noise_std))
         builder.Connect(plant.get_state_output_port(robot), readout.state_input)
         builder.Connect(plant.get_body_poses_output_port(), readout.body_poses_input)
         builder.Connect(plant.get_contact_results_output_port(), readout.contact_results_input)

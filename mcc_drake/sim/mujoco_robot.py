@@ -34,10 +34,10 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from mcc_drake.errors import ConfigError
-from mcc_drake.sim.disturbance import ExternalForce, MujocoDisturbances
+from mcc_drake.sim.disturbance import MujocoDisturbances
 from mcc_drake.sim.mujoco_robot_index import RobotIndex, measure_contacts
 from mcc_drake.sim.mujoco_tactile import MujocoTactile, TactileSimConfig, contact_snapshot
+from mcc_drake.sim.robot_config import SimRobotConfig
 
 _STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 
@@ -52,59 +52,12 @@ class ContactSummary(dict):
 
 
 @dataclass
-class MujocoRobotConfig:
-    """Stepping and sensor imperfections of the simulated robot."""
+class MujocoRobotConfig(SimRobotConfig):
+    """Stepping and sensor imperfections of the simulated robot (SimRobotConfig: time_step is
+    the MuJoCo physics step, it overrides the model's option.timestep), and its tactile sheets."""
 
-    # Controller period [s]: one update applies one command, > 0, a multiple of time_step.
-    control_period: float = 0.005
-    # MuJoCo physics step [s], > 0 (overrides the model's option.timestep).
-    time_step: float = 0.001
-    # Seed of every random draw (sensor noise, gyro bias, tactile noise).
-    seed: int = 0
-    # Standard deviation of the joint encoder noise [rad], >= 0.
-    joint_position_noise_std: float = 0.0
-    # Standard deviation of the joint velocity noise [rad/s], >= 0.
-    joint_velocity_noise_std: float = 0.0
-    # Standard deviation of the gyro white noise [rad/s], >= 0.
-    gyro_noise_std: float = 0.0
-    # Constant gyro bias [rad/s] (3,) in the IMU frame, added to a random one ...
-    gyro_bias: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    # ... drawn once from the seed with this standard deviation per axis [rad/s], >= 0.
-    gyro_bias_std: float = 0.0
-    # Standard deviation of the accelerometer white noise [m/s^2], >= 0.
-    accel_noise_std: float = 0.0
     # The simulated tactile sheets (ray cast, pressure model, sensor model).
     tactile: TactileSimConfig = field(default_factory=TactileSimConfig)
-    # Time the robot settles in its initial posture before t = 0 [s], >= 0.
-    settle_time: float = 0.5
-    # Timed external forces (pushes) on any body of the model.
-    disturbances: list[ExternalForce] = field(default_factory=list)
-
-    def __post_init__(self) -> None:
-        if not self.time_step > 0.0:
-            raise ConfigError(f"MujocoRobotConfig.time_step = {self.time_step}: must be > 0 [s]")
-        ratio = self.control_period / self.time_step
-        if not (self.control_period > 0.0 and ratio >= 1.0 and abs(ratio - round(ratio)) < 1e-6):
-            raise ConfigError(
-                f"MujocoRobotConfig.control_period = {self.control_period}: must be a positive "
-                f"multiple of time_step = {self.time_step} [s]"
-            )
-        for name in (
-            "joint_position_noise_std",
-            "joint_velocity_noise_std",
-            "gyro_noise_std",
-            "gyro_bias_std",
-            "accel_noise_std",
-            "settle_time",
-        ):
-            if not getattr(self, name) >= 0.0:
-                raise ConfigError(f"MujocoRobotConfig.{name} = {getattr(self, name)}: must be >= 0")
-        if np.asarray(self.gyro_bias).shape != (3,):
-            raise ConfigError(f"MujocoRobotConfig.gyro_bias = {self.gyro_bias}: must be 3 numbers")
-
-    @property
-    def substeps(self) -> int:
-        return round(self.control_period / self.time_step)
 
 
 def _build_model(scene: str, scene_params, robot_options) -> mujoco.MjModel:
@@ -151,10 +104,7 @@ class MujocoRobot(LeafSystem):
             self._model, sheets, robot_bodies=self._index.robot_bodies, config=self.config.tactile
         )
         self._disturbances = MujocoDisturbances(self._model, self.config.disturbances)
-        bias_rng = np.random.default_rng([self.config.seed, 0x6B1A5])
-        self._gyro_bias = np.asarray(self.config.gyro_bias, float) + bias_rng.normal(
-            0.0, self.config.gyro_bias_std, 3
-        )
+        self._gyro_bias = self.config.sensors.drawn_gyro_bias(self.config.seed)
         self._layout = self._make_layout()
         self._declare_ports_and_state(initial_qpos)
 
@@ -285,21 +235,22 @@ class MujocoRobot(LeafSystem):
         m, d, cfg = self._model, self._data, self.config
         mujoco.mj_forward(m, d)
         rng = np.random.default_rng([cfg.seed, t_tick])
+        noise = cfg.sensors
         snapshot = contact_snapshot(m, d)
         idx = self._index
         out = np.empty(self._layout[next(reversed(self._layout))].stop)
         L = self._layout
         out[L["joint_positions"]] = d.qpos[idx.qpos_adr] + rng.normal(
-            0.0, cfg.joint_position_noise_std, 32
+            0.0, noise.joint_position_noise_std, 32
         )
         out[L["joint_velocities"]] = d.qvel[idx.dof_adr] + rng.normal(
-            0.0, cfg.joint_velocity_noise_std, 32
+            0.0, noise.joint_velocity_noise_std, 32
         )
         imu = idx.imu(d)
         if imu_samples > 0:
             imu[4:10] = (imu[4:10] + imu_sum) / (imu_samples + 1)
-        imu[4:7] += self._gyro_bias + rng.normal(0.0, cfg.gyro_noise_std, 3)
-        imu[7:10] += rng.normal(0.0, cfg.accel_noise_std, 3)
+        imu[4:7] += self._gyro_bias + rng.normal(0.0, noise.gyro_noise_std, 3)
+        imu[7:10] += rng.normal(0.0, noise.accel_noise_std, 3)
         out[L["imu"]] = imu
         truth = measure_contacts(idx, d, snapshot)
         out[L["foot_wrenches"]] = truth.foot_wrenches
