@@ -76,3 +76,32 @@ def test_start_time_is_on_the_scenario_clock_not_the_motion_clock():
         after = _run(system, _plan(motion_t, 1.0), _region(0.01), 0.06)
         V = system.contact_plan_output.Eval(after).contacts[0].constraint.vertices_W
         assert abs(np.ptp(V[:, 0]) - 0.02) < 1e-12, motion_t  # the tactile rectangle
+
+
+def test_outputs_follow_the_named_layouts_the_run_log_reads():
+    """regions_used and region_status are written in the named slices of
+    control/region_layout.py (what analysis/run_log.py reads): with two limbs and only the
+    second one in the plan, the first one's blocks stay zero."""
+    from mcc_drake.control.region_layout import region_status_layout, regions_used_layout
+
+    limbs = ["right_knee", "left_knee"]
+    system = ContactRegionUpdate(limbs, RegionUpdateConfig(
+        mode="once", start_time=0.0, settle_time=0.0, min_width_pitches=1.0), period=0.005)
+    ctx = system.CreateDefaultContext()
+    system.contact_plan_input.FixValue(ctx, AbstractValue.Make(_plan(0.0, 1.0)))
+    for limb in limbs:
+        system.region_inputs[limb].FixValue(ctx, AbstractValue.Make(_region(0.01)))
+    sim = Simulator(system, ctx)
+    sim.AdvanceTo(0.02)
+    ctx = sim.get_context()
+    used_layout, status_layout = regions_used_layout(limbs), region_status_layout(limbs)
+    used = system.regions_used_output.Eval(ctx)
+    status = system.region_status_output.Eval(ctx)
+    assert used.shape == (used_layout.size,) and status.shape == (status_layout.size,)
+    corners = used_layout.get(used, "left_knee")
+    np.testing.assert_allclose(corners[:, 0].mean(), 0.01, atol=1e-12)
+    assert abs(np.ptp(corners[:, 0]) - 0.02) < 1e-12
+    np.testing.assert_array_equal(used_layout.get(used, "right_knee"), np.zeros((4, 2)))
+    assert status_layout.get(status, "replaced_left_knee") == 1.0
+    assert status_layout.get(status, "replaced_right_knee") == 0.0
+    assert status_layout.get(status, "confidence_left_knee") > 0.0

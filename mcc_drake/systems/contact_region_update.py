@@ -13,6 +13,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from mcc_drake.control.region_layout import region_status_layout, regions_used_layout
 from mcc_drake.control.tactile import (
     ContactRegion,
     RegionUpdateConfig,
@@ -75,14 +76,15 @@ class ContactRegionUpdate(LeafSystem):
     Inputs: `contact_plan` (abstract ContactPlan) and, per tactile limb, `contact_region_<limb>`
     (abstract ContactRegion from that limb's ContactEstimator, corners in the limb contact frame
     C). Output `contact_plan` (abstract): the input plan with the polygon of every limb whose
-    region replaces the planned one; `regions_used` (8 per limb): the (x, y) of the 4 corners
-    of the polygon in use, in C [m], for logging (zeros when the limb is not in contact).
+    region replaces the planned one; `regions_used` (named slices `regions_used_layout`,
+    control/region_layout.py: a (4, 2) block per limb): the (x, y) of the 4 corners of the
+    polygon in use, in C [m], for logging (zeros when the limb is not in contact).
 
     Optional inputs `sheet_trust_<limb>` (1,) in [0, 1] (systems/sheet_health.py): below 1
     the sheet is degraded and the limb uses its planned polygon for the rest of the phase
-    (unconnected: trusted). Output `region_status` (2 per limb): [confidence of the estimate
-    at the decision ("once") or now ("continuous"), 1 when the polygon in use is not the
-    planned one].
+    (unconnected: trusted). Output `region_status` (named slices `region_status_layout`):
+    per limb the confidence of the estimate at the decision ("once") or now ("continuous"),
+    and 1 when the polygon in use is not the planned one.
 
     The rule decides per contact phase (control/tactile_region.py): "once" decides when the
     limb has been at full plan weight for config.settle_time and t >= config.start_time (t:
@@ -121,11 +123,13 @@ class ContactRegionUpdate(LeafSystem):
         self.contact_plan_output = self.DeclareAbstractOutputPort(
             "contact_plan", lambda: AbstractValue.Make(object()), self._calc_plan,
             prerequisites_of_calc=deps)
+        self._regions_layout = regions_used_layout(self._limbs)
+        self._status_layout = region_status_layout(self._limbs)
         self.regions_used_output = self.DeclareVectorOutputPort(
-            "regions_used", 8 * len(self._limbs), self._calc_regions,
+            "regions_used", self._regions_layout.size, self._calc_regions,
             prerequisites_of_calc=deps)
         self.region_status_output = self.DeclareVectorOutputPort(
-            "region_status", 2 * len(self._limbs), self._calc_status,
+            "region_status", self._status_layout.size, self._calc_status,
             prerequisites_of_calc={self.xd_ticket()})
 
     @property
@@ -192,7 +196,7 @@ class ContactRegionUpdate(LeafSystem):
     def _calc_regions(self, context, output: BasicVector) -> None:
         plan = self.contact_plan_input.Eval(context)
         x = context.get_discrete_state_vector().value()
-        out = np.zeros(8 * len(self._limbs))
+        out = np.zeros(self._regions_layout.size)
         for i, limb in enumerate(self._limbs):
             contact = _find_contact(plan, limb)
             if contact is None:
@@ -201,13 +205,14 @@ class ContactRegionUpdate(LeafSystem):
             V_C = state.corners_C if state.corners_C is not None else vertices_to_frame(
                 contact.constraint.vertices_W, contact.X_WC)
             if V_C.shape[0] == 4:
-                out[8 * i : 8 * i + 8] = V_C[:, :2].ravel()
+                self._regions_layout.set(out, limb, V_C[:, :2])
         output.SetFromVector(out)
 
     def _calc_status(self, context, output: BasicVector) -> None:
         x = context.get_discrete_state_vector().value()
-        out = np.zeros(2 * len(self._limbs))
-        for i in range(len(self._limbs)):
+        out = np.zeros(self._status_layout.size)
+        for i, limb in enumerate(self._limbs):
             state = self._limb_state(x, i)
-            out[2 * i : 2 * i + 2] = [state.confidence, float(state.corners_C is not None)]
+            self._status_layout.set(out, f"confidence_{limb}", state.confidence)
+            self._status_layout.set(out, f"replaced_{limb}", float(state.corners_C is not None))
         output.SetFromVector(out)
