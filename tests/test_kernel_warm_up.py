@@ -4,7 +4,8 @@ A kernel compiled (or loaded from numba's cache) at its first call stalls the fi
 real-time run by up to seconds on a fresh clone. The check runs in a fresh interpreter, so
 that no kernel was compiled by another test before the diagram is built: it builds the
 knee-contact closed loop, lists the compiled signatures of every dispatcher of mcc_drake,
-runs ten control ticks and lists them again. A signature added by a tick is a compile during
+runs ten control ticks (and a step of the preview planner, the other centroidal planner)
+and lists them again. A signature added by a tick is a compile during
 the run (a kernel not warmed, or warmed with other argument types than the tick passes).
 """
 
@@ -36,11 +37,20 @@ def signatures():
     return out
 
 
+from mcc_drake.control.contact import ContactConstraint
+from mcc_drake.control.preview_control import PreviewControlConfig, PreviewPlanner
+
 diagram = MakeMujocoSimDiagram(load_scenario("knee-contact"))
+# The other centroidal planner (planner: preview) warms its own kernel.
+preview = PreviewPlanner(PreviewControlConfig(), dt=0.005, mass=62.4)
 built = signatures()
 simulator = Simulator(diagram)
 simulator.Initialize()
 simulator.AdvanceTo(0.05)
+feet = [ContactConstraint.rectangle(f"foot{y}", np.eye(4), 0.1, 0.04, 0.5) for y in (0, 1)]
+x_ref = np.zeros((41, 12))
+x_ref[:, 2] = 0.8
+preview.step(preview.initial_state(x_ref[0]), x_ref, feet)
 ticked = signatures()
 
 # The tactile sheets touch nothing in the first ticks: cast their rays against every geom of
@@ -66,6 +76,7 @@ _USED = (
     "mcc_drake.control.ik_kernels.log3",
     "mcc_drake.control.ik_kernels.limb_task_rows",
     "mcc_drake.control.ddp.solve_kernel",
+    "mcc_drake.control.box_qp.project_wrench_kernel",
     "mcc_drake.control.ddp_warm_start.shift_warm_start",
     "mcc_drake.control.tactile_kernels.masked_forces",
     "mcc_drake.control.tactile_kernels.monitor_update",
@@ -83,7 +94,8 @@ def test_building_the_closed_loop_compiles_every_kernel_the_ticks_call():
     built, ticked, cast = result["built"], result["ticked"], result["cast"]
     cold = [name for name in _USED if not built.get(name)]
     assert not cold, f"kernels not compiled when the diagram is built: {cold}"
-    for after, what in ((ticked, "ten control ticks"), (cast, "a tactile ray cast")):
+    for after, what in ((ticked, "ten control ticks and a preview step"),
+                        (cast, "a tactile ray cast")):
         added = {name: sorted(set(sigs) - set(built.get(name, [])))
                  for name, sigs in after.items() if set(sigs) - set(built.get(name, []))}
         assert not added, f"{what} compiled new signatures: {added}"

@@ -118,6 +118,10 @@ class PreviewPlanner:
         self.inertia = np.diag([10.0, 10.0, 3.0]) if inertia is None else np.asarray(inertia)
         self.num_preview = int(round(config.horizon / dt))
         self.A, self.b = jerk_model(dt)
+        # Compile (or load from numba's cache) the wrench projection now, not at the first
+        # tick of a real-time run: the same argument types as every step's call.
+        project_wrench([ContactConstraint.rectangle("warm_up", np.eye(4), 0.1, 0.05, 0.5)],
+                       np.zeros(3), np.array([0.0, 0.0, 0.0, 0.0, 0.0, mass * 9.81]))
         K_lin, f_lin = preview_gains(
             dt, config.weight_linear, config.weight_jerk_linear, self.num_preview
         )
