@@ -9,6 +9,7 @@ It is written whole: into a staging folder renamed into place when the run ends
 run leaves an old folder as it was.
 """
 
+import math
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -77,7 +78,9 @@ def run_loop(
     live = make_recording(scenario, live_meshcat) if live_meshcat is not None else None
     live_wall, live_cost = -np.inf, 0.0
     period = scenario.controller.control_period
-    steps = int(round(scenario.duration / period))
+    # Whole periods covering the duration (a period that does not divide it, e.g. 6 ms over
+    # 11 s, runs one tick past it rather than stopping short of it).
+    steps = math.ceil(scenario.duration / period - 1e-9)
     # The recorder samples inside the controller's update at each t_k (SampleClock): it logs
     # what the controller saw and decided then, reusing the values the controller computes
     # (sampling after AdvanceTo would recompute them: on hardware ~1 ms of the 5 ms budget).

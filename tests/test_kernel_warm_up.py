@@ -4,8 +4,10 @@ A kernel compiled (or loaded from numba's cache) at its first call stalls the fi
 real-time run by up to seconds on a fresh clone. The check runs in a fresh interpreter, so
 that no kernel was compiled by another test before the diagram is built: it builds the
 knee-contact closed loop, lists the compiled signatures of every dispatcher of mcc_drake,
-runs ten control ticks (and a step of the preview planner, the other centroidal planner)
-and lists them again. A signature added by a tick is a compile during
+runs the knee motion through its touch-down and the swing foot's lift-off (6.5 s: a
+read-only twist of the motion timeline once compiled a second IK signature at 6.0 s, a 0.8 s
+stall that made the robot hold on the fault-relay run), a step of the preview planner (the
+other centroidal planner), and lists them again. A signature added by a tick is a compile during
 the run (a kernel not warmed, or warmed with other argument types than the tick passes).
 """
 
@@ -46,7 +48,7 @@ preview = PreviewPlanner(PreviewControlConfig(), dt=0.005, mass=62.4)
 built = signatures()
 simulator = Simulator(diagram)
 simulator.Initialize()
-simulator.AdvanceTo(0.05)
+simulator.AdvanceTo(6.5)
 feet = [ContactConstraint.rectangle(f"foot{y}", np.eye(4), 0.1, 0.04, 0.5) for y in (0, 1)]
 x_ref = np.zeros((41, 12))
 x_ref[:, 2] = 0.8
@@ -94,7 +96,7 @@ def test_building_the_closed_loop_compiles_every_kernel_the_ticks_call():
     built, ticked, cast = result["built"], result["ticked"], result["cast"]
     cold = [name for name in _USED if not built.get(name)]
     assert not cold, f"kernels not compiled when the diagram is built: {cold}"
-    for after, what in ((ticked, "ten control ticks and a preview step"),
+    for after, what in ((ticked, "6.5 s of the knee motion and a preview step"),
                         (cast, "a tactile ray cast")):
         added = {name: sorted(set(sigs) - set(built.get(name, [])))
                  for name, sigs in after.items() if set(sigs) - set(built.get(name, []))}

@@ -265,9 +265,12 @@ class WholeBodyIk:
                 gain = c.contact_gain
             else:
                 w_rot, w_pos, gain = c.swing_rotation_weight, c.swing_position_weight, c.swing_gain
-            V_ff = _ZERO6 if task.V_WC is None else np.asarray(task.V_WC, float)
+            # A writeable copy: the plan's twists can be read-only views of the motion
+            # timeline, a second numba type compiled mid-run (a 40 ms stall at the knee's
+            # lift-off, 6.0 s of knee-contact) had they been passed as they are.
+            V_ff = _ZERO6 if task.V_WC is None else np.array(task.V_WC, dtype=float)
             limb_errors[limb] = ik_kernels.limb_task_rows(
-                np.asarray(task.X_WC, float), kin.limb_pose(limb),
+                np.array(task.X_WC, dtype=float), kin.limb_pose(limb),
                 kin.frame_jacobian_pinocchio_order(limb), gain / dt, V_ff, w_rot,
                 w_pos if task.track_position else 0.0, A[r : r + 6], b[r : r + 6])
             r += 6
