@@ -23,7 +23,8 @@ import tempfile
 import time
 
 from mcc_drake.scenario import load_scenario
-from mcc_drake.studies.sweep import PUSH_X, Axis, SweepSpec, dask_client, execute
+from mcc_drake.studies.sweep import dask_client, execute
+from mcc_drake.studies.sweep_spec import PUSH_X, Axis, SweepSpec
 
 RUNS = 4
 DURATION = 2.0

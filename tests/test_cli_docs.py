@@ -26,7 +26,7 @@ import pytest
 
 from mcc_drake.analysis.jsonio import write_json_atomic
 from mcc_drake.cli import build_parser, main
-from mcc_drake.studies.sweep import RUNS_DIR, SWEEP_FILE, Axis, SweepSpec, Variant
+from mcc_drake.studies.sweep_spec import RUNS_DIR, SWEEP_FILE, Axis, SweepSpec, Variant
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = (ROOT / "README.md", ROOT / "docs" / "hardware_protocol.md")

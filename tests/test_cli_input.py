@@ -11,7 +11,7 @@ from mcc_drake.cli import build_parser, main
 from mcc_drake.cli_args import join_negative_values
 from mcc_drake.errors import ConfigError
 from mcc_drake.scenario import load_scenario
-from mcc_drake.studies.sweep import SWEEP_FILE, Axis, SweepSpec, Variant
+from mcc_drake.studies.sweep_spec import SWEEP_FILE, Axis, SweepSpec, Variant
 
 
 def _refused(argv, capsys, *needles, out=None) -> str:

@@ -187,7 +187,7 @@ def test_print_config_prints_the_resolved_tree_and_does_not_simulate(tmp_path, c
 
 
 def test_sweep_accepts_a_nested_controller_key():
-    from mcc_drake.studies.sweep import parse_compare, parse_grid, validate_overrides
+    from mcc_drake.studies.sweep_spec import parse_compare, parse_grid, validate_overrides
 
     variants = parse_compare("controller.region.mode=off,once")
     axis = parse_grid("controller.tactile.contact.contact_threshold=2:4:1")

@@ -10,6 +10,8 @@ from mcc_drake.control.estimation import (
     ImuEkfConfig,
     ImuOrientationEkf,
     anchor_points,
+    ekf_reset_vector,
+    ekf_step,
     kinematic_anchor,
     planned_anchor,
     tilt_from_accel,
@@ -132,6 +134,26 @@ def test_ekf_vector_round_trip():
     other.load_vector(ekf.to_vector())
     np.testing.assert_array_equal(other.to_vector(), ekf.to_vector())
     assert ekf.to_vector().size == ImuOrientationEkf.VECTOR_SIZE
+
+
+def test_ekf_step_is_a_pure_step_equal_to_the_filter():
+    """The estimator's step: a new flat state from the old one, which it leaves unchanged,
+    equal to the filter object's predict + update on the same readings."""
+    cfg = ImuEkfConfig()
+    accel = np.array([0.3, -0.2, GRAVITY])
+    x0 = ekf_reset_vector(accel, cfg)
+    np.testing.assert_allclose(x0[:9].reshape(3, 3), tilt_from_accel(accel))
+    ekf = ImuOrientationEkf(cfg)
+    ekf.reset(tilt_from_accel(accel))
+    x, before = x0, x0.copy()
+    for k in range(50):
+        gyro = np.array([0.05, -0.02, 0.01 * k])
+        x_next = ekf_step(x, gyro, accel, DT, cfg, accel_noise=0.5 if k < 10 else None)
+        np.testing.assert_array_equal(x, before)  # the input state is not touched
+        ekf.predict(gyro, DT)
+        ekf.update(accel, 0.5 if k < 10 else None)
+        np.testing.assert_array_equal(x_next, ekf.to_vector())
+        x, before = x_next, x_next.copy()
 
 
 def test_ekf_config_validation_names_the_field():

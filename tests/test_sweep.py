@@ -18,8 +18,9 @@ import pytest
 from mcc_drake.analysis.jsonio import json_default
 from mcc_drake.cli import main
 from mcc_drake.errors import ConfigError
-from mcc_drake.studies import report, sweep
-from mcc_drake.studies.sweep import PUSH_X, Axis, SweepSpec, Variant, execute, parse_grid
+from mcc_drake.studies import report, reproduce, sweep, sweep_spec
+from mcc_drake.studies.sweep import execute
+from mcc_drake.studies.sweep_spec import PUSH_X, Axis, SweepSpec, Variant, parse_grid
 
 # Runners defined here travel to worker processes by value.
 cloudpickle.register_pickle_by_value(sys.modules[__name__])
@@ -90,7 +91,7 @@ def test_grid_expansion():
     assert parse_grid("push_x=-50,0,70").values == (-50, 0, 70)
     spec = SweepSpec("knee-contact", [parse_grid("push_x=0:10:10"),
                                       parse_grid("scene_params.block_height_error=0,0.01")],
-                     sweep.parse_compare("controller.tactile_feedback=true,false"), seeds=2)
+                     sweep_spec.parse_compare("controller.tactile_feedback=true,false"), seeds=2)
     runs = spec.runs()
     assert len(runs) == 2 * 2 * 2 * 2
     assert runs[0].overrides == ("controller.tactile_feedback=true",
@@ -133,11 +134,11 @@ def test_unknown_key_or_bad_value_fails_before_anything_runs(tmp_path, capsys):
 
 def test_run_ids_are_stable_and_distinct():
     ov = ("controller.tactile_feedback=false", 'pushes=[{"force": [50.0, 0.0, 0.0]}]')
-    assert sweep.run_id("knee-contact", ov) == sweep.run_id("knee-contact", list(ov))
-    rid = sweep.run_id("knee-contact", ov)
+    assert sweep_spec.run_id("knee-contact", ov) == sweep_spec.run_id("knee-contact", list(ov))
+    rid = sweep_spec.run_id("knee-contact", ov)
     assert len(rid) == 16 and int(rid, 16) >= 0
-    assert sweep.run_id("knee-contact", ov[::-1]) != rid
-    assert sweep.run_id("sitting", ov) != rid
+    assert sweep_spec.run_id("knee-contact", ov[::-1]) != rid
+    assert sweep_spec.run_id("sitting", ov) != rid
     # the same value written two ways is the same run
     assert Axis(PUSH_X, (50,)).overrides(50) == Axis(PUSH_X, (50.0,)).overrides(50.0)
     ids = {r.run_id for r in _spec().runs()}
@@ -147,11 +148,11 @@ def test_run_ids_are_stable_and_distinct():
 def test_run_id_is_the_same_in_another_interpreter():
     import subprocess
 
-    code = ("from mcc_drake.studies.sweep import run_id; "
+    code = ("from mcc_drake.studies.sweep_spec import run_id; "
             "print(run_id('knee-contact', ['a=1', 'b=2']))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, env={**os.environ, "PYTHONHASHSEED": "123"})
-    assert out.stdout.strip() == sweep.run_id("knee-contact", ["a=1", "b=2"])
+    assert out.stdout.strip() == sweep_spec.run_id("knee-contact", ["a=1", "b=2"])
 
 
 def test_atomic_write_keeps_the_old_file_on_failure(tmp_path):
@@ -182,7 +183,7 @@ def test_resume_runs_only_the_missing(tmp_path, thread_client):
     CALLS.clear()
     out = execute(spec, tmp_path, client=thread_client, runner=fake_runner, progress=False)
     assert out.ran == 3 and out.skipped == 11
-    assert {sweep.run_id(s, o) for s, o in CALLS} == removed
+    assert {sweep_spec.run_id(s, o) for s, o in CALLS} == removed
     CALLS.clear()
     out = execute(spec, tmp_path, client=thread_client, runner=fake_runner, progress=False)
     assert out.ran == 0 and CALLS == []
@@ -306,7 +307,7 @@ def test_adaptive_grid_is_one_dimensional():
 
 
 def test_reproduce_writes_the_results_document(tmp_path, thread_client):
-    doc = report.reproduce(tmp_path / "runs", quick=True, doc_path=tmp_path / "docs" /
+    doc = reproduce.reproduce(tmp_path / "runs", quick=True, doc_path=tmp_path / "docs" /
                            "results.md", client=thread_client, runner=fake_runner,
                            progress=False, command="mcc-drake reproduce --quick")
     text = doc.read_text()
@@ -335,7 +336,7 @@ def test_full_reproduce_is_adaptive_and_writes_the_document_as_it_goes(tmp_path,
                                                                       monkeypatch):
     doc_path = tmp_path / "docs" / "results.md"
     monkeypatch.setenv("MCC_TEST_DOC", str(doc_path))
-    full = report.reproduce_sweeps
+    full = reproduce.reproduce_sweeps
 
     def smaller(quick):  # the full grids' rule and seeds; fewer elbow-wall values (CI time)
         sweeps = full(quick)
@@ -343,11 +344,11 @@ def test_full_reproduce_is_adaptive_and_writes_the_document_as_it_goes(tmp_path,
         spec.axes = [Axis(spec.axes[0].key, (-0.02, -0.01, 0.0, 0.01, 0.02))]
         return sweeps
 
-    monkeypatch.setattr(report, "reproduce_sweeps", smaller)
+    monkeypatch.setattr(reproduce, "reproduce_sweeps", smaller)
     monkeypatch.setattr(SweepSpec, "validate", lambda self: None)  # tested above
     SEEN_DOC.clear()
     CALLS.clear()
-    report.reproduce(tmp_path / "runs", quick=False, doc_path=doc_path, client=thread_client,
+    reproduce.reproduce(tmp_path / "runs", quick=False, doc_path=doc_path, client=thread_client,
                      runner=doc_reading_runner, progress=False)
     # knee: with (limit 100 N) -120..120 N, without (60 N) -80..80 N, 3 seeds each
     knee = [ov for sc, ov in CALLS if sc == "knee-contact"]
@@ -381,7 +382,7 @@ def regressing_runner(scenario: str, overrides: list[str]) -> dict:
 def test_reproduce_explains_where_tactile_data_does_worse(tmp_path, thread_client):
     """The full grids are 10 N / 0.01 m with 3 seeds; the tiny quick grid here holds one
     regression (+40 N) whose cause comes from the run records."""
-    full = report.reproduce_sweeps(quick=False)
+    full = reproduce.reproduce_sweeps(quick=False)
     push = full["knee-push"][1]
     assert push.seeds == 3 and full["elbow-wall-height"][1].seeds == 3
     assert list(push.axes[0].values)[:3] == [-150, -140, -130]
@@ -389,7 +390,7 @@ def test_reproduce_explains_where_tactile_data_does_worse(tmp_path, thread_clien
     assert heights[1] - heights[0] == pytest.approx(0.01)
     without = dict((v.name, v) for v in push.variants)["without tactile feedback"]
     assert "controller.use_tactile=false" in without.overrides
-    doc = report.reproduce(tmp_path / "runs", quick=True, doc_path=tmp_path / "results.md",
+    doc = reproduce.reproduce(tmp_path / "runs", quick=True, doc_path=tmp_path / "results.md",
                            client=thread_client, runner=regressing_runner, progress=False)
     text = doc.read_text()
     assert "Where tactile data does worse (1 value(s) of `push_x`)" in text
@@ -423,7 +424,7 @@ def test_real_sweep_on_a_process_cluster_equals_serial_runs(tmp_path):
         rec = json.loads((tmp_path / "runs" / f"{r.run_id}.json").read_text())
         assert rec["status"] == "ok", rec.get("error")
         serial = sweep.simulate(r.scenario, list(r.overrides))
-        for key in sweep.TIMING_FIELDS:
+        for key in sweep_spec.TIMING_FIELDS:
             rec["summary"].pop(key), serial.pop(key)
         assert rec["summary"] == json.loads(json.dumps(serial, default=json_default))
 

@@ -171,6 +171,15 @@ class DampingConfig:
     # (trust 0, systems/sheet_health.py) returns to zero on its feedback axes (the
     # no-tactile pose); 0.5 s, the trust's own blend time.
     degraded_offset_decay_time: float = 0.5
+    # A saturated cell's reading as a lower bound for the force loop (`lower_bound_error`).
+    # Off by default, as measured (2026-12-17): it did not prevent the fall it was built for
+    # (the knee under a +120 N front push falls with and without it), and in the elbow-wall
+    # walk a saturated cell at the elbow pad's edge "explained" any shortfall, so the loop
+    # stopped pressing the elbow to the wall and a placement carried 7-34 N on average
+    # instead of the > 40 N the walk needs (tests/test_closed_loop_elbow_wall.py). One
+    # saturated cell bounds the load from below but says nothing about how much of the
+    # shortfall it carries.
+    saturation_lower_bound: bool = False
 
     def __post_init__(self) -> None:
         if not self.gain_ramp_time > 0.0:

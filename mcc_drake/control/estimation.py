@@ -151,6 +151,30 @@ class ImuOrientationEkf:
                                        float(self.config.accel_magnitude_gate), float(sigma)))
 
 
+# -- the EKF as pure steps on its flat state (what a System keeps in its Context) ----------
+def ekf_from_vector(x: np.ndarray, config: ImuEkfConfig) -> ImuOrientationEkf:
+    """A fresh filter holding the flat state x (ImuOrientationEkf.VECTOR_SIZE,)."""
+    ekf = ImuOrientationEkf(config)
+    ekf.load_vector(x)
+    return ekf
+
+
+def ekf_reset_vector(accel_I: np.ndarray, config: ImuEkfConfig) -> np.ndarray:
+    """The flat state of a filter started from the gravity direction of accel_I (3,)."""
+    ekf = ImuOrientationEkf(config)
+    ekf.reset(tilt_from_accel(accel_I))
+    return ekf.to_vector()
+
+
+def ekf_step(x: np.ndarray, gyro_I: np.ndarray, accel_I: np.ndarray, dt: float,
+             config: ImuEkfConfig, accel_noise: float | None = None) -> np.ndarray:
+    """One prediction over dt [s] and one gravity update: the new flat state (x unchanged)."""
+    ekf = ekf_from_vector(x, config)
+    ekf.predict(gyro_I, dt)
+    ekf.update(accel_I, accel_noise)
+    return ekf.to_vector()
+
+
 # -- anchor point ---------------------------------------------------------------------------
 @dataclass(frozen=True)
 class AnchorPoint:

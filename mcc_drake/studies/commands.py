@@ -34,7 +34,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from mcc_drake.studies.report import command_line, write_report
-    from mcc_drake.studies.sweep import SweepSpec, Variant, execute, parse_compare, parse_grid
+    from mcc_drake.studies.sweep import execute
+    from mcc_drake.studies.sweep_spec import SweepSpec, Variant, parse_compare, parse_grid
 
     spec = SweepSpec(args.scenario, [parse_grid(g) for g in args.grid or []],
                      parse_compare(args.compare) if args.compare else [Variant("default")],
@@ -81,11 +82,12 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from mcc_drake.studies.report import command_line, reproduce
+    from mcc_drake.studies.report import command_line
+    from mcc_drake.studies.reproduce import reproduce
 
     out_dir = args.out or ("runs/reproduce-quick" if args.quick else "runs/reproduce")
     if args.dry_run:
-        from mcc_drake.studies.report import reproduce_sweeps
+        from mcc_drake.studies.reproduce import reproduce_sweeps
 
         sweeps = reproduce_sweeps(args.quick)
         for _, spec in sweeps.values():

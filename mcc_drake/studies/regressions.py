@@ -14,7 +14,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from mcc_drake.studies.sweep import SweepSpec, load_record
+from mcc_drake.studies.sweep import load_record
+from mcc_drake.studies.sweep_spec import SweepSpec
 
 WITH, WITHOUT = "with tactile feedback", "without tactile feedback"
 

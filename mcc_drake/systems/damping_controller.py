@@ -204,7 +204,7 @@ class DampingController(LeafSystem):
 
     def _saturation(self, context, limb: str) -> np.ndarray | None:
         port = self.saturation_inputs.get(limb)
-        if port is None or not port.HasValue(context):
+        if not self._config.saturation_lower_bound or port is None or not port.HasValue(context):
             return None
         return np.asarray(port.Eval(context), dtype=float)
 

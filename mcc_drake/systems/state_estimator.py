@@ -13,7 +13,9 @@ from mcc_drake.control.estimation import (
     ImuEkfConfig,
     ImuOrientationEkf,
     anchor_points,
-    tilt_from_accel,
+    ekf_from_vector,
+    ekf_reset_vector,
+    ekf_step,
 )
 from mcc_drake.control.kinematics import RobotKinematics
 from mcc_drake.control.so3 import exp_so3
@@ -88,7 +90,6 @@ class StateEstimator(LeafSystem):
         self._period = float(period)
         self._config = config or StateEstimatorConfig()
         self._kin = kinematics or RobotKinematics.jvrc1()
-        self._ekf = ImuOrientationEkf(self._config.ekf)
         self._base = FloatingBaseEstimator(self._kin)
         model = self._kin.model
         n, nq, nv = self._kin.num_joints, model.nq, model.nv
@@ -107,7 +108,8 @@ class StateEstimator(LeafSystem):
         self._i_time = self._i_init + 1
         _, R_WB0 = self._kin.base_pose(q_initial)
         x0 = np.concatenate(
-            (self._ekf.to_vector(), q_initial, np.zeros(nv), np.zeros(12), [0.0, 0.0, np.nan])
+            (ImuOrientationEkf(self._config.ekf).to_vector(), q_initial, np.zeros(nv),
+             np.zeros(12), [0.0, 0.0, np.nan])
         )
         x0[:9] = (R_WB0 @ self._kin.R_BI).ravel()
         self._state = self.DeclareDiscreteState(x0)
@@ -186,13 +188,11 @@ class StateEstimator(LeafSystem):
 
     def _estimate(self, x_state, joints, rates, imu, points, horizon=0.0) -> BaseEstimate:
         kin = self._kin
-        if x_state[self._i_init] > 0.5:
-            self._ekf.load_vector(x_state[: self._i_q])
-            R_WI = self._ekf.R_WI
-        else:
-            self._ekf.reset(tilt_from_accel(imu[7:10]))
-            R_WI = self._ekf.R_WI
-        omega_I = self._ekf.angular_velocity_I(imu[4:7])
+        ekf = ekf_from_vector(x_state[: self._i_q] if x_state[self._i_init] > 0.5
+                              else ekf_reset_vector(imu[7:10], self._config.ekf),
+                              self._config.ekf)
+        R_WI = ekf.R_WI
+        omega_I = ekf.angular_velocity_I(imu[4:7])
         if horizon > 0.0:
             R_WI = R_WI @ exp_so3(omega_I * horizon)
             joints = joints + rates * horizon
@@ -232,15 +232,13 @@ class StateEstimator(LeafSystem):
         if dt is not None:  # a new sample: fuse it
             imu = self.imu_input.Eval(context)
             if x_state[self._i_init] > 0.5:
-                self._ekf.load_vector(x_state[: self._i_q])
-                self._ekf.predict(imu[4:7], dt)
                 static = context.get_time() < self._config.ekf.static_time
-                self._ekf.update(imu[7:10],
-                                 self._config.ekf.static_accel_noise if static else None)
+                x_state[: self._i_q] = ekf_step(
+                    x_state[: self._i_q], imu[4:7], imu[7:10], dt, self._config.ekf,
+                    self._config.ekf.static_accel_noise if static else None)
             else:
-                self._ekf.reset(tilt_from_accel(imu[7:10]))
+                x_state[: self._i_q] = ekf_reset_vector(imu[7:10], self._config.ekf)
                 x_state[self._i_init] = 1.0
-            x_state[: self._i_q] = self._ekf.to_vector()
         x_state[self._i_q : self._i_v] = estimate.q
         x_state[self._i_v : self._i_x] = estimate.v
         x_state[self._i_x : self._i_count] = estimate.x
