@@ -26,6 +26,17 @@ from mcc_drake.scenario import load_scenario
 UNSAFE_REASONS = {"joint limit", "step", "damping", "gains", "foreign session", "wrong_session",
                   "replay", "session start"}
 pytestmark = pytest.mark.slow
+# The control period of the loss-and-jitter run: 8 ms, not the paper's 5 ms, because this
+# project's CI machine (2 cores shared by the controller, the robot emulator and the relay)
+# does not run the 5 ms tick in real time: bench controller_tick 4.2 ms median / 7.0 ms p99
+# on a quiet machine, plus ~1 ms of link and log per tick. At 5 ms the controller ran at
+# 0.65-0.85x real time with 25-65 % of its ticks late, and the run fell at the swing foot's
+# lift-off (6.0-6.3 s) in about one run in four (CI, 2026-12-17): the test measured the
+# machine's speed, not the link's faults it is about. At 8 ms the tick has ~30 % to spare.
+# The period is one key of the controller's tree (the closed loop is tested at 4 and 5 ms in
+# simulation); the 5 ms real-time figures are benchmarks (benchmarks/bench_hardware.py) and
+# issue 15 is the work that brings the tick inside 5 ms here.
+RELAY_PERIOD = "controller.control_period=0.008"
 
 
 def _modes(process: Process, since: int = 0) -> list[tuple[str, str]]:
@@ -43,7 +54,7 @@ def test_knee_motion_through_loss_and_jitter_without_falling(tmp_path):
     try:
         emulator.wait_for("ready", 60)
         relay.wait_for("ready", 30)
-        run_hardware(load_scenario("knee-contact", ["duration=6.5"]),
+        run_hardware(load_scenario("knee-contact", ["duration=6.5", RELAY_PERIOD]),
                      f"udp://127.0.0.1:{relay_port}", tmp_path / "hw",
                      record_html=False, plots=False)
         time.sleep(0.1)
