@@ -83,7 +83,9 @@ _USED = (
     "mcc_drake.control.tactile_kernels.masked_forces",
     "mcc_drake.control.tactile_kernels.monitor_update",
     "mcc_drake.sim.mujoco_rays.ray_distances",
-    "mcc_drake.sim.mujoco_robot_index.shifted_sum",
+    "mcc_drake.sim.mujoco_robot_index.link_wrenches",
+    "mcc_drake.sim.mujoco_tactile.contact_wrenches_W",
+    "mcc_drake.sim.sensor_kernels.raw_kernel",
 )
 
 

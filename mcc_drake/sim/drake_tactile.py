@@ -41,10 +41,10 @@ from scipy.spatial import cKDTree
 from mcc_drake.control.tactile import (
     TactileCalibration,
     TactileSensorModel,
-    simulate_raw_intensities,
 )
 from mcc_drake.errors import ConfigError, ModelError
 from mcc_drake.sim.mujoco_tactile import SheetLayout
+from mcc_drake.sim.sensor_kernels import SheetSensor
 
 
 @dataclass
@@ -210,6 +210,10 @@ class DrakeTactile:
         self._trees = {s[0]: cKDTree(s[2]) for s in self._sheets}
         self.num_cells = {s[0]: len(s[2]) for s in self._sheets}
         self._sheet_bodies = {s[1] for s in self._sheets}
+        cfg = self.config  # its sensor models are bound here, once
+        self._sensors = {name: SheetSensor(name, n, cfg.sheet_sensors.get(name, cfg.sensor),
+                                           cfg.calibration)
+                         for name, n in self.num_cells.items()}
 
     def cell_forces(self, contact_results, body_of_geometry, X_WB_of) -> dict[str, np.ndarray]:
         """Sheet name -> true normal cell forces [N] (n_cells,) >= 0.
@@ -254,8 +258,6 @@ class DrakeTactile:
 
     def raw_intensities(self, forces: Mapping[str, np.ndarray],
                         rng: np.random.Generator) -> dict[str, np.ndarray]:
-        """Sheet name -> raw intensities (the sensor model of control/tactile.py)."""
-        cfg = self.config
-        return {name: simulate_raw_intensities(
-                forces[name], cfg.calibration, cfg.sheet_sensors.get(name, cfg.sensor), rng)
-                for name in self.sheet_names}
+        """Sheet name -> raw intensities (the sensor model of control/tactile.py, compiled in
+        sim/sensor_kernels.py)."""
+        return {name: self._sensors[name].raw(forces[name], rng) for name in self.sheet_names}

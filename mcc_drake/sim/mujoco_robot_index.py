@@ -128,10 +128,13 @@ class RobotIndex:
 
     def imu(self, data) -> np.ndarray:
         """(10,) [quat_WI wxyz, gyro (3) [rad/s] in I, specific force (3) [m/s^2] in I]."""
-        quat_WI = conventions.matrix_to_quat_wxyz(data.site_xmat[self._imu_site].reshape(3, 3))
-        return np.concatenate(
-            [quat_WI, data.sensordata[self._gyro_adr], data.sensordata[self._accel_adr]]
-        )
+        out = np.empty(10)
+        mujoco.mju_mat2Quat(out[:4], data.site_xmat[self._imu_site])
+        if out[0] < 0.0:  # the convention of conventions.matrix_to_quat_wxyz: w >= 0
+            out[:4] = -out[:4]
+        out[4:7] = data.sensordata[self._gyro_adr]
+        out[7:10] = data.sensordata[self._accel_adr]
+        return out
 
     def imu_rates(self, data) -> np.ndarray:
         """(6,) [gyro [rad/s], specific force [m/s^2]] in I: imu(data)[4:10] without the
@@ -145,9 +148,11 @@ class RobotIndex:
         return conventions.base_pose_wxyz(q_pin)
 
     def base_velocity(self, data) -> np.ndarray:
-        """(6,) [w_WB_W, v_WB_W] of the base origin, world frame."""
-        qpos = data.qpos[self.base_qpos]
-        return conventions.mujoco_to_drake_v(qpos, data.qvel[self.base_dof])
+        """(6,) [w_WB_W, v_WB_W] of the base origin, world frame (after mj_forward / mj_step:
+        MuJoCo's free joint has v_W, then w_B; R_WB is the base's xmat)."""
+        qvel = data.qvel[self.base_dof]
+        R_WB = data.xmat[self.base_body].reshape(3, 3)
+        return np.concatenate([R_WB @ qvel[3:], qvel[:3]])
 
     def initial_qpos(self, model, q_pin: np.ndarray | None = None) -> np.ndarray:
         """MuJoCo qpos (nq,): model defaults (scene joints included) with the robot at the
@@ -177,14 +182,29 @@ class RobotIndex:
         self.limbs = link_ids
         self.limb_of_link = {i: limb for limb, (i, _) in link_ids.items()}
         self.body_names = [model.body(b).name for b in range(model.nbody)]
-        self.foot_links = [link_ids["left_foot"][0], link_ids["right_foot"][0]]
+        self.foot_links = np.array([link_ids["left_foot"][0], link_ids["right_foot"][0]],
+                                   dtype=np.int64)
+        self.contact_offset_L = np.zeros((model.nbody, 3))
+        for i, offset in link_ids.values():
+            self.contact_offset_L[i] = offset
         # Compile (or load from numba's cache) the contact read-out now, not at the first
-        # step of a real-time run (the robot emulator).
-        shifted_sum(np.zeros((1, 6)), np.zeros((1, 3)), np.zeros(1, dtype=np.int64), 0,
-                    np.zeros(3))
+        # step of a real-time run (the robot emulator): the argument types of a tick.
+        data = mujoco.MjData(model)
+        link_wrenches(np.zeros(1, np.int64), np.zeros(1, np.int64), np.zeros((1, 6)),
+                      np.zeros((1, 3)), self.robot_bodies, self.rigid_link, data.xpos,
+                      data.xmat, self.contact_offset_L, self.foot_links, *self.foot_frames(data))
 
     def foot_frame_pose(self, data, side: int) -> tuple[np.ndarray, np.ndarray]:
         return _frame_pose(data, self._foot_frames[side])
+
+    def foot_frames(self, data) -> tuple[np.ndarray, np.ndarray]:
+        """(p_WF (2,3), R_WF (2,9) row-major) of the left and right F/T frames."""
+        p, R = np.empty((2, 3)), np.empty((2, 9))
+        for side, (obj, i) in enumerate(self._foot_frames):
+            xpos, xmat = (data.site_xpos, data.site_xmat) if obj == _OBJ_SITE else (
+                data.xpos, data.xmat)
+            p[side], R[side] = xpos[i], xmat[i]
+        return p, R
 
 
 @dataclass
@@ -202,49 +222,79 @@ def _shift(F_P_W: np.ndarray, p_P: np.ndarray, p_Q: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True, error_model="numpy")
-def shifted_sum(F_P_W, p_P, links, link, p_Q):
-    """_shift(F_P_W[rows], p_P[rows], p_Q).sum(axis=0) with rows = links == link, in one
-    compiled pass (the same arithmetic, rows summed in order): the wrench (6,) [M about Q; f]
-    of the contacts of one link."""
-    out = np.zeros(6)
-    for i in range(links.shape[0]):
-        if links[i] != link:
+def link_wrenches(body1, body2, F_2_W, p_W, robot, rigid_link, xpos, xmat, offset_L,
+                  foot_links, p_WF, R_WF):
+    """The contact read-out of one instant in one compiled pass over the contacts.
+
+    body1/body2 (k,) int64, F_2_W (k,6) [M about p_W; f] on body2, p_W (k,3): the contact
+    snapshot; robot (nbody,) bool; rigid_link (nbody,) int64: the link each body is welded
+    to; xpos (nbody,3), xmat (nbody,9): MjData's body poses; offset_L (nbody,3): each link's
+    contact-frame origin in the link frame (0 for links without a limb frame); foot_links
+    (2,) int64, p_WF (2,3), R_WF (2,9) row-major: the F/T frames of the feet.
+
+    Returns W (nbody,6) [M about the link's reference point; f] world frame, summed over the
+    contacts between that link and anything that is not the robot (contacts in order, the
+    wrench ON the robot); count (nbody,) int64 contacts per link; foot (12,) [left M, f,
+    right M, f] in the F/T frames, about them.
+    """
+    nb = robot.shape[0]
+    ref = np.empty((nb, 3))
+    for b in range(nb):
+        for r in range(3):
+            ref[b, r] = xpos[b, r] + (xmat[b, 3 * r] * offset_L[b, 0]
+                                      + xmat[b, 3 * r + 1] * offset_L[b, 1]
+                                      + xmat[b, 3 * r + 2] * offset_L[b, 2])
+    W = np.zeros((nb, 6))
+    count = np.zeros(nb, np.int64)
+    foot_W = np.zeros((2, 6))
+    for i in range(body1.shape[0]):
+        on1, on2 = robot[body1[i]], robot[body2[i]]
+        if on2 and not on1:
+            sign, link = 1.0, rigid_link[body2[i]]
+        elif on1 and not on2:
+            sign, link = -1.0, rigid_link[body1[i]]
+        else:
             continue
-        f0, f1, f2 = F_P_W[i, 3], F_P_W[i, 4], F_P_W[i, 5]
-        r0, r1, r2 = p_P[i, 0] - p_Q[0], p_P[i, 1] - p_Q[1], p_P[i, 2] - p_Q[2]
-        out[0] += F_P_W[i, 0] + (r1 * f2 - r2 * f1)
-        out[1] += F_P_W[i, 1] + (r2 * f0 - r0 * f2)
-        out[2] += F_P_W[i, 2] + (r0 * f1 - r1 * f0)
-        out[3] += f0
-        out[4] += f1
-        out[5] += f2
-    return out
+        m0, m1, m2 = sign * F_2_W[i, 0], sign * F_2_W[i, 1], sign * F_2_W[i, 2]
+        f0, f1, f2 = sign * F_2_W[i, 3], sign * F_2_W[i, 4], sign * F_2_W[i, 5]
+        count[link] += 1
+        _add_shifted(W, link, m0, m1, m2, f0, f1, f2, p_W[i], ref[link])
+        for side in range(2):
+            if link == foot_links[side]:
+                _add_shifted(foot_W, side, m0, m1, m2, f0, f1, f2, p_W[i], p_WF[side])
+    foot = np.zeros(12)
+    for side in range(2):
+        for part in range(2):  # R_WF^T [M; f]
+            for r in range(3):
+                acc = 0.0
+                for c in range(3):
+                    acc += R_WF[side, 3 * c + r] * foot_W[side, 3 * part + c]
+                foot[6 * side + 3 * part + r] = acc
+    return W, count, foot
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _add_shifted(W, row, m0, m1, m2, f0, f1, f2, p_P, p_Q):
+    """W[row] += the wrench [M about P; f] re-expressed about Q: M + (p_P - p_Q) x f."""
+    r0, r1, r2 = p_P[0] - p_Q[0], p_P[1] - p_Q[1], p_P[2] - p_Q[2]
+    W[row, 0] += m0 + (r1 * f2 - r2 * f1)
+    W[row, 1] += m1 + (r2 * f0 - r0 * f2)
+    W[row, 2] += m2 + (r0 * f1 - r1 * f0)
+    W[row, 3] += f0
+    W[row, 4] += f1
+    W[row, 5] += f2
 
 
 def measure_contacts(index: RobotIndex, data, contacts: ContactSnapshot) -> ContactTruth:
     """Wrenches applied BY the environment ON the robot, per limb link / body and per foot."""
-    robot = index.robot_bodies
-    link1, link2 = index.rigid_link[contacts.body1], index.rigid_link[contacts.body2]
-    on2 = robot[contacts.body2] & ~robot[contacts.body1]
-    on1 = robot[contacts.body1] & ~robot[contacts.body2]
-    idx = np.flatnonzero(on1 | on2)
-    F_W = np.ascontiguousarray(contacts.F_2_W[idx] * np.where(on2[idx], 1.0, -1.0)[:, None])
-    links = np.ascontiguousarray(np.where(on2[idx], link2[idx], link1[idx]), dtype=np.int64)
-    p_c = np.ascontiguousarray(contacts.p_W[idx], dtype=float)
+    p_WF, R_WF = index.foot_frames(data)
+    W, count, foot = link_wrenches(contacts.body1, contacts.body2, contacts.F_2_W,
+                                   contacts.p_W, index.robot_bodies, index.rigid_link,
+                                   data.xpos, data.xmat, index.contact_offset_L,
+                                   index.foot_links, p_WF, R_WF)
     wrenches, bodies = {}, []
-    touching = np.unique(links)
-    for link in touching:
-        R_WL, p_WL = data.xmat[link].reshape(3, 3), data.xpos[link]
+    for link in np.flatnonzero(count):
         limb = index.limb_of_link.get(int(link))
-        p_ref = p_WL + R_WL @ index.limbs[limb][1] if limb else p_WL
-        F_ref = shifted_sum(F_W, p_c, links, int(link), np.asarray(p_ref, dtype=float))
-        wrenches[limb or index.body_names[link]] = F_ref
+        wrenches[limb or index.body_names[link]] = W[link]
         bodies.append(index.body_names[link])
-    foot = np.zeros(12)
-    for side, link in enumerate(index.foot_links):
-        if link in touching:
-            R_WF, p_WF = index.foot_frame_pose(data, side)
-            F_Fo_W = shifted_sum(F_W, p_c, links, int(link), np.asarray(p_WF, dtype=float))
-            foot[6 * side : 6 * side + 3] = R_WF.T @ F_Fo_W[:3]
-            foot[6 * side + 3 : 6 * side + 6] = R_WF.T @ F_Fo_W[3:]
     return ContactTruth(foot, wrenches, tuple(sorted(bodies)))

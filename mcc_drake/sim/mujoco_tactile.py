@@ -22,9 +22,11 @@ Here each sheet gets a distributed reading in two steps, once per controller per
 Contacts farther than `coverage_margin` from every cell are not under the sheet and do not
 count (a knee link touching the block beside its sheet gives no reading).
 
-The raw intensities (inverse calibration, noise, quantization, saturation, faulty cells) come
-from `mcc_drake.control.tactile.simulate_raw_intensities`; `MujocoTactile.raw_intensities`
-only supplies the cell forces and a seeded generator.
+The raw intensities (inverse calibration, noise, quantization, saturation, faulty cells) are
+the sensor model `mcc_drake.control.tactile.simulate_raw_intensities`, run compiled per sheet
+(`mcc_drake.sim.sensor_kernels.SheetSensor`, bound to the config's sensor models when the
+object is made); `MujocoTactile.raw_intensities` only supplies the cell forces and a seeded
+generator.
 """
 
 from __future__ import annotations
@@ -35,15 +37,16 @@ from typing import Protocol
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from mcc_drake.control.so3 import cross
 from mcc_drake.control.tactile import (
     TactileCalibration,
     TactileSensorModel,
-    simulate_raw_intensities,
 )
 from mcc_drake.errors import ConfigError, ModelError
 from mcc_drake.sim import mujoco_rays
+from mcc_drake.sim.sensor_kernels import SheetSensor
 
 _PRESSURE_MODELS = ("affine", "penetration")
 
@@ -127,22 +130,38 @@ def contact_snapshot(model: mujoco.MjModel, data: mujoco.MjData) -> ContactSnaps
     """The contacts of `data` (after mj_forward / mj_step) with their world-frame wrenches."""
     k = data.ncon
     contact = data.contact
-    geoms = np.asarray(contact.geom[:k], dtype=int).reshape(k, 2)
+    geoms = np.asarray(contact.geom[:k], dtype=np.int64).reshape(k, 2)
     F_C = np.zeros((k, 6))
     for i in range(k):  # mj_contactForce decodes the cone; one C call per contact
         mujoco.mj_contactForce(model, data, i, F_C[i])
-    R_CW = np.asarray(contact.frame[:k]).reshape(k, 3, 3)  # rows = contact axes in W
-    f_W = np.einsum("kij,ki->kj", R_CW, F_C[:, :3])
-    tau_W = np.einsum("kij,ki->kj", R_CW, F_C[:, 3:])
-    bodies = model.geom_bodyid[geoms] if k else np.zeros((0, 2), dtype=int)
+    bodies = model.geom_bodyid[geoms].astype(np.int64) if k else np.zeros((0, 2), np.int64)
     return ContactSnapshot(
         geom1=geoms[:, 0],
         geom2=geoms[:, 1],
-        body1=bodies[:, 0],
-        body2=bodies[:, 1],
-        p_W=np.asarray(contact.pos[:k]).reshape(k, 3).copy(),
-        F_2_W=np.hstack([tau_W, f_W]),
+        body1=np.ascontiguousarray(bodies[:, 0]),
+        body2=np.ascontiguousarray(bodies[:, 1]),
+        p_W=np.asarray(contact.pos[:k], dtype=float).reshape(k, 3).copy(),
+        F_2_W=contact_wrenches_W(np.asarray(contact.frame[:k], dtype=float).reshape(k, 9), F_C),
     )
+
+
+@njit(cache=True, error_model="numpy")
+def contact_wrenches_W(frame, F_C):
+    """(k,6) [torque; force] in W of the contact-frame wrenches F_C (k,6) [force; torque]
+    (mj_contactForce's order); frame (k,9): each contact frame's axes as rows (MuJoCo's
+    contact.frame), so x_W = frame^T x_C."""
+    k = F_C.shape[0]
+    out = np.empty((k, 6))
+    for i in range(k):
+        for j in range(3):
+            f = 0.0
+            t = 0.0
+            for a in range(3):
+                f += frame[i, 3 * a + j] * F_C[i, a]
+                t += frame[i, 3 * a + j] * F_C[i, 3 + a]
+            out[i, j] = t
+            out[i, 3 + j] = f
+    return out
 
 
 def robot_body_mask(model: mujoco.MjModel, root_body: str) -> np.ndarray:
@@ -258,6 +277,7 @@ class MujocoTactile:
         environment (see `robot_body_mask`)."""
         self.config = config or TactileSimConfig()
         mujoco_rays.warm_up()  # no compile in a real-time run (the robot emulator)
+        contact_wrenches_W(np.zeros((1, 9)), np.zeros((1, 6)))
         self._robot_bodies = np.asarray(robot_bodies, dtype=bool)
         self._sheets = []
         for name, sheet in sheets.items():
@@ -269,6 +289,10 @@ class MujocoTactile:
             self._sheets.append((name, link_id, p_L, n_L))
         self.sheet_names = tuple(name for name, *_ in self._sheets)
         self.num_cells = {name: len(p_L) for name, _, p_L, _ in self._sheets}
+        cfg = self.config  # its sensor models are bound here, once
+        self._sensors = {name: SheetSensor(name, n, cfg.sheet_sensors.get(name, cfg.sensor),
+                                           cfg.calibration)
+                         for name, n in self.num_cells.items()}
 
     def cell_forces(
         self, model: mujoco.MjModel, data: mujoco.MjData, contacts: ContactSnapshot
@@ -276,13 +300,16 @@ class MujocoTactile:
         """Sheet name -> true normal cell forces [N] (n_cells,) >= 0 at the current state."""
         env1 = ~self._robot_bodies[contacts.body1]
         env2 = ~self._robot_bodies[contacts.body2]
+        # The robot bodies touching the environment (a set: the sheets of the other links,
+        # usually all but one or two, cost nothing).
+        touching = set(contacts.body2[env1].tolist()) | set(contacts.body1[env2].tolist())
         out = {}
         for name, link_id, p_L, n_L in self._sheets:
             forces = np.zeros(len(p_L))
-            # Wrench on the link: + when the link is body2, - when it is body1.
-            on2 = (contacts.body2 == link_id) & env1
-            on1 = (contacts.body1 == link_id) & env2
-            if on1.any() or on2.any():
+            if link_id in touching:
+                # Wrench on the link: + when the link is body2, - when it is body1.
+                on2 = (contacts.body2 == link_id) & env1
+                on1 = (contacts.body1 == link_id) & env2
                 forces = self._sheet_forces(model, data, contacts, link_id, p_L, n_L, on1, on2)
             out[name] = forces
         return out
@@ -327,10 +354,6 @@ class MujocoTactile:
     def raw_intensities(
         self, forces: Mapping[str, np.ndarray], rng: np.random.Generator
     ) -> dict[str, np.ndarray]:
-        """Sheet name -> raw intensities (sensor model of control/tactile.py) of cell forces."""
-        cfg = self.config
-        return {
-            name: simulate_raw_intensities(
-                forces[name], cfg.calibration, cfg.sheet_sensors.get(name, cfg.sensor), rng)
-            for name in self.sheet_names
-        }
+        """Sheet name -> raw intensities (sensor model of control/tactile.py, compiled in
+        sim/sensor_kernels.py) of cell forces."""
+        return {name: self._sensors[name].raw(forces[name], rng) for name in self.sheet_names}
