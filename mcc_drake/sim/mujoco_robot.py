@@ -222,7 +222,7 @@ class MujocoRobot(LeafSystem):
             self._disturbances.apply(d)
             mujoco.mj_step(m, d)  # its sensors describe the state at the start of the step
             if i > 0:
-                imu_sum += self._index.imu_rates(d)
+                self._index.add_imu_rates(d, imu_sum)
         measurements, contacts = self._measure(t_tick + 1, imu_sum, cfg.substeps - 1)
         state.get_mutable_discrete_state(self._mj_state_index).set_value(self._get_state())
         state.get_mutable_discrete_state(self._measurements_index).set_value(measurements)
@@ -234,7 +234,8 @@ class MujocoRobot(LeafSystem):
         of `imu_samples` earlier gyro+accelerometer samples of this period, averaged in."""
         m, d, cfg = self._model, self._data, self.config
         mujoco.mj_forward(m, d)
-        rng = np.random.default_rng([cfg.seed, t_tick])
+        # = np.random.default_rng([seed, t_tick]) without its argument coercion (~7 us).
+        rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence([cfg.seed, t_tick])))
         noise = cfg.sensors
         snapshot = contact_snapshot(m, d)
         idx = self._index

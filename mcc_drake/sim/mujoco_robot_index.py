@@ -120,6 +120,9 @@ class RobotIndex:
             raise ModelError(f"no {' / '.join(missing)} sensor on a site of {jvrc1.BASE_LINK}")
         self._gyro_adr, gyro_site = found[int(S.mjSENS_GYRO)]
         self._accel_adr, _ = found[int(S.mjSENS_ACCELEROMETER)]
+        # Both are 3 consecutive sensordata entries: slices (views) instead of index arrays.
+        self._gyro_adr = slice(int(self._gyro_adr[0]), int(self._gyro_adr[0]) + 3)
+        self._accel_adr = slice(int(self._accel_adr[0]), int(self._accel_adr[0]) + 3)
         self._imu_site = gyro_site  # the IMU frame I is the gyro's site
         self._foot_frames = [
             _frame_ref(model, jvrc1.LEFT_FT_FRAME),
@@ -140,6 +143,11 @@ class RobotIndex:
         """(6,) [gyro [rad/s], specific force [m/s^2]] in I: imu(data)[4:10] without the
         orientation (the per-step samples of a period need only these)."""
         return np.concatenate([data.sensordata[self._gyro_adr], data.sensordata[self._accel_adr]])
+
+    def add_imu_rates(self, data, acc: np.ndarray) -> None:
+        """acc (6,) += imu_rates(data), without a temporary (once per physics step)."""
+        acc[:3] += data.sensordata[self._gyro_adr]
+        acc[3:] += data.sensordata[self._accel_adr]
 
     # ---- ground truth ---------------------------------------------------------------------
     def base_pose(self, data) -> np.ndarray:
