@@ -29,6 +29,7 @@ from mcc_drake.run_output import (
 )
 from mcc_drake.run_summary import feet_quantities
 from mcc_drake.scenario import Scenario
+from mcc_drake.tick_pacer import TickPacer
 
 
 @dataclass
@@ -70,8 +71,9 @@ def run_loop(
     diagram = backend.build()
     build_s = time.perf_counter() - wall0
     simulator = Simulator(diagram)
-    if backend.realtime:
-        simulator.set_target_realtime_rate(1.0)
+    # Real time: paced here, not by Simulator.set_target_realtime_rate, whose catch-up after
+    # a stall runs the missed ticks back to back on one robot state (tick_pacer.py).
+    pacer = TickPacer(scenario.controller.control_period) if backend.realtime else None
     context = simulator.get_mutable_context()
     recorder = RunRecorder(diagram, context, diagram.controller.parts.contact_limbs)
     recording = make_recording(scenario) if (record_html and path is not None) else None
@@ -93,6 +95,8 @@ def run_loop(
             wall1 = time.perf_counter()
             for k in range(steps + 1):
                 t = k * period
+                if pacer is not None:
+                    pacer.wait(k)
                 # AdvanceTo(t_{k+1}) handles the updates at t_k, sample k among them; the last
                 # call stays at the end time and handles only its pending updates.
                 simulator.AdvanceTo(min(k + 1, steps) * period)
@@ -141,6 +145,8 @@ def run_loop(
     summary |= backend.summary(
         log, context, recorder, fell=fell, fall_time=fall_time,
         completed=(not fell) and sim_time >= scenario.duration - 1e-9)
+    if pacer is not None:  # the real-time schedule: slips after stalls (tick_pacer.py)
+        summary["pacing"] = pacer.report()
     if live is not None:  # wall time spent drawing the live view (run --meshcat)
         summary["live_view_s"] = live_cost
         summary["live_view_frames"] = live.num_frames

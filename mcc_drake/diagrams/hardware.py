@@ -2,12 +2,18 @@
 
 The interface (mcc_drake/hardware/interface.py) has the robot-side ports of MujocoRobot (no
 ground truth), so the closed loop is built by the same `BuildClosedLoop`. Run it
-paced at real time:
+paced at real time, one control period per step (what `mcc_drake.run.run_hardware` does,
+with the log and the safety handling):
 
     diagram = MakeHardwareDiagram(scenario, address="udp://127.0.0.1:15000")
-    simulator = Simulator(diagram)
-    simulator.set_target_realtime_rate(1.0)
-    simulator.AdvanceTo(scenario.duration)
+    simulator, pacer = Simulator(diagram), TickPacer(period)
+    simulator.Initialize()
+    for k in range(round(scenario.duration / period)):
+        pacer.wait(k)  # no catch-up burst after a stall (mcc_drake/tick_pacer.py)
+        simulator.AdvanceTo((k + 1) * period)
+
+(`Simulator.set_target_realtime_rate(1.0)` also paces it, but after a stall it runs the
+missed ticks back to back on one robot state.)
 """
 
 import dataclasses
