@@ -231,3 +231,38 @@ def test_compiled_log3_and_limb_rows_equal_pinocchio_and_numpy():
     target = 100.0 * e_ref + V
     np.testing.assert_allclose(b, np.r_[3.0 * target[3:], 2.0 * target[:3]], atol=1e-10)
     np.testing.assert_array_equal(A, J * np.r_[3.0, 3.0, 3.0, 2.0, 2.0, 2.0][:, None])
+
+
+def test_compiled_velocity_qp_and_bounds_equal_the_numpy_formulation(kin, q0):
+    """ik_kernels.velocity_bounds / velocity_qp (what WholeBodyIk.solve runs) against
+    WholeBodyIk._bounds and solve_box_qp on the assembled H, g: random task rows and joint
+    angles near and outside the limits, so that many bounds are active."""
+    from mcc_drake.control import ik_kernels
+
+    rng = np.random.default_rng(5)
+    ik = WholeBodyIk(kin, kin.joints(q0), period=0.005)
+    nv, iv = kin.model.nv, ik._iv
+    active_seen = 0
+    for k in range(60):
+        joints = rng.uniform(ik._q_min - 0.02, ik._q_max + 0.02)
+        lower, upper = np.empty(nv), np.empty(nv)
+        ik_kernels.velocity_bounds(joints, ik._q_min, ik._q_max, ik._qdot_max, ik.period, iv,
+                                   lower, upper)
+        ref_lower, ref_upper = ik._bounds(joints)
+        np.testing.assert_array_equal(lower, ref_lower)
+        np.testing.assert_array_equal(upper, ref_upper)
+        A = rng.normal(size=(30, nv))
+        b = rng.normal(size=30) * (1.0 + 50.0 * (k % 3))
+        posture_g = rng.normal(size=len(iv))
+        v = np.empty(nv)
+        active = ik_kernels.velocity_qp(A, b, 1e-6, iv, ik._posture_w, posture_g, lower, upper,
+                                        60, v)
+        H = A.T @ A + 1e-6 * np.eye(nv)
+        H[iv, iv] += ik._posture_w
+        g = A.T @ b
+        g[iv] += posture_g
+        x, ref_active = solve_box_qp(H, g, lower, upper, 60)
+        assert active == ref_active
+        np.testing.assert_allclose(v, x, rtol=0, atol=1e-9 * max(1.0, np.abs(x).max()))
+        active_seen += active
+    assert active_seen > 60  # the active-set path ran, not only the unconstrained solve

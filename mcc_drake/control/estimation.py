@@ -168,11 +168,21 @@ def ekf_reset_vector(accel_I: np.ndarray, config: ImuEkfConfig) -> np.ndarray:
 
 def ekf_step(x: np.ndarray, gyro_I: np.ndarray, accel_I: np.ndarray, dt: float,
              config: ImuEkfConfig, accel_noise: float | None = None) -> np.ndarray:
-    """One prediction over dt [s] and one gravity update: the new flat state (x unchanged)."""
-    ekf = ekf_from_vector(x, config)
-    ekf.predict(gyro_I, dt)
-    ekf.update(accel_I, accel_noise)
-    return ekf.to_vector()
+    """One prediction over dt [s] and one gravity update: the new flat state (x unchanged).
+    The compiled steps of ImuOrientationEkf.predict / update, in place on views of a copy."""
+    out = np.array(x[:ImuOrientationEkf.VECTOR_SIZE], dtype=float)
+    R, b_g, P = out[:9].reshape(3, 3), out[9:12], out[12:48].reshape(6, 6)
+    ekf_kernels.predict(R, b_g, P, np.array(gyro_I, dtype=float), float(dt),
+                        config.gyro_noise_density**2, config.gyro_bias_random_walk**2)
+    sigma = (config.accel_noise if accel_noise is None else accel_noise) / GRAVITY
+    ekf_kernels.update(R, b_g, P, np.array(accel_I, dtype=float),
+                       float(config.accel_magnitude_gate), float(sigma))
+    return out
+
+
+def ekf_orientation(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(R_WI (3, 3), gyro bias b_g (3,)) of the flat state x (views: do not modify)."""
+    return x[:9].reshape(3, 3), x[9:12]
 
 
 # -- anchor point ---------------------------------------------------------------------------
@@ -208,6 +218,48 @@ def anchor_points(contacts) -> list[AnchorPoint]:
             p_C = X_WC[:3, :3].T @ (p_W - X_WC[:3, 3])
         points.append(AnchorPoint(contact.limb, p_W, p_C, weight))
     return points
+
+
+class AnchorPointCache:
+    """`anchor_points` for a contact plan that is rebuilt every tick from the same constraint
+    and pose objects (the motion's timeline, the region update's memo): the centroid of a
+    contact's polygon and its point in the contact frame are computed once per (constraint,
+    pose) pair and reused while both objects are the same ones (they are held by the cache, so
+    their ids stay theirs). Each call returns (points, all points finite)."""
+
+    MAX_SIZE = 64
+
+    def __init__(self) -> None:
+        self._memo: dict[tuple, tuple] = {}
+
+    def __call__(self, contacts) -> tuple[list[AnchorPoint], bool]:
+        points, finite = [], True
+        for contact in contacts:
+            weight = float(getattr(contact, "anchor_weight", contact.weight))
+            if not weight > 0.0:
+                continue
+            constraint, X_WC = contact.constraint, getattr(contact, "X_WC", None)
+            key = (contact.limb, id(constraint), id(X_WC))
+            hit = self._memo.get(key)
+            if hit is None or hit[0] is not constraint or hit[1] is not X_WC:
+                if len(self._memo) >= self.MAX_SIZE:
+                    self._memo.clear()
+                (point,) = anchor_points([_Weighted(contact.limb, constraint, 1.0, X_WC)])
+                ok = bool(np.isfinite(point.p_C).all() and np.isfinite(point.p_W).all())
+                hit = self._memo[key] = (constraint, X_WC, point.p_W, point.p_C, ok)
+            points.append(AnchorPoint(contact.limb, hit[2], hit[3], weight))
+            finite = finite and hit[4]
+        return points, finite
+
+
+@dataclass(frozen=True)
+class _Weighted:
+    """A contact for anchor_points (limb, constraint, weight, X_WC)."""
+
+    limb: str
+    constraint: object
+    weight: float
+    X_WC: np.ndarray | None
 
 
 def planned_anchor(points: list[AnchorPoint]) -> np.ndarray | None:

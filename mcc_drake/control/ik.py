@@ -211,6 +211,8 @@ class WholeBodyIk:
         # Legs are the first 12 joints of JOINT_NAMES; the rest is the upper body.
         self._posture_w = np.full(len(self.q_posture), c.posture_weight)
         self._posture_w[12:] *= c.upper_body_posture_scale
+        self._posture_g = self._posture_w * c.posture_gain / self.period
+        self._iv = np.ascontiguousarray(kin.joint_v_index, dtype=np.int64)
 
     def clamp_to_limits(self, q: np.ndarray) -> np.ndarray:
         """q with its joint part clipped into the URDF limits (tightened by the margin)."""
@@ -226,15 +228,15 @@ class WholeBodyIk:
         kin.update(q)
         nv = kin.model.nv
         A, b, com_error, base_error, limb_errors = self._tasks(q, targets)
-        H = A.T @ A
-        g = A.T @ b
-        iv = kin.joint_v_index
         joints = q[kin.joint_q_index]
-        H[np.diag_indices(nv)] += c.damping
-        H[iv, iv] += self._posture_w
-        g[iv] += self._posture_w * c.posture_gain / dt * (self.q_posture - joints)
-        lower, upper = self._bounds(joints)
-        v, active = solve_box_qp(H, g, lower, upper, c.max_iterations)
+        # One compiled call: bounds, H = A^T A + damping + posture, g, the box QP (the numpy
+        # formulation is _bounds and solve_box_qp; tests/test_ik.py compares them).
+        lower, upper, v = np.empty(nv), np.empty(nv), np.empty(nv)
+        ik_kernels.velocity_bounds(joints, self._q_min, self._q_max, self._qdot_max, dt,
+                                   self._iv, lower, upper)
+        active = ik_kernels.velocity_qp(
+            A, b, float(c.damping), self._iv, self._posture_w,
+            self._posture_g * (self.q_posture - joints), lower, upper, int(c.max_iterations), v)
         q_next = self.clamp_to_limits(pin.integrate(kin.model, q, v * dt))
         return IkResult(q_next, v, com_error, base_error, limb_errors, active)
 

@@ -72,6 +72,114 @@ def limb_task_rows(X_target, X, J, gain_over_dt, V_ff, w_rot, w_pos, A_rows, b_r
     return e
 
 
+@njit(cache=True, error_model="numpy")
+def velocity_bounds(joints, q_min, q_max, qdot_max, dt, iv, lower, upper):
+    """The IK's box on v (nv,) into lower / upper (as WholeBodyIk._bounds): joint rates
+    within their limits and keeping q + qdot dt in range; moving back into a range already
+    left, never further out; the base is free."""
+    lower[:] = -np.inf
+    upper[:] = np.inf
+    for j in range(iv.shape[0]):
+        lo = max(-qdot_max[j], (q_min[j] - joints[j]) / dt)
+        hi = min(qdot_max[j], (q_max[j] - joints[j]) / dt)
+        lower[iv[j]] = min(lo, max(hi, 0.0))
+        upper[iv[j]] = max(hi, min(lo, 0.0))
+
+
+@njit(cache=True, error_model="numpy")
+def box_qp(H, g, lower, upper, max_iterations, x):
+    """x = argmin 0.5 x^T H x - g^T x s.t. lower <= x <= upper (H positive definite, bounds
+    may be +-inf), the primal active set of `ik.solve_box_qp` (its specification): clamp the
+    violated variables, release the worst bound whose multiplier has the wrong sign, re-solve
+    the free block. Writes x (clipped into the box); returns the number of active bounds."""
+    n = g.shape[0]
+    x[:] = np.linalg.solve(H, g)
+    inside = True
+    for i in range(n):
+        if not (x[i] >= lower[i] and x[i] <= upper[i]):
+            inside = False
+    if inside:
+        return 0
+    at_lower = x < lower
+    at_upper = x > upper
+    for _ in range(max_iterations):
+        nf = 0
+        for i in range(n):
+            if at_lower[i]:
+                x[i] = lower[i]
+            elif at_upper[i]:
+                x[i] = upper[i]
+            else:
+                nf += 1
+        free = np.empty(nf, np.int64)
+        k = 0
+        for i in range(n):
+            if not (at_lower[i] or at_upper[i]):
+                free[k] = i
+                k += 1
+        if nf > 0:
+            Hf = np.empty((nf, nf))
+            rhs = np.empty(nf)
+            for a in range(nf):
+                i = free[a]
+                r = g[i]
+                for j in range(n):
+                    if at_lower[j] or at_upper[j]:
+                        r -= H[i, j] * x[j]
+                rhs[a] = r
+                for c in range(nf):
+                    Hf[a, c] = H[i, free[c]]
+            xf = np.linalg.solve(Hf, rhs)
+            for a in range(nf):
+                x[free[a]] = xf[a]
+        added = False
+        for a in range(nf):
+            i = free[a]
+            if x[i] < lower[i] - 1e-12:
+                at_lower[i] = True
+                added = True
+            elif x[i] > upper[i] + 1e-12:
+                at_upper[i] = True
+                added = True
+        if added:
+            continue
+        worst, worst_grad = -1, -1.0
+        for i in range(n):
+            if not (at_lower[i] or at_upper[i]):
+                continue
+            grad = -g[i]
+            for j in range(n):
+                grad += H[i, j] * x[j]
+            if (at_lower[i] and grad < -1e-10) or (at_upper[i] and grad > 1e-10):
+                if abs(grad) > worst_grad:
+                    worst, worst_grad = i, abs(grad)
+        if worst < 0:
+            break
+        at_lower[worst] = False
+        at_upper[worst] = False
+    active = 0
+    for i in range(n):
+        x[i] = min(max(x[i], lower[i]), upper[i])
+        if at_lower[i] or at_upper[i]:
+            active += 1
+    return active
+
+
+@njit(cache=True, error_model="numpy")
+def velocity_qp(A, b, damping, iv, posture_w, posture_g, lower, upper, max_iterations, v):
+    """The IK's QP on v (nv,) into v: H = A^T A + damping I + diag(posture_w) on the joints,
+    g = A^T b + posture_g on the joints, within [lower, upper] (box_qp); returns the number
+    of active bounds."""
+    H = A.T @ A
+    g = A.T @ b
+    for i in range(H.shape[0]):
+        H[i, i] += damping
+    for j in range(iv.shape[0]):
+        H[iv[j], iv[j]] += posture_w[j]
+        g[iv[j]] += posture_g[j]
+    return box_qp(H, g, lower, upper, max_iterations, v)
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) the kernels with the argument types of
     `mcc_drake.control.ik` (writeable C float64 arrays, floats; the task rows are slices of
@@ -81,3 +189,9 @@ def warm_up() -> None:
     log3(np.eye(3))
     A, b = np.zeros((6, 8)), np.zeros(6)
     limb_task_rows(X, X.copy(), np.zeros((6, 8)), 1.0, np.zeros(6), 1.0, 1.0, A[0:6], b[0:6])
+    iv = np.arange(2, 8)
+    lower, upper, v = np.empty(8), np.empty(8), np.empty(8)
+    velocity_bounds(np.zeros(6), -np.ones(6), np.ones(6), np.ones(6), 0.005, iv, lower, upper)
+    velocity_qp(np.vstack((A, np.eye(8))), np.concatenate((b, np.ones(8))), 1e-3, iv,
+                np.ones(6), np.zeros(6), lower, upper, 60, v)
+    box_qp(np.eye(8), np.ones(8), lower, upper, 60, v)

@@ -12,8 +12,8 @@ from mcc_drake.control.estimation import (
     FloatingBaseEstimator,
     ImuEkfConfig,
     ImuOrientationEkf,
-    anchor_points,
-    ekf_from_vector,
+    AnchorPointCache,
+    ekf_orientation,
     ekf_reset_vector,
     ekf_step,
 )
@@ -91,6 +91,7 @@ class StateEstimator(LeafSystem):
         self._config = config or StateEstimatorConfig()
         self._kin = kinematics or RobotKinematics.jvrc1()
         self._base = FloatingBaseEstimator(self._kin)
+        self._anchor_points = AnchorPointCache()
         model = self._kin.model
         n, nq, nv = self._kin.num_joints, model.nq, model.nv
         if q_initial is None:
@@ -174,10 +175,10 @@ class StateEstimator(LeafSystem):
         rates = self.joint_velocities_input.Eval(context)
         imu = self.imu_input.Eval(context)
         plan = self.contact_plan_input.Eval(context)
-        points = anchor_points(getattr(plan, "contacts", None) or [])
+        points, points_finite = self._anchor_points(getattr(plan, "contacts", None) or [])
         valid = bool(np.isfinite(joints).all() and np.isfinite(rates).all())
         valid = valid and bool(np.isfinite(imu[4:10]).all())
-        valid = valid and all(np.isfinite(p.p_C).all() and np.isfinite(p.p_W).all() for p in points)
+        valid = valid and points_finite
         return joints, rates, imu, points, valid
 
     def _horizon(self, context) -> float:
@@ -188,11 +189,9 @@ class StateEstimator(LeafSystem):
 
     def _estimate(self, x_state, joints, rates, imu, points, horizon=0.0) -> BaseEstimate:
         kin = self._kin
-        ekf = ekf_from_vector(x_state[: self._i_q] if x_state[self._i_init] > 0.5
-                              else ekf_reset_vector(imu[7:10], self._config.ekf),
-                              self._config.ekf)
-        R_WI = ekf.R_WI
-        omega_I = ekf.angular_velocity_I(imu[4:7])
+        R_WI, b_g = ekf_orientation(x_state[: self._i_q] if x_state[self._i_init] > 0.5
+                                    else ekf_reset_vector(imu[7:10], self._config.ekf))
+        omega_I = imu[4:7] - b_g
         if horizon > 0.0:
             R_WI = R_WI @ exp_so3(omega_I * horizon)
             joints = joints + rates * horizon
