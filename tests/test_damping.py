@@ -172,3 +172,42 @@ def test_config_validation_and_yaml_round_trip():
     back = yaml_load_typed(schema=D.DampingConfig, data=text)
     assert back.gains.knee.contact.kd_linear == [400, 400, 3e3]
     assert back.gains.thigh.contact.kd_linear == [300, 300, 1e5]
+
+
+def test_compiled_limb_step_equals_limb_update():
+    """damping_kernels.limb_step (what DampingController runs) against limb_update on random
+    sequences of every branch: weight ramps, missing / non-finite measurements and desired
+    wrenches, trust below 1, bounds, saturation directions."""
+    from mcc_drake.control import damping_kernels
+    from mcc_drake.systems.damping_controller import limb_update
+
+    rng = np.random.default_rng(3)
+    config = D.DampingConfig(saturation_lower_bound=True)
+    none = np.zeros(6)
+    for limb in ("left_foot", "left_knee", "right_elbow"):
+        phase = config.limb_gains(limb, True).phase_arrays()
+        rows = np.vstack((*phase.contact, *phase.non_contact))
+        bounds = config.offset_bounds(limb)
+        x = np.r_[np.zeros(7), np.full(6, np.nan)]
+        for k in range(400):
+            weight = float(np.clip(rng.uniform(-0.3, 1.3), 0.0, 1.0)) if k % 50 < 40 else 0.0
+            meas = None if k % 17 == 0 else rng.normal(size=6) * 30.0
+            if meas is not None and k % 23 == 0:
+                meas[2] = np.nan
+            des = None if k % 13 == 0 else rng.normal(size=6) * 30.0
+            trust = 1.0 if k % 3 else float(rng.uniform(-0.2, 1.0))
+            sat = None if k % 4 else rng.normal(size=6)
+            dt = 0.005 * (1.0 + (k % 5 == 0))
+            ref = limb_update(x, weight, meas, des, phase, config, dt, trust=trust,
+                              bounds=bounds, saturation=sat)
+            out = np.empty(13)
+            damping_kernels.limb_step(
+                np.array(x), weight, none if meas is None else meas, meas is not None,
+                none if des is None else des, des is not None, rows,
+                config.gain_ramp_time, config.wrench_filter_time_constant,
+                config.degraded_offset_decay_time, dt, trust,
+                none if bounds is None else bounds, bounds is not None,
+                none if sat is None else sat, sat is not None, out)
+            np.testing.assert_allclose(out, ref, rtol=1e-13, atol=1e-15, equal_nan=True)
+            x = ref
+        assert np.isfinite(x[7:]).all() and np.abs(x[:6]).max() > 1e-6

@@ -6,6 +6,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from mcc_drake.control import damping_kernels
 from mcc_drake.control.damping import (
     DampingConfig,
     blend_gains,
@@ -158,7 +159,14 @@ class DampingController(LeafSystem):
             limb: self.DeclareVectorInputPort(f"saturation_wrench_{limb}", 6)
             for limb in self.trust_inputs
         }
-        self._bounds = {limb: self._config.offset_bounds(limb) for limb in self._limbs}
+        self._bounds = {limb: (None if b is None else np.array(b, dtype=float))
+                        for limb in self._limbs for b in [self._config.offset_bounds(limb)]}
+        # Gains of damping_kernels.limb_step: rows contact K_d, K_s, K_f, non-contact K_d,
+        # K_s, K_f (6, 6).
+        self._gain_rows = {limb: np.array(np.vstack((*g.contact, *g.non_contact)), dtype=float)
+                           for limb, g in self._gains.items()}
+        self._none6 = np.zeros(6)
+        damping_kernels.warm_up()  # no compile at the first tick of a real-time run
         self.measurement_time_input = (
             self.DeclareVectorInputPort("measurement_time", 1) if measurement_time_input
             else None)
@@ -230,27 +238,30 @@ class DampingController(LeafSystem):
         if self.desired_wrenches_input.HasValue(context):
             w_des = self.desired_wrenches_input.Eval(context) or {}
         x = context.get_discrete_state(self._state).value()
-        xs = x[:-1].reshape(len(self._limbs), _LIMB_STATE)
+        xs = np.array(x[:-1], dtype=float).reshape(len(self._limbs), _LIMB_STATE)
         dt, t_used = self._step(context, x[-1])
-        new = np.empty_like(xs)
+        new = np.empty(x.shape[0])
+        new[-1] = t_used
+        c, none = self._config, self._none6
+        # limb_update (above) in one compiled call per limb (damping_kernels.limb_step).
         for i, limb in enumerate(self._limbs):
             des = w_des.get(limb)
             port = self.trust_inputs.get(limb)
             trust = float(port.Eval(context)[0]) if port is not None and port.HasValue(
                 context) else 1.0
-            new[i] = limb_update(
-                xs[i],
-                contact_weight(plan, limb),
-                self._measured(context, limb),
-                None if des is None else np.asarray(des, dtype=float),
-                self._gains[limb],
-                self._config,
-                dt,
-                trust=trust,
-                bounds=self._bounds[limb],
-                saturation=self._saturation(context, limb),
-            )
-        discrete_state.get_mutable_vector(self._state).SetFromVector(np.append(new.ravel(), t_used))
+            meas = self._measured(context, limb)
+            bounds = self._bounds[limb]
+            saturation = self._saturation(context, limb)
+            damping_kernels.limb_step(
+                xs[i], contact_weight(plan, limb),
+                none if meas is None else np.array(meas, dtype=float), meas is not None,
+                none if des is None else np.array(des, dtype=float), des is not None,
+                self._gain_rows[limb], float(c.gain_ramp_time),
+                float(c.wrench_filter_time_constant), float(c.degraded_offset_decay_time),
+                float(dt), trust, none if bounds is None else bounds, bounds is not None,
+                none if saturation is None else saturation, saturation is not None,
+                new[_LIMB_STATE * i : _LIMB_STATE * (i + 1)])
+        discrete_state.get_mutable_vector(self._state).SetFromVector(new)
 
     def _calc_poses(self, context, output) -> None:
         plan = self.contact_plan_input.Eval(context)
