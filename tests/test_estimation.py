@@ -310,3 +310,30 @@ def test_compiled_ekf_steps_equal_the_numpy_formulation():
         np.testing.assert_allclose(ekf.R_WI, R, rtol=0, atol=1e-13)
         np.testing.assert_allclose(ekf.gyro_bias, b, rtol=0, atol=1e-13)
         np.testing.assert_allclose(ekf.P, P, rtol=1e-10, atol=1e-18)
+
+
+def test_compiled_kinematic_anchor_and_anchor_cache_equal_the_numpy_functions(kin):
+    """kinematic_anchor_compiled (what the estimator runs) against kinematic_anchor, and
+    AnchorPointCache against anchor_points, on random configurations and contact sets; the
+    cache recomputes when a contact's constraint or pose object changes."""
+    from mcc_drake.control.estimation import AnchorPointCache, kinematic_anchor_compiled
+
+    rng = np.random.default_rng(8)
+    cache = AnchorPointCache()
+    for _ in range(20):
+        joints, R_WB, p_WB = random_state(kin, rng)
+        q = kin.configuration(p_WB, R_WB, joints)
+        contacts = planned_contacts(kin, q, rng)
+        reference = anchor_points(contacts)
+        for _ in range(2):  # a miss, then a hit on the same objects
+            points, finite = cache(contacts)
+            assert finite and [p.limb for p in points] == [p.limb for p in reference]
+            for p, r in zip(points, reference, strict=True):
+                np.testing.assert_array_equal(p.p_W, r.p_W)
+                np.testing.assert_array_equal(p.p_C, r.p_C)
+                assert p.weight == r.weight
+        kin.update(q)
+        p_ref, J_ref = kinematic_anchor(kin, reference)
+        p_WA, J_A = kinematic_anchor_compiled(kin, points)
+        np.testing.assert_allclose(p_WA, p_ref, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(J_A, J_ref, rtol=0, atol=1e-14)

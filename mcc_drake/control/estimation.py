@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mcc_drake.control import ekf_kernels
+from mcc_drake.control import anchor_kernels, ekf_kernels
 from mcc_drake.control.kinematics import RobotKinematics
 from mcc_drake.control.so3 import exp_so3, matrix_to_rpy, skew
 from mcc_drake.errors import ConfigError
@@ -287,6 +287,22 @@ def kinematic_anchor(
     return p_WA, J_A
 
 
+def kinematic_anchor_compiled(
+    kin: RobotKinematics, points: list[AnchorPoint]
+) -> tuple[np.ndarray, np.ndarray]:
+    """kinematic_anchor (its specification) with each point's share added by one compiled
+    call (anchor_kernels.add_anchor_point)."""
+    total = sum(p.weight for p in points)
+    p_WA = np.zeros(3)
+    J_A = np.zeros((3, kin.model.nv))
+    for point in points:
+        anchor_kernels.add_anchor_point(
+            np.array(kin.limb_pose(point.limb), dtype=float),
+            np.array(kin.frame_jacobian_pinocchio_order(point.limb), dtype=float),
+            np.array(point.p_C, dtype=float), float(point.weight / total), p_WA, J_A)
+    return p_WA, J_A
+
+
 @dataclass
 class BaseEstimate:
     """Floating-base estimate: Pinocchio q (nq,), v (nv,) and the centroidal state
@@ -324,7 +340,7 @@ class FloatingBaseEstimator:
         if points:
             # Translating the base translates every point: p_A(q) = p_A(q at origin) + p_WB.
             # Jacobians in world-aligned axes do not depend on that translation.
-            p_WA0, J_A = kinematic_anchor(kin, points)
+            p_WA0, J_A = kinematic_anchor_compiled(kin, points)
             p_WB = planned_anchor(points) - p_WA0
             # The anchor holds still: J_A v = 0 gives the base-frame linear velocity.
             v[:3] = np.linalg.solve(J_A[:, :3], -J_A[:, 3:] @ v[3:])

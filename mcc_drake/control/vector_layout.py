@@ -36,6 +36,12 @@ class VectorLayout:
             self._shapes[name] = shape
             start += size
         self.size = start
+        # Per field (slice, start, shape or None for a plain (n,) block, scalar): get / set /
+        # pack run every tick on ~30 fields, so their per-call work is looked up once here.
+        self._fields = {
+            name: (sl, sl.start, None if len(self._shapes[name]) == 1 else self._shapes[name],
+                   sl.stop - sl.start == 1 and self._shapes[name] in ((), (1,)))
+            for name, sl in self._slices.items()}
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -53,20 +59,23 @@ class VectorLayout:
 
     def get(self, x: np.ndarray, name: str):
         """The field of x: a float for a scalar, else a view of its shape."""
-        sl = self._slices[name]
-        if sl.stop - sl.start == 1 and self._shapes[name] in ((), (1,)):
-            return float(x[sl.start])
-        return x[sl].reshape(self._shapes[name])
+        sl, start, shape, scalar = self._fields[name]
+        if scalar:
+            return float(x[start])
+        return x[sl] if shape is None else x[sl].reshape(shape)
 
     def set(self, x: np.ndarray, name: str, value) -> None:
-        sl = self._slices[name]
-        x[sl] = np.asarray(value, dtype=float).reshape(-1)
+        sl, start, _, scalar = self._fields[name]
+        if scalar and isinstance(value, float | int):  # bool is an int
+            x[start] = value
+        else:
+            x[sl] = np.asarray(value, dtype=float).reshape(-1)
 
     def pack(self, values: Mapping[str, object] | None = None, **kw) -> np.ndarray:
         """A new vector with the given fields set (the others zero); unknown names raise."""
         x = np.zeros(self.size)
-        for name, value in {**(values or {}), **kw}.items():
-            if name not in self._slices:
+        for name, value in ({**values, **kw} if values else kw).items():
+            if name not in self._fields:
                 raise ConfigError(f"VectorLayout: unknown field {name!r}; known: {self.names}")
             self.set(x, name, value)
         return x

@@ -4,7 +4,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from mcc_drake.control.tactile import (
     ContactRegion,
@@ -94,6 +94,11 @@ class ContactEstimator(LeafSystem):
         self._margin = cfg.margin_pitches * sheet.pitch if cfg.extend_half_pitch else 0.0
         n = len(p_L)
         self.cell_forces_input = self.DeclareVectorInputPort("cell_forces", n)
+        # The clipped input forces, once per tick for the wrench, the filter and the regions.
+        self._forces_cache = self.DeclareCacheEntry(
+            "forces", ValueProducer(allocate=AbstractValue.Make(np.zeros(n)).Clone,
+                                    calc=self._calc_forces),
+            prerequisites_of_calc={self.cell_forces_input.ticket()})
         # 1 for a cell reading its saturation force (SheetHealth `saturated_cells`), else 0;
         # unconnected: no cell saturated.
         self.saturated_cells_input = self.DeclareVectorInputPort("saturated_cells", n)
@@ -132,9 +137,13 @@ class ContactEstimator(LeafSystem):
         """(n,3) outward cell normals in C."""
         return self._n_C
 
-    def _forces(self, context) -> np.ndarray:
+    def _calc_forces(self, context, value) -> None:
         f = np.asarray(self.cell_forces_input.Eval(context), dtype=float)
-        return np.where(np.isfinite(f), np.maximum(f, 0.0), 0.0)  # defensive: never NaN out
+        value.set_value(np.where(np.isfinite(f), np.maximum(f, 0.0), 0.0))  # never NaN out
+
+    def _forces(self, context) -> np.ndarray:
+        """The input forces, non-finite ones as 0, negative ones clipped (read-only)."""
+        return self._forces_cache.Eval(context)
 
     def _calc_wrench(self, context, output: BasicVector) -> None:
         output.SetFromVector(self._A @ self._forces(context))

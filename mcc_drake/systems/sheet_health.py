@@ -12,7 +12,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from mcc_drake.control.sheet_health import (
     LIMB_STATE,
@@ -104,6 +104,14 @@ class SheetHealth(LeafSystem):
             x0[o : o + LIMB_STATE] = initial_limb_state()
         self._state = self.DeclareDiscreteState(x0)
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
+        # The tared cell forces of each sheet, once per tick for its output and the update.
+        self._tared_caches = {
+            limb: self.DeclareCacheEntry(
+                f"tared_{limb}", ValueProducer(
+                    allocate=AbstractValue.Make(np.zeros(n)).Clone,
+                    calc=lambda c, v, limb=limb: v.set_value(self._calc_tared(c, limb))),
+                prerequisites_of_calc={self.raw_inputs[limb].ticket(), self.xd_ticket()})
+            for limb, n in self._sheets.items()}
         self.cell_forces_outputs = {}
         self.trust_outputs = {}
         self.saturated_outputs = {}
@@ -140,6 +148,10 @@ class SheetHealth(LeafSystem):
         return x[o : o + self._sheets[limb]]
 
     def _tared(self, context, limb: str) -> np.ndarray:
+        """The sheet's cell forces minus their tare, >= 0 (read-only: a cache entry)."""
+        return self._tared_caches[limb].Eval(context)
+
+    def _calc_tared(self, context, limb: str) -> np.ndarray:
         f = np.asarray(self.raw_inputs[limb].Eval(context), dtype=float)
         bias = self._bias(context.get_discrete_state_vector().value(), limb)
         return np.maximum(f - bias, 0.0)

@@ -6,7 +6,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
-from mcc_drake.control import ekf_kernels
+from mcc_drake.control import anchor_kernels, ekf_kernels
 from mcc_drake.control.estimation import (
     BaseEstimate,
     FloatingBaseEstimator,
@@ -85,6 +85,7 @@ class StateEstimator(LeafSystem):
         """period [s]: the EKF update period (the control period), in (0, 0.1]."""
         super().__init__()
         ekf_kernels.warm_up()  # no compile at the first tick of a real-time run
+        anchor_kernels.warm_up()
         if not (np.isfinite(period) and 0.0 < period <= 0.1):
             raise ConfigError(f"StateEstimator period = {period!r}: allowed (0, 0.1] s")
         self._period = float(period)
