@@ -176,7 +176,7 @@ def distribution_rows(
     (as `ridge_force_bounds`). contacts non-empty, weights (len(contacts),) in [0, 1]."""
     P, Rho, Rho_T, counts, contact_max = (cache or ContactGeometryCache(1)).get(contacts)
     G = np.vstack([cross(P - c, Rho).T, Rho_T])
-    s = np.clip(weights, 0.0, 1.0)
+    s = np.minimum(np.maximum(weights, 0.0), 1.0)  # np.clip, without its call overhead
     if s.shape != (len(contacts),):
         raise ConfigError(f"one weight per contact expected, got {s.shape} for {len(contacts)}")
     upper = s * np.minimum(config.max_ridge_force, contact_max)
@@ -319,7 +319,10 @@ class WrenchDistributor:
         n = G.shape[1]
         x0 = None
         if warm_start is not None and np.shape(warm_start) == (n,):
-            x0 = np.clip(np.nan_to_num(np.asarray(warm_start, dtype=float)), lo, hi)
+            x0 = np.asarray(warm_start, dtype=float)
+            if not np.isfinite(x0).all():
+                x0 = np.nan_to_num(x0)
+            x0 = np.minimum(np.maximum(x0, lo), hi)  # np.clip, without its call overhead
         x, ok, iterations = self._solve_qp(G, w_des, lo, hi, x0)
         if not ok:
             x = x0 if x0 is not None else lo.copy()
@@ -354,8 +357,11 @@ def wrench_in_contact_frame(w_W: np.ndarray, c: np.ndarray, X_WC: np.ndarray) ->
     """F_Co_C (6,): a wrench [moment about c; force] in W re-expressed about the origin Co of
     the contact frame C and in C's axes, [moment (N m); force (N)] (input of eq. 9)."""
     X_WC = np.asarray(X_WC, dtype=float)
-    R_WC, p_WCo = X_WC[:3, :3], X_WC[:3, 3]
+    R_CW, p_WCo = X_WC[:3, :3].T, X_WC[:3, 3]
     w = np.asarray(w_W, dtype=float)
     m_Co_W = w[:3] + cross(np.asarray(c, dtype=float) - p_WCo, w[3:])
-    return np.concatenate([R_WC.T @ m_Co_W, R_WC.T @ w[3:]])
+    out = np.empty(6)
+    out[:3] = R_CW @ m_Co_W
+    out[3:] = R_CW @ w[3:]
+    return out
 

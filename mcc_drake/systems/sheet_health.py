@@ -213,6 +213,7 @@ class SheetHealth(LeafSystem):
         if self.desired_wrenches_input.HasValue(context):
             w_des = self.desired_wrenches_input.Eval(context) or {}
         totals = {limb: float(self._tared(context, limb).sum()) for limb in self._limbs}
+        t = context.get_time()
         for limb in self._limbs:
             o = self._offsets[limb]
             weight = _weight(plan, limb)
@@ -230,13 +231,13 @@ class SheetHealth(LeafSystem):
                 if cfg.cop_check and w_sheet is not None and np.isfinite(com).all():
                     w_bal = residual_wrench_C(self._mass, com, x[3:6], X_WC, others)
                     cop_offset = cop_of_wrench(w_sheet) - cop_of_wrench(w_bal)
-            if context.get_time() < self._start_time - 1e-9:
+            if t < self._start_time - 1e-9:
                 x[o : o + LIMB_STATE] = initial_limb_state()
                 continue
             health = np.asarray(self.health_inputs[limb].Eval(context), dtype=float)
             faulty = float(health[:4].sum()) / max(float(health.sum()), 1.0)
             x[o : o + LIMB_STATE] = health_step(
-                x[o : o + LIMB_STATE], t=context.get_time(), dt=dt, weight=weight,
+                x[o : o + LIMB_STATE], t=t, dt=dt, weight=weight,
                 measured=totals[limb], expected=0.0 if np.isnan(expected) else expected,
                 faulty_fraction=faulty, config=cfg,
                 saturated=bool((raw >= self._saturated_at).any()), cop_offset=cop_offset)
