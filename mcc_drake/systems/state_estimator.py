@@ -8,11 +8,11 @@ from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from mcc_drake.control import anchor_kernels, ekf_kernels
 from mcc_drake.control.estimation import (
+    AnchorPointCache,
     BaseEstimate,
     FloatingBaseEstimator,
     ImuEkfConfig,
     ImuOrientationEkf,
-    AnchorPointCache,
     ekf_orientation,
     ekf_reset_vector,
     ekf_step,
