@@ -115,3 +115,28 @@ def test_nan_state_is_rejected():
         stabilizing_wrench(StabilizerConfig(), x, bad, np.zeros(6))
     with pytest.raises(SensorError):
         stabilizing_wrench(StabilizerConfig(), x, x, np.full(6, np.nan))
+
+
+def test_compiled_stabilizing_wrench_equals_the_numpy_formulation():
+    """stabilizer_kernels.stabilizing_wrench (what CentroidalStabilizerSystem runs) against
+    stabilizing_wrench: random states with large rotations (near pi too), random gains; a
+    non-finite input is reported (False) instead of computed."""
+    from mcc_drake.control import stabilizer_kernels
+
+    rng = np.random.default_rng(2)
+    for k in range(500):
+        config = StabilizerConfig(**{name: list(rng.uniform(0.0, 2000.0, 3)) for name in (
+            "position_gain", "velocity_gain", "orientation_gain", "angular_velocity_gain")})
+        gains = np.array([config.position_gain, config.velocity_gain, config.orientation_gain,
+                          config.angular_velocity_gain])
+        x_des, x_act = rng.normal(size=12), rng.normal(size=12)
+        x_des[3:6] *= [1.0, 0.5, 3.0][k % 3]
+        if k % 7 == 0:  # the same attitude turned by ~pi about z
+            x_act[3:6] = x_des[3:6] + [0.0, 0.0, np.pi - 1e-7]
+        w_mpc = rng.normal(size=6) * 100.0
+        out = np.empty(6)
+        assert stabilizer_kernels.stabilizing_wrench(x_des, x_act, w_mpc, gains, out)
+        ref = stabilizing_wrench(config, x_des, x_act, w_mpc)
+        np.testing.assert_allclose(out, ref, rtol=1e-12, atol=1e-9)
+    x_act[7] = np.nan
+    assert not stabilizer_kernels.stabilizing_wrench(x_des, x_act, w_mpc, gains, out)

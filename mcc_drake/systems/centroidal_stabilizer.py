@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from mcc_drake.control import stabilizer_kernels
 from mcc_drake.control.stabilizer import (
     CENTROIDAL_STATE_SIZE,
     StabilizerConfig,
@@ -39,6 +40,10 @@ class CentroidalStabilizerSystem(LeafSystem):
             raise ConfigError(f"CentroidalStabilizerSystem period must be > 0 [s], got {period}")
         self._config = config or StabilizerConfig()
         self._period = float(period)
+        c = self._config
+        self._gains = np.array([c.position_gain, c.velocity_gain, c.orientation_gain,
+                                c.angular_velocity_gain], dtype=float)
+        stabilizer_kernels.warm_up()  # no compile at the first tick of a real-time run
         self.desired_state_input = self.DeclareVectorInputPort(
             "desired_centroidal_state", CENTROIDAL_STATE_SIZE
         )
@@ -82,4 +87,11 @@ class CentroidalStabilizerSystem(LeafSystem):
         if self._filter_state is not None and np.isfinite(x_act[6:]).all():
             x_act[6:] = self._filtered_velocity(context, x_act[6:])
         w_mpc = self.mpc_wrench_input.Eval(context)
-        output.SetFromVector(stabilizing_wrench(self._config, x_des, x_act, w_mpc))
+        out = np.empty(6)
+        # eq. 5-6 compiled (stabilizer_kernels); the numpy function raises the SensorError
+        # naming a non-finite input.
+        if not stabilizer_kernels.stabilizing_wrench(np.array(x_des, dtype=float), x_act,
+                                                     np.array(w_mpc, dtype=float),
+                                                     self._gains, out):
+            out = stabilizing_wrench(self._config, x_des, x_act, w_mpc)
+        output.SetFromVector(out)

@@ -58,6 +58,7 @@ def limb_update(
     bounds (6,) clamp the offset (DampingConfig.offset_bounds); saturation (6,): the unit
     wrench of the sheet's saturated cells in the same frame (zero or None: none saturated),
     along which the measurement is only a lower bound (`lower_bound_error`).
+    The specification of damping_kernels.limb_step, which DampingController runs.
     """
     dr, s, w_filt = x[:6], float(x[6]), x[7:]
     s = blend_weight_step(s, weight, dt, config.gain_ramp_time)

@@ -1,0 +1,55 @@
+"""Compiled eq. 5-6 of the centroidal stabilizer (`stabilizer.stabilizing_wrench`).
+
+The numpy formulation is ~25 calls on 3-vectors (two rpy matrices, the SO(3) log, four
+gain products); here it is one compiled call with the same formulas (`stabilizer.py` stays
+the specification; tests/test_stabilizer.py runs both side by side).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from mcc_drake.control.ik_kernels import log3
+
+
+@njit(cache=True, error_model="numpy")
+def _rpy_to_matrix(r, p, y, R):
+    """R = Rz(yaw) Ry(pitch) Rx(roll) into R (3, 3) (as so3.rpy_to_matrix)."""
+    cr, sr, cp, sp = math.cos(r), math.sin(r), math.cos(p), math.sin(p)
+    cy, sy = math.cos(y), math.sin(y)
+    R[0, 0], R[0, 1], R[0, 2] = cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr
+    R[1, 0], R[1, 1], R[1, 2] = sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr
+    R[2, 0], R[2, 1], R[2, 2] = -sp, cp * sr, cp * cr
+
+
+@njit(cache=True, error_model="numpy")
+def stabilizing_wrench(x_des, x_act, w_mpc, gains, out) -> bool:
+    """w^d = w_mpc + dw (eq. 5-6) into out (6,) [moment; force]; gains (4, 3) rows P_L, D_L,
+    P_A, D_A. Returns False (out unset) if any input is not finite."""
+    for i in range(12):
+        if not (np.isfinite(x_des[i]) and np.isfinite(x_act[i])):
+            return False
+    for i in range(6):
+        if not np.isfinite(w_mpc[i]):
+            return False
+    R_d, R_a, E = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    _rpy_to_matrix(x_des[3], x_des[4], x_des[5], R_d)
+    _rpy_to_matrix(x_act[3], x_act[4], x_act[5], R_a)
+    for i in range(3):
+        for j in range(3):
+            E[i, j] = R_d[i, 0] * R_a[j, 0] + R_d[i, 1] * R_a[j, 1] + R_d[i, 2] * R_a[j, 2]
+    e = log3(E)
+    for i in range(3):
+        out[i] = w_mpc[i] + (gains[2, i] * e[i] + gains[3, i] * (x_des[9 + i] - x_act[9 + i]))
+        out[3 + i] = w_mpc[3 + i] + (gains[0, i] * (x_des[i] - x_act[i])
+                                     + gains[1, i] * (x_des[6 + i] - x_act[6 + i]))
+    return True
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) with the argument types of
+    CentroidalStabilizerSystem (writeable C float64 arrays)."""
+    stabilizing_wrench(np.zeros(12), np.zeros(12), np.zeros(6), np.ones((4, 3)), np.empty(6))
