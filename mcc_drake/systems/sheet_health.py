@@ -12,7 +12,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from mcc_drake.control.sheet_health import (
     LIMB_STATE,
@@ -104,6 +104,14 @@ class SheetHealth(LeafSystem):
             x0[o : o + LIMB_STATE] = initial_limb_state()
         self._state = self.DeclareDiscreteState(x0)
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
+        # The tared cell forces of each sheet, once per tick for its output and the update.
+        self._tared_caches = {
+            limb: self.DeclareCacheEntry(
+                f"tared_{limb}", ValueProducer(
+                    allocate=AbstractValue.Make(np.zeros(n)).Clone,
+                    calc=lambda c, v, limb=limb: v.set_value(self._calc_tared(c, limb))),
+                prerequisites_of_calc={self.raw_inputs[limb].ticket(), self.xd_ticket()})
+            for limb, n in self._sheets.items()}
         self.cell_forces_outputs = {}
         self.trust_outputs = {}
         self.saturated_outputs = {}
@@ -140,6 +148,10 @@ class SheetHealth(LeafSystem):
         return x[o : o + self._sheets[limb]]
 
     def _tared(self, context, limb: str) -> np.ndarray:
+        """The sheet's cell forces minus their tare, >= 0 (read-only: a cache entry)."""
+        return self._tared_caches[limb].Eval(context)
+
+    def _calc_tared(self, context, limb: str) -> np.ndarray:
         f = np.asarray(self.raw_inputs[limb].Eval(context), dtype=float)
         bias = self._bias(context.get_discrete_state_vector().value(), limb)
         return np.maximum(f - bias, 0.0)
@@ -201,6 +213,7 @@ class SheetHealth(LeafSystem):
         if self.desired_wrenches_input.HasValue(context):
             w_des = self.desired_wrenches_input.Eval(context) or {}
         totals = {limb: float(self._tared(context, limb).sum()) for limb in self._limbs}
+        t = context.get_time()
         for limb in self._limbs:
             o = self._offsets[limb]
             weight = _weight(plan, limb)
@@ -218,13 +231,13 @@ class SheetHealth(LeafSystem):
                 if cfg.cop_check and w_sheet is not None and np.isfinite(com).all():
                     w_bal = residual_wrench_C(self._mass, com, x[3:6], X_WC, others)
                     cop_offset = cop_of_wrench(w_sheet) - cop_of_wrench(w_bal)
-            if context.get_time() < self._start_time - 1e-9:
+            if t < self._start_time - 1e-9:
                 x[o : o + LIMB_STATE] = initial_limb_state()
                 continue
             health = np.asarray(self.health_inputs[limb].Eval(context), dtype=float)
             faulty = float(health[:4].sum()) / max(float(health.sum()), 1.0)
             x[o : o + LIMB_STATE] = health_step(
-                x[o : o + LIMB_STATE], t=context.get_time(), dt=dt, weight=weight,
+                x[o : o + LIMB_STATE], t=t, dt=dt, weight=weight,
                 measured=totals[limb], expected=0.0 if np.isnan(expected) else expected,
                 faulty_fraction=faulty, config=cfg,
                 saturated=bool((raw >= self._saturated_at).any()), cop_offset=cop_offset)
