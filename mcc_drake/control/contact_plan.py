@@ -50,6 +50,9 @@ class PlannedContact:
     # (4, 4) planned pose of the limb's contact frame in W.
     X_WC: np.ndarray
     tactile: bool
+    # True while the contact is being made (its weight ramps up from its touch-down); the IK
+    # then blends the limb's task weights from the swing's to the contact's with `weight`.
+    ramping_in: bool = False
 
 
 @dataclass

@@ -111,12 +111,14 @@ class LimbTask:
     """Target of one limb's contact frame: X_WC (4,4), V_WC (6,) [omega; v] feed-forward
     [rad/s, m/s] in world axes, whether the limb is in contact (selects the weights), and
     whether its position is tracked (False: orientation only, e.g. a lifted foot whose leg
-    is placed by its knee)."""
+    is placed by its knee). contact_blend in [0, 1]: for a contact being made, how far its
+    weights have moved from the swing's (0) to the contact's (1) (its plan weight)."""
 
     X_WC: np.ndarray
     V_WC: np.ndarray | None = None
     in_contact: bool = True
     track_position: bool = True
+    contact_blend: float = 1.0
 
 
 @dataclass
@@ -263,6 +265,20 @@ class WholeBodyIk:
             if task.in_contact:
                 w_rot, w_pos = c.contact_rotation_weight, c.contact_position_weight
                 gain = c.contact_gain
+                s = min(max(float(task.contact_blend), 0.0), 1.0)
+                if s < 1.0:
+                    # A contact being made: its weights move from the swing's to the
+                    # contact's as its force ramps in, geometrically (the IK trades a task
+                    # against the others by their weight ratio, so equal ratio steps spread
+                    # the body's motion over the ramp). Switched in one tick (x10 position,
+                    # x100 rotation), the IK settled at once the error the swing had left
+                    # where it conflicts with the CoM task: on knee-contact the commanded
+                    # knee was 20 mm and 1.5 deg off its block pose at the swing's end, moved
+                    # 6.5 mm in the first contact tick and dragged the base 8 mm; the stance
+                    # leg's joints jumped 1.6 deg and the stance foot lifted and slid 15 mm.
+                    w_rot = c.swing_rotation_weight ** (1.0 - s) * w_rot ** s
+                    w_pos = c.swing_position_weight ** (1.0 - s) * w_pos ** s
+                    gain = c.swing_gain + s * (gain - c.swing_gain)
             else:
                 w_rot, w_pos, gain = c.swing_rotation_weight, c.swing_position_weight, c.swing_gain
             # A writeable copy: the plan's twists can be read-only views of the motion

@@ -97,7 +97,8 @@ def plan_at(
     k = bisect.bisect_right(tl.events, t)
     weights = np.array([p.weight(t, tl.ramp) for p in tl.segment_phases[k]])
     contacts = [
-        PlannedContact(p.limb, p.constraint, float(w), p.X_WL, p.tactile)
+        PlannedContact(p.limb, p.constraint, float(w), p.X_WL, p.tactile,
+                       ramping_in=t < p.t_on + tl.ramp)
         for p, w in zip(tl.segment_phases[k], weights, strict=True)
     ]
     knot_times = t + dt * np.arange(horizon + 1)

@@ -35,12 +35,16 @@ def limb_tasks(compliance_poses, contact_plan, known_limbs) -> dict[str, LimbTas
     for limb in poses:
         if limb not in known_limbs:
             raise ConfigError(f"WholeBodyIK: unknown limb {limb!r}; known: {sorted(known_limbs)}")
+    # Contacts being made: their plan weight blends the task weights (control/ik.py).
+    blends = {c.limb: float(c.weight) for c in getattr(contact_plan, "contacts", None) or ()
+              if getattr(c, "ramping_in", False)}
     for limb, target in targets.items():
         in_contact = bool(target.in_contact)
         X_WL = poses.get(limb, target.X_WL)
         V_WL = None if in_contact else np.asarray(target.V_WL, float)
         tasks[limb] = LimbTask(np.asarray(X_WL, float), V_WL, in_contact,
-                               bool(getattr(target, "track_position", True)))
+                               bool(getattr(target, "track_position", True)),
+                               blends.get(limb, 1.0) if in_contact else 1.0)
     for limb, task in tasks.items():
         if limb not in known_limbs:
             raise ConfigError(f"WholeBodyIK: unknown limb {limb!r}; known: {sorted(known_limbs)}")
