@@ -231,3 +231,39 @@ def test_compiled_log3_and_limb_rows_equal_pinocchio_and_numpy():
     target = 100.0 * e_ref + V
     np.testing.assert_allclose(b, np.r_[3.0 * target[3:], 2.0 * target[:3]], atol=1e-10)
     np.testing.assert_array_equal(A, J * np.r_[3.0, 3.0, 3.0, 2.0, 2.0, 2.0][:, None])
+
+
+def test_contact_being_made_blends_from_the_swing_weights(kin, q0):
+    """A limb whose swing ended short of its target against the CoM task (a conflict): its
+    contact task switched on at once moves the body in a jump, blended with its plan weight
+    over the ramp (LimbTask.contact_blend) it moves as smoothly as before, to the same end."""
+    ik = WholeBodyIk(kin, kin.joints(q0), period=0.005)
+    tasks = feet_tasks(kin, q0)
+    X = tasks["right_foot"].X_WC.copy()
+    X[:3, 3] += [0.0, -0.3, 0.05]  # a wide step
+    far = kin.com() + np.array([0.0, 0.1, 0.0])  # over the left foot: not reachable with it
+    tasks["right_foot"] = LimbTask(X, np.zeros(6), in_contact=False)
+    q_swing, swing = run(ik, q0, IkTargets(com_W=far, R_WB=np.eye(3), limbs=tasks), 300)
+    swing_error = np.linalg.norm(swing.limb_errors["right_foot"][3:])
+    assert swing_error > 5e-3  # the conflict the swing leaves
+    # Blend 0 is the swing task, blend 1 the contact task.
+    for blend, in_contact in ((0.0, False), (1.0, True)):
+        tasks["right_foot"] = LimbTask(X, np.zeros(6), in_contact, contact_blend=blend)
+        a = ik.solve(q_swing, IkTargets(com_W=far, R_WB=np.eye(3), limbs=tasks)).v
+        tasks["right_foot"] = LimbTask(X, np.zeros(6), in_contact)
+        b = ik.solve(q_swing, IkTargets(com_W=far, R_WB=np.eye(3), limbs=tasks)).v
+        np.testing.assert_allclose(a, b, atol=1e-9)
+    ramp_ticks = 60
+    steps, ends = {}, {}
+    for name in ("switched", "blended"):
+        q, largest = q_swing, 0.0
+        for k in range(ramp_ticks + 200):
+            blend = min(k / ramp_ticks, 1.0) if name == "blended" else 1.0
+            tasks["right_foot"] = LimbTask(X, None, True, contact_blend=blend)
+            q_next = ik.solve(q, IkTargets(com_W=far, R_WB=np.eye(3), limbs=tasks)).q_next
+            largest = max(largest, np.abs(kin.joints(q_next) - kin.joints(q)).max())
+            q = q_next
+        steps[name], ends[name] = largest, q
+    assert steps["blended"] < 0.25 * steps["switched"], steps
+    np.testing.assert_allclose(kin.joints(ends["blended"]), kin.joints(ends["switched"]),
+                               atol=3e-3)  # null-space drift of the posture task

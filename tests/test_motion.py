@@ -319,3 +319,14 @@ def test_memoized_horizons_equal_the_timeline_segments():
         if previous is not None and previous[1].tobytes() == segments.tobytes():
             assert plan.horizon_contacts is previous[0]  # shared, not rebuilt, between events
         previous = (plan.horizon_contacts, segments)
+
+
+def test_only_a_contact_being_made_is_ramping_in():
+    """PlannedContact.ramping_in (the IK blends the limb's task weights with it): during the
+    re-added foot's ramp up only, not for initial contacts nor while a contact is removed."""
+    motion = parse_motion(_step_motion())
+    for t, expected in ((0.5, False), (0.8, False), (2.0, True), (2.05, True), (2.11, False)):
+        plan = plan_at(motion, t, 1, 0.05)
+        flags = {c.limb: c.ramping_in for c in plan.contacts}
+        assert flags.get("left_foot", False) is expected, t
+        assert flags["right_foot"] is False
