@@ -237,7 +237,8 @@ def test_contact_being_made_blends_from_the_swing_weights(kin, q0):
     """A limb whose swing ended short of its target against the CoM task (a conflict): its
     contact task switched on at once moves the body in a jump, blended with its plan weight
     over the ramp (LimbTask.contact_blend) it moves as smoothly as before, to the same end."""
-    ik = WholeBodyIk(kin, kin.joints(q0), period=0.005)
+    ik = WholeBodyIk(kin, kin.joints(q0), WholeBodyIkConfig(blend_contacts_being_made=True),
+                     period=0.005)
     tasks = feet_tasks(kin, q0)
     X = tasks["right_foot"].X_WC.copy()
     X[:3, 3] += [0.0, -0.3, 0.05]  # a wide step
@@ -267,3 +268,16 @@ def test_contact_being_made_blends_from_the_swing_weights(kin, q0):
     assert steps["blended"] < 0.25 * steps["switched"], steps
     np.testing.assert_allclose(kin.joints(ends["blended"]), kin.joints(ends["switched"]),
                                atol=3e-3)  # null-space drift of the posture task
+
+
+def test_contact_blend_is_ignored_unless_enabled(kin, q0):
+    """Default config: a contact task is a contact task whatever its contact_blend."""
+    ik = WholeBodyIk(kin, kin.joints(q0), period=0.005)
+    tasks = feet_tasks(kin, q0)
+    X = tasks["right_foot"].X_WC.copy()
+    X[:3, 3] += [0.0, -0.05, 0.02]
+    v = []
+    for blend in (0.0, 1.0):
+        tasks["right_foot"] = LimbTask(X, None, True, contact_blend=blend)
+        v.append(ik.solve(q0, IkTargets(com_W=None, R_WB=None, limbs=tasks)).v)
+    np.testing.assert_array_equal(v[0], v[1])

@@ -70,6 +70,17 @@ class WholeBodyIkConfig:
     base_reanchor_gain: float = 0.0
     # Active-set iteration cap.
     max_iterations: int = 60
+    # A contact being made (LimbTask.contact_blend < 1) moves its task weights from the
+    # swing's to the contact's with its plan weight instead of switching them in one tick.
+    # Off by default, measured closed loop (branch td35): on knee-contact it removes the
+    # first-tick jump of the stance leg at the knee's touch-down (1.62 -> 0.16 deg per tick,
+    # stance foot 585 -> 0 N and 15 mm slip -> >= 92 N and 1.2 mm), but the knee then lands
+    # where the real robot puts it, 10 mm ahead of the plan (the commanded model's knee is
+    # on the plan; the joints' deflection puts the real one 10-12 mm forward; before, the
+    # foot's slip moved it back), its front cell row on the block's edge: with tactile
+    # feedback the sheet reads ~1 N of 300-500 N, is degraded at 7.1 s and -100 N at 8.0 s
+    # falls (withstood without the blend); the elbow-wall walk falls at ~18 s.
+    blend_contacts_being_made: bool = False
 
     def __post_init__(self) -> None:
         positive = [
@@ -266,7 +277,7 @@ class WholeBodyIk:
                 w_rot, w_pos = c.contact_rotation_weight, c.contact_position_weight
                 gain = c.contact_gain
                 s = min(max(float(task.contact_blend), 0.0), 1.0)
-                if s < 1.0:
+                if s < 1.0 and c.blend_contacts_being_made:
                     # A contact being made: its weights move from the swing's to the
                     # contact's as its force ramps in, geometrically (the IK trades a task
                     # against the others by their weight ratio, so equal ratio steps spread
