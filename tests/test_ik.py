@@ -266,3 +266,53 @@ def test_compiled_velocity_qp_and_bounds_equal_the_numpy_formulation(kin, q0):
         np.testing.assert_allclose(v, x, rtol=0, atol=1e-9 * max(1.0, np.abs(x).max()))
         active_seen += active
     assert active_seen > 60  # the active-set path ran, not only the unconstrained solve
+
+
+def test_contact_being_made_blends_from_the_swing_weights(kin, q0):
+    """A limb whose swing ended short of its target against the CoM task (a conflict): its
+    contact task switched on at once moves the body in a jump, blended with its plan weight
+    over the ramp (LimbTask.contact_blend) it moves as smoothly as before, to the same end."""
+    ik = WholeBodyIk(kin, kin.joints(q0), WholeBodyIkConfig(blend_contacts_being_made=True),
+                     period=0.005)
+    tasks = feet_tasks(kin, q0)
+    X = tasks["right_foot"].X_WC.copy()
+    X[:3, 3] += [0.0, -0.3, 0.05]  # a wide step
+    far = kin.com() + np.array([0.0, 0.1, 0.0])  # over the left foot: not reachable with it
+    tasks["right_foot"] = LimbTask(X, np.zeros(6), in_contact=False)
+    q_swing, swing = run(ik, q0, IkTargets(com_W=far, R_WB=np.eye(3), limbs=tasks), 300)
+    swing_error = np.linalg.norm(swing.limb_errors["right_foot"][3:])
+    assert swing_error > 5e-3  # the conflict the swing leaves
+    # Blend 0 is the swing task, blend 1 the contact task.
+    for blend, in_contact in ((0.0, False), (1.0, True)):
+        tasks["right_foot"] = LimbTask(X, np.zeros(6), in_contact, contact_blend=blend)
+        a = ik.solve(q_swing, IkTargets(com_W=far, R_WB=np.eye(3), limbs=tasks)).v
+        tasks["right_foot"] = LimbTask(X, np.zeros(6), in_contact)
+        b = ik.solve(q_swing, IkTargets(com_W=far, R_WB=np.eye(3), limbs=tasks)).v
+        np.testing.assert_allclose(a, b, atol=1e-9)
+    ramp_ticks = 60
+    steps, ends = {}, {}
+    for name in ("switched", "blended"):
+        q, largest = q_swing, 0.0
+        for k in range(ramp_ticks + 200):
+            blend = min(k / ramp_ticks, 1.0) if name == "blended" else 1.0
+            tasks["right_foot"] = LimbTask(X, None, True, contact_blend=blend)
+            q_next = ik.solve(q, IkTargets(com_W=far, R_WB=np.eye(3), limbs=tasks)).q_next
+            largest = max(largest, np.abs(kin.joints(q_next) - kin.joints(q)).max())
+            q = q_next
+        steps[name], ends[name] = largest, q
+    assert steps["blended"] < 0.25 * steps["switched"], steps
+    np.testing.assert_allclose(kin.joints(ends["blended"]), kin.joints(ends["switched"]),
+                               atol=3e-3)  # null-space drift of the posture task
+
+
+def test_contact_blend_is_ignored_unless_enabled(kin, q0):
+    """Default config: a contact task is a contact task whatever its contact_blend."""
+    ik = WholeBodyIk(kin, kin.joints(q0), period=0.005)
+    tasks = feet_tasks(kin, q0)
+    X = tasks["right_foot"].X_WC.copy()
+    X[:3, 3] += [0.0, -0.05, 0.02]
+    v = []
+    for blend in (0.0, 1.0):
+        tasks["right_foot"] = LimbTask(X, None, True, contact_blend=blend)
+        v.append(ik.solve(q0, IkTargets(com_W=None, R_WB=None, limbs=tasks)).v)
+    np.testing.assert_array_equal(v[0], v[1])
