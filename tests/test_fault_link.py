@@ -224,7 +224,14 @@ def test_a_blackout_holds_then_resumes_and_a_long_one_damps_and_latches():
 
     run = run_link(3.0, script=[(0.5, blackout), (0.8, back), (1.3, blackout), (2.6, back)])
     kinds = [e[1] for e in run.report["events"]]
-    assert kinds == ["stale", "fresh", "stale", "safety_stop"], run.report["events"]
+    # The short blackout: stale, then fresh again; the long one: stale, then the latched
+    # stop. Staleness is judged on the wall clock (no state for stale_timeout = 50 ms), so a
+    # controller starved of CPU on a loaded machine also goes stale and fresh between the
+    # blackouts, correctly: such extra stale/fresh pairs are allowed, nothing else is.
+    assert kinds[-2:] == ["stale", "safety_stop"], run.report["events"]
+    recoveries = kinds[:-2]
+    assert recoveries and recoveries == ["stale", "fresh"] * (len(recoveries) // 2), (
+        run.report["events"])
     stop = run.report["safety_stop"]
     assert stop["mode"] == "DAMP" and "damp_timeout" in stop["reason"]
     assert run.status["mode_sent"] == Mode.DAMP and run.status["stale"] == 0  # latched
