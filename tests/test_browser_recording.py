@@ -73,8 +73,10 @@ class DevToolsPipe:
         self.events: list[dict] = []
 
     def send(self, method: str, params: dict | None = None, session: str | None = None,
-             timeout: float = 20.0) -> dict:  # fmt: skip
-        """Send a command and wait for its reply (events seen meanwhile go to self.events)."""
+             timeout: float = 60.0) -> dict:  # fmt: skip
+        """Send a command and wait for its reply (events seen meanwhile go to self.events).
+        timeout: a guard against a hung browser, not a speed bound (a Chromium starting on a
+        machine at a load average of 5 once took over 20 s to answer)."""
         self._next_id += 1
         message = {"id": self._next_id, "method": method, "params": params or {}}
         if session:
