@@ -114,3 +114,43 @@ def test_calibrator_matches_the_array_on_healthy_cells_and_zeroes_nan():
     assert f_cal[3] == 0.0 and np.all(np.isfinite(f_cal))
     np.testing.assert_allclose(np.delete(f_cal, 3), np.delete(f_arr, 3))
     assert f_cal.max() > 10.0  # really calibrated, not zeros
+
+
+def _rocking_pad_health(plan_weight):
+    """Health counts after 1 s of a rigid pad resting on ONE corner cell of the elbow sheet and
+    rocking to the opposite corner every 20 ms (10-19 N, the other cells unloaded), as the elbow
+    pad on its edge in the closed loop; plan_weight: the right elbow's contact weight in the
+    plan fed to `contact_plan` (None: unconnected)."""
+    from types import SimpleNamespace
+
+    sheet = TACTILE_SHEETS["right_elbow"]
+    array = TactileArray(sheet, period=0.005)
+    sim = Simulator(array)
+    ctx = sim.get_mutable_context()
+    if plan_weight is not None:
+        plan = SimpleNamespace(contacts=[SimpleNamespace(limb="right_elbow", weight=plan_weight)],
+                               limb_targets={})
+        array.contact_plan_input.FixValue(ctx, plan)
+    rng = np.random.default_rng(7)
+    total = 0.0
+    for k in range(200):
+        f = np.zeros(sheet.num_cells)
+        f[0 if (k // 4) % 2 == 0 else 3] = rng.uniform(10.0, 19.0)  # cells 0.06 m apart
+        array.raw_input.FixValue(ctx, T.inverse_calibrate(f, CAL))
+        sim.AdvanceTo((k + 1) * 0.005)
+        total = array.cell_forces_output.Eval(ctx).sum() - f.sum()
+    return array.cell_health_output.Eval(ctx), total
+
+
+def test_a_load_rocking_between_cells_in_contact_is_not_learned_as_noise():
+    # From the cells alone the rocking load looks like two loose channels (the closed-loop
+    # elbow: the only loaded cell masked, the sheet read 0 N of 120 N)...
+    health, _ = _rocking_pad_health(None)
+    assert health[3] == 2
+    health, _ = _rocking_pad_health(0.0)  # ... also with the limb planned out of contact
+    assert health[3] == 2
+    # With the limb planned in contact the noise statistic is frozen: no cell is masked and
+    # the sheet reads the load.
+    health, error = _rocking_pad_health(1.0)
+    np.testing.assert_array_equal(health, [0, 0, 0, 0, 24])
+    assert error == pytest.approx(0.0, abs=1e-9)

@@ -175,11 +175,14 @@ def update_fault_monitor(
     config: TactileFaultConfig,
     dt: float,
     positions: np.ndarray | None = None,
+    learn_noise: bool = True,
 ) -> np.ndarray:
     """Next monitor state after one period dt [s] with raw (n,) and calibrated forces (n,).
 
     positions (n,3) [m] of the cells enable the "inside the load" dead-cell rule (loaded
     neighbours on all sides, see TactileFaultConfig.dead_neighbour_fraction).
+    learn_noise False freezes the noise statistic (TactileArray: while the sheet's limb is
+    planned in contact; from the sheet alone a load on one cell is not told from noise).
 
     Timers run while their condition holds and reset otherwise, so a cell recovers as soon
     as it behaves again. `forces` is the unmasked calibration (NaN allowed), `neighbours`
@@ -213,9 +216,14 @@ def update_fault_monitor(
     # it is not noisy; learning that drop as noise masked the sitting robot's only loaded
     # cells and the sheets read ~1 N of a 300 N load.
     previous = np.where(np.isfinite(f_prev), f_prev, f)
+    # The sheet alone cannot tell a loose channel from a rigid pad that rests on ONE cell and
+    # rocks between corner cells (the elbow pad on the wall: each tick moves 0-20 N from one
+    # cell to a non-neighbour one, neighbours unloaded), which was learned as noise and masked
+    # the only loaded cell (a 23-126 N elbow load read as 0 N); hence also learn_noise.
     quiet = ((has.sum(axis=1) >= 2) & (np.where(has, f_nb, 0.0).max(axis=1)
                                        < config.dead_neighbour_force)
-             & (f < config.noisy_max_force) & (previous < config.noisy_max_force))
+             & (f < config.noisy_max_force) & (previous < config.noisy_max_force)
+             & bool(learn_noise))
     alpha = dt / (config.noisy_time_constant + dt)
     noise_new = np.where(finite & quiet, noise + alpha * ((change - nb_change) ** 2 - noise),
                          noise)

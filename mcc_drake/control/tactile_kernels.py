@@ -103,9 +103,11 @@ def masked_forces(raw, state, gain, offset, saturation, neighbours, dead_configu
 @njit(cache=True, error_model="numpy")
 def monitor_update(state, raw, gain, offset, saturation, neighbours, positions, basis,
                    use_positions, stuck_tolerance, dead_force, dead_neighbour_force,
-                   dead_neighbour_fraction, noisy_time_constant, noisy_max_force, dt):
+                   dead_neighbour_fraction, noisy_time_constant, noisy_max_force, dt,
+                   learn_noise):
     """Next monitor state of update_fault_monitor(state, raw, calibrate(raw), neighbours, ...,
-    positions if use_positions else None); basis (2, 3): sheet_plane_basis(positions)."""
+    positions if use_positions else None, learn_noise); basis (2, 3):
+    sheet_plane_basis(positions)."""
     n = raw.size
     m = neighbours.shape[1]
     forces = np.empty(n)
@@ -151,8 +153,8 @@ def monitor_update(state, raw, gain, offset, saturation, neighbours, positions, 
         p = state[3 * n + i]
         new[3 * n + i] = f[i] if finite[i] else p
         previous = p if np.isfinite(p) else f[i]
-        quiet = (nhas >= 2 and nb_max < dead_neighbour_force and f[i] < noisy_max_force
-                 and previous < noisy_max_force)
+        quiet = (learn_noise and nhas >= 2 and nb_max < dead_neighbour_force
+                 and f[i] < noisy_max_force and previous < noisy_max_force)
         noise = state[4 * n + i]
         if finite[i] and quiet:
             d = change[i] - nb_change / max(nhas, 1)
@@ -250,8 +252,9 @@ class SheetKernel:
                              float(c.dead_force), float(c.dead_time), float(c.noisy_factor),
                              float(c.noisy_min_rms), bool(c.interpolate_masked))
 
-    def update(self, state, raw, dt: float) -> np.ndarray:
-        """update_fault_monitor(state, raw, calibrate(raw), neighbours, faults, dt, positions)."""
+    def update(self, state, raw, dt: float, learn_noise: bool = True) -> np.ndarray:
+        """update_fault_monitor(state, raw, calibrate(raw), neighbours, faults, dt, positions,
+        learn_noise)."""
         raw, state = np.array(raw, dtype=float), np.array(state, dtype=float)
         self._check(raw, state)
         c = self._faults
@@ -260,4 +263,5 @@ class SheetKernel:
         return monitor_update(state, raw, *self._cal, self._neighbours, positions, self._basis,
                               use, float(c.stuck_tolerance), float(c.dead_force),
                               float(c.dead_neighbour_force), float(c.dead_neighbour_fraction),
-                              float(c.noisy_time_constant), float(c.noisy_max_force), float(dt))
+                              float(c.noisy_time_constant), float(c.noisy_max_force), float(dt),
+                              bool(learn_noise))

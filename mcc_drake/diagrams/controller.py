@@ -188,6 +188,7 @@ def MakeControllerDiagram(
         if name not in tactile_limbs:
             builder.ExportOutput(array.GetOutputPort("cell_forces"), f"cell_forces_{name}")
             continue
+        builder.Connect(plan, array.contact_plan_input)  # noise learned out of contact only
         builder.Connect(array.GetOutputPort("cell_forces"), health.raw_inputs[name])
         builder.Connect(array.GetOutputPort("cell_health"), health.health_inputs[name])
         builder.ExportOutput(health.cell_forces_outputs[name], f"cell_forces_{name}")

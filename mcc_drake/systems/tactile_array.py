@@ -14,6 +14,7 @@ from mcc_drake.control.tactile import (
 )
 from mcc_drake.control.tactile_kernels import SheetKernel
 from mcc_drake.errors import ConfigError
+from mcc_drake.systems.damping_controller import contact_weight
 
 HEALTH_SIZE = 5  # [non-finite, dead, stuck, noisy, valid] cell counts
 
@@ -42,6 +43,12 @@ class TactileArray(LeafSystem):
     or the mean of their loaded valid neighbours, TactileFaultConfig.interpolate_masked).
 
     Input: `raw` (n,) raw cell intensities [sensor units], the sheet's cell order.
+    Optional input `contact_plan` (abstract ContactPlan): the noise statistic of the noisy-cell
+    test is learned only while the plan has the sheet's limb (the sheet's name) out of contact
+    (contact weight 0), and frozen otherwise; unconnected: learned at every update. From the
+    cells alone a rigid pad resting on one cell and rocking to another (the elbow pad on its
+    edge, 0-20 N moved per tick, neighbours unloaded) looks like a loose channel: learned as
+    noise it masked the only loaded cell and the elbow sheet read 0 N of a 120 N load.
     Outputs: `cell_forces` (n,) [N] normal force of each cell (>= 0, never NaN; masked cells 0),
     `cell_health` (5,) counts of [non-finite, dead (configured or detected), stuck, noisy, valid]
     cells. The fault monitor (control/tactile_faults.py `initial_monitor_state`) lives in
@@ -75,7 +82,10 @@ class TactileArray(LeafSystem):
         )
         self._kernel = SheetKernel(self._config.calibration, self._config.faults,
                                    self._neighbours, positions)
+        self._limb = sheet.name
         self.raw_input = self.DeclareVectorInputPort("raw", n)
+        self.contact_plan_input = self.DeclareAbstractInputPort(
+            "contact_plan", AbstractValue.Make(object()))
         self._state = self.DeclareDiscreteState(initial_monitor_state(n))
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
         self._masked_cache = self.DeclareCacheEntry(
@@ -118,5 +128,7 @@ class TactileArray(LeafSystem):
     def _update(self, context, discrete_state) -> None:
         raw = self.raw_input.Eval(context)
         state = context.get_discrete_state(self._state).value()
-        new = self._kernel.update(state, raw, self._period)
+        learn = (not self.contact_plan_input.HasValue(context)
+                 or contact_weight(self.contact_plan_input.Eval(context), self._limb) <= 0.0)
+        new = self._kernel.update(state, raw, self._period, learn)
         discrete_state.get_mutable_vector(self._state).SetFromVector(new)
