@@ -42,11 +42,18 @@ def test_elbow_wall_walk_completes_with_the_elbow_loaded():
     for seg in phases:
         # Each placement carries load (tens of newtons on average, not a graze) ...
         assert f_elbow[seg].mean() > 40.0, t[seg[0]]
+        # ... and the sheet sees it all along: before the noisy-cell statistic was frozen in
+        # contact, the pad resting on one corner cell had that cell masked as noisy and the
+        # sheet read < 5 N on 25-33 % of the second and third placements (0 N of 120 N).
+        assert np.mean(f_elbow[seg] < 5.0) < 0.15, t[seg[0]]
         pad_x.append(_frame_x(model, data, log["q"][seg[-1]], "right_elbow"))
     # ... with the CoM shifted toward the wall while the elbow holds.
     first = phases[0]
     assert log["com_true"][first, 1].min() < -0.12
     assert f_elbow[first][log["com_true"][first, 1] < -0.12].mean() > 60.0
+    # The balance check never distrusts the elbow sheet (it did at 18.1 s: sheet 1 N,
+    # balance 139 N).
+    assert not s["tactile"]["right_elbow"]["degraded"], s["tactile"]["right_elbow"]
     # The elbow moved forward along the wall with the feet (0.6 m planned).
     assert pad_x[-1] - pad_x[0] > 0.5
     # Both feet walked 0.6 m forward (a few cm of slip allowed), and the robot stands over them
