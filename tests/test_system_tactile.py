@@ -116,11 +116,13 @@ def test_calibrator_matches_the_array_on_healthy_cells_and_zeroes_nan():
     assert f_cal.max() > 10.0  # really calibrated, not zeros
 
 
-def _rocking_pad_health(plan_weight):
+
+def _rocking_pad_health(plan_weight, heavy=False):
     """Health counts after 1 s of a rigid pad resting on ONE corner cell of the elbow sheet and
-    rocking to the opposite corner every 20 ms (10-19 N, the other cells unloaded), as the elbow
-    pad on its edge in the closed loop; plan_weight: the right elbow's contact weight in the
-    plan fed to `contact_plan` (None: unconnected)."""
+    rocking to the opposite corner every 20 ms, the other cells unloaded, as the elbow pad on
+    its edge in the closed loop: 10-19 N, or (heavy) 60-150 N with 5-19 N at the first tick of
+    each hop (a partial transfer). plan_weight: the right elbow's contact weight in the plan
+    fed to `contact_plan` (None: unconnected). Also returns the sheet's total minus the load."""
     from types import SimpleNamespace
 
     sheet = TACTILE_SHEETS["right_elbow"]
@@ -132,25 +134,33 @@ def _rocking_pad_health(plan_weight):
                                limb_targets={})
         array.contact_plan_input.FixValue(ctx, plan)
     rng = np.random.default_rng(7)
-    total = 0.0
+    error = 0.0
     for k in range(200):
         f = np.zeros(sheet.num_cells)
-        f[0 if (k // 4) % 2 == 0 else 3] = rng.uniform(10.0, 19.0)  # cells 0.06 m apart
+        load = rng.uniform(60.0, 150.0) if heavy and k % 4 else rng.uniform(10.0, 19.0)
+        f[0 if (k // 4) % 2 == 0 else 3] = load  # cells 0.06 m apart, not neighbours
         array.raw_input.FixValue(ctx, T.inverse_calibrate(f, CAL))
         sim.AdvanceTo((k + 1) * 0.005)
-        total = array.cell_forces_output.Eval(ctx).sum() - f.sum()
-    return array.cell_health_output.Eval(ctx), total
+        error = array.cell_forces_output.Eval(ctx).sum() - f.sum()
+    return array.cell_health_output.Eval(ctx), error
 
 
-def test_a_load_rocking_between_cells_in_contact_is_not_learned_as_noise():
-    # From the cells alone the rocking load looks like two loose channels (the closed-loop
-    # elbow: the only loaded cell masked, the sheet read 0 N of 120 N)...
+def test_a_load_rocking_between_cells_is_not_learned_as_noise():
+    # From the cells alone a light rocking load looks like two loose channels (the closed-loop
+    # elbow: the only loaded cell masked, the sheet read 0 N of 120 N) ...
     health, _ = _rocking_pad_health(None)
     assert health[3] == 2
-    health, _ = _rocking_pad_health(0.0)  # ... also with the limb planned out of contact
+    health, _ = _rocking_pad_health(0.0)  # ... also with the limb planned out of contact;
     assert health[3] == 2
-    # With the limb planned in contact the noise statistic is frozen: no cell is masked and
+    # with the limb planned in contact the noise statistic is frozen: no cell is masked and
     # the sheet reads the load.
     health, error = _rocking_pad_health(1.0)
     np.testing.assert_array_equal(health, [0, 0, 0, 0, 24])
     assert error == pytest.approx(0.0, abs=1e-9)
+    # A pad touching out of plan (a wall higher than planned): the sheet carries > 20 N, so
+    # its 5-19 N hops are the contact's and are not learned either.
+    health, error = _rocking_pad_health(0.0, heavy=True)
+    np.testing.assert_array_equal(health, [0, 0, 0, 0, 24])
+    assert error == pytest.approx(0.0, abs=1e-9)
+    cfg = TactileArrayConfig(faults=T.TactileFaultConfig(noisy_load_hold=0.0))
+    assert cfg.faults.noisy_load_hold == 0.0

@@ -103,13 +103,19 @@ def test_kernel_equals_numpy_on_random_states():
             np.where(rng.random(n) < 0.2, np.nan, raw + rng.integers(0, 2, n) * 1e-10),
             rng.uniform(0.0, 4.0, n), rng.uniform(0.0, 1.0, n),
             np.where(rng.random(n) < 0.2, np.nan, rng.uniform(0.0, 200.0, n)),
-            rng.uniform(0.0, 30.0, n) * (rng.random(n) < 0.3)])
+            rng.uniform(0.0, 30.0, n) * (rng.random(n) < 0.3),
+            np.full(n, rng.choice([0.0, 0.5, 0.998, 1.0, 3.0, 1e9]))])  # around noisy_load_hold
         ref_out, ref_health = T.masked_cell_forces(raw, state, CAL, faults, nb)
         out, health, _ = kernel.masked(raw, state)
         np.testing.assert_array_equal(health, ref_health)
         np.testing.assert_allclose(out, ref_out, rtol=1e-12, atol=1e-12)
         ref = T.update_fault_monitor(state, raw, T.calibrate(raw, CAL), nb, faults, DT, p)
         np.testing.assert_allclose(kernel.update(state, raw, DT), ref, rtol=1e-12, atol=1e-12)
+        ref = T.update_fault_monitor(state, raw, T.calibrate(raw, CAL), nb, faults, DT, p,
+                                     learn_noise=False)
+        frozen = kernel.update(state, raw, DT, learn_noise=False)
+        np.testing.assert_allclose(frozen, ref, rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(frozen[4 * n : 5 * n], state[4 * n : 5 * n])
 
 
 def test_kernel_rejects_a_state_of_the_wrong_size():

@@ -48,6 +48,14 @@ class TactileFaultConfig:
     # A reading above this [N] is a load, not noise: the statistic is not updated when the
     # reading or the one before it is above it.
     noisy_max_force: float = 20.0
+    # ... and not for this long [s] after ANY cell of the sheet read above noisy_max_force
+    # with a changing value (a stuck cell is no load):
+    # the sheet is in contact, and its light cells are the contact's, not noise. A rigid pad
+    # resting on one edge cell rocks to a neighbour or to the opposite corner and lifts off
+    # for up to ~0.1 s between 50-150 N ticks (the elbow pad on the wall; learned, those
+    # 0-20 N hops masked the loaded cells); a loose channel out of contact (5 N RMS) stays
+    # below 20 N and keeps being learned.
+    noisy_load_hold: float = 1.0
     # A masked (faulty) cell whose valid neighbours carry load reads their mean instead of 0,
     # so that a dead cell under the load does not remove its share from the sheet's total and
     # centre of pressure (the pressure of a pad on a surface is smooth at one cell pitch).
@@ -84,6 +92,8 @@ class TactileFaultConfig:
                  self.noisy_factor)
         _require(self.noisy_min_rms >= 0.0, "TactileFaultConfig.noisy_min_rms", ">= 0",
                  self.noisy_min_rms)
+        _require(self.noisy_load_hold >= 0.0, "TactileFaultConfig.noisy_load_hold", ">= 0",
+                 self.noisy_load_hold)
 
 
 def neighbour_table(positions: np.ndarray, radius: float) -> np.ndarray:
@@ -101,21 +111,23 @@ def neighbour_table(positions: np.ndarray, radius: float) -> np.ndarray:
     return table
 
 
-STATE_BLOCKS = 5
+STATE_BLOCKS = 6
 
 
 def initial_monitor_state(n: int) -> np.ndarray:
-    """Monitor state (5n,) = [last raw (n) (NaN = none yet), time since the raw value last
+    """Monitor state (6n,) = [last raw (n) (NaN = none yet), time since the raw value last
     changed (n) [s], time spent at zero while surrounded by loaded cells (n) [s], last force
-    (n) [N] (NaN = none yet), low-passed squared tick-to-tick force change (n) [N^2]]."""
+    (n) [N] (NaN = none yet), low-passed squared tick-to-tick force change (n) [N^2], time
+    since a cell of the sheet last read above noisy_max_force with a changing raw value (n,
+    all equal) [s] (1e9: never)]."""
     n5 = np.full(n, np.nan)
-    return np.concatenate([n5, np.zeros(n), np.zeros(n), n5, np.zeros(n)])
+    return np.concatenate([n5, np.zeros(n), np.zeros(n), n5, np.zeros(n), np.full(n, 1e9)])
 
 
 def noisy_cells(state: np.ndarray, config: TactileFaultConfig) -> np.ndarray:
     """(n,) bool: cells whose force-change RMS stands out from the sheet's median."""
     n = len(state) // STATE_BLOCKS
-    rms = np.sqrt(state[4 * n:])
+    rms = np.sqrt(state[4 * n : 5 * n])
     median = float(np.median(rms)) if n else 0.0
     return (rms > config.noisy_factor * median) & (rms > config.noisy_min_rms)
 
@@ -190,7 +202,7 @@ def update_fault_monitor(
     """
     n = len(raw)
     last, since_change, zero_time = state[:n], state[n : 2 * n], state[2 * n : 3 * n]
-    f_prev, noise = state[3 * n : 4 * n], state[4 * n :]
+    f_prev, noise, since_load = state[3 * n : 4 * n], state[4 * n : 5 * n], state[5 * n :]
     finite = np.isfinite(raw)
     same = finite & (np.abs(raw - last) <= config.stuck_tolerance)  # NaN compares False
     f = np.where(finite, forces, 0.0)
@@ -216,14 +228,19 @@ def update_fault_monitor(
     # it is not noisy; learning that drop as noise masked the sitting robot's only loaded
     # cells and the sheets read ~1 N of a 300 N load.
     previous = np.where(np.isfinite(f_prev), f_prev, f)
-    # The sheet alone cannot tell a loose channel from a rigid pad that rests on ONE cell and
-    # rocks between corner cells (the elbow pad on the wall: each tick moves 0-20 N from one
-    # cell to a non-neighbour one, neighbours unloaded), which was learned as noise and masked
-    # the only loaded cell (a 23-126 N elbow load read as 0 N); hence also learn_noise.
+    # Nor while the sheet is (or just was) in contact: a rigid pad resting on ONE cell rocks
+    # to another cell or lifts off between ticks (the elbow pad on the wall's edge: 0-20 N
+    # moved per tick with that cell's neighbours unloaded), which looks like a loose channel
+    # from the cells alone and, learned, masked the only loaded cell (a 23-126 N elbow load
+    # read as 0 N); hence noisy_load_hold and learn_noise (the plan: limb out of contact).
+    # A cell counts as loaded only while its value changes (a stuck cell at 20 N is no load).
+    changing = finite & np.isfinite(last) & (np.abs(raw - last) > config.stuck_tolerance)
+    loaded = bool(np.any(changing & (f >= config.noisy_max_force)))
+    since_new = np.zeros(n) if loaded else since_load + dt
     quiet = ((has.sum(axis=1) >= 2) & (np.where(has, f_nb, 0.0).max(axis=1)
                                        < config.dead_neighbour_force)
              & (f < config.noisy_max_force) & (previous < config.noisy_max_force)
-             & bool(learn_noise))
+             & (since_new >= config.noisy_load_hold) & bool(learn_noise))
     alpha = dt / (config.noisy_time_constant + dt)
     noise_new = np.where(finite & quiet, noise + alpha * ((change - nb_change) ** 2 - noise),
                          noise)
@@ -234,6 +251,7 @@ def update_fault_monitor(
             np.where(zero_loaded, zero_time + dt, 0.0),
             np.where(finite, f, f_prev),
             noise_new,
+            since_new,
         ]
     )
 

@@ -103,8 +103,8 @@ def masked_forces(raw, state, gain, offset, saturation, neighbours, dead_configu
 @njit(cache=True, error_model="numpy")
 def monitor_update(state, raw, gain, offset, saturation, neighbours, positions, basis,
                    use_positions, stuck_tolerance, dead_force, dead_neighbour_force,
-                   dead_neighbour_fraction, noisy_time_constant, noisy_max_force, dt,
-                   learn_noise):
+                   dead_neighbour_fraction, noisy_time_constant, noisy_max_force,
+                   noisy_load_hold, dt, learn_noise):
     """Next monitor state of update_fault_monitor(state, raw, calibrate(raw), neighbours, ...,
     positions if use_positions else None, learn_noise); basis (2, 3):
     sheet_plane_basis(positions)."""
@@ -123,6 +123,14 @@ def monitor_update(state, raw, gain, offset, saturation, neighbours, positions, 
         p = state[3 * n + i]
         change[i] = f[i] - (p if np.isfinite(p) else f[i])
     alpha = dt / (noisy_time_constant + dt)
+    loaded = False
+    for i in range(n):
+        changing = (finite[i] and np.isfinite(state[i])
+                    and abs(raw[i] - state[i]) > stuck_tolerance)
+        if changing and f[i] >= noisy_max_force:
+            loaded = True  # a changing load (a stuck cell is none)
+    for i in range(n):
+        new[5 * n + i] = 0.0 if loaded else state[5 * n + i] + dt
     for i in range(n):
         nhas = 0
         nb_min = np.inf
@@ -154,7 +162,8 @@ def monitor_update(state, raw, gain, offset, saturation, neighbours, positions, 
         new[3 * n + i] = f[i] if finite[i] else p
         previous = p if np.isfinite(p) else f[i]
         quiet = (learn_noise and nhas >= 2 and nb_max < dead_neighbour_force
-                 and f[i] < noisy_max_force and previous < noisy_max_force)
+                 and f[i] < noisy_max_force and previous < noisy_max_force
+                 and new[5 * n + i] >= noisy_load_hold)
         noise = state[4 * n + i]
         if finite[i] and quiet:
             d = change[i] - nb_change / max(nhas, 1)
@@ -263,5 +272,5 @@ class SheetKernel:
         return monitor_update(state, raw, *self._cal, self._neighbours, positions, self._basis,
                               use, float(c.stuck_tolerance), float(c.dead_force),
                               float(c.dead_neighbour_force), float(c.dead_neighbour_fraction),
-                              float(c.noisy_time_constant), float(c.noisy_max_force), float(dt),
-                              bool(learn_noise))
+                              float(c.noisy_time_constant), float(c.noisy_max_force),
+                              float(c.noisy_load_hold), float(dt), bool(learn_noise))
