@@ -206,3 +206,38 @@ def test_compiled_rays_match_mujoco_ray_geom(geom_type, size):
         np.testing.assert_allclose(got[want >= 0.0], want[want >= 0.0], rtol=1e-12, atol=1e-14)
         hits += int((want >= 0.0).sum())
     assert hits > 500  # of 4000 rays: the comparison covers hits, not only misses
+
+
+def test_a_pad_tilted_onto_its_edge_beyond_the_last_cells_is_felt():
+    # A pad 1 cm wider than the cell centres on each side (as the elbow pad: its corners lie
+    # on the outer cells' areas), tilted 15 deg onto its +x edge on a floor: the rays at the
+    # cell centres all find a gap (> 2.6 mm) but the edge cells feel the whole load.
+    half = 0.05
+    xml = f"""
+<mujoco>
+  <option timestep="0.001" cone="pyramidal"/>
+  <worldbody>
+    <geom name="floor" type="plane" size="1 1 0.1"/>
+    <body name="link" pos="0 0 0.1">
+      <freejoint/>
+      <geom type="box" size="{half} {half} {LINK_HALF[2]}" mass="5"/>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    sheet = GridSheet()
+    tactile = MujocoTactile(model, {"pad": sheet}, robot_bodies=robot_body_mask(model, "link"),
+                            config=TactileSimConfig(sensor=TactileSensorModel()))
+    angle = np.deg2rad(15.0)
+    data.qpos[3:7] = [np.cos(angle / 2), 0.0, np.sin(angle / 2), 0.0]  # +x side lower
+    # The +x bottom edge 0.3 mm into the floor.
+    data.qpos[2] = half * np.sin(angle) + LINK_HALF[2] * np.cos(angle) - 3e-4
+    mujoco.mj_forward(model, data)
+    f_normal, contacts = _link_normal_force(model, data)
+    assert f_normal > 10.0
+    forces = tactile.cell_forces(model, data, contacts)["pad"]
+    assert forces.sum() == pytest.approx(f_normal, rel=1e-9)
+    p_L = sheet.cell_positions_L()
+    assert np.all(p_L[forces > 0.0, 0] == p_L[:, 0].max())  # on the edge row
