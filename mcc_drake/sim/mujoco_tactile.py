@@ -20,9 +20,9 @@ Here each sheet gets a distributed reading in two steps, once per controller per
    - "penetration": f_s proportional to d_s + skin_thickness.
 
 Contacts farther than `coverage_margin` from every cell are not under the sheet and do not
-count (a knee link touching the block beside its sheet gives no reading); a covered contact
-puts its nearest cell in the footprint (the contact lies on that cell's area) even where the
-ray at the cell's centre finds a gap (a tilted pad on its corner).
+count (a knee link touching the block beside its sheet gives no reading); when covered
+contacts exist but every ray finds a gap (a tilted pad on its corner), their nearest cells
+(on whose areas they lie) are the footprint.
 
 The raw intensities (inverse calibration, noise, quantization, saturation, faulty cells) come
 from `mcc_drake.control.tactile.simulate_raw_intensities`; `MujocoTactile.raw_intensities`
@@ -306,12 +306,15 @@ class MujocoTactile:
         env_geoms = np.unique(np.where(on2[idx], contacts.geom1[idx], contacts.geom2[idx]))
         overlap = ray_overlaps(model, data, env_geoms, p_W, n_W, cfg.ray_start_depth)
         footprint = overlap > -cfg.skin_thickness
-        # Each covered contact point lies on the area of its nearest cell (a hexagon of radius
-        # pitch / sqrt(3) around the centre the ray starts from; the sheet covers the pad
-        # face, jvrc1.py), so that cell feels it even where the ray at the centre finds a gap:
-        # a pad tilted by > ~4 deg resting on its corner, 1.2-1.9 cm beyond the last cell
-        # centres (the elbow pad on a lower wall read 0 N of 130-150 N without this).
-        footprint[np.argmin(np.linalg.norm(p_c[:, None, :] - p_W[None], axis=2), axis=1)] = True
+        if not footprint.any():
+            # The covered contacts lie on the areas of their nearest cells (hexagons of radius
+            # pitch / sqrt(3) around the centres the rays start from; the sheet covers the pad
+            # face, jvrc1.py), which feel them where every ray at a centre finds a gap: a pad
+            # tilted by > ~4 deg resting on its corner, 1.2-1.9 cm beyond the last cell
+            # centres (the elbow pad on a lower wall read 0 N of 130-150 N without this). A
+            # footprint found by the rays already carries the whole force (affine model).
+            footprint[np.argmin(np.linalg.norm(p_c[:, None, :] - p_W[None], axis=2),
+                                axis=1)] = True
         n_mean = n_W[footprint].sum(axis=0)
         n_mean /= np.linalg.norm(n_mean)
         f_normal = -(f_c @ n_mean)  # per contact, pushing into the skin
