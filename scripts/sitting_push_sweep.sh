@@ -4,20 +4,23 @@
 # the three variants (region updated from the sheets, full sheet as region, no tactile data),
 # seed 0, one simulation at a time; each variant's magnitudes are walked outward and the
 # variant is stopped after two consecutive falls. Then two pushes at 10.0 s at the smallest
-# magnitude at which the full-region variant fell, for both tactile variants. Then the table
-# of scripts/sitting_push_table.py. At most 28 runs of 35 s simulated, ~1.5 CPU-minutes each.
+# magnitude at which the full-region variant fell, for both tactile variants. Then the largest
+# magnitude each tactile variant withstood again in a 60 s run (a slow fall can outlast the
+# scenario's 35 s window). Then the table of scripts/sitting_push_table.py. At most 30 runs of
+# 35-60 s simulated, ~1.5-2.5 CPU-minutes each.
 # Usage: sh scripts/sitting_push_sweep.sh [OUT_DIR]   (MCC: the mcc-drake command)
 OUT=${1:-runs/sitting-push}
 MCC=${MCC:-mcc-drake}
 PY=${PY:-python}
 VALUES="-40 -80 -120 -140 -160 -180 -200 -240"
-run() {  # scenario, force, start -> exit code 0 completed, 1 fell, else an error
-  dir="$OUT/$1/F${2}@${3}"
+run() {  # scenario, force, start[, duration] -> exit code 0 completed, 1 fell, else an error
+  dir="$OUT/$1/F${2}@${3}${4:+_T$4}"
   if [ -f "$dir/summary.json" ]; then  # resume: a finished run is not re-run
     $PY -c "import json,sys; sys.exit(1 if json.load(open('$dir/summary.json'))['fell'] else 0)"
     return $?
   fi
-  nice -n 5 $MCC run "$1" --push="$2,0,0@$3:1" --set sim.seed=0 --out "$dir" > "$dir.txt" 2>&1
+  nice -n 5 $MCC run "$1" --push="$2,0,0@$3:1" --set sim.seed=0 ${4:+--set duration=$4} \
+    --out "$dir" > "$dir.txt" 2>&1
 }
 mkdir -p "$OUT/sitting" "$OUT/sitting-full-region" "$OUT/sitting-no-tactile"
 first_fall=""
@@ -26,7 +29,9 @@ for scenario in sitting-full-region sitting sitting-no-tactile; do
   for f in $VALUES; do
     run "$scenario" "$f" 6.0
     rc=$?
-    if [ $rc -eq 0 ]; then falls=0
+    if [ $rc -eq 0 ]; then
+      falls=0
+      case $scenario in sitting-no-tactile) ;; *) eval "held_$(echo $scenario | tr - _)=$f" ;; esac
     elif [ $rc -eq 1 ]; then
       falls=$((falls + 1))
       if [ "$scenario" = sitting-full-region ] && [ -z "$first_fall" ]; then first_fall=$f; fi
@@ -41,4 +46,11 @@ if [ -n "$first_fall" ]; then
     [ $? -le 1 ] || { echo "run $scenario $first_fall @10 failed" >&2; exit 2; }
   done
 fi
+for scenario in sitting-full-region sitting; do
+  f=$(eval echo "\$held_$(echo $scenario | tr - _)")
+  if [ -n "$f" ]; then
+    run "$scenario" "$f" 6.0 60
+    [ $? -le 1 ] || { echo "run $scenario $f (60 s) failed" >&2; exit 2; }
+  fi
+done
 $PY scripts/sitting_push_table.py "$OUT"

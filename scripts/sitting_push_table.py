@@ -1,6 +1,7 @@
 """The table of scripts/sitting_push_sweep.sh: one row per run of the sitting push sweep.
 
-Usage: python scripts/sitting_push_table.py OUT_DIR   (OUT_DIR/<scenario>/F<force>@<start>/)
+Usage: python scripts/sitting_push_table.py OUT_DIR
+(OUT_DIR/<scenario>/F<force>@<start>/, or F<force>@<start>_T<duration>/ for a longer run)
 
 Per run, from summary.json and log.npz: fell and when; over 3 s < t < end of the run (the fall
 time for a fallen run) the measured thigh CoP x (both thighs, contact frame, along the thigh)
@@ -66,6 +67,7 @@ def _row(run: Path) -> dict:
         "scenario": run.parent.name,
         "force": push["force_N"][0],
         "start": push["start_s"],
+        "window": float(run.name.split("_T")[1]) if "_T" in run.name else None,
         "fell": summary["fall_time_s"] if summary["fell"] else None,
         "cop": (np.nanmin(cop), np.nanmax(cop)),
         "cop_desired": (np.min(desired), np.max(desired)) if desired.size else (np.nan, np.nan),
@@ -73,19 +75,24 @@ def _row(run: Path) -> dict:
         "thigh_pitch": (thigh_pitch.min(), thigh_pitch.max()),
         "region": [(x.min(), x.max()) for x in regions],
         "degraded": min(degraded) if degraded else None,
+        "use_tactile": summary["options"].get("use_tactile", True),
     }
 
 
 def main(out: str) -> None:
     runs = sorted(p.parent for p in Path(out).glob("*/F*@*/summary.json"))
     rows = [_row(r) for r in runs]
-    rows.sort(key=lambda r: (r["scenario"], r["start"], -r["force"]))
+    rows.sort(key=lambda r: (r["scenario"], r["window"] or 0.0, r["start"], -r["force"]))
     print("| variant | push [N] @ start [s] | result | thigh CoP x [m] | desired CoP x [m] "
           "| base pitch [deg] | thigh pitch [deg] | region x R, L [m] | sheet degraded at [s] |")
     print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         result = f"fell {r['fell']:.1f} s" if r["fell"] is not None else "seated"
+        if r["window"] is not None:
+            result += f" ({r['window']:.0f} s run)"
         degraded = f"{r['degraded']:.2f}" if r["degraded"] is not None else "-"
+        if not r["use_tactile"]:
+            degraded = "(sheets unused)"
         region = ", ".join(f"{lo:+.3f}..{hi:+.3f}" for lo, hi in r["region"])
         print(f"| {r['scenario']} | {r['force']:.0f} @ {r['start']:.1f} | {result} "
               f"| {r['cop'][0]:+.3f}..{r['cop'][1]:+.3f} "
