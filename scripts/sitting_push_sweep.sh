@@ -3,11 +3,11 @@
 # no-push condition (README "Status", sitting). A 1 s backward push on the base at 6.0 s, for
 # the three variants (region updated from the sheets, full sheet as region, no tactile data),
 # seed 0, one simulation at a time; each variant's magnitudes are walked outward and the
-# variant is stopped after two consecutive falls. Then two pushes at 10.0 s at the smallest
-# magnitude at which the full-region variant fell, for both tactile variants. Then the largest
-# magnitude each tactile variant withstood again in a 60 s run (a slow fall can outlast the
-# scenario's 35 s window). Then the table of scripts/sitting_push_table.py. At most 30 runs of
-# 35-60 s simulated, ~1.5-2.5 CPU-minutes each.
+# variant is stopped after two consecutive falls. Then two pushes at 10.0 s (60 s runs) at the
+# smallest magnitude at which the full-region variant fell, for both tactile variants. Then the
+# largest magnitude each tactile variant withstood again in a 60 s run (a slow fall can outlast
+# the scenario's 35 s window). Then the table of scripts/sitting_push_table.py. At most 30 runs
+# of 35-60 s simulated, ~1.5-2.5 CPU-minutes each.
 # Usage: sh scripts/sitting_push_sweep.sh [OUT_DIR]   (MCC: the mcc-drake command)
 OUT=${1:-runs/sitting-push}
 MCC=${MCC:-mcc-drake}
@@ -42,7 +42,7 @@ for scenario in sitting-full-region sitting sitting-no-tactile; do
 done
 if [ -n "$first_fall" ]; then
   for scenario in sitting-full-region sitting; do
-    run "$scenario" "$first_fall" 10.0
+    run "$scenario" "$first_fall" 10.0 60
     [ $? -le 1 ] || { echo "run $scenario $first_fall @10 failed" >&2; exit 2; }
   done
 fi
