@@ -4,10 +4,10 @@
 # the three variants (region updated from the sheets, full sheet as region, no tactile data),
 # seed 0, one simulation at a time; each variant's magnitudes are walked outward and the
 # variant is stopped after two consecutive falls. Then two pushes at 10.0 s (60 s runs) at the
-# smallest magnitude at which the full-region variant fell, for both tactile variants. Then the
-# largest magnitude each tactile variant withstood again in a 60 s run (a slow fall can outlast
-# the scenario's 35 s window). Then the table of scripts/sitting_push_table.py. At most 30 runs
-# of 35-60 s simulated, ~1.5-2.5 CPU-minutes each.
+# smallest magnitude at which the full-region variant fell, for both tactile variants. Then, per
+# tactile variant, 60 s runs from the largest magnitude it withstood downward until one is
+# withstood for 60 s (a slow fall can outlast the scenario's 35 s window). Then the table of
+# scripts/sitting_push_table.py. About 30 runs of 35-60 s simulated, ~1.5-2.5 CPU-minutes each.
 # Usage: sh scripts/sitting_push_sweep.sh [OUT_DIR]   (MCC: the mcc-drake command)
 OUT=${1:-runs/sitting-push}
 MCC=${MCC:-mcc-drake}
@@ -46,11 +46,17 @@ if [ -n "$first_fall" ]; then
     [ $? -le 1 ] || { echo "run $scenario $first_fall @10 failed" >&2; exit 2; }
   done
 fi
-for scenario in sitting-full-region sitting; do
-  f=$(eval echo "\$held_$(echo $scenario | tr - _)")
-  if [ -n "$f" ]; then
+for scenario in sitting-full-region sitting; do  # 60 s runs downward from the largest held
+  held=$(eval echo "\$held_$(echo $scenario | tr - _)")
+  [ -n "$held" ] || continue
+  below=0
+  for f in $(echo $VALUES | tr ' ' '\n' | sort -n); do  # -240 ... -40
+    [ "$f" -eq "$held" ] && below=1
+    [ $below -eq 1 ] || continue
     run "$scenario" "$f" 6.0 60
-    [ $? -le 1 ] || { echo "run $scenario $f (60 s) failed" >&2; exit 2; }
-  fi
+    rc=$?
+    [ $rc -le 1 ] || { echo "run $scenario $f (60 s) failed" >&2; exit 2; }
+    [ $rc -eq 0 ] && break
+  done
 done
 $PY scripts/sitting_push_table.py "$OUT"
