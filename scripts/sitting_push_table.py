@@ -73,6 +73,8 @@ def _row(run: Path) -> dict:
         "cop_desired": (np.min(desired), np.max(desired)) if desired.size else (np.nan, np.nan),
         "pitch": (pitch.min(), pitch.max()),
         "thigh_pitch": (thigh_pitch.min(), thigh_pitch.max()),
+        # a completed run whose board still creeps is a slow fall, not a rest
+        "drift": None if summary["fell"] else thigh_pitch[-1] - thigh_pitch[-101],
         "region": [(x.min(), x.max()) for x in regions],
         "degraded": min(degraded) if degraded else None,
         "use_tactile": summary["options"].get("use_tactile", True),
@@ -84,8 +86,9 @@ def main(out: str) -> None:
     rows = [_row(r) for r in runs]
     rows.sort(key=lambda r: (r["scenario"], r["window"] or 0.0, r["start"], -r["force"]))
     print("| variant | push [N] @ start [s] | result | thigh CoP x [m] | desired CoP x [m] "
-          "| base pitch [deg] | thigh pitch [deg] | region x R, L [m] | sheet degraded at [s] |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "| base pitch [deg] | thigh pitch [deg] | its last 10 s [deg] | region x R, L [m] "
+          "| sheet degraded at [s] |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         result = f"fell {r['fell']:.1f} s" if r["fell"] is not None else "seated"
         if r["window"] is not None:
@@ -93,12 +96,13 @@ def main(out: str) -> None:
         degraded = f"{r['degraded']:.2f}" if r["degraded"] is not None else "-"
         if not r["use_tactile"]:
             degraded = "(sheets unused)"
+        drift = f"{r['drift']:+.2f}" if r["drift"] is not None else "-"
         region = ", ".join(f"{lo:+.3f}..{hi:+.3f}" for lo, hi in r["region"])
         print(f"| {r['scenario']} | {r['force']:.0f} @ {r['start']:.1f} | {result} "
               f"| {r['cop'][0]:+.3f}..{r['cop'][1]:+.3f} "
               f"| {r['cop_desired'][0]:+.3f}..{r['cop_desired'][1]:+.3f} "
               f"| {r['pitch'][0]:+.1f}..{r['pitch'][1]:+.1f} "
-              f"| {r['thigh_pitch'][0]:+.1f}..{r['thigh_pitch'][1]:+.1f} "
+              f"| {r['thigh_pitch'][0]:+.1f}..{r['thigh_pitch'][1]:+.1f} | {drift} "
               f"| {region} | {degraded} |")
 
 
