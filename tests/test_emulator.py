@@ -358,7 +358,12 @@ def test_a_command_between_ticks_is_taken_in_at_once_and_in_force_from_the_next_
     seq, _, ack = controller.states[-1]
     assert ack == controller.seq and controller.link.state.robot_mode == Mode.RUN
     assert controller.link.state.command_age >= 0.0
-    assert emulator._round_trip[-1] == pytest.approx(emulator._state_to_command[-1] - 0.003)
+    # The command's state_age travels as float32 (protocol.py): 0.003 arrives as 0.0030000000261,
+    # which a relative tolerance on a ~25 us round trip does not absorb (it failed on a quiet
+    # machine, where the round trip is shortest); the robot subtracts exactly that value.
+    sent_age = float(np.float32(0.003))
+    assert emulator._round_trip[-1] == pytest.approx(
+        emulator._state_to_command[-1] - sent_age, rel=0.0, abs=1e-15)
     assert controller.link.rejected == {} and emulator.controller.rejected == 0
 
 
