@@ -35,13 +35,6 @@ def _frame_ref(model, name: str) -> tuple[int, int]:
     raise ModelError(f"frame '{name}' is neither a site nor a body of the MuJoCo model")
 
 
-def _frame_pose(data, ref: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    obj, i = ref
-    if obj == _OBJ_SITE:
-        return data.site_xmat[i].reshape(3, 3), data.site_xpos[i]
-    return data.xmat[i].reshape(3, 3), data.xpos[i]
-
-
 class RobotIndex:
     """Index maps of the robot in an MjModel and the per-period read-outs built on them."""
 
@@ -139,13 +132,9 @@ class RobotIndex:
         out[7:10] = data.sensordata[self._accel_adr]
         return out
 
-    def imu_rates(self, data) -> np.ndarray:
-        """(6,) [gyro [rad/s], specific force [m/s^2]] in I: imu(data)[4:10] without the
-        orientation (the per-step samples of a period need only these)."""
-        return np.concatenate([data.sensordata[self._gyro_adr], data.sensordata[self._accel_adr]])
-
     def add_imu_rates(self, data, acc: np.ndarray) -> None:
-        """acc (6,) += imu_rates(data), without a temporary (once per physics step)."""
+        """acc (6,) += [gyro [rad/s], specific force [m/s^2]] in I (imu(data)[4:10]), in place:
+        the per-step samples of a period (once per physics step)."""
         acc[:3] += data.sensordata[self._gyro_adr]
         acc[3:] += data.sensordata[self._accel_adr]
 
@@ -201,9 +190,6 @@ class RobotIndex:
         link_wrenches(np.zeros(1, np.int64), np.zeros(1, np.int64), np.zeros((1, 6)),
                       np.zeros((1, 3)), self.robot_bodies, self.rigid_link, data.xpos,
                       data.xmat, self.contact_offset_L, self.foot_links, *self.foot_frames(data))
-
-    def foot_frame_pose(self, data, side: int) -> tuple[np.ndarray, np.ndarray]:
-        return _frame_pose(data, self._foot_frames[side])
 
     def foot_frames(self, data) -> tuple[np.ndarray, np.ndarray]:
         """(p_WF (2,3), R_WF (2,9) row-major) of the left and right F/T frames."""
