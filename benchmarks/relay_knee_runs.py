@@ -105,10 +105,11 @@ def main(argv=None) -> int:
     for k in range(args.runs):
         r = one_run(args.out / f"run_{k:02d}", seed=k + 1, args=args)
         runs.append(r)
-        print(f"run {k:2d} seed {r['seed']}: {'FELL at %s s' % r['fall_time_s'] if r['fell'] else 'ok'}"
-              f" (max tilt {r['max_true_tilt_deg']:.1f} deg, {r['real_time_factor']:.2f}x real"
-              f" time, {r['late_fraction']:.1%} late) {r['fall_reason'] or r['stopped_reason'] or ''}",
-              flush=True)
+        outcome = f"FELL at {r['fall_time_s']} s" if r["fell"] else "ok"
+        why = r["fall_reason"] or r["stopped_reason"] or ""
+        print(f"run {k:2d} seed {r['seed']}: {outcome} (max tilt {r['max_true_tilt_deg']:.1f}"
+              f" deg, {r['real_time_factor']:.2f}x real time, {r['late_fraction']:.1%} late)"
+              f" {why}", flush=True)
     falls = sum(r["fell"] or not r["completed"] for r in runs)
     report = {"runs": runs, "falls_or_incomplete": falls, "period": args.period,
               "duration": args.duration, "loss": args.loss, "jitter": args.jitter}
