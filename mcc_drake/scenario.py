@@ -18,6 +18,7 @@ from mcc_drake import typed_yaml
 from mcc_drake.analysis.metrics import FallCriteria
 from mcc_drake.control.centroidal_mpc import CentroidalMpcConfig
 from mcc_drake.control.damping import DampingConfig
+from mcc_drake.control.disturbance_observer import DisturbanceObserverConfig
 from mcc_drake.control.distribution import WrenchDistributorConfig
 from mcc_drake.control.ik import WholeBodyIkConfig
 from mcc_drake.control.sheet_health import SheetHealthConfig
@@ -178,6 +179,9 @@ class ControllerOptions:
     mpc: CentroidalMpcConfig = field(default_factory=CentroidalMpcConfig)
     # Centroidal stabilizer gains (eq. 5-6), control/stabilizer.py.
     stabilizer: StabilizerConfig = field(default_factory=StabilizerConfig)
+    # External-force estimate the stabilizer asks the contacts to carry (an addition to the
+    # paper), control/disturbance_observer.py.
+    disturbance: DisturbanceObserverConfig = field(default_factory=DisturbanceObserverConfig)
     # Wrench distribution QP (eq. 7), control/distribution.py.
     distribution: WrenchDistributorConfig = field(default_factory=WrenchDistributorConfig)
     # Damping control (eq. 9-10): per limb kind gains (Table II, tactile limbs), gain ramp,

@@ -37,7 +37,8 @@ class RunRecorder:
             "controller_regions_used", "controller_contact_plan",
             "controller_planned_contact_plan", "true_contact_bodies",
             "controller_region_status", "controller_sheet_health",
-            "hardware_status", "debug_base_pose") if diagram.HasOutputPort(name)}
+            "hardware_status", "debug_base_pose", "controller_external_force_estimate",
+            "controller_external_force") if diagram.HasOutputPort(name)}
         estimator = diagram.controller.parts.estimator
         self._estimated_q = (estimator.GetOutputPort("estimated_configuration"),
                              estimator.GetMyContextFromRoot(context))
@@ -98,6 +99,9 @@ class RunRecorder:
         self._add("joint_command", self.eval("joint_position_command"))
         self._add("foot_wrenches", self.eval("foot_wrenches"))
         self._add("push_force_W", push_W)
+        if "controller_external_force" in self._ports:  # the disturbance observer's
+            self._add("external_force_estimate", self.eval("controller_external_force_estimate"))
+            self._add("external_force_compensated", self.eval("controller_external_force"))
         plan = self.eval("controller_contact_plan")
         desired = self.eval("controller_desired_contact_wrenches")
         weights = {c.limb: c for c in plan.contacts}

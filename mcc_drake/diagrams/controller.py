@@ -26,6 +26,7 @@ from mcc_drake.systems.contact_region_update import ContactRegionUpdate
 from mcc_drake.systems.contact_sequence import ContactSequence
 from mcc_drake.systems.contact_wrench_collector import ContactWrenchCollector
 from mcc_drake.systems.damping_controller import DampingController
+from mcc_drake.systems.disturbance_observer import DisturbanceObserver
 from mcc_drake.systems.foot_wrench_converter import FOOT_SENSORS, FootWrenchConverter
 from mcc_drake.systems.sheet_health import SheetHealth
 from mcc_drake.systems.state_estimator import StateEstimator
@@ -142,6 +143,21 @@ def MakeControllerDiagram(
     for system in (stabilizer, distributor, ik):
         builder.Connect(desired_state, system.GetInputPort("desired_centroidal_state"))
     builder.Connect(mpc.GetOutputPort("mpc_wrench"), stabilizer.GetInputPort("mpc_wrench"))
+    # The external force the stabilizer asks the contacts to carry: estimated only where
+    # every contact's load is measured (feet F/T, and the sheets when tactile data is used);
+    # a contact no sensor sees would be taken for a push.
+    feet_limbs = tuple(limb for limb, _ in FOOT_SENSORS if limb in contact_limbs)
+    observed = set(feet_limbs) | (set(tactile_limbs) if options.use_tactile else set())
+    observer = None
+    if options.disturbance.enabled and set(contact_limbs) <= observed:
+        observer = builder.AddNamedSystem("disturbance_observer", DisturbanceObserver(
+            feet_limbs, tactile_limbs, mass=options.mpc.mass, period=period,
+            config=options.disturbance))
+        builder.Connect(plan, observer.contact_plan_input)
+        builder.Connect(estimator.GetOutputPort("estimated_centroidal_state"),
+                        observer.centroidal_state_input)
+        builder.Connect(observer.external_force_output,
+                        stabilizer.GetInputPort("external_force"))
     builder.Connect(stabilizer.GetOutputPort("desired_wrench"),
                     distributor.GetInputPort("desired_wrench"))
     builder.Connect(distributor.GetOutputPort("desired_contact_wrenches"),
@@ -176,6 +192,9 @@ def MakeControllerDiagram(
         if limb in collector.measured_wrench_inputs:
             builder.Connect(feet.measured_wrench_outputs[limb],
                             collector.measured_wrench_inputs[limb])
+        if observer is not None and limb in observer.measured_wrench_inputs:
+            builder.Connect(feet.measured_wrench_outputs[limb],
+                            observer.measured_wrench_inputs[limb])
         builder.ExportOutput(feet.measured_wrench_outputs[limb], f"measured_wrench_{limb}")
     arrays = {}
     for name, sheet in TACTILE_SHEETS.items():
@@ -213,6 +232,12 @@ def MakeControllerDiagram(
         if name in collector.measured_wrench_inputs:
             builder.Connect(estimator_i.measured_wrench_output,
                             collector.measured_wrench_inputs[name])
+        if observer is not None:
+            builder.Connect(estimator_i.measured_wrench_output,
+                            observer.measured_wrench_inputs[name])
+            builder.Connect(health.trust_outputs[name], observer.trust_inputs[name])
+            builder.Connect(estimator_i.saturation_wrench_output,
+                            observer.saturation_inputs[name])
         builder.ExportOutput(estimator_i.measured_wrench_output, f"measured_wrench_{name}")
 
     if meshcat is not None:
@@ -237,6 +262,9 @@ def MakeControllerDiagram(
     builder.ExportOutput(region.regions_used_output, "regions_used")
     builder.ExportOutput(region.region_status_output, "region_status")
     builder.ExportOutput(health.status_output, "sheet_health")
+    if observer is not None:
+        builder.ExportOutput(observer.estimate_output, "external_force_estimate")
+        builder.ExportOutput(observer.external_force_output, "external_force")
     builder.ExportOutput(damping.compliance_poses_output, "compliance_poses")
     builder.ExportOutput(mpc.GetOutputPort("mpc_info"), "mpc_info")
     builder.ExportOutput(ik.GetOutputPort("ik_info"), "ik_info")

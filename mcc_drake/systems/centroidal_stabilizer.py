@@ -25,8 +25,12 @@ class CentroidalStabilizerSystem(LeafSystem):
     - `desired_centroidal_state` (12,) x^d = [c [m], rpy [rad], v [m/s], omega [rad/s]], W.
     - `estimated_centroidal_state` (12,) x^a, same layout (state estimator output).
     - `mpc_wrench` (6,) w(lambda^mpc, c^d): [moment about c^d [N m]; force [N]] in W.
+    - `external_force` (3,) [N] in W, optional (unconnected: none): an estimated push on the
+      robot through its CoM (systems/disturbance_observer.py); the contacts are asked to
+      carry it, F subtracted from the desired force (no moment about the CoM).
     Output:
-    - `desired_wrench` (6,) w^d = mpc_wrench + dw, [moment about c^d [N m]; force [N]] in W.
+    - `desired_wrench` (6,) w^d = mpc_wrench + dw - [0; F], [moment about c^d [N m]; force
+      [N]] in W.
       Direct feed-through of all three inputs (no added period of latency).
     State (only when config.filter_velocity): the low-passed measured [v; omega] and an
     initialized flag, updated every `period` [s]. The output applies this tick's filter step
@@ -51,10 +55,11 @@ class CentroidalStabilizerSystem(LeafSystem):
             "estimated_centroidal_state", CENTROIDAL_STATE_SIZE
         )
         self.mpc_wrench_input = self.DeclareVectorInputPort("mpc_wrench", 6)
+        self.external_force_input = self.DeclareVectorInputPort("external_force", 3)
         prerequisites = {
             self.input_port_ticket(port.get_index())
             for port in (self.desired_state_input, self.estimated_state_input,
-                         self.mpc_wrench_input)
+                         self.mpc_wrench_input, self.external_force_input)
         }
         self._filter_state = None
         if self._config.filter_velocity:
@@ -94,4 +99,8 @@ class CentroidalStabilizerSystem(LeafSystem):
                                                      np.array(w_mpc, dtype=float),
                                                      self._gains, out):
             out = stabilizing_wrench(self._config, x_des, x_act, w_mpc)
+        if self.external_force_input.HasValue(context):
+            F = self.external_force_input.Eval(context)
+            if np.isfinite(F).all():  # the observer's output is finite by construction
+                out[3:] -= F
         output.SetFromVector(out)

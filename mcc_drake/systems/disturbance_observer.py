@@ -1,0 +1,143 @@
+"""DisturbanceObserver: the external force on the robot from its contact wrenches
+(control/disturbance_observer.py), for the stabilizer to ask the contacts for it."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from mcc_drake.control.disturbance_observer import (
+    DisturbanceObserverConfig,
+    MeasuredContact,
+    compensated_force,
+    external_force,
+    lowpass_alpha,
+    observable,
+)
+from mcc_drake.errors import ConfigError
+
+# State: [low-passed CoM velocity (3), low-passed static estimate (3), estimate (3),
+# initialized (1), time since the last contact ramp [s] (1)]; the estimate = static part +
+# m d/dt(low-passed velocity).
+_STATE = 11
+# A sheet carrying less than this normal force [N] touches nothing: no tangential unknown.
+_SHEET_CONTACT_FORCE = 5.0
+
+
+class DisturbanceObserver(LeafSystem):
+    """Inputs: `contact_plan` (its limb targets give each measured wrench's frame D),
+    `estimated_centroidal_state` (12,) [c, rpy, v, omega], `measured_wrench_<limb>` (6,) per
+    limb in `six_axis` and `sheets` (D frame, [moment; force]), and per sheet
+    `tactile_trust_<limb>` (1,) and `saturation_wrench_<limb>` (6,) (unconnected: trusted,
+    not saturated).
+    Output: `external_force` (3,) [N] in W, the compensated part of the estimate
+    (`compensated_force`; zeros when disabled); `estimate` (3,) the filtered estimate itself.
+    Both read the state (one period of delay: no feed-through into the stabilizer).
+    While a loaded sheet is saturated or not fully trusted, or two sheets are loaded
+    (`observable`), the estimate is not updated and decays to zero; while a contact is being
+    made or broken and `transition_hold` after, it is held."""
+
+    def __init__(self, six_axis: Sequence[str], sheets: Sequence[str], *, mass: float,
+                 period: float, config: DisturbanceObserverConfig | None = None) -> None:
+        super().__init__()
+        if not (np.isfinite(period) and period > 0.0):
+            raise ConfigError(f"DisturbanceObserver period = {period!r}: must be > 0 s")
+        if not (np.isfinite(mass) and mass > 0.0):
+            raise ConfigError(f"DisturbanceObserver mass = {mass!r}: must be > 0 kg")
+        self._config = config or DisturbanceObserverConfig()
+        self._period, self._mass = float(period), float(mass)
+        self._six_axis, self._sheets = tuple(six_axis), tuple(sheets)
+        self.contact_plan_input = self.DeclareAbstractInputPort(
+            "contact_plan", AbstractValue.Make(object()))
+        self.centroidal_state_input = self.DeclareVectorInputPort(
+            "estimated_centroidal_state", 12)
+        self.measured_wrench_inputs = {
+            limb: self.DeclareVectorInputPort(f"measured_wrench_{limb}", 6)
+            for limb in (*self._six_axis, *self._sheets)}
+        self.trust_inputs = {limb: self.DeclareVectorInputPort(f"tactile_trust_{limb}", 1)
+                             for limb in self._sheets}
+        self.saturation_inputs = {
+            limb: self.DeclareVectorInputPort(f"saturation_wrench_{limb}", 6)
+            for limb in self._sheets}
+        self._state = self.DeclareDiscreteState(_STATE)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
+        ticket = {self.discrete_state_ticket(self._state)}
+        self.external_force_output = self.DeclareVectorOutputPort(
+            "external_force", 3, self._calc_force, prerequisites_of_calc=ticket)
+        self.estimate_output = self.DeclareVectorOutputPort(
+            "estimate", 3, self._calc_estimate, prerequisites_of_calc=ticket)
+
+    def _wrench(self, context, limb: str) -> np.ndarray | None:
+        port = self.measured_wrench_inputs[limb]
+        if not port.HasValue(context):
+            return None
+        w = np.asarray(port.Eval(context), dtype=float)
+        return w if np.isfinite(w).all() else None
+
+    def _sheet_valid(self, context, limb: str) -> bool:
+        trust = self.trust_inputs[limb]
+        if trust.HasValue(context) and not float(trust.Eval(context)[0]) >= 0.99:
+            return False
+        sat = self.saturation_inputs[limb]
+        return not (sat.HasValue(context) and np.any(np.asarray(sat.Eval(context)) != 0.0))
+
+    def _measured_contacts(self, context) -> list[MeasuredContact] | None:
+        """The limbs' measurements, or None when a loaded sheet cannot be used."""
+        targets = self.contact_plan_input.Eval(context).limb_targets
+        contacts = []
+        for limb in (*self._six_axis, *self._sheets):
+            target, w = targets.get(limb), self._wrench(context, limb)
+            sheet = limb in self._sheets
+            if w is None:
+                if sheet:
+                    return None  # a sheet without a reading: its load is unknown
+                continue
+            if sheet and abs(w[5]) < _SHEET_CONTACT_FORCE:
+                continue  # touches nothing
+            if target is None or (sheet and not self._sheet_valid(context, limb)):
+                return None  # a load that cannot be placed or trusted
+            X = np.asarray(target.X_WL, dtype=float)
+            contacts.append(MeasuredContact(w, X[:3, :3], X[:3, 3], sheet))
+        return contacts
+
+    def _update(self, context, discrete_state) -> None:
+        c = self._config
+        x = context.get_discrete_state(self._state).get_value().copy()
+        state = np.asarray(self.centroidal_state_input.Eval(context), dtype=float)
+        if not np.isfinite(state).all():
+            return
+        com, v = state[:3], state[6:9]
+        dt, alpha = self._period, lowpass_alpha(self._period, c.time_constant)
+        if x[9] < 0.5:  # first sample: the filters start at this velocity, no estimate
+            x[:3], x[3:9], x[9], x[10] = v, 0.0, 1.0, np.inf
+            discrete_state.get_mutable_vector(self._state).SetFromVector(x)
+            return
+        v_filtered = x[:3] + alpha * (v - x[:3])
+        accel = (v_filtered - x[:3]) / dt  # derivative of the low-passed velocity
+        x[:3] = v_filtered
+        plan = self.contact_plan_input.Eval(context)
+        x[10] = 0.0 if any(0.0 < float(k.weight) < 1.0 for k in plan.contacts) else x[10] + dt
+        contacts = self._measured_contacts(context)
+        if x[10] < c.transition_hold - 1e-9:
+            pass  # a contact being made or broken, or just made: hold the estimate
+        elif contacts is None or not observable(contacts):
+            x[3:9] *= 1.0 - lowpass_alpha(dt, c.invalid_decay_time)
+        else:
+            static = external_force(contacts, com, self._mass, np.zeros(3), c.tangential_ridge)
+            if np.isfinite(static).all():
+                x[3:6] += alpha * (static - x[3:6])
+                x[6:9] = x[3:6] + self._mass * accel
+        discrete_state.get_mutable_vector(self._state).SetFromVector(x)
+
+    def _calc_force(self, context, output: BasicVector) -> None:
+        x = context.get_discrete_state(self._state).get_value()
+        if not self._config.enabled:
+            output.SetFromVector(np.zeros(3))
+            return
+        output.SetFromVector(compensated_force(x[6:9], self._config))
+
+    def _calc_estimate(self, context, output: BasicVector) -> None:
+        output.SetFromVector(context.get_discrete_state(self._state).get_value()[6:9])

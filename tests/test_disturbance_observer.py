@@ -1,0 +1,172 @@
+"""The external-force estimate (control/disturbance_observer.py) and its LeafSystem: a known
+push recovered from synthetic contact wrenches (feet, and a flat sheet whose friction is not
+measured), the compensated part, the holds and decays, bad settings."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+from pydrake.systems.analysis import Simulator
+
+from mcc_drake.control.disturbance_observer import (
+    DisturbanceObserverConfig,
+    MeasuredContact,
+    compensated_force,
+    external_force,
+)
+from mcc_drake.errors import ConfigError
+from mcc_drake.systems.disturbance_observer import DisturbanceObserver
+
+MASS = 62.4
+G = np.array([0.0, 0.0, -9.81])
+COM = np.array([0.1, -0.02, 0.84])
+# Frames D: a foot on the floor (z down, out of the sole) and a knee pad on a block (z down).
+R_DOWN = np.diag([1.0, -1.0, -1.0])
+FOOT_P, KNEE_P = np.array([0.0, -0.096, 0.0]), np.array([0.25, 0.096, 0.35])
+
+
+def _wrench_D(R, p, f_W, p_apply_W):
+    """[moment about p; force] in D of a force f_W applied at p_apply_W."""
+    tau_W = np.cross(p_apply_W - p, f_W)
+    return np.r_[R.T @ tau_W, R.T @ f_W]
+
+
+def _balanced_forces(push_W, accel=np.zeros(3), knee_friction=np.zeros(2), knee_at=KNEE_P):
+    """Foot and knee forces (W) that hold the robot under push_W at the CoM while it
+    accelerates at accel: the knee takes a vertical share and a friction force at knee_at,
+    the foot the rest, with the moments about the CoM balanced by the foot's CoP."""
+    total = MASS * (accel - G) - push_W
+    f_knee = np.r_[knee_friction, 0.4 * total[2]]
+    f_foot = total - f_knee
+    # Moment balance about the CoM: the foot's force acts at a CoP p on the floor.
+    m_knee = np.cross(knee_at - COM, f_knee)
+    # (p - c) x f_foot = -m_knee for p = (px, py, 0): solve the two tilt rows.
+    fx, fy, fz = f_foot
+    r_z = -COM[2]
+    # [ry fz - rz fy; rz fx - rx fz] = -m_knee[:2] with r = p - c
+    ry = (-m_knee[0] + r_z * fy) / fz
+    rx = (r_z * fx + m_knee[1]) / fz
+    cop = COM + np.array([rx, ry, r_z])
+    yaw = -(np.cross(cop - COM, f_foot) + m_knee)[2]  # the foot's free moment about z
+    return f_foot, cop, f_knee, yaw
+
+
+@pytest.mark.parametrize("push", [[120.0, 0.0, 0.0], [0.0, -40.0, 0.0], [-60.0, 30.0, 20.0]])
+def test_push_through_the_com_is_recovered_with_the_knees_friction_unmeasured(push):
+    push = np.array(push)
+    knee_cop = KNEE_P + [0.01, -0.005, 0.0]  # the pad's load off its frame's origin
+    f_foot, cop, f_knee, yaw = _balanced_forces(push, knee_friction=np.array([-70.0, 15.0]),
+                                                knee_at=knee_cop)
+    foot = _wrench_D(R_DOWN, FOOT_P, f_foot, cop) + np.r_[R_DOWN.T @ [0, 0, yaw], np.zeros(3)]
+    knee = _wrench_D(R_DOWN, KNEE_P, f_knee, knee_cop)
+    contacts = [MeasuredContact(foot, R_DOWN, FOOT_P, sheet=False),
+                MeasuredContact(knee, R_DOWN, KNEE_P, sheet=True)]
+    F = external_force(contacts, COM, MASS, np.zeros(3), ridge=0.0)
+    np.testing.assert_allclose(F, push, atol=1e-6)
+    # The sheet's own tangential reading is never used: garbage there changes nothing.
+    knee_garbage = knee.copy()
+    knee_garbage[3:5] = [500.0, -300.0]
+    knee_garbage[2] = 77.0
+    contacts[1] = MeasuredContact(knee_garbage, R_DOWN, KNEE_P, sheet=True)
+    np.testing.assert_allclose(external_force(contacts, COM, MASS, np.zeros(3), 0.0), push,
+                               atol=1e-6)
+
+
+def test_acceleration_is_not_taken_for_a_push():
+    accel = np.array([0.5, -0.3, 0.2])
+    f_foot, cop, f_knee, yaw = _balanced_forces(np.zeros(3), accel=accel)
+    foot = _wrench_D(R_DOWN, FOOT_P, f_foot, cop) + np.r_[R_DOWN.T @ [0, 0, yaw], np.zeros(3)]
+    knee = _wrench_D(R_DOWN, KNEE_P, f_knee, KNEE_P)
+    contacts = [MeasuredContact(foot, R_DOWN, FOOT_P, False),
+                MeasuredContact(knee, R_DOWN, KNEE_P, True)]
+    np.testing.assert_allclose(external_force(contacts, COM, MASS, accel, 0.0), 0.0, atol=1e-6)
+    # Taken as static, the same contact forces say m a was pushed.
+    np.testing.assert_allclose(external_force(contacts, COM, MASS, np.zeros(3), 0.0),
+                               -MASS * accel, atol=1e-6)
+
+
+def test_feet_only_is_the_force_balance():
+    f = MASS * -G - np.array([30.0, 0.0, 0.0])
+    foot = _wrench_D(R_DOWN, FOOT_P, f, FOOT_P)
+    F = external_force([MeasuredContact(foot, R_DOWN, FOOT_P, False)], COM, MASS, np.zeros(3))
+    np.testing.assert_allclose(F, [30.0, 0.0, 0.0], atol=1e-9)
+
+
+def test_compensated_force_dead_band_clip_and_axes():
+    c = DisturbanceObserverConfig(dead_band=20.0, max_force=100.0, axes=[1.0, 1.0, 0.0])
+    np.testing.assert_allclose(compensated_force(np.array([15.0, -50.0, 80.0]), c),
+                               [0.0, -30.0, 0.0])
+    np.testing.assert_allclose(compensated_force(np.array([400.0, -400.0, 0.0]), c),
+                               [100.0, -100.0, 0.0])
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    ({"time_constant": 0.0}, "time_constant"), ({"dead_band": -1.0}, "dead_band"),
+    ({"axes": [1.0, 2.0, 0.0]}, "axes"), ({"axes": [1.0, 1.0]}, "axes"),
+    ({"invalid_decay_time": float("nan")}, "invalid_decay_time")])
+def test_bad_settings_name_the_field(kwargs, name):
+    with pytest.raises(ConfigError, match=name):
+        DisturbanceObserverConfig(**kwargs)
+
+
+# ---- the LeafSystem ----------------------------------------------------------------------
+def _plan(weights: dict[str, float]):
+    targets = {"right_foot": SimpleNamespace(X_WL=_X(FOOT_P)),
+               "left_knee": SimpleNamespace(X_WL=_X(KNEE_P))}
+    return SimpleNamespace(contacts=[SimpleNamespace(limb=k, weight=w)
+                                     for k, w in weights.items()], limb_targets=targets)
+
+
+def _X(p):
+    X = np.eye(4)
+    X[:3, :3], X[:3, 3] = R_DOWN, p
+    return X
+
+
+def _observer(push, config=None, weights=None):
+    system = DisturbanceObserver(["right_foot"], ["left_knee"], mass=MASS, period=0.005,
+                                 config=config)
+    sim = Simulator(system)
+    ctx = sim.get_mutable_context()
+    f_foot, cop, f_knee, yaw = _balanced_forces(np.asarray(push), knee_friction=np.array(
+        [-50.0, 0.0]))
+    foot = _wrench_D(R_DOWN, FOOT_P, f_foot, cop) + np.r_[R_DOWN.T @ [0, 0, yaw], np.zeros(3)]
+    system.measured_wrench_inputs["right_foot"].FixValue(ctx, foot)
+    system.measured_wrench_inputs["left_knee"].FixValue(ctx, _wrench_D(R_DOWN, KNEE_P, f_knee,
+                                                                       KNEE_P))
+    system.contact_plan_input.FixValue(ctx, AbstractValue.Make(
+        _plan(weights or {"right_foot": 1.0, "left_knee": 1.0})))
+    system.centroidal_state_input.FixValue(ctx, np.r_[COM, np.zeros(9)])
+    return system, sim, ctx
+
+
+def test_system_converges_to_the_push_and_compensates_past_the_dead_band():
+    system, sim, ctx = _observer([120.0, -30.0, 0.0])
+    sim.AdvanceTo(0.3)  # 10 time constants
+    np.testing.assert_allclose(system.estimate_output.Eval(ctx), [120.0, -30.0, 0.0],
+                               atol=0.5)
+    np.testing.assert_allclose(system.external_force_output.Eval(ctx), [100.0, -10.0, 0.0],
+                               atol=0.5)
+    disabled, sim2, ctx2 = _observer([120.0, 0.0, 0.0], DisturbanceObserverConfig(
+        enabled=False))
+    sim2.AdvanceTo(0.3)
+    np.testing.assert_array_equal(disabled.external_force_output.Eval(ctx2), 0.0)
+
+
+def test_system_holds_while_a_contact_ramps_and_decays_on_a_saturated_sheet():
+    system, sim, ctx = _observer([100.0, 0.0, 0.0], weights={"right_foot": 1.0,
+                                                             "left_knee": 0.5})
+    sim.AdvanceTo(0.3)
+    np.testing.assert_array_equal(system.estimate_output.Eval(ctx), 0.0)  # held at its start
+    system, sim, ctx = _observer([100.0, 0.0, 0.0])
+    sim.AdvanceTo(0.3)
+    before = system.estimate_output.Eval(ctx)[0]
+    system.saturation_inputs["left_knee"].FixValue(ctx, np.r_[0, 0, 0, 0, 0, -1.0])
+    sim.AdvanceTo(0.3 + 0.5)  # one decay time constant
+    after = system.estimate_output.Eval(ctx)[0]
+    assert before > 95.0 and 0.3 * before < after < 0.45 * before
+    system.saturation_inputs["left_knee"].FixValue(ctx, np.zeros(6))
+    system.trust_inputs["left_knee"].FixValue(ctx, [0.5])  # a degraded sheet: the same
+    sim.AdvanceTo(0.3 + 1.0)
+    assert system.estimate_output.Eval(ctx)[0] < 0.7 * after
