@@ -18,8 +18,8 @@ from mcc_drake import typed_yaml
 from mcc_drake.analysis.metrics import FallCriteria
 from mcc_drake.control.centroidal_mpc import CentroidalMpcConfig
 from mcc_drake.control.damping import DampingConfig
-from mcc_drake.control.disturbance_observer import DisturbanceObserverConfig
 from mcc_drake.control.distribution import WrenchDistributorConfig
+from mcc_drake.control.disturbance_observer import DisturbanceObserverConfig
 from mcc_drake.control.ik import WholeBodyIkConfig
 from mcc_drake.control.sheet_health import SheetHealthConfig
 from mcc_drake.control.stabilizer import StabilizerConfig

@@ -32,7 +32,10 @@ def _wrench_D(R, p, f_W, p_apply_W):
     return np.r_[R.T @ tau_W, R.T @ f_W]
 
 
-def _balanced_forces(push_W, accel=np.zeros(3), knee_friction=np.zeros(2), knee_at=KNEE_P):
+_ZERO3, _ZERO2 = np.zeros(3), np.zeros(2)
+
+
+def _balanced_forces(push_W, accel=_ZERO3, knee_friction=_ZERO2, knee_at=KNEE_P):
     """Foot and knee forces (W) that hold the robot under push_W at the CoM while it
     accelerates at accel: the knee takes a vertical share and a friction force at knee_at,
     the foot the rest, with the moments about the CoM balanced by the foot's CoP."""
