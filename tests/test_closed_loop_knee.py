@@ -69,3 +69,25 @@ def test_50N_front_push_is_withstood_with_tactile_feedback():
     _assert_balanced_on_foot_and_knee(result)
     push = result.log["push_force_W"][:, 0]
     assert np.count_nonzero(push == 50.0) >= 199  # the 1 s push really acted
+
+
+def test_120N_front_push_is_withstood_with_tactile_feedback_as_without():
+    """+120 N at the base for 1 s from 8.0 s: the push the robot withstands without tactile
+    feedback. With it, before the disturbance observer, the knee's normal-force loop took its
+    share of the push for a distribution error and lifted the knee, and the robot fell at
+    9.8 s (README Status). The observer sees the push through the foot F/T and the knee
+    sheet, and the stabilizer asks the contacts for it."""
+    result = _run('pushes=[{"force": [120.0, 0.0, 0.0]}]')
+    _assert_balanced_on_foot_and_knee(result)
+    log = result.log
+    t = log["t"]
+    push = log["push_force_W"][:, 0] == 120.0
+    assert push.sum() >= 199
+    estimate = log["external_force_estimate"][:, 0]
+    compensated = log["external_force_compensated"][:, 0]
+    # The push seen within 0.1 s of its start (before the knee's sheet saturates), and
+    # nothing compensated in the quiet second before it.
+    onset = push & (t < t[push][0] + 0.1)
+    assert estimate[onset].max() > 80.0 and compensated[onset].max() > 60.0
+    quiet = (t > 7.0) & (t < 8.0)
+    assert np.abs(log["external_force_compensated"][quiet]).max() < 1e-9

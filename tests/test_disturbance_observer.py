@@ -14,6 +14,7 @@ from mcc_drake.control.disturbance_observer import (
     MeasuredContact,
     compensated_force,
     external_force,
+    observable,
 )
 from mcc_drake.errors import ConfigError
 from mcc_drake.systems.disturbance_observer import DisturbanceObserver
@@ -106,7 +107,7 @@ def test_compensated_force_dead_band_clip_and_axes():
 
 @pytest.mark.parametrize("kwargs, name", [
     ({"time_constant": 0.0}, "time_constant"), ({"dead_band": -1.0}, "dead_band"),
-    ({"axes": [1.0, 2.0, 0.0]}, "axes"), ({"axes": [1.0, 1.0]}, "axes"),
+    ({"axes": [1.0, 1.5, 0.0]}, "axes"), ({"axes": [1.0, 1.0]}, "axes"),
     ({"invalid_decay_time": float("nan")}, "invalid_decay_time")])
 def test_bad_settings_name_the_field(kwargs, name):
     with pytest.raises(ConfigError, match=name):
@@ -173,3 +174,42 @@ def test_system_holds_while_a_contact_ramps_and_decays_on_a_saturated_sheet():
     system.trust_inputs["left_knee"].FixValue(ctx, [0.5])  # a degraded sheet: the same
     sim.AdvanceTo(0.3 + 1.0)
     assert system.estimate_output.Eval(ctx)[0] < 0.7 * after
+
+
+def test_two_loaded_sheets_make_no_estimate():
+    """A push and two sheets' frictions (7 unknowns, 6 equations) cannot be told apart."""
+    sheet = MeasuredContact(np.r_[0, 0, 0, 0, 0, -300.0], R_DOWN, KNEE_P, True)
+    assert observable([sheet]) and not observable([sheet, sheet])
+    system = DisturbanceObserver([], ["left_thigh", "right_thigh"], mass=MASS, period=0.005)
+    sim = Simulator(system)
+    ctx = sim.get_mutable_context()
+    plan = SimpleNamespace(contacts=[], limb_targets={
+        "left_thigh": SimpleNamespace(X_WL=_X(KNEE_P)),
+        "right_thigh": SimpleNamespace(X_WL=_X(KNEE_P - [0.0, 0.2, 0.0]))})
+    system.contact_plan_input.FixValue(ctx, AbstractValue.Make(plan))
+    system.centroidal_state_input.FixValue(ctx, np.r_[COM, np.zeros(9)])
+    # One loaded sheet: observable (its 256 N leave 356 N of the weight to a "push").
+    system.measured_wrench_inputs["left_thigh"].FixValue(ctx, np.r_[0, 0, 0, 0, 0, -256.0])
+    system.measured_wrench_inputs["right_thigh"].FixValue(ctx, np.zeros(6))
+    sim.AdvanceTo(0.3)
+    one = system.estimate_output.Eval(ctx)[2]
+    assert one == pytest.approx(MASS * 9.81 - 256.0, abs=1.0)
+    # Both loaded: no estimate; the last one decays (one time constant in 0.5 s).
+    system.measured_wrench_inputs["right_thigh"].FixValue(ctx, np.r_[0, 0, 0, 0, 0, -256.0])
+    sim.AdvanceTo(0.8)
+    assert 0.3 * one < system.estimate_output.Eval(ctx)[2] < 0.45 * one
+
+
+def test_controller_has_the_observer_only_where_every_contact_is_measured():
+    from mcc_drake.diagrams.controller import MakeControllerDiagram
+    from mcc_drake.scenario import load_scenario
+
+    with_sheets = MakeControllerDiagram(load_scenario("knee-contact", []))
+    assert with_sheets.HasOutputPort("external_force")
+    # No tactile data: the knee's load is seen by nothing, it would be taken for a push.
+    no_tactile = MakeControllerDiagram(load_scenario("knee-contact",
+                                                     ["controller.use_tactile=false"]))
+    assert not no_tactile.HasOutputPort("external_force")
+    off = MakeControllerDiagram(load_scenario("knee-contact",
+                                              ["controller.disturbance.enabled=false"]))
+    assert not off.HasOutputPort("external_force")

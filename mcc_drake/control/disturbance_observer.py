@@ -21,7 +21,6 @@ wrench (6,) [moment about its frame origin; force] in its desired contact frame 
 as the damping control receives it.
 """
 
-from __future__ import annotations
 
 from dataclasses import dataclass, field
 
@@ -44,7 +43,8 @@ class DisturbanceObserverConfig:
     # observer). 30 ms: a push's first 0.1 s is what matters (the knee's loop moved it 3-5 mm
     # in 0.2 s).
     time_constant: float = 0.03
-    # The axes compensated (W x, y, z; 1 on, 0 off). The vertical is off: there the estimate
+    # The fraction of the estimate compensated per axis (W x, y, z; in [0, 1]). The vertical
+    # is off: there the estimate
     # is dominated by the mass model and the vertical CoM acceleration of a swinging leg
     # (50-100 N on knee-contact's swing), and the stabilizer's stiff CoM-height gain holds the
     # vertical balance; the paper's disturbances are horizontal pushes.
@@ -78,8 +78,9 @@ class DisturbanceObserverConfig:
             if not (np.isfinite(value) and value >= 0.0):
                 raise ConfigError(f"DisturbanceObserverConfig.{name} = {value!r}: must be >= 0")
         axes = np.asarray(self.axes, dtype=float)
-        if axes.shape != (3,) or not np.isin(axes, (0.0, 1.0)).all():
-            raise ConfigError(f"DisturbanceObserverConfig.axes = {self.axes!r}: three 0/1 flags")
+        if axes.shape != (3,) or not ((axes >= 0.0) & (axes <= 1.0)).all():
+            raise ConfigError(f"DisturbanceObserverConfig.axes = {self.axes!r}: three"
+                              " fractions in [0, 1]")
 
 
 @dataclass
