@@ -128,7 +128,10 @@ def _X(p):
     return X
 
 
-def _observer(push, config=None, weights=None):
+ON = DisturbanceObserverConfig(enabled=True)
+
+
+def _observer(push, config=ON, weights=None):
     system = DisturbanceObserver(["right_foot"], ["left_knee"], mass=MASS, period=0.005,
                                  config=config)
     sim = Simulator(system)
@@ -180,7 +183,8 @@ def test_two_loaded_sheets_make_no_estimate():
     """A push and two sheets' frictions (7 unknowns, 6 equations) cannot be told apart."""
     sheet = MeasuredContact(np.r_[0, 0, 0, 0, 0, -300.0], R_DOWN, KNEE_P, True)
     assert observable([sheet]) and not observable([sheet, sheet])
-    system = DisturbanceObserver([], ["left_thigh", "right_thigh"], mass=MASS, period=0.005)
+    system = DisturbanceObserver([], ["left_thigh", "right_thigh"], mass=MASS, period=0.005,
+                                 config=ON)
     sim = Simulator(system)
     ctx = sim.get_mutable_context()
     plan = SimpleNamespace(contacts=[], limb_targets={
@@ -188,16 +192,21 @@ def test_two_loaded_sheets_make_no_estimate():
         "right_thigh": SimpleNamespace(X_WL=_X(KNEE_P - [0.0, 0.2, 0.0]))})
     system.contact_plan_input.FixValue(ctx, AbstractValue.Make(plan))
     system.centroidal_state_input.FixValue(ctx, np.r_[COM, np.zeros(9)])
-    # One loaded sheet: observable (its 256 N leave 356 N of the weight to a "push").
-    system.measured_wrench_inputs["left_thigh"].FixValue(ctx, np.r_[0, 0, 0, 0, 0, -256.0])
+    # One loaded sheet, carrying the weight off the CoM's vertical: observable, and its
+    # moment about the CoM needs a friction, hence a horizontal "push" (no vertical residual).
+    weight = np.r_[0, 0, 0, 0, 0, -MASS * 9.81]
+    system.measured_wrench_inputs["left_thigh"].FixValue(ctx, weight)
     system.measured_wrench_inputs["right_thigh"].FixValue(ctx, np.zeros(6))
     sim.AdvanceTo(0.3)
-    one = system.estimate_output.Eval(ctx)[2]
-    assert one == pytest.approx(MASS * 9.81 - 256.0, abs=1.0)
+    one = system.estimate_output.Eval(ctx)
+    assert np.linalg.norm(one[:2]) > 100.0 and abs(one[2]) < 1.0
     # Both loaded: no estimate; the last one decays (one time constant in 0.5 s).
-    system.measured_wrench_inputs["right_thigh"].FixValue(ctx, np.r_[0, 0, 0, 0, 0, -256.0])
+    half = weight / 2
+    system.measured_wrench_inputs["left_thigh"].FixValue(ctx, half)
+    system.measured_wrench_inputs["right_thigh"].FixValue(ctx, half)
     sim.AdvanceTo(0.8)
-    assert 0.3 * one < system.estimate_output.Eval(ctx)[2] < 0.45 * one
+    ratio = np.linalg.norm(system.estimate_output.Eval(ctx)) / np.linalg.norm(one)
+    assert 0.3 < ratio < 0.45
 
 
 def test_controller_has_the_observer_only_where_every_contact_is_measured():
@@ -213,3 +222,16 @@ def test_controller_has_the_observer_only_where_every_contact_is_measured():
     off = MakeControllerDiagram(load_scenario("knee-contact",
                                               ["controller.disturbance.enabled=false"]))
     assert not off.HasOutputPort("external_force")
+
+
+def test_a_sheet_that_misreads_its_load_makes_no_estimate():
+    """The knee sheet reading 100 N less than the knee carries (partial coverage): the
+    vertical balance is off by 100 N > max_vertical_residual, so the horizontal solution,
+    which rests on that reading, is not used."""
+    system, sim, ctx = _observer([120.0, 0.0, 0.0])
+    f_foot, cop, f_knee, yaw = _balanced_forces(np.array([120.0, 0.0, 0.0]))
+    short = _wrench_D(R_DOWN, KNEE_P, f_knee - [0.0, 0.0, 100.0], KNEE_P)
+    system.measured_wrench_inputs["left_knee"].FixValue(ctx, short)
+    sim.AdvanceTo(0.3)
+    np.testing.assert_array_equal(system.estimate_output.Eval(ctx), 0.0)
+    np.testing.assert_array_equal(system.external_force_output.Eval(ctx), 0.0)

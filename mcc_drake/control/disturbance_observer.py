@@ -16,11 +16,9 @@ moments, its tangential (friction) force t_i is unknown. The push is what the sh
 carries, so F and the t_i are solved together from the six equations (least squares). With
 two or more loaded sheets (7+ unknowns) a push and the sheets' frictions cannot be told apart
 (the least-squares ridge would take the frictions for a push): `observable` says so and the
-observer then makes no estimate. Frames: each limb's
-wrench (6,) [moment about its frame origin; force] in its desired contact frame D (R_WD, p_WD),
-as the damping control receives it.
+observer then makes no estimate. Frames: each limb's wrench (6,) [moment about its frame
+origin; force] in its desired contact frame D (R_WD, p_WD), as the damping control receives it.
 """
-
 
 from dataclasses import dataclass, field
 
@@ -35,8 +33,12 @@ GRAVITY_W = np.array([0.0, 0.0, -9.81])
 class DisturbanceObserverConfig:
     """Settings of the external-force estimate and its use by the stabilizer."""
 
-    # Off: the stabilizer asks for the planned wrench only (the paper's eq. 6).
-    enabled: bool = True
+    # Off: the stabilizer asks for the planned wrench only (the paper's eq. 6). Off by
+    # default: its assumptions (a quasi-static push through the CoM, every contact's load
+    # measured, the sheet's normal force read right) are checked closed loop on knee-contact
+    # (on there), not in the elbow-wall walk, where its residual without any push is 20-25 N
+    # rms with 60-80 N peaks (the elbow stepping and sliding along the wall).
+    enabled: bool = False
     # Low-pass time constant [s] of the estimate: the static part (the contact wrenches) and
     # the momentum part (m times the derivative of the low-passed CoM velocity) pass the same
     # first-order filter, so a tracked acceleration leaves no residual (a momentum
@@ -63,6 +65,17 @@ class DisturbanceObserverConfig:
     invalid_decay_time: float = 0.5
     # Ridge weight on the sheets' tangential forces [-] (relative to the 1 N equations).
     tangential_ridge: float = 1e-3
+    # Plausibility: the estimate is a quasi-static push (the contacts carry it, the CoM
+    # barely accelerates). A vertical residual above max_vertical_residual [N] says that a
+    # contact does not measure the load it carries (a sheet's partial coverage, the pad on an
+    # edge: knee-contact seed 1, the sheet read 128 N of the knee's ~240 N, a 111 N vertical
+    # residual that the solution turned into a 40 N "push" backwards) or that the motion is
+    # not quasi-static (a foot's impact in the elbow-wall walk: 1130 N on the feet, residuals
+    # of 200-500 N); so does |m a| above max_dynamic_force [N]. Either: no update, the
+    # estimate decays. Without a push the vertical residual stayed below 25 N in the
+    # balancing phases.
+    max_vertical_residual: float = 60.0
+    max_dynamic_force: float = 60.0
     # After a contact has been made or broken (its plan weight ramp ended), the estimate
     # stays held this long [s]: the impact or lift-off transient and the state estimator's
     # anchor switch (measured on knee-contact: a 50-80 N spike at the left foot's lift-off).
@@ -73,7 +86,8 @@ class DisturbanceObserverConfig:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0.0):
                 raise ConfigError(f"DisturbanceObserverConfig.{name} = {value!r}: must be > 0 s")
-        for name in ("dead_band", "max_force", "tangential_ridge", "transition_hold"):
+        for name in ("dead_band", "max_force", "tangential_ridge", "transition_hold",
+                     "max_vertical_residual", "max_dynamic_force"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0.0):
                 raise ConfigError(f"DisturbanceObserverConfig.{name} = {value!r}: must be >= 0")

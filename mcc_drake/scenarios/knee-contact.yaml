@@ -26,6 +26,15 @@ controller:
   # JVRC1 is light (62 kg, CoM 0.86 m): with Table I's P_L = 750 the ZMP feedback gain
   # P_L h / (m g) is 1.05, barely above the neutral 1, and the CoM creeps for seconds.
   # 1500 (gain 2.1) with D_L = 300 settles it; see README "Tuning".
+  # The disturbance observer (an addition to the paper, README "Tuning"): the knee pad's
+  # normal is vertical, so a horizontal push is observable from the foot F/T and the knee
+  # sheet (the sheet's misreading shows in the vertical residual, which gates it). Measured:
+  # +120 N at 8.0 s is withstood with tactile feedback (it fell at 9.8 s without the
+  # observer); without any push it compensates nothing in the balancing phase. Off by
+  # default elsewhere: in the elbow-wall walk (stepping with the elbow sliding on the wall)
+  # its residual without any push is 20-25 N rms with 60-80 N peaks.
+  disturbance:
+    enabled: true
   stabilizer:
     position_gain: [1500.0, 1500.0, 10000.0]
     velocity_gain: [300.0, 300.0, 150.0]

@@ -20,9 +20,9 @@ from mcc_drake.control.disturbance_observer import (
 from mcc_drake.errors import ConfigError
 
 # State: [low-passed CoM velocity (3), low-passed static estimate (3), estimate (3),
-# initialized (1), time since the last contact ramp [s] (1)]; the estimate = static part +
-# m d/dt(low-passed velocity).
-_STATE = 11
+# initialized (1), time since the last contact ramp [s] (1), the loaded sheet's normal in W
+# (3, zeros: none)]; the estimate = static part + m d/dt(low-passed velocity).
+_STATE = 14
 # A sheet carrying less than this normal force [N] touches nothing: no tangential unknown.
 _SHEET_CONTACT_FORCE = 5.0
 
@@ -35,9 +35,14 @@ class DisturbanceObserver(LeafSystem):
     not saturated).
     Output: `external_force` (3,) [N] in W, the compensated part of the estimate
     (`compensated_force`; zeros when disabled); `estimate` (3,) the filtered estimate itself.
-    Both read the state (one period of delay: no feed-through into the stabilizer).
+    Both read the state (one period of delay: no feed-through into the stabilizer). The
+    compensated force has no component along the loaded sheet's normal: a sheet that reads
+    more or less than its load (coverage, calibration) is indistinguishable from a push along
+    its normal, so only the directions across it are observable (the knee's vertical normal
+    leaves the horizontal push; an elbow on a wall leaves the push along the wall).
     While a loaded sheet is saturated or not fully trusted, or two sheets are loaded
-    (`observable`), the estimate is not updated and decays to zero; while a contact is being
+    (`observable`), or the vertical balance is off by more than `max_vertical_residual` or
+    m |a| exceeds `max_dynamic_force`, the estimate is not updated and decays to zero; while a contact is being
     made or broken and `transition_hold` after, it is held."""
 
     def __init__(self, six_axis: Sequence[str], sheets: Sequence[str], *, mass: float,
@@ -85,8 +90,11 @@ class DisturbanceObserver(LeafSystem):
         return not (sat.HasValue(context) and np.any(np.asarray(sat.Eval(context)) != 0.0))
 
     def _measured_contacts(self, context) -> list[MeasuredContact] | None:
-        """The limbs' measurements, or None when a loaded sheet cannot be used."""
-        targets = self.contact_plan_input.Eval(context).limb_targets
+        """The limbs' measurements, or None when a loaded sheet cannot be used or a planned
+        contact's sheet reads nothing (its load, if any, would be taken for a push)."""
+        plan = self.contact_plan_input.Eval(context)
+        targets = plan.limb_targets
+        planned = {k.limb for k in plan.contacts if float(k.weight) > 0.0}
         contacts = []
         for limb in (*self._six_axis, *self._sheets):
             target, w = targets.get(limb), self._wrench(context, limb)
@@ -96,6 +104,8 @@ class DisturbanceObserver(LeafSystem):
                     return None  # a sheet without a reading: its load is unknown
                 continue
             if sheet and abs(w[5]) < _SHEET_CONTACT_FORCE:
+                if limb in planned:
+                    return None  # planned in contact, its sheet sees no load
                 continue  # touches nothing
             if target is None or (sheet and not self._sheet_valid(context, limb)):
                 return None  # a load that cannot be placed or trusted
@@ -112,7 +122,7 @@ class DisturbanceObserver(LeafSystem):
         com, v = state[:3], state[6:9]
         dt, alpha = self._period, lowpass_alpha(self._period, c.time_constant)
         if x[9] < 0.5:  # first sample: the filters start at this velocity, no estimate
-            x[:3], x[3:9], x[9], x[10] = v, 0.0, 1.0, np.inf
+            x[:3], x[3:9], x[9], x[10], x[11:14] = v, 0.0, 1.0, np.inf, 0.0
             discrete_state.get_mutable_vector(self._state).SetFromVector(x)
             return
         v_filtered = x[:3] + alpha * (v - x[:3])
@@ -127,9 +137,16 @@ class DisturbanceObserver(LeafSystem):
             x[3:9] *= 1.0 - lowpass_alpha(dt, c.invalid_decay_time)
         else:
             static = external_force(contacts, com, self._mass, np.zeros(3), c.tangential_ridge)
-            if np.isfinite(static).all():
+            vertical = static[2] + self._mass * accel[2]
+            if (abs(vertical) > c.max_vertical_residual
+                    or self._mass * np.linalg.norm(accel) > c.max_dynamic_force):
+                # not a quasi-static push: a contact misreads, or an impact
+                x[3:9] *= 1.0 - lowpass_alpha(dt, c.invalid_decay_time)
+            elif np.isfinite(static).all():
                 x[3:6] += alpha * (static - x[3:6])
                 x[6:9] = x[3:6] + self._mass * accel
+                sheets = [k for k in contacts if k.sheet]
+                x[11:14] = sheets[0].R_WD[:, 2] if sheets else 0.0
         discrete_state.get_mutable_vector(self._state).SetFromVector(x)
 
     def _calc_force(self, context, output: BasicVector) -> None:
@@ -137,7 +154,9 @@ class DisturbanceObserver(LeafSystem):
         if not self._config.enabled:
             output.SetFromVector(np.zeros(3))
             return
-        output.SetFromVector(compensated_force(x[6:9], self._config))
+        n = x[11:14]
+        force = x[6:9] - n * float(n @ x[6:9])  # nothing along the loaded sheet's normal
+        output.SetFromVector(compensated_force(force, self._config))
 
     def _calc_estimate(self, context, output: BasicVector) -> None:
         output.SetFromVector(context.get_discrete_state(self._state).get_value()[6:9])
