@@ -42,8 +42,8 @@ class DisturbanceObserver(LeafSystem):
     leaves the horizontal push; an elbow on a wall leaves the push along the wall).
     While a loaded sheet is saturated or not fully trusted, or two sheets are loaded
     (`observable`), or the vertical balance is off by more than `max_vertical_residual` or
-    m |a| exceeds `max_dynamic_force`, the estimate is not updated and decays to zero; while a contact is being
-    made or broken and `transition_hold` after, it is held."""
+    m |a| exceeds `max_dynamic_force`, the estimate is not updated and decays to zero; while
+    a contact is being made or broken and `transition_hold` after, it is held."""
 
     def __init__(self, six_axis: Sequence[str], sheets: Sequence[str], *, mass: float,
                  period: float, config: DisturbanceObserverConfig | None = None) -> None:
