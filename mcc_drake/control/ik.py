@@ -26,7 +26,7 @@ import pinocchio as pin
 
 from mcc_drake.control import ik_kernels
 from mcc_drake.control.kinematics import RobotKinematics
-from mcc_drake.control.so3 import rpy_to_matrix
+from mcc_drake.control.so3 import matrix_to_rpy, rpy_to_matrix
 from mcc_drake.control.vector_layout import VectorLayout
 from mcc_drake.errors import ConfigError
 
@@ -346,16 +346,28 @@ IK_INFO = VectorLayout([
 @dataclass
 class IkState:
     """What the IK keeps between ticks: q_c (nq,) the commanded configuration (Pinocchio q),
-    initialized (q_c started from the estimate), info (IK_INFO.size,) of the last tick."""
+    initialized (q_c started from the estimate), info (IK_INFO.size,) of the last tick,
+    base_omega_W (3,) [rad/s] the angular velocity of q_c's base over the last tick, world
+    axes (zero when the tick held q_c)."""
 
     q_c: np.ndarray
     initialized: bool
     info: np.ndarray
+    base_omega_W: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
 def ik_state_layout(nq: int) -> VectorLayout:
     """The flat layout of an IkState (the WholeBodyIK system's discrete state)."""
-    return VectorLayout([("q_c", nq), ("initialized", 1), ("info", IK_INFO.size)])
+    return VectorLayout([("q_c", nq), ("initialized", 1), ("info", IK_INFO.size),
+                         ("base_omega", 3)])
+
+
+def commanded_base_state(kin: RobotKinematics, s: IkState) -> np.ndarray:
+    """[rpy (3) [rad] of q_c's base, base_omega_W (3) [rad/s]]: the base orientation the IK
+    commands (what the robot's servos hold) and its angular velocity, the layout of the
+    orientation part of a centroidal state (x[3:6], x[9:12])."""
+    _, R_WB = kin.base_pose(np.asarray(s.q_c, float))
+    return np.concatenate([matrix_to_rpy(R_WB), np.asarray(s.base_omega_W, float)])
 
 
 def ik_step(ik: WholeBodyIk, s: IkState, *, x_d: np.ndarray, q_est: np.ndarray,
@@ -368,7 +380,7 @@ def ik_step(ik: WholeBodyIk, s: IkState, *, x_d: np.ndarray, q_est: np.ndarray,
     if limbs is None or not (np.isfinite(x_d).all() and np.isfinite(q_est).all()):
         info[IK_INFO.index("held")] = 1.0
         info[IK_INFO.index("rejected")] += 1.0
-        return IkState(np.array(s.q_c, dtype=float), s.initialized, info)
+        return IkState(np.array(s.q_c, dtype=float), s.initialized, info, np.zeros(3))
     if not s.initialized:
         q_c = ik.clamp_to_limits(q_est)
     else:
@@ -377,6 +389,8 @@ def ik_step(ik: WholeBodyIk, s: IkState, *, x_d: np.ndarray, q_est: np.ndarray,
     targets = IkTargets(com_W=x_d[:3], R_WB=rpy_to_matrix(x_d[3:6]), com_velocity_W=x_d[6:9],
                         omega_W=x_d[9:12], limbs=limbs)
     result = ik.solve(q_c, targets)
+    # Pinocchio's free-flyer velocity is in the base frame: omega_W = R_WB omega_B.
+    base_omega_W = ik.kin.base_pose(q_c)[1] @ result.v[3:6]
     errors = list(result.limb_errors.values())
     info = IK_INFO.pack(
         com_error=result.com_error, base_rotation_error=result.base_rotation_error,
@@ -384,4 +398,4 @@ def ik_step(ik: WholeBodyIk, s: IkState, *, x_d: np.ndarray, q_est: np.ndarray,
         limb_rotation_error=max((np.linalg.norm(e[:3]) for e in errors), default=0.0),
         active_bounds=result.active_bounds, held=0.0,
         rejected=info[IK_INFO.index("rejected")])
-    return IkState(result.q_next, True, info)
+    return IkState(result.q_next, True, info, base_omega_W)

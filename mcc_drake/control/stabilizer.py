@@ -25,6 +25,7 @@ from mcc_drake.control.so3 import log_so3, rpy_to_matrix
 from mcc_drake.errors import ConfigError, SensorError
 
 CENTROIDAL_STATE_SIZE = 12
+ORIENTATION_REFERENCES = ("commanded", "planned")
 
 
 def _check_gain(name: str, value: list[float]) -> None:
@@ -49,11 +50,20 @@ class StabilizerConfig:
     filter_velocity: bool = True
     # First-order filter time constant [s], > 0 when filter_velocity.
     velocity_filter_time_constant: float = 0.1
+    # Reference of the angular feedback (P_A, D_A): "commanded", the base orientation and
+    # angular velocity of the IK's commanded configuration q^c; "planned", the MPC's (eq. 5
+    # as written). See `angular_reference`.
+    orientation_reference: str = "commanded"
 
     def __post_init__(self) -> None:
         for name in ("position_gain", "velocity_gain", "orientation_gain",
                      "angular_velocity_gain"):
             _check_gain(name, getattr(self, name))
+        if self.orientation_reference not in ORIENTATION_REFERENCES:
+            raise ConfigError(
+                f"StabilizerConfig.orientation_reference = {self.orientation_reference!r}: "
+                f"one of {', '.join(ORIENTATION_REFERENCES)}"
+            )
         tau = self.velocity_filter_time_constant
         if not np.isfinite(tau) or tau < 0.0 or (self.filter_velocity and tau == 0.0):
             raise ConfigError(
@@ -102,6 +112,34 @@ def stabilizing_wrench(
     if w_mpc.shape != (6,) or not np.isfinite(w_mpc).all():
         raise SensorError(f"w_mpc must be a finite wrench (6,), got {w_mpc!r}")
     return w_mpc + stabilizing_wrench_delta(config, x_des, x_act)
+
+
+def angular_reference(x_des: np.ndarray, commanded_base: np.ndarray) -> np.ndarray:
+    """x^d (12,) with its orientation and angular velocity replaced by the commanded base's,
+    commanded_base (6,) = [rpy [rad], omega_W [rad/s]] of the IK's q^c (the reference of the
+    angular feedback with orientation_reference "commanded").
+
+    Why: the MPC's single rigid body stands for the whole robot, its orientation for the
+    base's. The whole-body IK may turn the base away from it to reach a limb target (it
+    trades its base-orientation task against the limb's), and the position servos then hold
+    that turn: it is a posture, not a disturbance, and no contact moment removes it. A moment
+    asked to undo it only moves the CoP, and what the body's angular momentum does not absorb
+    of it accelerates the CoM sideways (m h c'' = L' - (p_cop - c) x f, CoM height h).
+    Measured on knee-contact (5 ms, plain MuJoCo): to lift the swing knee the IK rolls the
+    base 1.7 deg (a hip hike); fed back against the MPC's level base, the angular terms asked
+    -9 N m at the swing's start (CoP 22 mm to the stance foot's outer side while the swing's
+    L' needs it inside) and up to -22 N m later; the CoM drifted 36 mm to the swing side and
+    the stance CoP reached 47 mm of the 50 mm half-width (the foot rolled 1.1 deg on its inner
+    edge). Against the commanded base the feedback acts on what the servos and contacts did
+    not realize (a body rolling about a foot edge, joints deflecting, a push): drift 10 mm,
+    CoP within +-33 mm. The CoM feedback keeps the MPC's plan: balance is the plan's CoM."""
+    x = np.array(x_des, dtype=float)
+    b = np.asarray(commanded_base, dtype=float)
+    if b.shape != (6,) or not np.isfinite(b).all():
+        raise SensorError(f"commanded base state must be finite (6,), got {commanded_base!r}")
+    x[3:6] = b[:3]
+    x[9:12] = b[3:]
+    return x
 
 
 def filter_velocity(

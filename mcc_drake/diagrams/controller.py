@@ -142,6 +142,9 @@ def MakeControllerDiagram(
     for system in (stabilizer, distributor, ik):
         builder.Connect(desired_state, system.GetInputPort("desired_centroidal_state"))
     builder.Connect(mpc.GetOutputPort("mpc_wrench"), stabilizer.GetInputPort("mpc_wrench"))
+    if stabilizer.commanded_base_state_input is not None:
+        # The IK's output reads its state (no feed-through): no algebraic loop.
+        builder.Connect(ik.commanded_base_state_output, stabilizer.commanded_base_state_input)
     builder.Connect(stabilizer.GetOutputPort("desired_wrench"),
                     distributor.GetInputPort("desired_wrench"))
     builder.Connect(distributor.GetOutputPort("desired_contact_wrenches"),

@@ -9,6 +9,7 @@ from mcc_drake.control import stabilizer_kernels
 from mcc_drake.control.stabilizer import (
     CENTROIDAL_STATE_SIZE,
     StabilizerConfig,
+    angular_reference,
     filter_velocity,
     stabilizing_wrench,
 )
@@ -25,6 +26,9 @@ class CentroidalStabilizerSystem(LeafSystem):
     - `desired_centroidal_state` (12,) x^d = [c [m], rpy [rad], v [m/s], omega [rad/s]], W.
     - `estimated_centroidal_state` (12,) x^a, same layout (state estimator output).
     - `mpc_wrench` (6,) w(lambda^mpc, c^d): [moment about c^d [N m]; force [N]] in W.
+    - `commanded_base_state` (6,) [rpy [rad], omega_W [rad/s]] of the IK's commanded base,
+      only with config.orientation_reference "commanded": the reference of the angular
+      feedback (control/stabilizer.py `angular_reference`); the CoM feedback keeps x^d.
     Output:
     - `desired_wrench` (6,) w^d = mpc_wrench + dw, [moment about c^d [N m]; force [N]] in W.
       Direct feed-through of all three inputs (no added period of latency).
@@ -51,11 +55,13 @@ class CentroidalStabilizerSystem(LeafSystem):
             "estimated_centroidal_state", CENTROIDAL_STATE_SIZE
         )
         self.mpc_wrench_input = self.DeclareVectorInputPort("mpc_wrench", 6)
-        prerequisites = {
-            self.input_port_ticket(port.get_index())
-            for port in (self.desired_state_input, self.estimated_state_input,
-                         self.mpc_wrench_input)
-        }
+        ports = [self.desired_state_input, self.estimated_state_input, self.mpc_wrench_input]
+        self.commanded_base_state_input = None
+        if self._config.orientation_reference == "commanded":
+            self.commanded_base_state_input = self.DeclareVectorInputPort(
+                "commanded_base_state", 6)
+            ports.append(self.commanded_base_state_input)
+        prerequisites = {self.input_port_ticket(port.get_index()) for port in ports}
         self._filter_state = None
         if self._config.filter_velocity:
             self._filter_state = self.DeclareDiscreteState(_FILTER_STATE)
@@ -83,6 +89,8 @@ class CentroidalStabilizerSystem(LeafSystem):
 
     def _calc_desired_wrench(self, context, output) -> None:
         x_des = self.desired_state_input.Eval(context)
+        if self.commanded_base_state_input is not None:
+            x_des = angular_reference(x_des, self.commanded_base_state_input.Eval(context))
         x_act = np.array(self.estimated_state_input.Eval(context), dtype=float)
         if self._filter_state is not None and np.isfinite(x_act[6:]).all():
             x_act[6:] = self._filtered_velocity(context, x_act[6:])

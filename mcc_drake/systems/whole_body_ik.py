@@ -12,6 +12,7 @@ from mcc_drake.control.ik import (
     IkState,
     LimbTask,
     WholeBodyIk,
+    commanded_base_state,
     WholeBodyIkConfig,
     ik_state_layout,
     ik_step,
@@ -63,8 +64,11 @@ class WholeBodyIK(LeafSystem):
     then the base of q^c floats, optionally re-anchored by `base_reanchor_gain`).
     Outputs: `joint_position_command` (n,) [rad] JOINT_NAMES order, always within the URDF
     limits and finite (non-finite inputs hold the last command); `ik_info` (IK_INFO.size,)
-    named slices IK_INFO (control/ik.py).
-    State: an IkState in the named slices of `ik_state_layout` (q^c, initialized, ik_info);
+    named slices IK_INFO (control/ik.py); `commanded_base_state` (6,) [rpy rad, omega_W
+    rad/s] of q^c's base (`commanded_base_state`: the orientation the servos hold, read by
+    the stabilizer's angular feedback).
+    State: an IkState in the named slices of `ik_state_layout` (q^c, initialized, ik_info,
+    base angular velocity of the last tick);
     each tick is `ik_step`. Outputs read the state (a zero-order hold).
     """
 
@@ -114,6 +118,10 @@ class WholeBodyIK(LeafSystem):
         self.ik_info_output = self.DeclareVectorOutputPort(
             "ik_info", IK_INFO.size, self._calc_info, prerequisites_of_calc={self.xd_ticket()}
         )
+        self.commanded_base_state_output = self.DeclareVectorOutputPort(
+            "commanded_base_state", 6, self._calc_base_state,
+            prerequisites_of_calc={self.xd_ticket()},
+        )
 
     def kinematics(self) -> RobotKinematics:
         return self._kin
@@ -122,7 +130,7 @@ class WholeBodyIK(LeafSystem):
         """The IK state held in context (views: do not modify)."""
         x = context.get_discrete_state(self._state).get_value()
         g = self._layout.get
-        return IkState(g(x, "q_c"), g(x, "initialized") > 0.0, g(x, "info"))
+        return IkState(g(x, "q_c"), g(x, "initialized") > 0.0, g(x, "info"), g(x, "base_omega"))
 
     def _update(self, context, discrete_state) -> None:
         limbs = limb_tasks(
@@ -134,11 +142,15 @@ class WholeBodyIK(LeafSystem):
                       x_d=self.desired_centroidal_state_input.Eval(context),
                       q_est=self.estimated_configuration_input.Eval(context), limbs=limbs)
         discrete_state.get_mutable_vector(self._state).set_value(self._layout.pack(
-            q_c=new.q_c, initialized=float(new.initialized), info=new.info))
+            q_c=new.q_c, initialized=float(new.initialized), info=new.info,
+            base_omega=new.base_omega_W))
 
     def _calc_command(self, context, output: BasicVector) -> None:
         x = context.get_discrete_state(self._state).get_value()
         output.SetFromVector(self._kin.joints(self._layout.get(x, "q_c")))
+
+    def _calc_base_state(self, context, output: BasicVector) -> None:
+        output.SetFromVector(commanded_base_state(self._kin, self.state(context)))
 
     def _calc_info(self, context, output: BasicVector) -> None:
         x = context.get_discrete_state(self._state).get_value()
