@@ -67,6 +67,15 @@ class CentroidalStabilizerSystem(LeafSystem):
             self._filter_state = self.DeclareDiscreteState(_FILTER_STATE)
             self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update_filter)
             prerequisites.add(self.discrete_state_ticket(self._filter_state))
+        # The commanded base angular velocity is the reference of a low-passed measurement:
+        # filtered alike (its own state), the D term sees filter(omega^c - omega^a), and the
+        # filter's lag (0.1 s) is not read as an error while the IK turns the base.
+        self._reference_filter_state = None
+        if self._config.filter_velocity and self.commanded_base_state_input is not None:
+            self._reference_filter_state = self.DeclareDiscreteState(4)
+            self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0,
+                                                    self._update_reference_filter)
+            prerequisites.add(self.discrete_state_ticket(self._reference_filter_state))
         self.desired_wrench_output = self.DeclareVectorOutputPort(
             "desired_wrench", 6, self._calc_desired_wrench, prerequisites_of_calc=prerequisites
         )
@@ -77,6 +86,20 @@ class CentroidalStabilizerSystem(LeafSystem):
             return measured.copy()
         return filter_velocity(state[:6], measured, self._period,
                                self._config.velocity_filter_time_constant)
+
+    def _filtered_reference_omega(self, context, omega_c: np.ndarray) -> np.ndarray:
+        state = context.get_discrete_state(self._reference_filter_state).get_value()
+        if state[3] < 0.5:
+            return np.array(omega_c, dtype=float)
+        return filter_velocity(state[:3], omega_c, self._period,
+                               self._config.velocity_filter_time_constant)
+
+    def _update_reference_filter(self, context, discrete_state) -> None:
+        omega_c = self.commanded_base_state_input.Eval(context)[3:]
+        if not np.isfinite(omega_c).all():
+            return
+        discrete_state.get_mutable_vector(self._reference_filter_state).SetFromVector(
+            np.concatenate([self._filtered_reference_omega(context, omega_c), [1.0]]))
 
     def _update_filter(self, context, discrete_state) -> None:
         measured = self.estimated_state_input.Eval(context)[6:]
@@ -90,7 +113,10 @@ class CentroidalStabilizerSystem(LeafSystem):
     def _calc_desired_wrench(self, context, output) -> None:
         x_des = self.desired_state_input.Eval(context)
         if self.commanded_base_state_input is not None:
-            x_des = angular_reference(x_des, self.commanded_base_state_input.Eval(context))
+            base = np.array(self.commanded_base_state_input.Eval(context), dtype=float)
+            if self._reference_filter_state is not None and np.isfinite(base[3:]).all():
+                base[3:] = self._filtered_reference_omega(context, base[3:])
+            x_des = angular_reference(x_des, base)
         x_act = np.array(self.estimated_state_input.Eval(context), dtype=float)
         if self._filter_state is not None and np.isfinite(x_act[6:]).all():
             x_act[6:] = self._filtered_velocity(context, x_act[6:])
