@@ -20,6 +20,7 @@ _SPECIAL = {
     "region.mode": "continuous",
     "mpc.planner": "preview",
     "distribution.solver": "osqp",
+    "stabilizer.orientation_reference": "planned",
     "tactile.array.faults.dead_cells": [1],
 }
 

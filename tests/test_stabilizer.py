@@ -6,6 +6,7 @@ import pytest
 from mcc_drake.control.so3 import exp_so3, matrix_to_rpy, rpy_to_matrix
 from mcc_drake.control.stabilizer import (
     StabilizerConfig,
+    angular_reference,
     filter_velocity,
     stabilizing_wrench,
     stabilizing_wrench_delta,
@@ -100,11 +101,34 @@ def test_filter_converges_without_overshoot():
         {"angular_velocity_gain": [np.inf, 0, 0]},
         {"velocity_filter_time_constant": 0.0},
         {"velocity_filter_time_constant": -1.0, "filter_velocity": False},
+        {"orientation_reference": "mpc"},
     ],
 )
 def test_config_rejects_bad_values(kwargs):
     with pytest.raises(ConfigError):
         StabilizerConfig(**kwargs)
+
+
+def test_angular_reference_replaces_only_the_orientation_and_its_rate():
+    """With the commanded base as reference, a base turn the IK commands (and the robot
+    follows) asks no moment, while the CoM feedback still acts on the plan's CoM."""
+    config = StabilizerConfig()
+    x_des = _state(c=(0.0, -0.1, 0.86), v=(0.01, 0.0, 0.0))
+    commanded = np.array([0.03, -0.02, 0.01, 0.1, 0.0, -0.05])  # rpy [rad], omega_W [rad/s]
+    x_ref = angular_reference(x_des, commanded)
+    np.testing.assert_array_equal(x_ref[3:6], commanded[:3])
+    np.testing.assert_array_equal(x_ref[9:12], commanded[3:])
+    np.testing.assert_array_equal(x_ref[[0, 1, 2, 6, 7, 8]], x_des[[0, 1, 2, 6, 7, 8]])
+    x_act = x_des.copy()
+    x_act[3:6], x_act[9:12] = commanded[:3], commanded[3:]
+    x_act[1] += 0.01  # 1 cm CoM error
+    dw = stabilizing_wrench_delta(config, x_ref, x_act)
+    np.testing.assert_allclose(dw[:3], 0.0, atol=1e-12)
+    assert dw[4] == pytest.approx(-config.position_gain[1] * 0.01)
+    # Against the plan's level base the same state asks a moment.
+    assert np.abs(stabilizing_wrench_delta(config, x_des, x_act)[:3]).max() > 10.0
+    with pytest.raises(SensorError, match="commanded base"):
+        angular_reference(x_des, np.r_[commanded[:5], np.nan])
 
 
 def test_nan_state_is_rejected():

@@ -123,8 +123,34 @@ def test_system_ticks_are_the_pure_step(ik):
         after = ik.state(context)
         np.testing.assert_array_equal(after.q_c, state.q_c)
         np.testing.assert_array_equal(after.info, state.info)
+        np.testing.assert_array_equal(after.base_omega_W, state.base_omega_W)
         assert after.initialized
     assert IK_INFO.get(state.info, "held") == 1.0 and IK_INFO.get(state.info, "rejected") == 1
+
+
+def test_commanded_base_state_is_the_base_of_q_c_and_its_rate(ik):
+    """`commanded_base_state`: rpy of q^c's base and the angular velocity that carried it
+    over the last tick (world axes: exp(omega dt) R_before = R_after); zero on a held tick."""
+    from mcc_drake.control.so3 import log_so3, matrix_to_rpy
+
+    context, x_d, _, _ = setup(ik, com_offset=np.array([0.0, 0.03, -0.02]))
+    x_d = x_d.copy()
+    x_d[3:6] = [0.03, -0.02, 0.05]  # a base turn for the base-orientation task
+    ik.desired_centroidal_state_input.FixValue(context, x_d)
+    kin = ik.kinematics()
+    for _ in range(3):
+        R_before = kin.base_pose(ik.state(context).q_c)[1]
+        context.SetDiscreteState(ik.EvalUniquePeriodicDiscreteUpdate(context))
+        R_after = kin.base_pose(ik.state(context).q_c)[1]
+        base = ik.commanded_base_state_output.Eval(context)
+        np.testing.assert_allclose(base[:3], matrix_to_rpy(R_after), atol=1e-12)
+        np.testing.assert_allclose(base[3:], log_so3(R_after @ R_before.T) / 0.005, atol=1e-9)
+    assert np.linalg.norm(base[3:]) > 0.1  # the base turns toward its target
+    bad = x_d.copy()
+    bad[0] = np.nan
+    ik.desired_centroidal_state_input.FixValue(context, bad)
+    context.SetDiscreteState(ik.EvalUniquePeriodicDiscreteUpdate(context))
+    np.testing.assert_array_equal(ik.commanded_base_state_output.Eval(context)[3:], 0.0)
 
 
 def test_unknown_limb_is_rejected(ik):
