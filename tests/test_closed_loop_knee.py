@@ -1,8 +1,9 @@
 """Closed-loop runs of the knee-contact scenario in MuJoCo (paper Fig. 5 B, 7).
 
 Physical claims checked by simulation: the robot completes the nominal motion with and
-without tactile feedback, its knee carries load with the CoP inside the contact region, and
-it withstands a 50 N, 1 s front push with tactile feedback.
+without tactile feedback, keeps a sideways balance margin on one foot while the knee swings,
+its knee carries load with the CoP inside the contact region, and it withstands a 50 N, 1 s
+front push with tactile feedback.
 """
 
 import numpy as np
@@ -15,6 +16,8 @@ from mcc_drake.scenario import load_scenario
 pytestmark = pytest.mark.slow
 
 KNEE_DOWN = 6.0  # [s] touch-down of the left knee (motion time 5.0 + controller start 1.0)
+SWING = (4.3, KNEE_DOWN)  # [s] the knee's swing, on the right foot alone
+SOLE_HALF_WIDTH = 0.05  # [m] the JVRC1 foot collision box's y half-size (models/jvrc1.py)
 
 
 def _run(*overrides):
@@ -46,9 +49,24 @@ def _assert_balanced_on_foot_and_knee(result):
     assert np.all(np.abs(log["base_rpy"][end, :2]) < 0.1)
 
 
+def _assert_swing_keeps_a_balance_margin(log):
+    """Over the knee's swing the true CoM stays near the plan sideways and the stance foot's
+    CoP >= 10 mm inside its sole. With the stabilizer's angular feedback against the MPC's
+    base orientation (orientation_reference planned) the IK's hip hike was fought with the
+    CoP: 36 mm drift, CoP 47 mm of the 50 mm half-width; against the commanded base, 12-15 mm
+    and <= 31 mm (seeds 0-3)."""
+    t = log["t"]
+    swing = (t >= SWING[0]) & (t < SWING[1])
+    drift = np.abs(log["com_true"][swing, 1] - log["com_desired"][swing, 1])
+    assert drift.max() < 0.025, drift.max()
+    cop_y = np.abs(log["cop_right_foot"][swing, 1])
+    assert np.isfinite(cop_y).all() and cop_y.max() < SOLE_HALF_WIDTH - 0.010, cop_y.max()
+
+
 def test_knee_contact_with_tactile_feedback_balances_with_cop_in_region():
     result = _run()
     _assert_balanced_on_foot_and_knee(result)
+    _assert_swing_keeps_a_balance_margin(result.log)
     margins = _knee_cop_margins(result.log, KNEE_DOWN + 1.0)
     assert margins.size > 500
     assert margins.min() > -0.002  # inside the region (2 mm of cell-grid slack)
@@ -61,7 +79,9 @@ def test_knee_contact_with_tactile_feedback_balances_with_cop_in_region():
 
 
 def test_knee_contact_without_tactile_feedback_completes():
-    _assert_balanced_on_foot_and_knee(_run("controller.tactile_feedback=false"))
+    result = _run("controller.tactile_feedback=false")
+    _assert_balanced_on_foot_and_knee(result)
+    _assert_swing_keeps_a_balance_margin(result.log)
 
 
 def test_50N_front_push_is_withstood_with_tactile_feedback():
