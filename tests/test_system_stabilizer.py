@@ -30,8 +30,12 @@ def _fixed(system, base=BASE):
     return context
 
 
+def _input_names(system):
+    return [system.get_input_port(i).get_name() for i in range(system.num_input_ports())]
+
+
 def test_commanded_base_port_only_with_the_commanded_reference():
-    names = lambda s: [s.get_input_port(i).get_name() for i in range(s.num_input_ports())]
+    names = _input_names
     assert "commanded_base_state" in names(CentroidalStabilizerSystem(period=0.005))
     planned = CentroidalStabilizerSystem(StabilizerConfig(orientation_reference=PLANNED),
                                          period=0.005)

@@ -12,8 +12,8 @@ from mcc_drake.control.ik import (
     IkState,
     LimbTask,
     WholeBodyIk,
-    commanded_base_state,
     WholeBodyIkConfig,
+    commanded_base_state,
     ik_state_layout,
     ik_step,
 )
