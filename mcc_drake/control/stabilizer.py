@@ -131,8 +131,10 @@ def angular_reference(x_des: np.ndarray, commanded_base: np.ndarray) -> np.ndarr
     L' needs it inside) and up to -22 N m later; the CoM drifted 36 mm to the swing side and
     the stance CoP reached 47 mm of the 50 mm half-width (the foot rolled 1.1 deg on its inner
     edge). Against the commanded base the feedback acts on what the servos and contacts did
-    not realize (a body rolling about a foot edge, joints deflecting, a push): drift 10 mm,
-    CoP within +-33 mm. The CoM feedback keeps the MPC's plan: balance is the plan's CoM."""
+    not realize (a body rolling about a foot edge, joints deflecting, a push): drift 14 mm
+    (what is left is the IK's own CoM error, ~12 mm, where the knee's target pulls the body),
+    CoP within +-29 mm (with the commanded rate low-passed as the measured one is: the
+    CentroidalStabilizerSystem does that). The CoM feedback keeps the MPC's plan."""
     x = np.array(x_des, dtype=float)
     b = np.asarray(commanded_base, dtype=float)
     if b.shape != (6,) or not np.isfinite(b).all():
