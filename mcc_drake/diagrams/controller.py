@@ -143,6 +143,9 @@ def MakeControllerDiagram(
     for system in (stabilizer, distributor, ik):
         builder.Connect(desired_state, system.GetInputPort("desired_centroidal_state"))
     builder.Connect(mpc.GetOutputPort("mpc_wrench"), stabilizer.GetInputPort("mpc_wrench"))
+    if stabilizer.commanded_base_state_input is not None:
+        # The IK's output reads its state (no feed-through): no algebraic loop.
+        builder.Connect(ik.commanded_base_state_output, stabilizer.commanded_base_state_input)
     # The external force the stabilizer asks the contacts to carry: estimated only where
     # every contact's load is measured (feet F/T, and the sheets when tactile data is used);
     # a contact no sensor sees would be taken for a push.

@@ -9,6 +9,7 @@ from mcc_drake.control import stabilizer_kernels
 from mcc_drake.control.stabilizer import (
     CENTROIDAL_STATE_SIZE,
     StabilizerConfig,
+    angular_reference,
     filter_velocity,
     stabilizing_wrench,
 )
@@ -28,6 +29,9 @@ class CentroidalStabilizerSystem(LeafSystem):
     - `external_force` (3,) [N] in W, optional (unconnected: none): an estimated push on the
       robot through its CoM (systems/disturbance_observer.py); the contacts are asked to
       carry it, F subtracted from the desired force (no moment about the CoM).
+    - `commanded_base_state` (6,) [rpy [rad], omega_W [rad/s]] of the IK's commanded base,
+      only with config.orientation_reference "commanded": the reference of the angular
+      feedback (control/stabilizer.py `angular_reference`); the CoM feedback keeps x^d.
     Output:
     - `desired_wrench` (6,) w^d = mpc_wrench + dw - [0; F], [moment about c^d [N m]; force
       [N]] in W.
@@ -56,16 +60,28 @@ class CentroidalStabilizerSystem(LeafSystem):
         )
         self.mpc_wrench_input = self.DeclareVectorInputPort("mpc_wrench", 6)
         self.external_force_input = self.DeclareVectorInputPort("external_force", 3)
-        prerequisites = {
-            self.input_port_ticket(port.get_index())
-            for port in (self.desired_state_input, self.estimated_state_input,
-                         self.mpc_wrench_input, self.external_force_input)
-        }
+        ports = [self.desired_state_input, self.estimated_state_input, self.mpc_wrench_input,
+                 self.external_force_input]
+        self.commanded_base_state_input = None
+        if self._config.orientation_reference == "commanded":
+            self.commanded_base_state_input = self.DeclareVectorInputPort(
+                "commanded_base_state", 6)
+            ports.append(self.commanded_base_state_input)
+        prerequisites = {self.input_port_ticket(port.get_index()) for port in ports}
         self._filter_state = None
         if self._config.filter_velocity:
             self._filter_state = self.DeclareDiscreteState(_FILTER_STATE)
             self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update_filter)
             prerequisites.add(self.discrete_state_ticket(self._filter_state))
+        # The commanded base angular velocity is the reference of a low-passed measurement:
+        # filtered alike (its own state), the D term sees filter(omega^c - omega^a), and the
+        # filter's lag (0.1 s) is not read as an error while the IK turns the base.
+        self._reference_filter_state = None
+        if self._config.filter_velocity and self.commanded_base_state_input is not None:
+            self._reference_filter_state = self.DeclareDiscreteState(4)
+            self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0,
+                                                    self._update_reference_filter)
+            prerequisites.add(self.discrete_state_ticket(self._reference_filter_state))
         self.desired_wrench_output = self.DeclareVectorOutputPort(
             "desired_wrench", 6, self._calc_desired_wrench, prerequisites_of_calc=prerequisites
         )
@@ -76,6 +92,20 @@ class CentroidalStabilizerSystem(LeafSystem):
             return measured.copy()
         return filter_velocity(state[:6], measured, self._period,
                                self._config.velocity_filter_time_constant)
+
+    def _filtered_reference_omega(self, context, omega_c: np.ndarray) -> np.ndarray:
+        state = context.get_discrete_state(self._reference_filter_state).get_value()
+        if state[3] < 0.5:
+            return np.array(omega_c, dtype=float)
+        return filter_velocity(state[:3], omega_c, self._period,
+                               self._config.velocity_filter_time_constant)
+
+    def _update_reference_filter(self, context, discrete_state) -> None:
+        omega_c = self.commanded_base_state_input.Eval(context)[3:]
+        if not np.isfinite(omega_c).all():
+            return
+        discrete_state.get_mutable_vector(self._reference_filter_state).SetFromVector(
+            np.concatenate([self._filtered_reference_omega(context, omega_c), [1.0]]))
 
     def _update_filter(self, context, discrete_state) -> None:
         measured = self.estimated_state_input.Eval(context)[6:]
@@ -88,6 +118,11 @@ class CentroidalStabilizerSystem(LeafSystem):
 
     def _calc_desired_wrench(self, context, output) -> None:
         x_des = self.desired_state_input.Eval(context)
+        if self.commanded_base_state_input is not None:
+            base = np.array(self.commanded_base_state_input.Eval(context), dtype=float)
+            if self._reference_filter_state is not None and np.isfinite(base[3:]).all():
+                base[3:] = self._filtered_reference_omega(context, base[3:])
+            x_des = angular_reference(x_des, base)
         x_act = np.array(self.estimated_state_input.Eval(context), dtype=float)
         if self._filter_state is not None and np.isfinite(x_act[6:]).all():
             x_act[6:] = self._filtered_velocity(context, x_act[6:])
