@@ -1,6 +1,6 @@
 """The whole knee-contact motion over the fault relay, N runs one after the other (issue 15:
-"without a fall in 20 of 20 runs"; the CI test runs only its first 4.8 s,
-tests/test_fault_closed_loop.py says why).
+"without a fall in 20 of 20 runs"; the CI test runs its first 7 s once,
+tests/test_fault_closed_loop.py).
 
     python -m benchmarks.relay_knee_runs OUT_DIR [--runs 20] [--period 0.005]
         [--duration 11] [--loss 0.1] [--jitter 0.02]

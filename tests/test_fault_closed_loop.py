@@ -26,17 +26,15 @@ from mcc_drake.scenario import load_scenario
 UNSAFE_REASONS = {"joint limit", "step", "damping", "gains", "foreign session", "wrong_session",
                   "replay", "session start"}
 pytestmark = pytest.mark.slow
-# The loss-and-jitter run: the knee-contact motion's first 4.8 s at the paper's 5 ms period,
-# the CoM shifted onto the right foot in three steps, the left foot unloaded (4.0-4.3 s) and
-# lifted: closed-loop balance and a contact change over the faulty link. It stops before the
-# knee's swing (4.3-6.0 s), because the swing itself has no balance margin in this project
-# today (measured 2026-12-18 in plain simulation, no link: the true CoM drifts 36-43 mm from
-# the plan toward the swing side and the stance foot's CoP reaches 47-50 mm of the sole's
-# 50 mm half-width, the foot rolling ~1 deg on its inner edge; README "Known limitations").
-# Through the swing the link's faults then decide the outcome (falls in 17-30 % of runs at 5
-# and 8 ms): the test measured the swing's missing margin, not the link it is about. The
-# full motion over the relay is run repeatedly by benchmarks/relay_knee_runs.py.
-RELAY_DURATION = "duration=4.8"
+# The loss-and-jitter run: the knee-contact motion's first 7 s at the paper's 5 ms period:
+# the CoM shifted onto the right foot, the left foot lifted, the knee's swing and touch-down
+# (6.0 s) and the CoM moving over foot and knee. Before the stabilizer's angular feedback
+# took the IK's commanded base as its reference (README "Tuning"), the swing had no balance
+# margin (stance CoP at 47-50 mm of the sole's 50 mm half-width in plain simulation) and the
+# link's faults decided the outcome (falls in 17-30 % of runs at 5 and 8 ms); with it the
+# whole motion over the relay passed 20 of 20 runs (benchmarks/relay_knee_runs.py, max tilt
+# <= 5.3 deg).
+RELAY_DURATION = "duration=7.0"
 RELAY_PERIOD = "controller.control_period=0.005"
 
 
@@ -46,7 +44,8 @@ def _modes(process: Process, since: int = 0) -> list[tuple[str, str]]:
 
 def test_knee_motion_through_loss_and_jitter_without_falling(tmp_path):
     """10 % of the packets lost and 0..20 ms of jitter in both directions (reordering them),
-    through the CoM shift onto the right foot and the left foot's lift-off (4.0-4.3 s)."""
+    through the left foot's lift-off (4.3 s), the knee's swing and touch-down (6.0 s) and the
+    CoM shift onto the knee."""
     port, relay_port = free_port(), free_port()
     emulator = Emulator(port)
     relay = Process("fault-relay", "--robot", f"udp://127.0.0.1:{port}", "--listen",
@@ -89,13 +88,15 @@ def test_knee_motion_through_loss_and_jitter_without_falling(tmp_path):
         f"true base tilt {math.degrees(tilt):.1f} deg at t = {log['t'][worst]:.3f} s (rpy "
         f"{log['base_rpy'][worst].round(3)}, height {log['base_position'][worst, 2]:.3f} m; "
         f"estimated rpy {log['base_rpy_estimated'][worst].round(3)})")
-    # Through the contact change: the left foot unloaded and lifted (it leaves the ground at
-    # 4.4-4.5 s, after its 0.3 s unloading ramp), the right one carrying
-    # the robot (62.4 kg) on its own.
-    lifted = log["t"] >= 4.55
-    assert lifted.sum() > 20
-    fz = log["foot_wrenches"][lifted].reshape(-1, 2, 6)[:, :, 5]
-    assert np.abs(fz[:, 0]).max() < 20.0 and np.median(np.abs(fz[:, 1])) > 450.0, fz
+    # Through the contact changes: the left foot lifted, the knee on its block carrying load
+    # (its sheet's reading; a median: over this link the knee's normal-force loop chatters,
+    # 0-500 N within 0.1 s in some runs, README "Status", which this test does not hide: it
+    # checks the balance, not the force tracking).
+    end = log["t"] >= 6.5
+    assert end.sum() > 80
+    fz = log["foot_wrenches"][end].reshape(-1, 2, 6)[:, :, 5]
+    knee = -log["wrench_measured_left_knee"][end, 5]
+    assert np.abs(fz[:, 0]).max() < 20.0 and np.median(knee) > 100.0, (fz, knee)
     print(f"loss+jitter: max tilt {math.degrees(tilt):.2f} deg, min height "
           f"{log['base_position'][:, 2].min():.3f} m, max state age {hw['max_state_age_ms']:.1f}"
           f" ms, stale events {hw['stale_events']}, rejected {hw['rejected_by_reason']}, "
