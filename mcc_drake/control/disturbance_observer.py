@@ -51,9 +51,10 @@ class DisturbanceObserverConfig:
     # (50-100 N on knee-contact's swing), and the stabilizer's stiff CoM-height gain holds the
     # vertical balance; the paper's disturbances are horizontal pushes.
     axes: list[float] = field(default_factory=lambda: [1.0, 1.0, 0.0])
-    # Per axis, estimates below this [N] are model error, not a push: the residual measured
-    # without any push on knee-contact, elbow-wall and standing was 2-15 N (the mass model and
-    # the sheets' calibration); only the excess is compensated (soft threshold).
+    # Per axis, estimates below this [N] are model error, not a push: without any push on
+    # knee-contact the horizontal residual was 2-10 N rms in every phase, 46 N at most (the
+    # CoM shifts' transients; the mass model, the sheet's calibration); only the excess is
+    # compensated (soft threshold).
     dead_band: float = 20.0
     # Upper bound [N] of the compensated force per axis (a plausible push; the paper's largest
     # is 100 N): a wrong estimate cannot ask the contacts for more.
