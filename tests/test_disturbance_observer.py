@@ -235,3 +235,25 @@ def test_a_sheet_that_misreads_its_load_makes_no_estimate():
     sim.AdvanceTo(0.3)
     np.testing.assert_array_equal(system.estimate_output.Eval(ctx), 0.0)
     np.testing.assert_array_equal(system.external_force_output.Eval(ctx), 0.0)
+
+
+@pytest.mark.parametrize("with_sheet", [False, True])
+def test_the_compiled_solution_equals_the_numpy_one(with_sheet):
+    from mcc_drake.control.disturbance_observer import external_force_kernel
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        contacts = []
+        for sheet in ([False, True] if with_sheet else [False, False]):
+            R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+            w = rng.normal(scale=[5, 5, 2, 30, 30, 300])
+            contacts.append(MeasuredContact(w, R, rng.normal(scale=0.3, size=3), sheet))
+        com, accel = rng.normal(size=3), rng.normal(scale=0.5, size=3)
+        out = np.zeros(3)
+        external_force_kernel(np.array([k.wrench_D for k in contacts]),
+                              np.array([k.R_WD for k in contacts]),
+                              np.array([k.p_WD for k in contacts]),
+                              np.array([k.sheet for k in contacts]), com, MASS, accel, 1e-3,
+                              out)
+        np.testing.assert_allclose(out, external_force(contacts, com, MASS, accel, 1e-3),
+                                   rtol=1e-7, atol=1e-6)

@@ -23,6 +23,7 @@ origin; force] in its desired contact frame D (R_WD, p_WD), as the damping contr
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from mcc_drake.errors import ConfigError
 
@@ -166,3 +167,63 @@ def compensated_force(estimate: np.ndarray, config: DisturbanceObserverConfig) -
     e = np.asarray(estimate, dtype=float)
     shrunk = np.sign(e) * np.maximum(np.abs(e) - config.dead_band, 0.0)
     return np.clip(shrunk, -config.max_force, config.max_force) * np.asarray(config.axes, float)
+
+
+@njit(cache=True, error_model="numpy")
+def external_force_kernel(wrenches, rotations, positions, sheet, com, mass, accel, ridge,
+                          out):
+    """`external_force` compiled (the same equations, normal equations instead of lstsq):
+    wrenches (n, 6) in D, rotations (n, 3, 3) R_WD, positions (n, 3) p_WD, sheet (n,) bool,
+    com (3,), accel (3,); the force into out (3,). At most one sheet (`observable`)."""
+    known = np.zeros(6)
+    cols = np.zeros((6, 5))
+    n_t = 0
+    for k in range(wrenches.shape[0]):
+        R, w = rotations[k], wrenches[k]
+        tau_D = w[:3].copy()
+        f_D = w[3:].copy()
+        if sheet[k]:
+            f_D[0] = 0.0
+            f_D[1] = 0.0
+            tau_D[2] = 0.0
+        f = R @ f_D
+        tau = R @ tau_D
+        r = positions[k] - com
+        known[0] += tau[0] + r[1] * f[2] - r[2] * f[1]
+        known[1] += tau[1] + r[2] * f[0] - r[0] * f[2]
+        known[2] += tau[2] + r[0] * f[1] - r[1] * f[0]
+        known[3:] += f
+        if sheet[k] and n_t == 0:
+            cop = np.zeros(3)
+            if abs(f_D[2]) > 1e-9:
+                cop[0], cop[1] = -tau_D[1] / f_D[2], tau_D[0] / f_D[2]
+            rc = r + R @ cop
+            for axis in range(2):
+                e = R[:, axis]
+                cols[0, n_t] = rc[1] * e[2] - rc[2] * e[1]
+                cols[1, n_t] = rc[2] * e[0] - rc[0] * e[2]
+                cols[2, n_t] = rc[0] * e[1] - rc[1] * e[0]
+                cols[3:, n_t] = e
+                n_t += 1
+    m = n_t + 3
+    for axis in range(3):
+        cols[3 + axis, n_t + axis] = 1.0
+    A = np.ascontiguousarray(cols[:, :m])
+    rhs = np.zeros(6)
+    for i in range(3):
+        rhs[3 + i] = mass * (accel[i] - GRAVITY_W[i])
+    rhs -= known
+    At = np.ascontiguousarray(A.T)
+    H = At @ A
+    for i in range(n_t):
+        H[i, i] += ridge
+    x = np.linalg.solve(H, At @ rhs)
+    out[:] = x[n_t:]
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the kernel with DisturbanceObserver's types."""
+    out = np.zeros(3)
+    R = np.eye(3).reshape(1, 3, 3).repeat(2, axis=0)
+    external_force_kernel(np.zeros((2, 6)) + np.r_[0, 0, 0, 0, 0, 300.0], R, np.zeros((2, 3)),
+                          np.array([False, True]), np.zeros(3), 62.4, np.zeros(3), 1e-3, out)

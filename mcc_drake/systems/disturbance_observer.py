@@ -10,12 +10,14 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from mcc_drake.control.disturbance_observer import (
+    GRAVITY_W,
     DisturbanceObserverConfig,
     MeasuredContact,
     compensated_force,
-    external_force,
+    external_force_kernel,
     lowpass_alpha,
     observable,
+    warm_up,
 )
 from mcc_drake.errors import ConfigError
 
@@ -53,8 +55,10 @@ class DisturbanceObserver(LeafSystem):
         if not (np.isfinite(mass) and mass > 0.0):
             raise ConfigError(f"DisturbanceObserver mass = {mass!r}: must be > 0 kg")
         self._config = config or DisturbanceObserverConfig()
+        warm_up()  # no compile at the first tick of a real-time run
         self._period, self._mass = float(period), float(mass)
         self._six_axis, self._sheets = tuple(six_axis), tuple(sheets)
+        self._zero3 = np.zeros(3)
         self.contact_plan_input = self.DeclareAbstractInputPort(
             "contact_plan", AbstractValue.Make(object()))
         self.centroidal_state_input = self.DeclareVectorInputPort(
@@ -136,7 +140,17 @@ class DisturbanceObserver(LeafSystem):
         elif contacts is None or not observable(contacts):
             x[3:9] *= 1.0 - lowpass_alpha(dt, c.invalid_decay_time)
         else:
-            static = external_force(contacts, com, self._mass, np.zeros(3), c.tangential_ridge)
+            # control/disturbance_observer.external_force compiled (tests compare the two)
+            static = np.zeros(3)
+            if contacts:
+                external_force_kernel(
+                    np.array([k.wrench_D for k in contacts], dtype=float),
+                    np.array([k.R_WD for k in contacts], dtype=float),
+                    np.array([k.p_WD for k in contacts], dtype=float),
+                    np.array([k.sheet for k in contacts]), np.array(com, dtype=float),
+                    self._mass, self._zero3, c.tangential_ridge, static)
+            else:
+                static = -self._mass * GRAVITY_W  # nothing measured: the weight is "pushed"
             vertical = static[2] + self._mass * accel[2]
             if (abs(vertical) > c.max_vertical_residual
                     or self._mass * np.linalg.norm(accel) > c.max_dynamic_force):
