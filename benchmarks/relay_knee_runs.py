@@ -20,6 +20,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -38,12 +39,15 @@ def _start(*args: str) -> subprocess.Popen:
 
 
 def _wait_ready(proc: subprocess.Popen, timeout: float) -> None:
+    """Read the process's JSON lines until its `ready` event; then keep draining its stdout
+    in a thread (a full pipe would block the emulator or the relay mid-run)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         line = proc.stdout.readline()
         if not line:
             break
         if line.startswith("{") and json.loads(line).get("event") == "ready":
+            threading.Thread(target=proc.stdout.read, daemon=True).start()
             return
     raise RuntimeError(f"{proc.args[3]} did not become ready within {timeout} s")
 

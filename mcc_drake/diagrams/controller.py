@@ -7,7 +7,8 @@ connects to MujocoRobot, DrakeRobot or the hardware interface:
   `desired_centroidal_state`, `estimated_centroidal_state`, `desired_contact_wrenches`,
   `measured_wrench_<limb>`, `cell_forces_<sheet>`, `regions_used`, `compliance_poses`,
   `mpc_info`, `ik_info`, `estimator_status`, `planned_contact_plan` (before the region update),
-  `region_status` (ContactRegionUpdate), `sheet_health` (SheetHealth, per tactile limb).
+  `region_status` (ContactRegionUpdate), `sheet_health` (SheetHealth, per tactile limb),
+  and with the disturbance observer `external_force_estimate`, `external_force`.
 """
 
 import dataclasses

@@ -15,8 +15,10 @@ from mcc_drake.control.stabilizer import (
 )
 from mcc_drake.errors import ConfigError
 
-# Filter state: [v (3) [m/s], omega (3) [rad/s], initialized (1)].
+# Filter state: [v (3) [m/s], omega (3) [rad/s], initialized (1)], then with the commanded
+# reference [its omega (3) [rad/s], initialized (1)]: one state, one update per tick.
 _FILTER_STATE = 7
+_REFERENCE_FILTER_STATE = 4
 
 
 class CentroidalStabilizerSystem(LeafSystem):
@@ -35,10 +37,11 @@ class CentroidalStabilizerSystem(LeafSystem):
     Output:
     - `desired_wrench` (6,) w^d = mpc_wrench + dw - [0; F], [moment about c^d [N m]; force
       [N]] in W.
-      Direct feed-through of all three inputs (no added period of latency).
+      Direct feed-through of its inputs (no added period of latency).
     State (only when config.filter_velocity): the low-passed measured [v; omega] and an
-    initialized flag, updated every `period` [s]. The output applies this tick's filter step
-    to the stored value, so it equals what the update then stores; the first sample
+    initialized flag (with the commanded reference also its low-passed omega and a flag),
+    updated every `period` [s] by one event. The output applies this tick's filter step to
+    the stored value, so it equals what the update then stores; the first sample
     initializes the filter (no start-up transient from zero).
     """
 
@@ -68,20 +71,17 @@ class CentroidalStabilizerSystem(LeafSystem):
                 "commanded_base_state", 6)
             ports.append(self.commanded_base_state_input)
         prerequisites = {self.input_port_ticket(port.get_index()) for port in ports}
+        # The commanded base angular velocity is the reference of a low-passed measurement:
+        # filtered alike (in the same state), the D term sees filter(omega^c - omega^a), and
+        # the filter's lag (0.1 s) is not read as an error while the IK turns the base.
         self._filter_state = None
+        self._filter_reference = (self._config.filter_velocity
+                                  and self.commanded_base_state_input is not None)
         if self._config.filter_velocity:
-            self._filter_state = self.DeclareDiscreteState(_FILTER_STATE)
+            size = _FILTER_STATE + _REFERENCE_FILTER_STATE * self._filter_reference
+            self._filter_state = self.DeclareDiscreteState(size)
             self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update_filter)
             prerequisites.add(self.discrete_state_ticket(self._filter_state))
-        # The commanded base angular velocity is the reference of a low-passed measurement:
-        # filtered alike (its own state), the D term sees filter(omega^c - omega^a), and the
-        # filter's lag (0.1 s) is not read as an error while the IK turns the base.
-        self._reference_filter_state = None
-        if self._config.filter_velocity and self.commanded_base_state_input is not None:
-            self._reference_filter_state = self.DeclareDiscreteState(4)
-            self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0,
-                                                    self._update_reference_filter)
-            prerequisites.add(self.discrete_state_ticket(self._reference_filter_state))
         self.desired_wrench_output = self.DeclareVectorOutputPort(
             "desired_wrench", 6, self._calc_desired_wrench, prerequisites_of_calc=prerequisites
         )
@@ -94,33 +94,32 @@ class CentroidalStabilizerSystem(LeafSystem):
                                self._config.velocity_filter_time_constant)
 
     def _filtered_reference_omega(self, context, omega_c: np.ndarray) -> np.ndarray:
-        state = context.get_discrete_state(self._reference_filter_state).get_value()
+        state = context.get_discrete_state(self._filter_state).get_value()[_FILTER_STATE:]
         if state[3] < 0.5:
             return np.array(omega_c, dtype=float)
         return filter_velocity(state[:3], omega_c, self._period,
                                self._config.velocity_filter_time_constant)
 
-    def _update_reference_filter(self, context, discrete_state) -> None:
-        omega_c = self.commanded_base_state_input.Eval(context)[3:]
-        if not np.isfinite(omega_c).all():
-            return
-        discrete_state.get_mutable_vector(self._reference_filter_state).SetFromVector(
-            np.concatenate([self._filtered_reference_omega(context, omega_c), [1.0]]))
-
     def _update_filter(self, context, discrete_state) -> None:
+        """One filter step for each finite input; a non-finite one keeps its last good value
+        (the output raises on a bad measured sample)."""
+        x = context.get_discrete_state(self._filter_state).get_value().copy()
         measured = self.estimated_state_input.Eval(context)[6:]
-        if not np.isfinite(measured).all():
-            return  # keep the last good filter value; the output raises on the bad sample
-        filtered = self._filtered_velocity(context, measured)
-        discrete_state.get_mutable_vector(self._filter_state).SetFromVector(
-            np.concatenate([filtered, [1.0]])
-        )
+        if np.isfinite(measured).all():
+            x[:6], x[6] = self._filtered_velocity(context, measured), 1.0
+        if self._filter_reference:
+            omega_c = self.commanded_base_state_input.Eval(context)[3:]
+            if np.isfinite(omega_c).all():
+                x[_FILTER_STATE:_FILTER_STATE + 3] = self._filtered_reference_omega(
+                    context, omega_c)
+                x[-1] = 1.0
+        discrete_state.get_mutable_vector(self._filter_state).SetFromVector(x)
 
     def _calc_desired_wrench(self, context, output) -> None:
         x_des = self.desired_state_input.Eval(context)
         if self.commanded_base_state_input is not None:
             base = np.array(self.commanded_base_state_input.Eval(context), dtype=float)
-            if self._reference_filter_state is not None and np.isfinite(base[3:]).all():
+            if self._filter_reference and np.isfinite(base[3:]).all():
                 base[3:] = self._filtered_reference_omega(context, base[3:])
             x_des = angular_reference(x_des, base)
         x_act = np.array(self.estimated_state_input.Eval(context), dtype=float)

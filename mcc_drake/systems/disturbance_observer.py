@@ -93,10 +93,9 @@ class DisturbanceObserver(LeafSystem):
         sat = self.saturation_inputs[limb]
         return not (sat.HasValue(context) and np.any(np.asarray(sat.Eval(context)) != 0.0))
 
-    def _measured_contacts(self, context) -> list[MeasuredContact] | None:
+    def _measured_contacts(self, context, plan) -> list[MeasuredContact] | None:
         """The limbs' measurements, or None when a loaded sheet cannot be used or a planned
         contact's sheet reads nothing (its load, if any, would be taken for a push)."""
-        plan = self.contact_plan_input.Eval(context)
         targets = plan.limb_targets
         planned = {k.limb for k in plan.contacts if float(k.weight) > 0.0}
         contacts = []
@@ -134,11 +133,12 @@ class DisturbanceObserver(LeafSystem):
         x[:3] = v_filtered
         plan = self.contact_plan_input.Eval(context)
         x[10] = 0.0 if any(0.0 < float(k.weight) < 1.0 for k in plan.contacts) else x[10] + dt
-        contacts = self._measured_contacts(context)
+        decay = 1.0 - lowpass_alpha(dt, c.invalid_decay_time)
         if x[10] < c.transition_hold - 1e-9:
             pass  # a contact being made or broken, or just made: hold the estimate
-        elif contacts is None or not observable(contacts):
-            x[3:9] *= 1.0 - lowpass_alpha(dt, c.invalid_decay_time)
+        elif (contacts := self._measured_contacts(context, plan)) is None or not observable(
+                contacts):
+            x[3:9] *= decay
         else:
             # control/disturbance_observer.external_force compiled (tests compare the two)
             static = np.zeros(3)
@@ -154,8 +154,7 @@ class DisturbanceObserver(LeafSystem):
             vertical = static[2] + self._mass * accel[2]
             if (abs(vertical) > c.max_vertical_residual
                     or self._mass * np.linalg.norm(accel) > c.max_dynamic_force):
-                # not a quasi-static push: a contact misreads, or an impact
-                x[3:9] *= 1.0 - lowpass_alpha(dt, c.invalid_decay_time)
+                x[3:9] *= decay  # not a quasi-static push: a contact misreads, or an impact
             elif np.isfinite(static).all():
                 x[3:6] += alpha * (static - x[3:6])
                 x[6:9] = x[3:6] + self._mass * accel
