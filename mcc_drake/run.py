@@ -88,6 +88,10 @@ def run_loop(
     # (sampling after AdvanceTo would recompute them: on hardware ~1 ms of the 5 ms budget).
     diagram.sample_clock.set_hook(lambda t: recorder.sample(backend.push_at(t)))
     fell, fall_time, reason = False, None, None
+    # controller.mpc_prefetch: the next tick's DDP starts as soon as this tick's updates are
+    # done (a no-op when off; systems/centroidal_mpc.py).
+    mpc = diagram.controller.parts.mpc
+    mpc_context = mpc.GetMyContextFromRoot(context)
     bar = progress_bar(steps + 1, scenario.duration, progress)
     try:
         with backend.running(context):
@@ -100,6 +104,7 @@ def run_loop(
                 # AdvanceTo(t_{k+1}) handles the updates at t_k, sample k among them; the last
                 # call stays at the end time and handles only its pending updates.
                 simulator.AdvanceTo(min(k + 1, steps) * period)
+                mpc.prefetch(mpc_context)
                 backend.ticked(k)
                 reason = backend.fall_reason(recorder)
                 if recording is not None and recording.due(t):
@@ -123,6 +128,7 @@ def run_loop(
                     break
             sim_wall = time.perf_counter() - wall1
     finally:
+        mpc.close_prefetch()
         diagram.sample_clock.set_hook(None)
         if bar is not None:
             bar.close()
@@ -145,6 +151,8 @@ def run_loop(
     summary |= backend.summary(
         log, context, recorder, fell=fell, fall_time=fall_time,
         completed=(not fell) and sim_time >= scenario.duration - 1e-9)
+    if mpc.prefetch_counts is not None:  # ticks that took the prefetched plan / solved in line
+        summary["mpc_prefetch"] = mpc.prefetch_counts
     if pacer is not None:  # the real-time schedule: slips after stalls (tick_pacer.py)
         summary["pacing"] = pacer.report()
     if live is not None:  # wall time spent drawing the live view (run --meshcat)

@@ -166,6 +166,11 @@ class ControllerOptions:
     # Control period [s]: every stage of the controller (and the robot's sensor sample and
     # command) runs at it. The only place it is set.
     control_period: float = 0.005
+    # The MPC's DDP computed ahead in a worker thread between ticks (auto | on | off;
+    # systems/centroidal_mpc.py prefetch): the same plan bit for bit, off the tick's critical
+    # path. auto: on for a real robot (--hardware, where the period's idle time hosts it),
+    # off in simulation (a sweep's workers already fill the cores).
+    mpc_prefetch: str = "auto"
     # Tactile sheets: calibration, faults, contact threshold (eq. 11).
     tactile: TactileOptions = field(default_factory=TactileOptions)
     # When the tactile contact region replaces the planned polygon (mode off | once |
@@ -189,6 +194,11 @@ class ControllerOptions:
     damping: DampingConfig = field(default_factory=DampingConfig)
     # Whole-body IK weights and gains, control/ik.py.
     ik: WholeBodyIkConfig = field(default_factory=WholeBodyIkConfig)
+
+    def __post_init__(self) -> None:
+        if self.mpc_prefetch not in ("auto", "on", "off"):
+            raise ConfigError(f"controller.mpc_prefetch = {self.mpc_prefetch!r}: must be "
+                              "auto, on or off")
 
 
 @dataclass

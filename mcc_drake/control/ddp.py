@@ -218,7 +218,9 @@ def _decrease_mu(reg):
     reg[0] = reg[0] * reg[1] if reg[0] * reg[1] > MU_MIN else 0.0
 
 
-@njit(cache=True, error_model="numpy")
+# nogil: the MPC prefetch (control/mpc_prefetch.py) runs it in a worker thread while the
+# control loop waits or runs the other stages.
+@njit(cache=True, nogil=True, error_model="numpy")
 def solve_kernel(
     x0,
     us,

@@ -63,6 +63,11 @@ def _load_motion(scenario: Scenario) -> Motion:
     return load_motion(scenario.motion_path())
 
 
+def _prefetch(options, robot_clock: bool) -> bool:
+    """controller.mpc_prefetch: auto is on for a real robot's link (robot_clock)."""
+    return options.mpc_prefetch == "on" or (options.mpc_prefetch == "auto" and robot_clock)
+
+
 def MakeControllerDiagram(
     scenario: Scenario, *, meshcat=None, motion: Motion | None = None,
     robot_clock: bool = False,
@@ -107,7 +112,8 @@ def MakeControllerDiagram(
         measurement_time_input=robot_clock, prediction_input=robot_clock))
     mpc = builder.AddNamedSystem("centroidal_mpc",
                                  CentroidalMpcSystem(options.mpc, period=period,
-                                                     schedule_input=robot_clock))
+                                                     schedule_input=robot_clock,
+                                                     prefetch=_prefetch(options, robot_clock)))
     stabilizer = builder.AddNamedSystem("centroidal_stabilizer", CentroidalStabilizerSystem(
         options.stabilizer, period=period))
     distributor = builder.AddNamedSystem("wrench_distributor", WrenchDistributorSystem(

@@ -7,6 +7,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import EventStatus, LeafSystem
 
 from mcc_drake.control.centroidal_mpc import CentroidalMpc, CentroidalMpcConfig, HorizonLayoutCache
+from mcc_drake.control.mpc_prefetch import MpcPrefetch, PrefetchKey
 from mcc_drake.control.mpc_step import (
     MPC_INFO,
     MpcState,
@@ -50,6 +51,13 @@ class CentroidalMpcSystem(LeafSystem):
     late tick, failures), the function the tests call too. A failed tick keeps the last good
     plan and counts the failure.
     (self holds only a memo of packed horizons, a pure function of the plan's contacts.)
+
+    prefetch=True: `prefetch(context)`, called right after a tick's updates (the run loop
+    does, after each Simulator.AdvanceTo), starts the next tick's DDP in a worker thread;
+    the next update takes that result when its inputs are the ones it was computed from and
+    solves in line otherwise (control/mpc_prefetch.py), so the plan is the same bit for bit
+    and the DDP leaves the tick's critical path. (self then also holds the one pending
+    speculative result, keyed by time, plan object and the planner state it started from.)
     """
 
     def __init__(
@@ -58,6 +66,7 @@ class CentroidalMpcSystem(LeafSystem):
         *,
         period: float,
         schedule_input: bool = False,
+        prefetch: bool = False,
     ) -> None:
         super().__init__()
         if not (np.isfinite(period) and period > 0.0):
@@ -67,6 +76,7 @@ class CentroidalMpcSystem(LeafSystem):
         self._mpc = CentroidalMpc(self.config)
         # Packed horizons per contact-plan identity (a pure function of the plan's contacts).
         self._layouts = HorizonLayoutCache()
+        self._prefetch = MpcPrefetch() if prefetch and self.config.planner == "ddp" else None
         self._preview = None
         if self.config.planner == "preview":
             self._preview = PreviewPlanner(
@@ -106,14 +116,59 @@ class CentroidalMpcSystem(LeafSystem):
 
     def _update(self, context, discrete_state) -> EventStatus:
         plan = self.contact_plan_input.Eval(context)
-        new = mpc_step(
-            self._mpc, self.state(context),
-            x_est=self.estimated_state_input.Eval(context),
-            horizon_contacts=plan.horizon_contacts, x_ref=plan.x_ref, t=context.get_time(),
-            period=self._period, late=self._late(context), layouts=self._layouts,
-            preview=self._preview)
+        late = self._late(context)
+        new = None
+        if self._prefetch is not None:
+            if late:  # a late tick keeps the previous plan (mpc_step): no DDP to take
+                self._prefetch.discard()
+            else:
+                new = self._prefetch.take(
+                    context.get_time(), plan,
+                    context.get_discrete_state(self._state).get_value())
+        if new is None:
+            new = mpc_step(
+                self._mpc, self.state(context),
+                x_est=self.estimated_state_input.Eval(context),
+                horizon_contacts=plan.horizon_contacts, x_ref=plan.x_ref,
+                t=context.get_time(), period=self._period, late=late, layouts=self._layouts,
+                preview=self._preview)
         discrete_state.get_mutable_vector(self._state).SetFromVector(encode(self._layout, new))
         return EventStatus.Succeeded()
+
+    @property
+    def prefetch_counts(self) -> dict[str, int] | None:
+        """Updates that took a prefetched plan (hits) and that solved in line after one
+        (misses); None without prefetch."""
+        if self._prefetch is None:
+            return None
+        return {"hits": self._prefetch.hits, "misses": self._prefetch.misses}
+
+    def prefetch(self, context) -> None:
+        """Start the DDP of the update at context's time in the worker thread (a no-op
+        without prefetch, and before the first plan, which starts from the estimate). Call
+        it when the updates of the previous tick are done and the next have not begun."""
+        if self._prefetch is None:
+            return
+        state = np.array(context.get_discrete_state(self._state).get_value())
+        s = decode(self._layout, state)
+        if not s.initialized:
+            return
+        plan = self.contact_plan_input.Eval(context)
+        layout = self._layouts.get(self._mpc, plan.horizon_contacts)  # this thread only
+        t = context.get_time()
+
+        def solve():
+            # x_est is not read by a warm tick (it starts from the planned x_des).
+            return mpc_step(self._mpc, s, x_est=s.x_des,
+                            horizon_contacts=plan.horizon_contacts, x_ref=plan.x_ref, t=t,
+                            period=self._period, late=False, layouts=_Packed(layout))
+
+        self._prefetch.submit(PrefetchKey(t, plan, state), solve)
+
+    def close_prefetch(self) -> None:
+        """Join the worker thread and stop it (a later prefetch starts a new one)."""
+        if self._prefetch is not None:
+            self._prefetch.close()
 
     def _late(self, context) -> bool:
         if self.schedule_lag_input is None:
@@ -136,3 +191,14 @@ class CentroidalMpcSystem(LeafSystem):
 
     def _calc_info(self, context, output) -> None:
         output.SetFromVector(self.state(context).info())
+
+
+class _Packed:
+    """A HorizonLayoutCache stand-in holding the one layout packed for a prefetch (packed in
+    the control thread: the cache is not shared with the worker)."""
+
+    def __init__(self, layout) -> None:
+        self._layout = layout
+
+    def get(self, mpc, contacts_per_knot):
+        return self._layout
