@@ -117,7 +117,7 @@ def test_an_input_changed_after_the_prefetch_is_solved_in_line(change):
     fetched.close_prefetch()
 
 
-def test_a_late_tick_drops_the_prefetch_and_keeps_the_previous_plan():
+def test_a_late_tick_keeps_the_previous_plan_and_the_next_takes_its_prefetch():
     (plain, fetched), (c_plain, c_fetched) = _pair(schedule_input=True)
     for k in range(6):
         late = k in (3, 4)  # the second late tick in a row iterates again (mpc_step)
@@ -130,7 +130,9 @@ def test_a_late_tick_drops_the_prefetch_and_keeps_the_previous_plan():
         np.testing.assert_array_equal(_without_timing(fetched, c_fetched),
                                       _without_timing(plain, c_plain))
     assert plain.mpc_info_output.Eval(c_plain)[1] == 1
-    assert fetched.prefetch_counts == {"hits": 3, "misses": 0}  # ticks 1, 2, 5
+    # Tick 3 skips (no prefetch is started for it, being late); tick 4 iterates though late
+    # and takes its prefetch like ticks 1, 2 and 5.
+    assert fetched.prefetch_counts == {"hits": 4, "misses": 0}
     fetched.close_prefetch()
 
 

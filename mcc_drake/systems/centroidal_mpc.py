@@ -119,7 +119,9 @@ class CentroidalMpcSystem(LeafSystem):
         late = self._late(context)
         new = None
         if self._prefetch is not None:
-            if late:  # a late tick keeps the previous plan (mpc_step): no DDP to take
+            if late and not float(self._field(context, "skipped")) > 0.0:
+                # This tick keeps the previous plan (mpc_step: a late tick skips its DDP,
+                # never two in a row): there is no DDP to take.
                 self._prefetch.discard()
             else:
                 new = self._prefetch.take(
@@ -151,8 +153,8 @@ class CentroidalMpcSystem(LeafSystem):
             return
         state = np.array(context.get_discrete_state(self._state).get_value())
         s = decode(self._layout, state)
-        if not s.initialized:
-            return
+        if not s.initialized or (self._late(context) and not s.skipped):
+            return  # the first plan starts from the estimate; a late next tick would skip
         plan = self.contact_plan_input.Eval(context)
         layout = self._layouts.get(self._mpc, plan.horizon_contacts)  # this thread only
         t = context.get_time()
