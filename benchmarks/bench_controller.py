@@ -25,6 +25,7 @@ dispatch and cache bookkeeping between callbacks; `controller_tick` includes the
 from __future__ import annotations
 
 import contextlib
+import time
 from collections import defaultdict
 
 import numpy as np
@@ -84,12 +85,20 @@ def record_closed_loop(scenario, end_time: float) -> tuple[list[dict], np.ndarra
     return inputs, np.array(commands), period
 
 
-def replay(scenario, inputs: list[dict], period: float, on_tick=None) -> tuple[np.ndarray, list]:
+def replay(scenario, inputs: list[dict], period: float, on_tick=None, *,
+           paced: bool = False) -> tuple[np.ndarray, list]:
     """The controller alone on recorded inputs; returns (tick wall times [s] (K,), commands
-    after each tick). on_tick(k) is called after each timed tick."""
+    after each tick). on_tick(k) is called after each timed tick.
+    paced: as on a robot, each tick starts one period after the previous one (the loop sleeps
+    the rest of the period), the MPC's prefetch is started after each tick (with
+    controller.mpc_prefetch on) and the tick is timed by the wall clock (the prefetch's worker
+    thread runs during the sleep and alongside the next tick)."""
     controller = MakeControllerDiagram(scenario)
     simulator = Simulator(controller)
     context = simulator.get_mutable_context()
+    mpc = controller.parts.mpc
+    mpc_context = mpc.GetMyContextFromRoot(context)
+    tick_clock = time.perf_counter if paced else clock
     ports = [(controller.GetInputPort(n), n) for n in inputs[0]]
     command_port = controller.GetOutputPort("joint_position_command")
     for port, name in ports:
@@ -99,13 +108,17 @@ def replay(scenario, inputs: list[dict], period: float, on_tick=None) -> tuple[n
     for k in range(len(inputs) - 1):
         for port, name in ports:  # the robot's update at t_k runs first (see the docstring)
             port.FixValue(context, inputs[k + 1][name])
-        t0 = clock()
+        t0 = tick_clock()
         simulator.AdvanceTo((k + 1) * period)
         command = command_port.Eval(context)
-        times[k] = clock() - t0
+        times[k] = tick_clock() - t0
         commands.append(command.copy())
+        if paced:
+            mpc.prefetch(mpc_context)
+            time.sleep(max(t0 + period - time.perf_counter(), 0.0))
         if on_tick is not None:
             on_tick(k)
+    mpc.close_prefetch()
     return times, commands
 
 
@@ -187,6 +200,14 @@ def run() -> dict[str, dict]:
         raise RuntimeError("the controller replay does not reproduce the closed loop's commands")
     first = int(round(scenario.controller_start / period))  # ticks after the controller start
     figures = {"controller_tick": _figure(times[first:])}
+
+    # The tick's critical path with the MPC prefetched in a worker thread, paced at the
+    # control period as on a robot (wall clock): the same commands.
+    prefetched = load_scenario(SCENARIO, ["controller.mpc_prefetch=on"])
+    paced_times, paced_commands = replay(prefetched, inputs, period, paced=True)
+    if not np.array_equal(np.array(paced_commands), closed_loop_commands):
+        raise RuntimeError("the prefetched replay does not reproduce the closed loop's commands")
+    figures["controller_tick_prefetched_paced"] = _figure(paced_times[first:])
 
     timer = _StageTimer()
     per_tick: list[dict[str, float]] = []

@@ -20,6 +20,9 @@ ROWS = {
     "ik_tick": ("whole-body IK solve, 38 velocities", "<= 0.3 ms"),
     "controller_tick": ("full controller tick, all stages, one DDP iteration",
                         "median <= 2.5 ms, p99 <= 5 ms"),
+    "controller_tick_prefetched_paced": ("the tick's critical path with the MPC prefetched in a "
+                                         "worker thread (controller.mpc_prefetch, the hardware "
+                                         "default), paced at 5 ms, wall clock", ""),
     "mujoco_step_standing": ("one MuJoCo step, standing robot", "~0.05 ms"),
     "mujoco_robot_tick": ("MujocoRobot: 5 x 1 ms steps + sensors + tactile", ""),
     "closed_loop_rtf_mujoco": ("closed loop knee scenario (diagram, no visualization), "
@@ -53,6 +56,7 @@ YARDSTICK = "ddp_warm_iter_n40_nu48"
 # (N=40) of the same run; closed_loop_rtf_* are turned into wall time per 5 ms control period.
 RATIO_TARGETS = {
     "controller_tick": [("median_ms", 2.0), ("p99_ms", 3.0)],
+    "controller_tick_prefetched_paced": [("median_ms", 2.0), ("p99_ms", 3.0)],
     "stage_tactile": [("median_ms", 0.05)],
     "mujoco_robot_tick": [("median_ms", 0.5)],
     "closed_loop_rtf_mujoco": [("value", 2.5)],
