@@ -73,7 +73,10 @@ def run_loop(
     simulator = Simulator(diagram)
     # Real time: paced here, not by Simulator.set_target_realtime_rate, whose catch-up after
     # a stall runs the missed ticks back to back on one robot state (tick_pacer.py).
-    pacer = TickPacer(scenario.controller.control_period) if backend.realtime else None
+    # The hardware backend's states arrive on the robot's clock: the pacer phase-locks the
+    # ticks to them (observe_arrival; time.monotonic is the clock of their arrival stamps).
+    pacer = (TickPacer(scenario.controller.control_period, clock=time.monotonic)
+             if backend.realtime else None)
     context = simulator.get_mutable_context()
     recorder = RunRecorder(diagram, context, diagram.controller.parts.contact_limbs)
     recording = make_recording(scenario) if (record_html and path is not None) else None
@@ -105,6 +108,8 @@ def run_loop(
                 # call stays at the end time and handles only its pending updates.
                 simulator.AdvanceTo(min(k + 1, steps) * period)
                 mpc.prefetch(mpc_context)
+                if pacer is not None:
+                    pacer.observe_arrival(k, backend.state_arrival(context))
                 backend.ticked(k)
                 reason = backend.fall_reason(recorder)
                 if recording is not None and recording.due(t):

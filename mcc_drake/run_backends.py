@@ -163,6 +163,10 @@ class HardwareBackend:
             self.link_report = self.interface.link_report(context)
             self.interface.close()
 
+    def state_arrival(self, context) -> float:
+        """time.monotonic() of the newest robot state's arrival (NaN before the first)."""
+        return self.interface.state_arrival(self.interface.GetMyContextFromRoot(context))
+
     def ticked(self, k: int) -> None:
         import time
 

@@ -61,3 +61,60 @@ def test_a_tick_late_by_less_than_max_lag_keeps_the_schedule():
 def test_a_period_must_be_positive():
     with pytest.raises(ValueError, match="period"):
         TickPacer(0.0)
+
+
+def _locked_run(phase, ticks=80, robot_period=0.005, jitter=None, lead=3e-4):
+    """A robot sending states every robot_period from 100 + phase (optional arrival jitter
+    per state); each tick uses the newest state arrived at its start and reports it."""
+    import numpy as np
+
+    rng = np.random.default_rng(3)
+    clock = FakeClock()
+    pacer = TickPacer(0.005, clock=clock, sleep=clock.sleep, spin=0.0, lead=lead)
+    ages, starts = [], []
+    for k in range(ticks):
+        pacer.wait(k)
+        starts.append(clock.now)
+        i = np.floor((clock.now - 100.0 - phase) / robot_period)
+        arrivals = 100.0 + phase + robot_period * np.arange(i - 3, i + 1)
+        if jitter is not None:
+            arrivals = arrivals + jitter * rng.uniform(-1, 1, size=4)
+        arrival = max(a for a in arrivals if a <= clock.now)
+        ages.append(clock.now - arrival)
+        pacer.observe_arrival(k, arrival)
+        clock.work(0.002)
+    return pacer, np.array(ages), np.array(starts)
+
+
+@pytest.mark.parametrize("phase", [0.0002, 0.0012, 0.0026, 0.0041, 0.0049])
+def test_ticks_lock_onto_the_robots_state_arrivals(phase):
+    # Whatever the phase the two loops started with, the ticks end up starting `lead`
+    # (0.3 ms) after the state they use arrives, instead of up to a period after it.
+    pacer, ages, starts = _locked_run(phase)
+    assert ages[-20:] == pytest.approx(3e-4, abs=2e-5)
+    gaps = starts[1:] - starts[:-1]
+    assert abs(gaps - 0.005).max() <= pacer.max_phase_step + 2e-5  # moved a little per tick
+    assert pacer.slips == 0
+
+
+def test_the_phase_lock_follows_a_drifting_robot_clock_and_a_jittery_link():
+    _, ages, _ = _locked_run(0.003, ticks=400, robot_period=0.005 * (1 + 2e-4))
+    assert ages[-100:] == pytest.approx(3e-4, abs=6e-5)
+    _, ages, _ = _locked_run(0.003, ticks=300, jitter=1e-4, lead=5e-4)
+    assert (ages[-100:] >= -1e-9).all() and ages[-100:].mean() == pytest.approx(5e-4, abs=1.5e-4)
+
+
+def test_the_phase_lock_ignores_a_state_seen_before_and_rejects_bad_settings():
+    clock = FakeClock()
+    pacer = TickPacer(0.005, clock=clock, sleep=clock.sleep, spin=0.0)
+    pacer.wait(0)
+    pacer.observe_arrival(0, clock.now - 0.004)
+    moved = pacer.phase_s
+    assert moved > 0.0
+    pacer.observe_arrival(1, clock.now - 0.004)  # the same state again: no new information
+    pacer.observe_arrival(1, float("nan"))
+    assert pacer.phase_s == moved
+    with pytest.raises(ValueError, match="phase_gain"):
+        TickPacer(0.005, phase_gain=0.0)
+    with pytest.raises(ValueError, match="lead"):
+        TickPacer(0.005, lead=0.005)

@@ -6,11 +6,14 @@ paced at real time, one control period per step (what `mcc_drake.run.run_hardwar
 with the log and the safety handling):
 
     diagram = MakeHardwareDiagram(scenario, address="udp://127.0.0.1:15000")
-    simulator, pacer = Simulator(diagram), TickPacer(period)
+    simulator, pacer = Simulator(diagram), TickPacer(period, clock=time.monotonic)
+    robot_context = diagram.robot.GetMyContextFromRoot(simulator.get_mutable_context())
     simulator.Initialize()
     for k in range(round(scenario.duration / period)):
         pacer.wait(k)  # no catch-up burst after a stall (mcc_drake/tick_pacer.py)
         simulator.AdvanceTo((k + 1) * period)
+        # ticks start just after the robot's states arrive (the phase lock of tick_pacer.py)
+        pacer.observe_arrival(k, diagram.robot.state_arrival(robot_context))
 
 (`Simulator.set_target_realtime_rate(1.0)` also paces it, but after a stall it runs the
 missed ticks back to back on one robot state.)

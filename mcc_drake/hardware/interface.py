@@ -264,6 +264,13 @@ class RobotHardwareInterface(LeafSystem):
             return s.tactile[name[len("tactile_"):]]
         return getattr(s, name)
 
+    def state_arrival(self, context) -> float:
+        """time.monotonic() [s] at which the newest state arrived (its kernel timestamp; NaN
+        before the first): what a real-time loop phase-locks its ticks to
+        (TickPacer.observe_arrival)."""
+        link = self._link(context)
+        return math.nan if link.state is None else float(link.arrival)
+
     def _robot_time(self, context) -> float:
         s = self._link(context).state
         return math.nan if s is None else float(s.t_robot)
