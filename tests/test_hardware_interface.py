@@ -315,6 +315,8 @@ def test_hardware_diagram_feeds_the_robot_clock_to_the_estimator():
         assert diagram.controller.HasInputPort("robot_time")
         assert estimator.prediction_horizon_input is not None
         assert diagram.controller.HasInputPort("loop_delay")
+        assert diagram.controller.parts.damping.loop_delay_input is not None
+        assert diagram.controller.parts.mpc.prefetch_counts is not None  # auto: on
         assert not diagram.HasInputPort("loop_delay")
         assert not diagram.HasInputPort("robot_time")  # connected inside, to the interface
     finally:

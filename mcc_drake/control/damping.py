@@ -180,6 +180,18 @@ class DampingConfig:
     # saturated cell bounds the load from below but says nothing about how much of the
     # shortfall it carries.
     saturation_lower_bound: bool = False
+    # Force feedback over a slow link (an addition to the paper; a real robot's link only):
+    # with the link's measured loop delay (RobotHardwareInterface `loop_delay`: from a sensor
+    # sample to the arrival of the command computed from it) above this [s], every limb's K_f
+    # is scaled by reference_loop_delay / loop_delay, so that each force loop's crossover
+    # times its delay stays where it was checked. 0: off. Why (2026-12-18): the knee's
+    # normal-force loop (K_f / K_d z = 1 / 2e3) over the fault relay (10 % loss, 0-20 ms
+    # jitter, loop delay ~24 ms) entered a 3-6 Hz limit cycle of lift-off and impact (the
+    # sheet reading 0 N for 15-30 % of the balance phase); in simulation-time link emulation
+    # (benchmarks/study_link_faults) the loop is stable at 10 ms of jitter (force std 1.8 N)
+    # and cycles at 20 ms, and K_f x 0.33 there (the scale this gives at 24 ms) restores the
+    # plain simulation's steady contact. Loopback links measure 3-8 ms: no change.
+    reference_loop_delay: float = 0.008
 
     def __post_init__(self) -> None:
         if not self.gain_ramp_time > 0.0:
@@ -189,6 +201,9 @@ class DampingConfig:
                 "DampingConfig.wrench_filter_time_constant = "
                 f"{self.wrench_filter_time_constant}: must be >= 0"
             )
+        if not (np.isfinite(self.reference_loop_delay) and self.reference_loop_delay >= 0.0):
+            raise ConfigError(f"DampingConfig.reference_loop_delay = "
+                              f"{self.reference_loop_delay}: must be >= 0 s (0: off)")
         for name in ("tactile_max_tilt_offset", "tactile_max_normal_offset",
                      "degraded_offset_decay_time"):
             value = getattr(self, name)
@@ -390,3 +405,13 @@ def steady_state_offset(w_err: np.ndarray, gains: GainArrays) -> np.ndarray:
         return np.where(
             K_s > 0.0, num / np.where(K_s > 0.0, K_s, 1.0), np.where(num == 0.0, 0.0, np.nan)
         )
+
+
+def delay_gain_scale(loop_delay: float, reference: float) -> float:
+    """The K_f scale for a link's loop delay [s] (DampingConfig.reference_loop_delay):
+    reference / loop_delay when the delay exceeds the reference, else 1; 1 when the delay is
+    not known (NaN: before the first acknowledged command, or no robot link) or the
+    reference is 0 (off)."""
+    if not (reference > 0.0 and math.isfinite(loop_delay) and loop_delay > reference):
+        return 1.0
+    return reference / loop_delay

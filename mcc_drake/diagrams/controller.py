@@ -82,7 +82,8 @@ def MakeControllerDiagram(
     robot_clock: add the input `robot_time` (1,) [s], the robot's timestamp of the sensor
     sample, over which the state estimator and the damping control integrate (a real robot's
     link; the simulated robots step exactly one period per tick; systems/robot_clock.py), the
-    input `loop_delay` (1,) [s] over which it predicts its estimate (StateEstimator), and the
+    input `loop_delay` (1,) [s] over which it predicts its estimate (StateEstimator) and by
+    which the damping control scales its force feedback down on a slow link, and the
     input `schedule_lag` (1,) [s], the tick's lag behind real time, on which the MPC sheds every
     other DDP iteration (CentroidalMpcSystem)."""
     options = scenario.controller
@@ -120,7 +121,8 @@ def MakeControllerDiagram(
         options.distribution, period=period))
     damping = builder.AddNamedSystem("damping_controller", DampingController(
         contact_limbs, options.damping, period=period,
-        tactile_feedback=tactile_feedback, measurement_time_input=robot_clock))
+        tactile_feedback=tactile_feedback, measurement_time_input=robot_clock,
+        loop_delay_input=robot_clock))
     ik = builder.AddNamedSystem("whole_body_ik", WholeBodyIK(
         options.ik, period=period, q_initial=q_initial))
     feet = builder.AddNamedSystem("foot_wrench_converter", FootWrenchConverter())
@@ -184,6 +186,7 @@ def MakeControllerDiagram(
         builder.ExportInput(estimator.measurement_time_input, "robot_time")
         builder.ConnectInput("robot_time", damping.measurement_time_input)
         builder.ExportInput(estimator.prediction_horizon_input, "loop_delay")
+        builder.ConnectInput("loop_delay", damping.loop_delay_input)
         builder.ExportInput(mpc.schedule_lag_input, "schedule_lag")
     builder.ExportInput(feet.foot_wrenches_input, "foot_wrenches")
     # Touch-down detection (METHOD.md §9) reads the feet's F/T sensors and, with tactile data

@@ -14,6 +14,7 @@ from mcc_drake.control.damping import (
     bound_offset,
     compliance_pose,
     damping_step,
+    delay_gain_scale,
     lower_bound_error,
     lowpass_step,
 )
@@ -114,6 +115,9 @@ class DampingController(LeafSystem):
     - `saturation_wrench_<limb>` (6,) per tactile limb (optional, unconnected: none): the
       unit wrench of the sheet's saturated cells (ContactEstimator), along which the measured
       wrench is a lower bound (control/damping.py `lower_bound_error`).
+    - Optional `loop_delay` (1,) [s] (loop_delay_input=True): the link's loop delay
+      (RobotHardwareInterface `loop_delay`); above DampingConfig.reference_loop_delay every
+      limb's K_f is scaled down by their ratio (control/damping.py `delay_gain_scale`).
     - Optional `measurement_time` (1,) [s] (measurement_time_input=True): the robot clock of
       the measurements (RobotHardwareInterface `robot_time`). Each update then integrates
       over the robot time since the last measurement used (robot_clock.robot_time_step)
@@ -129,7 +133,7 @@ class DampingController(LeafSystem):
 
     def __init__(self, limbs: Sequence[str], config: DampingConfig | None = None, *,
                  period: float, tactile_feedback: bool = True,
-                 measurement_time_input: bool = False) -> None:
+                 measurement_time_input: bool = False, loop_delay_input: bool = False) -> None:
         super().__init__()
         self._config = config or DampingConfig()
         self._config.check_period(period)
@@ -171,6 +175,8 @@ class DampingController(LeafSystem):
         self.measurement_time_input = (
             self.DeclareVectorInputPort("measurement_time", 1) if measurement_time_input
             else None)
+        self.loop_delay_input = (
+            self.DeclareVectorInputPort("loop_delay", 1) if loop_delay_input else None)
         x0 = np.tile(np.r_[np.zeros(7), np.full(6, np.nan)], len(self._limbs))
         self._state = self.DeclareDiscreteState(np.r_[x0, np.nan])
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
@@ -233,6 +239,12 @@ class DampingController(LeafSystem):
         return robot_time_step(float(self.measurement_time_input.Eval(context)[0]), t_last,
                                period)
 
+    def _delay_scale(self, context) -> float:
+        if self.loop_delay_input is None:
+            return 1.0
+        return delay_gain_scale(float(self.loop_delay_input.Eval(context)[0]),
+                                self._config.reference_loop_delay)
+
     def _update(self, context, discrete_state) -> None:
         plan = self.contact_plan_input.Eval(context)
         w_des: Mapping = {}
@@ -244,8 +256,13 @@ class DampingController(LeafSystem):
         new = np.empty(x.shape[0])
         new[-1] = t_used
         c, none = self._config, self._none6
+        scale = self._delay_scale(context)
         # limb_update (above) in one compiled call per limb (damping_kernels.limb_step).
         for i, limb in enumerate(self._limbs):
+            rows = self._gain_rows[limb]
+            if scale < 1.0:  # K_f rows of both phases (a slow link: DampingConfig)
+                rows = rows.copy()
+                rows[[2, 5]] *= scale
             des = w_des.get(limb)
             port = self.trust_inputs.get(limb)
             trust = float(port.Eval(context)[0]) if port is not None and port.HasValue(
@@ -257,7 +274,7 @@ class DampingController(LeafSystem):
                 xs[i], contact_weight(plan, limb),
                 none if meas is None else np.array(meas, dtype=float), meas is not None,
                 none if des is None else np.array(des, dtype=float), des is not None,
-                self._gain_rows[limb], float(c.gain_ramp_time),
+                rows, float(c.gain_ramp_time),
                 float(c.wrench_filter_time_constant), float(c.degraded_offset_decay_time),
                 float(dt), trust, none if bounds is None else bounds, bounds is not None,
                 none if saturation is None else saturation, saturation is not None,
