@@ -15,7 +15,7 @@ from pydrake.geometry import (
     Box,
     ProximityProperties,
 )
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlantConfig
 from pydrake.multibody.tree import SpatialInertia, UnitInertia
 from pydrake.systems.analysis import Simulator
@@ -43,13 +43,12 @@ def _sheet(z_sign: float = -1.0, rows: int = 9, cols: int = 8) -> TactileSheet:
     return TactileSheet("pad", "pad", X_LS, rows, cols, 0.016)
 
 
-@pytest.fixture(scope="module")
-def pressed_pad():
-    """A 20 kg compliant pad (CoM 2 cm off centre in x) at rest on a rigid floor after 1 s."""
+def _pressed_pad(representation: str = "polygon", tilt: float = 0.0):
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(
         time_step=1e-3, discrete_contact_approximation="sap",
-        contact_model="hydroelastic_with_fallback"), builder)
+        contact_model="hydroelastic_with_fallback",
+        contact_surface_representation=representation), builder)
     rigid = ProximityProperties()
     AddRigidHydroelasticProperties(rigid)
     AddContactMaterial(dissipation=5.0, friction=CoulombFriction(1.0, 1.0), properties=rigid)
@@ -66,8 +65,9 @@ def pressed_pad():
     diagram = builder.Build()
     simulator = Simulator(diagram)
     context = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
-    plant.SetFreeBodyPose(context, pad, RigidTransform([0.0, 0.0, 0.5 * PAD[2]]))
-    simulator.AdvanceTo(1.0)
+    plant.SetFreeBodyPose(context, pad, RigidTransform(RollPitchYaw(tilt, 0.0, 0.3),
+                                                       [0.0, 0.0, 0.5 * PAD[2]]))
+    simulator.AdvanceTo(1.0 if tilt == 0.0 else 0.02)
     inspector = scene_graph.model_inspector()
 
     def body_of(g):
@@ -76,6 +76,12 @@ def pressed_pad():
     results = plant.get_contact_results_output_port().Eval(context)
     X_WP = plant.EvalBodyPoseInWorld(context, pad)
     return plant, pad, results, body_of, X_WP
+
+
+@pytest.fixture(scope="module")
+def pressed_pad():
+    """A 20 kg compliant pad (CoM 2 cm off centre in x) at rest on a rigid floor after 1 s."""
+    return _pressed_pad()
 
 
 def _cells(pressed_pad, sheet, **config):
@@ -131,3 +137,40 @@ def test_bad_config_is_rejected():
         DrakeTactileConfig(coverage_radius=0.5)
     with pytest.raises(ConfigError, match="pressure_within_face"):
         DrakeTactileConfig(pressure_within_face="cubic")
+
+
+@pytest.mark.parametrize("representation, tilt", [("polygon", 0.0), ("polygon", 0.15),
+                                                  ("triangle", 0.15)])
+def test_the_compiled_cells_equal_the_numpy_specification(representation, tilt):
+    """cell_forces (sim/drake_tactile_kernels.py) = cell_forces_reference to rounding, on a
+    resting pad and on a pad landing on an edge (tilted 0.15 rad, 20 ms after the drop:
+    a surface with a steep pressure field), for sheets that cover it, overhang it, are
+    rotated in their plane and tilted off it (depth and cosine terms), in both pressure
+    modes, with and without the solver-force scaling."""
+    plant, pad, results, body_of, X_WP = _pressed_pad(representation, tilt)
+    assert results.num_hydroelastic_contacts() == 1
+    X_tilted = _sheet().X_LS.copy()
+    c, s = np.cos(0.35), np.sin(0.35)
+    X_tilted[:3, :3] = X_tilted[:3, :3] @ np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    X_turned = _sheet().X_LS.copy()
+    c, s = np.cos(0.5), np.sin(0.5)
+    X_turned[:3, :3] = X_turned[:3, :3] @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    X_turned[:2, 3] = [0.013, -0.007]
+    sheets = {"under": _sheet(), "wide": TactileSheet("wide", "pad", _sheet().X_LS, 13, 12,
+                                                      0.016),
+              "turned": TactileSheet("turned", "pad", X_turned, 5, 4, 0.011),
+              "tilted": TactileSheet("tilted", "pad", X_tilted, 9, 8, 0.016),
+              "far": _sheet(z_sign=+1.0)}
+    # (Drake's triangle-surface field has no per-face gradient: "linear" needs polygons.)
+    modes = ("centroid", "linear") if representation == "polygon" else ("centroid",)
+    for within_face in modes:
+        for match in (True, False):
+            tactile = DrakeTactile(plant, sheets, robot_bodies={pad.index()},
+                                   config=DrakeTactileConfig(match_solver_force=match,
+                                                             pressure_within_face=within_face))
+            fast = tactile.cell_forces(results, body_of, lambda b: X_WP)
+            ref = tactile.cell_forces_reference(results, body_of, lambda b: X_WP)
+            assert ref["under"].sum() > 50.0 and ref["turned"].sum() > 1.0
+            for name in sheets:
+                np.testing.assert_allclose(fast[name], ref[name], rtol=1e-12,
+                                           atol=1e-12 * max(ref["under"].max(), 1.0))

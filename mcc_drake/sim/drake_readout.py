@@ -36,17 +36,14 @@ class RobotReadout(LeafSystem):
         self._init_index(plant, scene_graph, robot)
         self.state_input = self.DeclareVectorInputPort(
             "robot_state", plant.num_multibody_states(robot))
-        self.body_poses_input = self.DeclareAbstractInputPort(
-            "body_poses", plant.get_body_poses_output_port().Allocate())
         self.contact_results_input = self.DeclareAbstractInputPort(
             "contact_results", plant.get_contact_results_output_port().Allocate())
         self._summary = self.DeclareCacheEntry(
             "contact_summary",
             ValueProducer(allocate=AbstractValue.Make({}).Clone, calc=self._calc_summary),
-            prerequisites_of_calc={self.body_poses_input.ticket(),
+            prerequisites_of_calc={self.state_input.ticket(),
                                    self.contact_results_input.ticket()})
         state = {self.state_input.ticket()}
-        poses = {self.body_poses_input.ticket()}
         summary = {self._summary.ticket()}
         vec = self.DeclareVectorOutputPort
         self.outputs = {
@@ -60,7 +57,7 @@ class RobotReadout(LeafSystem):
                                   prerequisites_of_calc=state),
             "true_base_velocity": vec("true_base_velocity", 6, lambda c, o: o.SetFromVector(
                 self.state_input.Eval(c)[self._nq:self._nq + 6]), prerequisites_of_calc=state),
-            "true_com": vec("true_com", 3, self._calc_com, prerequisites_of_calc=poses),
+            "true_com": vec("true_com", 3, self._calc_com, prerequisites_of_calc=state),
         }
         for name in tactile.sheet_names:
             self.outputs[f"tactile_{name}"] = vec(
@@ -78,10 +75,14 @@ class RobotReadout(LeafSystem):
         bodies = [plant.get_body(i) for i in plant.GetBodyIndices(robot)]
         self.robot_bodies = {b.index() for b in bodies}
         self._name = {b.index(): b.name() for b in bodies}
-        self._mass = np.array([b.default_mass() for b in bodies])
-        self._com_B = np.array([b.default_com() for b in bodies])
-        self._mass_bodies = [b.index() for b in bodies]
+        self._body = {b.index(): b for b in bodies}
         self._nq = plant.num_positions(robot)
+        # The robot's body poses and CoM follow from its own positions (state_input): they
+        # are evaluated in a context of this plant holding them (set when they change), one
+        # C++ forward kinematics instead of the plant's whole body-pose list in Python.
+        self._plant, self._robot_instance = plant, robot
+        self._kin = plant.CreateDefaultContext()
+        self._kin_q = None
         inspector = scene_graph.model_inspector()
         self._body_of = {
             g.get_value(): plant.GetBodyFromFrameId(inspector.GetFrameId(g)).index()
@@ -104,21 +105,36 @@ class RobotReadout(LeafSystem):
 
     def _calc_q(self, context, out) -> None:
         q = self.state_input.Eval(context)[7:self._nq]
-        out.SetFromVector(q + self._rng(context, 1).normal(0.0, self._q_std, 32))
+        if self._q_std > 0.0:  # (a zero std draws exact zeros: the draw is skipped)
+            q = q + self._rng(context, 1).normal(0.0, self._q_std, 32)
+        out.SetFromVector(q)
 
     def _calc_v(self, context, out) -> None:
         v = self.state_input.Eval(context)[self._nq + 6:]
-        out.SetFromVector(v + self._rng(context, 4).normal(0.0, self._v_std, 32))
+        if self._v_std > 0.0:
+            v = v + self._rng(context, 4).normal(0.0, self._v_std, 32)
+        out.SetFromVector(v)
 
     def _calc_pose(self, context, out) -> None:
         q_drake = self.state_input.Eval(context)[:7]
         out.SetFromVector(conventions.base_pose_wxyz(conventions.drake_to_pin_q(q_drake)))
 
+    def _kinematics(self, context):
+        """This plant's context holding the robot positions of `context`'s state input."""
+        q = self.state_input.Eval(context)[:self._nq]
+        if self._kin_q is None or not np.array_equal(q, self._kin_q):
+            self._plant.SetPositions(self._kin, self._robot_instance, q)
+            self._kin_q = q.copy()
+        return self._kin
+
+    def _pose_of(self, context):
+        """BodyIndex -> X_WB (RigidTransform) of a robot body at `context`'s state."""
+        kin, plant, body = self._kinematics(context), self._plant, self._body
+        return lambda b: plant.EvalBodyPoseInWorld(kin, body[b])
+
     def _calc_com(self, context, out) -> None:
-        poses = self.body_poses_input.Eval(context)
-        p = np.array([poses[i].multiply(c) for i, c in zip(self._mass_bodies, self._com_B,
-                                                             strict=True)])
-        out.SetFromVector(self._mass @ p / self._mass.sum())
+        out.SetFromVector(self._plant.CalcCenterOfMassPositionInWorld(
+            self._kinematics(context), [self._robot_instance]))
 
     # ---------------------------------------------------------------------------------------
     def _wrenches_on_robot(self, results) -> list[tuple[int, np.ndarray, np.ndarray]]:
@@ -165,11 +181,11 @@ class RobotReadout(LeafSystem):
         return self._summary.Eval(context)
 
     def _contact_summary(self, context, results) -> dict:
-        poses = self.body_poses_input.Eval(context)
+        pose = self._pose_of(context)
         contacts = self._wrenches_on_robot(results)
         wrenches, bodies = {}, set()
         for body, F_W, p_W in contacts:
-            X = poses[body]
+            X = pose(body)
             limb, p_LC = self._limb_of.get(body, (None, np.zeros(3)))
             key = limb or self._name[body]
             F_ref = shift_wrench(F_W, p_W, X.multiply(p_LC))
@@ -177,14 +193,13 @@ class RobotReadout(LeafSystem):
             bodies.add(self._name[body])
         foot = np.zeros(12)
         for side, (link, sensor) in enumerate(self._feet):
-            X_WS = poses[sensor]
+            X_WS = pose(sensor)
             R, p = X_WS.rotation().matrix(), X_WS.translation()
             F = sum((shift_wrench(F_W, p_W, p) for b, F_W, p_W in contacts if b == link),
                     np.zeros(6))
             foot[6 * side:6 * side + 3] = R.T @ F[:3]
             foot[6 * side + 3:6 * side + 6] = R.T @ F[3:]
-        forces = self._tactile.cell_forces(results, self.body_of_geometry,
-                                           lambda b: poses[b])
+        forces = self._tactile.cell_forces(results, self.body_of_geometry, pose)
         return {
             "foot_wrenches": foot,
             "true_contact_wrenches": wrenches,

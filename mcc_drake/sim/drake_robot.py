@@ -205,7 +205,6 @@ class DrakeRobot(Diagram):
             seed=cfg.seed, joint_position_noise_std=noise.joint_position_noise_std,
             joint_velocity_noise_std=noise.joint_velocity_noise_std))
         builder.Connect(plant.get_state_output_port(robot), readout.state_input)
-        builder.Connect(plant.get_body_poses_output_port(), readout.body_poses_input)
         builder.Connect(plant.get_contact_results_output_port(), readout.contact_results_input)
         self._pushes = None
         if cfg.disturbances:

@@ -43,6 +43,12 @@ from mcc_drake.control.tactile import (
     TactileSensorModel,
 )
 from mcc_drake.errors import ConfigError, ModelError
+from mcc_drake.sim.drake_tactile_kernels import (
+    nearest_cell_guards,
+    surface_arrays,
+    surface_cell_forces,
+    warm_up,
+)
 from mcc_drake.sim.mujoco_tactile import SheetLayout
 from mcc_drake.sim.sensor_kernels import SheetSensor
 
@@ -208,17 +214,17 @@ class DrakeTactile:
             self._sheets.append((name, body, p_L, n_L, float(sheet.pitch)))
         self.sheet_names = tuple(s[0] for s in self._sheets)
         self._trees = {s[0]: cKDTree(s[2]) for s in self._sheets}
+        self._guards = {s[0]: nearest_cell_guards(s[2]) for s in self._sheets}
         self.num_cells = {s[0]: len(s[2]) for s in self._sheets}
         self._sheet_bodies = {s[1] for s in self._sheets}
         cfg = self.config  # its sensor models are bound here, once
         self._sensors = {name: SheetSensor(name, n, cfg.sheet_sensors.get(name, cfg.sensor),
                                            cfg.calibration)
                          for name, n in self.num_cells.items()}
+        warm_up()
 
-    def cell_forces(self, contact_results, body_of_geometry, X_WB_of) -> dict[str, np.ndarray]:
-        """Sheet name -> true normal cell forces [N] (n_cells,) >= 0.
-
-        body_of_geometry(GeometryId) -> BodyIndex; X_WB_of(BodyIndex) -> RigidTransform."""
+    def _by_body(self, contact_results, body_of_geometry) -> dict:
+        """Sheet body -> the hydroelastic contacts between it and the environment."""
         by_body: dict = {}
         for i in range(contact_results.num_hydroelastic_contacts()):
             info = contact_results.hydroelastic_contact_info(i)
@@ -227,6 +233,42 @@ class DrakeTactile:
             for b, other in ((bM, bN), (bN, bM)):
                 if b in self._sheet_bodies and other not in self._robot:
                     by_body.setdefault(b, []).append(info)
+        return by_body
+
+    def cell_forces(self, contact_results, body_of_geometry, X_WB_of) -> dict[str, np.ndarray]:
+        """Sheet name -> true normal cell forces [N] (n_cells,) >= 0: `cell_forces_reference`
+        in one compiled call per surface (sim/drake_tactile_kernels.py), equal to rounding.
+
+        body_of_geometry(GeometryId) -> BodyIndex; X_WB_of(BodyIndex) -> RigidTransform."""
+        by_body = self._by_body(contact_results, body_of_geometry)
+        cfg = self.config
+        linear = cfg.pressure_within_face == "linear"
+        out = {}
+        for name, body, p_L, n_L, pitch in self._sheets:
+            forces = np.zeros(len(p_L))
+            if body in by_body:
+                X_WB = X_WB_of(body)
+                R, p = X_WB.rotation().matrix(), X_WB.translation()
+                for info in by_body[body]:
+                    arrays = surface_arrays(info.contact_surface(), linear)
+                    if arrays is None:
+                        continue
+                    cells, n_sum, total = surface_cell_forces(
+                        *arrays, linear, pitch / 2.0, R, p, p_L, n_L, self._guards[name],
+                        cfg.coverage_radius * pitch, cfg.depth_tolerance)
+                    if cfg.match_solver_force and total > 0.0:
+                        norm = float(np.linalg.norm(n_sum))
+                        solver = abs(float(info.F_Ac_W().translational() @ n_sum)) / norm
+                        cells = cells * (solver / norm)
+                    forces += cells
+            out[name] = forces
+        return out
+
+    def cell_forces_reference(self, contact_results, body_of_geometry,
+                              X_WB_of) -> dict[str, np.ndarray]:
+        """`cell_forces` in numpy (its specification): `samples_of` and `distribute_to_cells`
+        per surface."""
+        by_body = self._by_body(contact_results, body_of_geometry)
         out = {}
         for name, body, p_L, n_L, pitch in self._sheets:
             forces = np.zeros(len(p_L))
