@@ -4,6 +4,10 @@ knee-contact closed loop on Drake.
 
 `drake_robot_tick`: wall time of Simulator.AdvanceTo(t + 5 ms) of DrakeRobot("flat") with the
 command unconnected, every output evaluated once per tick (as the controller does).
+`drake_robot_advance`: the same AdvanceTo without reading any output: the plant's five 1 ms
+SAP steps (standing, two hydroelastic foot contacts) and the once-per-period events; divided
+by 5 it is the plant's step, the floor of the robot side (benchmarks/profile_drake_robot.py
+splits it by contact configuration).
 `closed_loop_rtf_drake`: median over RUNS runs of the summary's real_time_factor of
 `run_scenario(load_scenario("knee-contact", ["sim.backend=drake"]), None, record_html=False,
 plots=False)`, each in a fresh interpreter (build excluded, as closed_loop_rtf_mujoco).
@@ -55,7 +59,11 @@ def run() -> dict[str, dict]:
         for port in ports:
             port.Eval(context)
 
-    figures = {"drake_robot_tick": time_call(tick, runs=200)}
+    def advance() -> None:
+        simulator.AdvanceTo(context.get_time() + period)
+
+    figures = {"drake_robot_tick": time_call(tick, runs=200),
+               "drake_robot_advance": time_call(advance, runs=200)}
     rtfs = [_closed_loop_rtf() for _ in range(RUNS)]
     figures["closed_loop_rtf_drake"] = {"value": float(np.median(rtfs))}
     return figures

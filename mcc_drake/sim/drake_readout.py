@@ -1,5 +1,12 @@
-"""RobotReadout: every robot-side output of DrakeRobot except `imu`, computed from the plant's
-state, body poses and contact results (docs/INTERFACES.md "Robot-side ports").
+"""RobotReadout: every robot-side output of DrakeRobot except `imu`, computed from the robot's
+state and the plant's (sampled) contact results (docs/INTERFACES.md "Robot-side ports").
+
+Cost: every output is a function of its inputs, evaluated when read, and the contact
+read-outs (foot F/T, tactile, ground truth) share one cache entry: in a closed loop they are
+computed once per control period, when the controller reads them at t_k, never at the plant's
+1 ms steps in between. Body poses and the CoM come from one forward kinematics of the robot's
+positions in a context of the plant kept here (the plant's body-pose output would hand every
+body's pose to Python).
 
 - `foot_wrenches`: from the contact results of the foot links' geometries (hydroelastic
   F_Ac_W at the surface centroid, and point contacts of the fallback), re-expressed about the
