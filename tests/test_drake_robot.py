@@ -163,3 +163,29 @@ def test_the_contact_approximation_is_a_scenario_option():
             == DiscreteContactApproximation.kLagged)
     assert (DrakeRobot("flat", config=DrakeRobotConfig(settle_time=0.0)).plant
             .get_discrete_contact_approximation() == DiscreteContactApproximation.kSap)
+
+
+def test_the_com_follows_the_plant_state_of_each_context(drake_robot):
+    """The read-outs' robot kinematics (a plant context kept by RobotReadout) follow the state
+    of the context they are evaluated in: two contexts with different postures, evaluated in
+    turn, each give the CoM of the plant's own body poses (mass-weighted body CoMs)."""
+    plant = drake_robot.plant
+    contexts = [drake_robot.CreateDefaultContext() for _ in range(2)]
+    pc = plant.GetMyMutableContextFromRoot(contexts[1])
+    q = plant.GetPositions(pc).copy()
+    q[4:7] += [0.1, -0.05, 0.02]  # base moved
+    q[7 + jvrc1.JOINT_NAMES.index("L_HIP_P")] -= 0.4  # a leg swung
+    plant.SetPositions(pc, q)
+    bodies = [plant.get_body(i) for i in plant.GetBodyIndices(drake_robot.robot)]
+    mass = np.array([b.default_mass() for b in bodies])
+    for _ in range(2):
+        for context in contexts:
+            drake_robot.GetOutputPort("true_com").Eval(context)  # interleaved evaluations
+        for context in contexts:
+            poses = plant.get_body_poses_output_port().Eval(
+                plant.GetMyContextFromRoot(context))
+            com = mass @ np.array([poses[b.index()].multiply(b.default_com()) for b in bodies])
+            np.testing.assert_allclose(drake_robot.GetOutputPort("true_com").Eval(context),
+                                       com / mass.sum(), atol=1e-12)
+    com0, com1 = (drake_robot.GetOutputPort("true_com").Eval(c) for c in contexts)
+    assert np.linalg.norm(com1 - com0) > 0.05
