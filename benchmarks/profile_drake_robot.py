@@ -20,6 +20,10 @@ the trajectory is the closed loop's, deterministic). Per period it times
 
 and prints medians [ms] per window, with the contact configuration (which links touch).
 The replay's final plant state is checked against the recording (the replay is exact).
+
+`python -m benchmarks.profile_drake_robot floor PATH`: the bare plant's 1 ms step by contact
+configuration (standing, one foot, knee + foot, lifted clear of any contact).
+Times are CPU time of this process (MCC_BENCH_CLOCK=wall: wall time).
 """
 
 from __future__ import annotations
@@ -70,7 +74,6 @@ def record(path: str, duration: float) -> None:
     wall = time.perf_counter()
     for k in range(steps):
         simulator.AdvanceTo((k + 1) * period)
-        rc = robot.GetMyContextFromRoot(context)
         pc = robot.plant.GetMyContextFromRoot(context)
         rows["t"].append(context.get_time())
         rows["x"].append(robot.plant.GetPositionsAndVelocities(pc).copy())
@@ -78,7 +81,6 @@ def record(path: str, duration: float) -> None:
                             .value().copy())
         rows["imu"].append(imu.GetMyContextFromRoot(context).get_discrete_state(0)
                            .value().copy())
-        del rc
     wall = time.perf_counter() - wall
     np.savez(path, **{k: np.asarray(v) for k, v in rows.items()}, duration=duration)
     print(f"recorded {steps} ticks ({duration} s) in {wall:.1f} s: rtf {duration / wall:.3f}")
@@ -214,6 +216,47 @@ def plant_step_alone(rec, ticks, overrides=()) -> np.ndarray:
     return np.array(out)
 
 
+def plant_floor(path: str, overrides=()) -> None:
+    """The bare plant's 1 ms step [ms CPU] by contact configuration: from the recorded
+    states of three phases of the knee run, and from the standing states lifted 1 m (no
+    contact: the step's cost without any contact constraint or contact surface)."""
+    from pydrake.geometry import HydroelasticContactRepresentation as Rep
+
+    rec = dict(np.load(path))
+    simulator, plant, pc, desired, h = _bare_plant(tuple(overrides))
+    context = simulator.get_mutable_context()
+    robot = plant.GetModelInstanceByName("jvrc1")
+    n = len(rec["t"])
+    phases = [("standing", range(100, min(400, n), 3), 0.0),
+              ("t 5.0-5.5 s", range(1000, min(1100, n)), 0.0),
+              ("knee", range(1400, min(1700, n), 3), 0.0),
+              ("lifted 1 m, no contact", range(100, min(400, n), 3), 1.0)]
+    for name, ticks, lift in phases:
+        steps, contacts = [], None
+        for k in ticks:
+            context.SetTime(float(rec["t"][k]))
+            plant.SetPositionsAndVelocities(pc, rec["x"][k])
+            if lift:
+                q = plant.GetPositions(pc, robot).copy()
+                q[6] += lift  # Drake floating base q = [quat wxyz, p_WB]
+                plant.SetPositions(pc, robot, q)
+            if contacts is None:
+                query = plant.get_geometry_query_input_port().Eval(pc)
+                surfaces, points = query.ComputeContactSurfacesWithFallback(Rep.kPolygon)
+                contacts = ", ".join(f"{query.inspector().GetName(s.id_M())} {s.num_faces()}"
+                                     " faces" for s in surfaces) or "none"
+                contacts += f"; {len(points)} point pairs"
+            desired.GetMutableData().get_mutable_value().SetFromVector(
+                np.concatenate([rec["held"][k], np.zeros(32)]))
+            simulator.Initialize()
+            t0 = _clock()
+            simulator.AdvanceTo(float(rec["t"][k]) + 5 * h)
+            steps.append((_clock() - t0) / 5)
+        s = 1e3 * np.array(steps)
+        print(f"{name:24s} median {np.median(s):.3f}  p10 {np.percentile(s, 10):.3f}  min "
+              f"{s.min():.3f} ms per 1 ms step (n={len(s)})  [{contacts}]")
+
+
 def _ms(a: np.ndarray) -> str:
     return f"{1e3 * np.median(a):6.3f}"
 
@@ -243,6 +286,9 @@ def main() -> int:
     p = sub.add_parser("record")
     p.add_argument("path")
     p.add_argument("--duration", type=float, default=9.0)
+    p = sub.add_parser("floor")
+    p.add_argument("path")
+    p.add_argument("--set", action="append", default=[], help="scenario override")
     p = sub.add_parser("replay")
     p.add_argument("path")
     p.add_argument("--window", action="append", default=None)
@@ -250,6 +296,8 @@ def main() -> int:
     args = parser.parse_args()
     if args.cmd == "record":
         record(args.path, args.duration)
+    elif args.cmd == "floor":
+        plant_floor(args.path, args.set)
     else:
         windows = args.window or ["100:160", "700:760", "1400:1460", "1700:1760"]
         replay(args.path, windows, args.set)

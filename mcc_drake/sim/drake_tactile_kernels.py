@@ -9,8 +9,9 @@ k-d tree query per surface and tick: ~3.5 ms per 5 ms control period while the k
 (benchmarks/profile_drake_robot.py). `surface_cell_forces` runs the same arithmetic in one
 loop over the samples, without storing them; the nearest cell is found by a scan of the
 sheet's cells (24-36), ties to the lower index, skipped when the sample is well inside the
-previous sample's cell (`nearest_cell_guards`: the same answer). No fastmath: equal to the specification to
-rounding (tests/test_drake_tactile.py compares them on real contact surfaces).
+previous sample's cell (`nearest_cell_guards`: the same answer). No fastmath: equal to the
+specification to rounding (tests/test_drake_tactile.py compares them on real contact
+surfaces).
 
 The face data (vertices, face index lists, Drake's centroids, centroid pressures, normals and,
 for the "linear" mode, gradients) are gathered from the ContactSurface in Python by
