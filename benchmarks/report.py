@@ -31,6 +31,7 @@ ROWS = {
                                         ""),
     "closed_loop_peak_rss_mb": ("peak memory of a knee run [MB]", "<= 1500"),
     "drake_robot_tick": ("DrakeRobot: 5 x 1 ms plant steps + read-outs", ""),
+    "drake_robot_advance": ("DrakeRobot: the 5 x 1 ms plant steps alone (no read-outs)", ""),
     "closed_loop_rtf_drake": ("closed loop knee scenario on Drake, real-time factor", ">= 0.5"),
     "hardware_round_trip": ("controller <-> robot emulator round trip at 200 Hz, UDP loopback, "
                             "measured by the robot (state sent -> its answer taken in, minus "
