@@ -316,3 +316,57 @@ def test_contact_blend_is_ignored_unless_enabled(kin, q0):
         tasks["right_foot"] = LimbTask(X, None, True, contact_blend=blend)
         v.append(ik.solve(q0, IkTargets(com_W=None, R_WB=None, limbs=tasks)).v)
     np.testing.assert_array_equal(v[0], v[1])
+
+
+def test_compiled_task_rows_equal_the_reference_assembly(kin, q0):
+    """WholeBodyIk._tasks (one ik_kernels.task_rows call on the stacked limb data) against
+    _tasks_reference (numpy, one kernel call per limb): contact, swing and orientation-only
+    limbs, a contact being made with the blend on, CoM and base tasks on and off."""
+    rng = np.random.default_rng(8)
+    for config in (WholeBodyIkConfig(), WholeBodyIkConfig(blend_contacts_being_made=True)):
+        ik = WholeBodyIk(kin, kin.joints(q0), config, period=0.005)
+        for k in range(12):
+            q = np.array(q0)
+            q[7:] += rng.normal(scale=0.2, size=q.size - 7)
+            q[:3] += rng.normal(scale=0.05, size=3)
+            q[3:7] = pin.SE3ToXYZQUAT(pin.SE3(exp_so3(rng.normal(scale=0.2, size=3)),
+                                              np.zeros(3)))[3:]
+            kin.update(q)
+            limbs = {}
+            for i, limb in enumerate(sorted(kin.limb_frame_id)[: 1 + k % 4]):
+                X = kin.limb_pose(limb).copy()
+                X[:3, :3] = exp_so3(rng.normal(scale=0.1, size=3)) @ X[:3, :3]
+                X[:3, 3] += rng.normal(scale=0.02, size=3)
+                in_contact = (i + k) % 3 != 0
+                limbs[limb] = LimbTask(X, None if in_contact else rng.normal(size=6),
+                                       in_contact, track_position=(i + k) % 4 != 1,
+                                       contact_blend=[1.0, 0.3, 0.0][(i + k) % 3])
+            targets = IkTargets(
+                com_W=None if k % 5 == 4 else kin.com() + rng.normal(scale=0.02, size=3),
+                R_WB=None if k % 6 == 5 else exp_so3(rng.normal(scale=0.1, size=3)),
+                com_velocity_W=rng.normal(size=3), omega_W=rng.normal(size=3), limbs=limbs)
+            A, b, com_error, base_error, errors = ik._tasks(q, targets)
+            A_ref, b_ref, com_ref, base_ref, errors_ref = ik._tasks_reference(q, targets)
+            np.testing.assert_allclose(A, A_ref, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(b, b_ref, rtol=1e-13, atol=1e-10)
+            np.testing.assert_allclose(com_error, com_ref, rtol=0, atol=1e-15)
+            np.testing.assert_allclose(base_error, base_ref, rtol=0, atol=1e-13)
+            assert errors.shape == (len(limbs), 6)
+            for row, limb in zip(errors, limbs, strict=True):
+                np.testing.assert_allclose(row, errors_ref[limb], rtol=0, atol=1e-13)
+
+
+def test_compiled_base_state_equals_commanded_base_state(kin, q0):
+    from mcc_drake.control import ik_kernels
+    from mcc_drake.control.ik import IK_INFO, IkState, commanded_base_state
+
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        q = np.array(q0)
+        q[3:7] = pin.SE3ToXYZQUAT(pin.SE3(exp_so3(rng.normal(scale=1.0, size=3)),
+                                          np.zeros(3)))[3:]
+        omega = rng.normal(size=3)
+        out = np.empty(6)
+        ik_kernels.base_state(np.ascontiguousarray(kin.base_pose(q)[1]), omega, out)
+        ref = commanded_base_state(kin, IkState(q, True, np.zeros(IK_INFO.size), omega))
+        np.testing.assert_array_equal(out, ref)

@@ -157,6 +157,8 @@ class IkResult:
     base_rotation_error: np.ndarray
     limb_errors: dict[str, np.ndarray]
     active_bounds: int
+    # The limb errors stacked (L, 6) in the order of limb_errors (None: not stacked).
+    limb_error_rows: np.ndarray | None = None
 
 
 def solve_box_qp(
@@ -226,6 +228,12 @@ class WholeBodyIk:
         self._posture_w[12:] *= c.upper_body_posture_scale
         self._posture_g = self._posture_w * c.posture_gain / self.period
         self._iv = np.ascontiguousarray(kin.joint_v_index, dtype=np.int64)
+        self._iq = np.ascontiguousarray(kin.joint_q_index, dtype=np.int64)
+        self._damping = float(c.damping)
+        self._max_iterations = int(c.max_iterations)
+        self._com_w = float(np.sqrt(c.com_weight))
+        self._base_w = float(np.sqrt(c.base_orientation_weight))
+        self._I3 = np.eye(3)
 
     def clamp_to_limits(self, q: np.ndarray) -> np.ndarray:
         """q with its joint part clipped into the URDF limits (tightened by the margin)."""
@@ -234,27 +242,88 @@ class WholeBodyIk:
         q[idx] = np.clip(q[idx], self._q_min, self._q_max)
         return q
 
-    def solve(self, q: np.ndarray, targets: IkTargets) -> IkResult:
-        """One tick from the commanded configuration q (nq,): QP, then q (+) v dt."""
+    def solve(self, q: np.ndarray, targets: IkTargets, R_WB: np.ndarray | None = None
+              ) -> IkResult:
+        """One tick from the commanded configuration q (nq,): QP, then q (+) v dt. R_WB: the
+        base rotation of q, when the caller has it (kin.base_pose(q))."""
         c, kin = self.config, self.kin
         dt = self.period
         kin.update(q)
-        nv = kin.model.nv
-        A, b, com_error, base_error, limb_errors = self._tasks(q, targets)
-        joints = q[kin.joint_q_index]
+        q = np.ascontiguousarray(q, dtype=float)
+        A, b, com_error, base_error, errors = self._tasks(q, targets, R_WB)
         # One compiled call: bounds, H = A^T A + damping + posture, g, the box QP (the numpy
         # formulation is _bounds and solve_box_qp; tests/test_ik.py compares them).
-        lower, upper, v = np.empty(nv), np.empty(nv), np.empty(nv)
-        ik_kernels.velocity_bounds(joints, self._q_min, self._q_max, self._qdot_max, dt,
-                                   self._iv, lower, upper)
-        active = ik_kernels.velocity_qp(
-            A, b, float(c.damping), self._iv, self._posture_w,
-            self._posture_g * (self.q_posture - joints), lower, upper, int(c.max_iterations), v)
-        q_next = self.clamp_to_limits(pin.integrate(kin.model, q, v * dt))
-        return IkResult(q_next, v, com_error, base_error, limb_errors, active)
+        v = np.empty(kin.model.nv)
+        active = ik_kernels.velocity_step(
+            A, b, self._damping, q, self._iq, self._iv, self._q_min, self._q_max,
+            self._qdot_max, dt, self._posture_w, self._posture_g, self.q_posture,
+            self._max_iterations, v)
+        q_next = pin.integrate(kin.model, q, v * dt)
+        ik_kernels.clamp_joints(q_next, self._iq, self._q_min, self._q_max)
+        return IkResult(q_next, v, com_error, base_error,
+                        dict(zip(targets.limbs, errors, strict=True)), active, errors)
 
-    def _tasks(self, q: np.ndarray, targets: IkTargets):
-        """Weighted task rows A (m, nv), b (m,) and the task errors; kin.update(q) called."""
+    def _limb_weights(self, task: LimbTask) -> tuple[float, float, float]:
+        """(rotation weight, position weight, gain) of a limb task (see _tasks_reference)."""
+        c = self.config
+        if not task.in_contact:
+            return c.swing_rotation_weight, c.swing_position_weight, c.swing_gain
+        s = min(max(float(task.contact_blend), 0.0), 1.0)
+        if s < 1.0 and c.blend_contacts_being_made:
+            return (c.swing_rotation_weight ** (1.0 - s) * c.contact_rotation_weight ** s,
+                    c.swing_position_weight ** (1.0 - s) * c.contact_position_weight ** s,
+                    c.swing_gain + s * (c.contact_gain - c.swing_gain))
+        return c.contact_rotation_weight, c.contact_position_weight, c.contact_gain
+
+    def _tasks(self, q: np.ndarray, targets: IkTargets, R_WB: np.ndarray | None = None):
+        """Weighted task rows A (m, nv), b (m,) and the task errors (the limb errors (L, 6)
+        in the order of targets.limbs); kin.update(q) called. One compiled call
+        (ik_kernels.task_rows) on the stacked limb data; the numpy formulation is
+        _tasks_reference (tests/test_ik.py compares them)."""
+        kin, dt = self.kin, self.period
+        data, model = kin.data, kin.model
+        limbs = targets.limbs
+        L, nv = len(limbs), model.nv
+        X_targets, X_limbs = np.empty((L, 4, 4)), np.empty((L, 4, 4))
+        J_limbs, V_ff = np.empty((L, 6, nv)), np.zeros((L, 6))
+        gains, w_rot, w_pos = np.empty(L), np.empty(L), np.empty(L)
+        oMf, frame_id = data.oMf, kin.limb_frame_id
+        for l, (limb, task) in enumerate(limbs.items()):
+            fid = frame_id[limb]
+            X_targets[l] = task.X_WC
+            X_limbs[l] = oMf[fid].homogeneous
+            J_limbs[l] = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+            if task.V_WC is not None:
+                V_ff[l] = task.V_WC
+            w_rot[l], w_pos_l, gain = self._limb_weights(task)
+            w_pos[l] = w_pos_l if task.track_position else 0.0
+            gains[l] = gain / dt
+        com_on, base_on = targets.com_W is not None, targets.R_WB is not None
+        com_target = self._vector3(targets.com_W)
+        R_target = np.array(targets.R_WB, dtype=float, order="C") if base_on else self._I3
+        if base_on and R_WB is None:
+            R_WB = kin.base_pose(q)[1]
+        m = 6 + 6 * L
+        A, b = np.empty((m, nv)), np.empty(m)
+        com_error, base_error, errors = np.empty(3), np.empty(3), np.empty((L, 6))
+        c = self.config
+        ik_kernels.task_rows(
+            com_on, com_target, self._vector3(targets.com_velocity_W),
+            np.array(data.com[0]), np.ascontiguousarray(data.Jcom), self._com_w,
+            c.com_gain / dt, base_on, R_target, self._vector3(targets.omega_W),
+            np.ascontiguousarray(R_WB if base_on else self._I3, dtype=float), self._base_w,
+            c.base_orientation_gain / dt, X_targets, X_limbs, J_limbs, gains, V_ff, w_rot,
+            w_pos, A, b, com_error, base_error, errors)
+        return A, b, com_error, base_error, errors
+
+    @staticmethod
+    def _vector3(x) -> np.ndarray:
+        """A writeable C float (3,) copy of x (zeros for None): one numba type per argument."""
+        return np.zeros(3) if x is None else np.array(x, dtype=float)
+
+    def _tasks_reference(self, q: np.ndarray, targets: IkTargets):
+        """Weighted task rows A (m, nv), b (m,) and the task errors; kin.update(q) called.
+        The specification of _tasks (numpy, one limb_task_rows call per limb)."""
         c, kin = self.config, self.kin
         dt = self.period
         A = np.zeros((6 + 6 * len(targets.limbs), kin.model.nv))
@@ -343,6 +412,12 @@ IK_INFO = VectorLayout([
 ])
 
 
+_INFO_COM, _INFO_BASE = IK_INFO.slice("com_error"), IK_INFO.slice("base_rotation_error")
+_INFO_POSITION, _INFO_ROTATION = IK_INFO.index("limb_position_error"), IK_INFO.index(
+    "limb_rotation_error")
+_INFO_ACTIVE, _INFO_REJECTED = IK_INFO.index("active_bounds"), IK_INFO.index("rejected")
+
+
 @dataclass
 class IkState:
     """What the IK keeps between ticks: q_c (nq,) the commanded configuration (Pinocchio q),
@@ -386,16 +461,22 @@ def ik_step(ik: WholeBodyIk, s: IkState, *, x_d: np.ndarray, q_est: np.ndarray,
     else:
         q_c = reanchor_base(ik.kin, np.array(s.q_c, dtype=float), q_est,
                             ik.config.base_reanchor_gain)
+    x_d = np.array(x_d, dtype=float)  # writeable C copies: one numba type per argument
     targets = IkTargets(com_W=x_d[:3], R_WB=rpy_to_matrix(x_d[3:6]), com_velocity_W=x_d[6:9],
                         omega_W=x_d[9:12], limbs=limbs)
-    result = ik.solve(q_c, targets)
+    R_WB = ik.kin.base_pose(q_c)[1]
+    result = ik.solve(q_c, targets, R_WB)
     # Pinocchio's free-flyer velocity is in the base frame: omega_W = R_WB omega_B.
-    base_omega_W = ik.kin.base_pose(q_c)[1] @ result.v[3:6]
-    errors = list(result.limb_errors.values())
-    info = IK_INFO.pack(
-        com_error=result.com_error, base_rotation_error=result.base_rotation_error,
-        limb_position_error=max((np.linalg.norm(e[3:]) for e in errors), default=0.0),
-        limb_rotation_error=max((np.linalg.norm(e[:3]) for e in errors), default=0.0),
-        active_bounds=result.active_bounds, held=0.0,
-        rejected=info[IK_INFO.index("rejected")])
-    return IkState(result.q_next, True, info, base_omega_W)
+    base_omega_W = R_WB @ result.v[3:6]
+    errors = result.limb_error_rows
+    if errors is None:
+        errors = np.array(list(result.limb_errors.values())).reshape(-1, 6)
+    position, rotation = ik_kernels.largest_limb_errors(np.ascontiguousarray(errors))
+    out = np.zeros(IK_INFO.size)
+    out[_INFO_COM] = result.com_error
+    out[_INFO_BASE] = result.base_rotation_error
+    out[_INFO_POSITION] = position
+    out[_INFO_ROTATION] = rotation
+    out[_INFO_ACTIVE] = result.active_bounds
+    out[_INFO_REJECTED] = info[_INFO_REJECTED]
+    return IkState(result.q_next, True, out, base_omega_W)

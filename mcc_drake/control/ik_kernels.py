@@ -180,6 +180,97 @@ def velocity_qp(A, b, damping, iv, posture_w, posture_g, lower, upper, max_itera
     return box_qp(H, g, lower, upper, max_iterations, v)
 
 
+@njit(cache=True, error_model="numpy")
+def task_rows(com_on, com_target, com_velocity, com, Jcom, com_w, com_gain_dt,
+              base_on, R_target, omega_ff, R_WB, base_w, base_gain_dt,
+              X_targets, X_limbs, J_limbs, limb_gain_dt, V_ff, w_rot, w_pos,
+              A, b, com_error, base_error, limb_errors):
+    """All weighted task rows of one tick into A (6 + 6 L, nv), b (6 + 6 L,), as
+    `WholeBodyIk._tasks_reference` (its specification): the CoM rows (com_on; Jcom (3, nv),
+    weight sqrt com_w, target velocity com_velocity + com_gain_dt * error), the base
+    orientation rows (base_on; omega_W = R_WB omega_B), then one 6-row block per limb
+    (`limb_task_rows` on X_targets[l], X_limbs[l] (L, 4, 4), J_limbs[l] (L, 6, nv)). The
+    errors of the tasks go to com_error (3,), base_error (3,) and limb_errors (L, 6); a task
+    that is off has zero rows and zero error."""
+    A[:] = 0.0
+    b[:] = 0.0
+    nv = A.shape[1]
+    com_error[:] = 0.0
+    if com_on:
+        for i in range(3):
+            com_error[i] = com_target[i] - com[i]
+            for k in range(nv):
+                A[i, k] = Jcom[i, k] * com_w
+            b[i] = (com_velocity[i] + com_gain_dt * com_error[i]) * com_w
+    base_error[:] = 0.0
+    if base_on:
+        E = np.empty((3, 3))
+        for i in range(3):
+            for j in range(3):
+                E[i, j] = (R_target[i, 0] * R_WB[j, 0] + R_target[i, 1] * R_WB[j, 1]
+                           + R_target[i, 2] * R_WB[j, 2])
+        e = log3(E)
+        for i in range(3):
+            base_error[i] = e[i]
+            for j in range(3):
+                A[3 + i, 3 + j] = R_WB[i, j] * base_w
+            b[3 + i] = (omega_ff[i] + base_gain_dt * e[i]) * base_w
+    for l in range(X_targets.shape[0]):
+        r = 6 + 6 * l
+        limb_errors[l] = limb_task_rows(X_targets[l], X_limbs[l], J_limbs[l], limb_gain_dt[l],
+                                        V_ff[l], w_rot[l], w_pos[l], A[r:r + 6], b[r:r + 6])
+
+
+@njit(cache=True, error_model="numpy")
+def velocity_step(A, b, damping, q, iq, iv, q_min, q_max, qdot_max, dt, posture_w,
+                  posture_g, q_posture, max_iterations, v):
+    """The IK's box and QP of one tick from the task rows, into v (nv,): the joint angles
+    q[iq] of the configuration q (nq,), `velocity_bounds`, the posture target
+    posture_g * (q_posture - joints) and `velocity_qp`; returns the number of active
+    bounds."""
+    n = iq.shape[0]
+    joints = np.empty(n)
+    target = np.empty(n)
+    for j in range(n):
+        joints[j] = q[iq[j]]
+        target[j] = posture_g[j] * (q_posture[j] - joints[j])
+    nv = v.shape[0]
+    lower, upper = np.empty(nv), np.empty(nv)
+    velocity_bounds(joints, q_min, q_max, qdot_max, dt, iv, lower, upper)
+    return velocity_qp(A, b, damping, iv, posture_w, target, lower, upper, max_iterations, v)
+
+
+@njit(cache=True, error_model="numpy")
+def clamp_joints(q, iq, q_min, q_max):
+    """q (nq,) with its joints q[iq] clipped into [q_min, q_max], in place (as
+    WholeBodyIk.clamp_to_limits)."""
+    for j in range(iq.shape[0]):
+        q[iq[j]] = min(max(q[iq[j]], q_min[j]), q_max[j])
+
+
+@njit(cache=True, error_model="numpy")
+def base_state(R_WB, omega_W, out):
+    """[rpy (3) of R_WB, omega_W (3)] into out (6,) (as ik.commanded_base_state with
+    so3.matrix_to_rpy)."""
+    out[0] = np.arctan2(R_WB[2, 1], R_WB[2, 2])
+    out[1] = np.arcsin(min(max(-R_WB[2, 0], -1.0), 1.0))
+    out[2] = np.arctan2(R_WB[1, 0], R_WB[0, 0])
+    for i in range(3):
+        out[3 + i] = omega_W[i]
+
+
+@njit(cache=True, error_model="numpy")
+def largest_limb_errors(limb_errors):
+    """(largest position error norm [m], largest rotation error norm [rad]) of the limb
+    errors (L, 6) [rotation; position]; zeros when L = 0."""
+    pos, rot = 0.0, 0.0
+    for l in range(limb_errors.shape[0]):
+        e = limb_errors[l]
+        pos = max(pos, np.sqrt(e[3] * e[3] + e[4] * e[4] + e[5] * e[5]))
+        rot = max(rot, np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]))
+    return pos, rot
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) the kernels with the argument types of
     `mcc_drake.control.ik` (writeable C float64 arrays, floats; the task rows are slices of
@@ -195,3 +286,18 @@ def warm_up() -> None:
     velocity_qp(np.vstack((A, np.eye(8))), np.concatenate((b, np.ones(8))), 1e-3, iv,
                 np.ones(6), np.zeros(6), lower, upper, 60, v)
     box_qp(np.eye(8), np.ones(8), lower, upper, 60, v)
+    for L in (0, 2):  # 3-D stacks: a tick without and with limb tasks
+        A, b = np.zeros((6 + 6 * L, 8)), np.zeros(6 + 6 * L)
+        task_rows(True, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros((3, 8)), 1.0, 1.0,
+                  True, np.eye(3), np.zeros(3), np.eye(3), 1.0, 1.0,
+                  np.zeros((L, 4, 4)), np.zeros((L, 4, 4)), np.zeros((L, 6, 8)), np.ones(L),
+                  np.zeros((L, 6)), np.ones(L), np.ones(L), A, b, np.empty(3), np.empty(3),
+                  np.empty((L, 6)))
+        largest_limb_errors(np.zeros((L, 6)))
+    q = np.zeros(9)
+    iq = np.arange(3, 9)
+    velocity_step(np.vstack((A, np.eye(8))), np.concatenate((b, np.ones(8))), 1e-3, q, iq, iv,
+                  -np.ones(6), np.ones(6), np.ones(6), 0.005, np.ones(6), np.ones(6),
+                  np.zeros(6), 60, v)
+    clamp_joints(q, iq, -np.ones(6), np.ones(6))
+    base_state(np.eye(3), np.zeros(3), np.empty(6))

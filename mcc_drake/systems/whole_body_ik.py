@@ -13,7 +13,6 @@ from mcc_drake.control.ik import (
     LimbTask,
     WholeBodyIk,
     WholeBodyIkConfig,
-    commanded_base_state,
     ik_state_layout,
     ik_step,
 )
@@ -150,7 +149,12 @@ class WholeBodyIK(LeafSystem):
         output.SetFromVector(self._kin.joints(self._layout.get(x, "q_c")))
 
     def _calc_base_state(self, context, output: BasicVector) -> None:
-        output.SetFromVector(commanded_base_state(self._kin, self.state(context)))
+        # commanded_base_state (its specification) compiled: ik_kernels.base_state.
+        x = context.get_discrete_state(self._state).get_value()
+        R_WB = np.ascontiguousarray(self._kin.base_pose(self._layout.get(x, "q_c"))[1])
+        out = np.empty(6)
+        ik_kernels.base_state(R_WB, np.array(self._layout.get(x, "base_omega")), out)
+        output.SetFromVector(out)
 
     def _calc_info(self, context, output: BasicVector) -> None:
         x = context.get_discrete_state(self._state).get_value()
