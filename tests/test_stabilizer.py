@@ -164,3 +164,52 @@ def test_compiled_stabilizing_wrench_equals_the_numpy_formulation():
         np.testing.assert_allclose(out, ref, rtol=1e-12, atol=1e-9)
     x_act[7] = np.nan
     assert not stabilizer_kernels.stabilizing_wrench(x_des, x_act, w_mpc, gains, out)
+
+
+def test_compiled_stabilizer_step_equals_filter_update_and_desired_wrench():
+    """stabilizer_kernels.stabilizer_step (what CentroidalStabilizerSystem runs) against the
+    numpy filter_update + desired_wrench: filters off, measured only and with the commanded
+    rate, uninitialized and running, with and without an external force, and non-finite
+    inputs (the filter keeps its value; the wrench is refused)."""
+    from mcc_drake.control import stabilizer_kernels
+    from mcc_drake.control.stabilizer import desired_wrench, filter_update
+
+    config = StabilizerConfig()
+    gains = np.array([config.position_gain, config.velocity_gain, config.orientation_gain,
+                      config.angular_velocity_gain])
+    rng = np.random.default_rng(21)
+    dt, tau = 0.005, config.velocity_filter_time_constant
+    a = dt / (dt + tau)
+    refused = 0
+    for k in range(400):
+        x_des, x_act = rng.normal(scale=0.3, size=12), rng.normal(scale=0.3, size=12)
+        w_mpc, base, F = rng.normal(size=6) * 100, rng.normal(scale=0.2, size=6), rng.normal(size=3)
+        n = (0, 7, 11)[k % 3]
+        state = rng.normal(size=n)
+        if n:
+            state[6] = float(k % 2)
+        if n == 11:
+            state[10] = float((k // 2) % 2)
+        use_base, has_F = k % 5 != 0 or n == 11, k % 4 != 0
+        if k % 7 == 3:
+            x_act[6 + k % 6] = np.nan
+        if k % 11 == 5:
+            base[k % 6] = np.inf
+        if k % 13 == 6:
+            F[1] = np.nan
+        out, new_state = np.empty(6), np.empty(n)
+        valid = stabilizer_kernels.stabilizer_step(x_des, x_act, w_mpc, base, use_base, F,
+                                                   has_F, state, a, gains, out, new_state)
+        if n:
+            ref_state = filter_update(state, x_act[6:], base[3:] if use_base else None, dt, tau)
+            np.testing.assert_allclose(new_state, ref_state, rtol=0, atol=1e-15)
+        try:
+            ref = desired_wrench(config, x_des, x_act, w_mpc, base if use_base else None,
+                                 F if has_F else None, new_state if n else None)
+        except SensorError:
+            assert not valid
+            refused += 1
+            continue
+        assert valid
+        np.testing.assert_allclose(out, ref, rtol=1e-12, atol=1e-9)
+    assert refused > 20

@@ -153,3 +153,48 @@ def filter_velocity(
     """
     a = dt / (dt + time_constant) if dt + time_constant > 0.0 else 1.0
     return filtered + a * (np.asarray(measured, dtype=float) - filtered)
+
+
+def filter_update(
+    state: np.ndarray, measured: np.ndarray, commanded_omega: np.ndarray | None, dt: float,
+    time_constant: float,
+) -> np.ndarray:
+    """The stabilizer's filter state after one tick: state (7,) [v (3) [m/s], omega (3)
+    [rad/s], initialized] or (11,) with [commanded omega_W (3) [rad/s], initialized]; each
+    finite input (measured [v; omega] (6,), commanded_omega (3,)) takes one filter_velocity
+    step (an uninitialized filter takes the sample), a non-finite one keeps its last value."""
+    x = np.array(state, dtype=float)
+    measured = np.asarray(measured, dtype=float)
+    if np.isfinite(measured).all():
+        x[:6] = measured if x[6] < 0.5 else filter_velocity(x[:6], measured, dt, time_constant)
+        x[6] = 1.0
+    if x.size > 7 and commanded_omega is not None:
+        w = np.asarray(commanded_omega, dtype=float)
+        if np.isfinite(w).all():
+            x[7:10] = w if x[10] < 0.5 else filter_velocity(x[7:10], w, dt, time_constant)
+            x[10] = 1.0
+    return x
+
+
+def desired_wrench(
+    config: StabilizerConfig, x_des: np.ndarray, x_act: np.ndarray, w_mpc: np.ndarray,
+    commanded_base: np.ndarray | None = None, external_force: np.ndarray | None = None,
+    filtered: np.ndarray | None = None,
+) -> np.ndarray:
+    """The CentroidalStabilizerSystem's output w^d (6,) [moment about c^d; force]: eq. 5-6
+    with the measured rate replaced by the filter's (filtered = filter_update's state of the
+    tick, None: unfiltered), the angular reference the commanded base (`angular_reference`,
+    its rate filtered too when the state holds it), minus [0; F] for a finite external force
+    F (3,). A finite input takes the filtered value; SensorError names a non-finite one."""
+    x_act = np.array(x_act, dtype=float)
+    if filtered is not None and np.isfinite(x_act[6:]).all():
+        x_act[6:] = filtered[:6]
+    if commanded_base is not None:
+        base = np.array(commanded_base, dtype=float)
+        if filtered is not None and filtered.size > 7 and np.isfinite(base[3:]).all():
+            base[3:] = filtered[7:10]
+        x_des = angular_reference(x_des, base)
+    out = stabilizing_wrench(config, x_des, x_act, w_mpc)
+    if external_force is not None and np.isfinite(external_force).all():
+        out[3:] -= external_force
+    return out

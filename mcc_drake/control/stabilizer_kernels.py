@@ -49,7 +49,62 @@ def stabilizing_wrench(x_des, x_act, w_mpc, gains, out) -> bool:
     return True
 
 
+@njit(cache=True, error_model="numpy")
+def stabilizer_step(x_des, x_act, w_mpc, base, use_base, F, has_F, state, a, gains, out,
+                    new_state) -> bool:
+    """One tick of the CentroidalStabilizerSystem (its specification: control/stabilizer.py
+    `filter_update` and `desired_wrench`, tests/test_stabilizer.py compares them).
+
+    state (0,) (no filter), (7,) [v, omega, initialized] or (11,) (also the commanded
+    omega and its flag) into new_state: a first-order step y += a (u - y) of each finite
+    input (an uninitialized filter takes the sample). out (6,) = w_mpc + dw (eq. 5-6) about
+    the filtered measured rate, with the commanded base's orientation and filtered rate as
+    the angular reference when use_base (base (6,) [rpy, omega_W]), minus [0; F] when has_F
+    and F (3,) is finite. Returns False (out unset) when an input of the wrench is not
+    finite (the numpy functions then raise the SensorError naming it)."""
+    n = state.shape[0]
+    for i in range(n):
+        new_state[i] = state[i]
+    xa = x_act.copy()
+    xd = x_des.copy()
+    if n >= 7:
+        finite = True
+        for i in range(6):
+            if not np.isfinite(x_act[6 + i]):
+                finite = False
+        if finite:
+            for i in range(6):
+                u = x_act[6 + i]
+                y = u if state[6] < 0.5 else state[i] + a * (u - state[i])
+                new_state[i] = y
+                xa[6 + i] = y
+            new_state[6] = 1.0
+    if use_base:
+        omega = base[3:6].copy()
+        if n >= 11 and np.isfinite(omega[0]) and np.isfinite(omega[1]) and np.isfinite(omega[2]):
+            for i in range(3):
+                u = base[3 + i]
+                y = u if state[10] < 0.5 else state[7 + i] + a * (u - state[7 + i])
+                new_state[7 + i] = y
+                omega[i] = y
+            new_state[10] = 1.0
+        for i in range(3):
+            if not (np.isfinite(base[i]) and np.isfinite(omega[i])):
+                return False
+            xd[3 + i] = base[i]
+            xd[9 + i] = omega[i]
+    if not stabilizing_wrench(xd, xa, w_mpc, gains, out):
+        return False
+    if has_F and np.isfinite(F[0]) and np.isfinite(F[1]) and np.isfinite(F[2]):
+        for i in range(3):
+            out[3 + i] -= F[i]
+    return True
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) with the argument types of
     CentroidalStabilizerSystem (writeable C float64 arrays)."""
     stabilizing_wrench(np.zeros(12), np.zeros(12), np.zeros(6), np.ones((4, 3)), np.empty(6))
+    for n in (0, 7, 11):
+        stabilizer_step(np.zeros(12), np.zeros(12), np.zeros(6), np.zeros(6), True, np.zeros(3),
+                        True, np.zeros(n), 0.5, np.ones((4, 3)), np.empty(6), np.empty(n))

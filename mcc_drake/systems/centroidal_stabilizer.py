@@ -3,15 +3,14 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from mcc_drake.control import stabilizer_kernels
 from mcc_drake.control.stabilizer import (
     CENTROIDAL_STATE_SIZE,
     StabilizerConfig,
-    angular_reference,
-    filter_velocity,
-    stabilizing_wrench,
+    desired_wrench,
 )
 from mcc_drake.errors import ConfigError
 
@@ -82,59 +81,63 @@ class CentroidalStabilizerSystem(LeafSystem):
             self._filter_state = self.DeclareDiscreteState(size)
             self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update_filter)
             prerequisites.add(self.discrete_state_ticket(self._filter_state))
+        # One cache entry per tick shared by the output and the update event: the filter step
+        # and w^d (stabilizer_kernels.stabilizer_step, the compiled filter_update and
+        # desired_wrench).
+        self._step = self.DeclareCacheEntry(
+            "stabilizer_step",
+            ValueProducer(allocate=lambda: AbstractValue.Make(object()), calc=self._calc_step),
+            prerequisites,
+        )
+        tau = self._config.velocity_filter_time_constant
+        dt = self._period
+        self._a = dt / (dt + tau) if dt + tau > 0.0 else 1.0  # filter_velocity's coefficient
+        self._no_state = np.zeros(0)
         self.desired_wrench_output = self.DeclareVectorOutputPort(
-            "desired_wrench", 6, self._calc_desired_wrench, prerequisites_of_calc=prerequisites
+            "desired_wrench", 6, self._calc_desired_wrench,
+            prerequisites_of_calc={self._step.ticket()}
         )
 
-    def _filtered_velocity(self, context, measured: np.ndarray) -> np.ndarray:
-        state = context.get_discrete_state(self._filter_state).get_value()
-        if state[6] < 0.5:
-            return measured.copy()
-        return filter_velocity(state[:6], measured, self._period,
-                               self._config.velocity_filter_time_constant)
-
-    def _filtered_reference_omega(self, context, omega_c: np.ndarray) -> np.ndarray:
-        state = context.get_discrete_state(self._filter_state).get_value()[_FILTER_STATE:]
-        if state[3] < 0.5:
-            return np.array(omega_c, dtype=float)
-        return filter_velocity(state[:3], omega_c, self._period,
-                               self._config.velocity_filter_time_constant)
+    def _calc_step(self, context, value) -> None:
+        """(valid, w^d (6,), the filter state after this tick) of the tick's inputs."""
+        x_des = self.desired_state_input.Eval(context)
+        x_act = self.estimated_state_input.Eval(context)
+        w_mpc = self.mpc_wrench_input.Eval(context)
+        use_base = self.commanded_base_state_input is not None
+        base = self.commanded_base_state_input.Eval(context) if use_base else _ZERO6
+        has_F = self.external_force_input.HasValue(context)
+        F = self.external_force_input.Eval(context) if has_F else _ZERO3
+        state = (self._no_state if self._filter_state is None else
+                 context.get_discrete_state(self._filter_state).get_value())
+        out, new_state = np.empty(6), np.empty(state.shape[0])
+        valid = stabilizer_kernels.stabilizer_step(
+            _float(x_des), _float(x_act), _float(w_mpc), _float(base), use_base, _float(F),
+            has_F, _float(state), self._a, self._gains, out, new_state)
+        value.set_value((valid, out, new_state))
 
     def _update_filter(self, context, discrete_state) -> None:
         """One filter step for each finite input; a non-finite one keeps its last good value
         (the output raises on a bad measured sample)."""
-        x = context.get_discrete_state(self._filter_state).get_value().copy()
-        measured = self.estimated_state_input.Eval(context)[6:]
-        if np.isfinite(measured).all():
-            x[:6], x[6] = self._filtered_velocity(context, measured), 1.0
-        if self._filter_reference:
-            omega_c = self.commanded_base_state_input.Eval(context)[3:]
-            if np.isfinite(omega_c).all():
-                x[_FILTER_STATE:_FILTER_STATE + 3] = self._filtered_reference_omega(
-                    context, omega_c)
-                x[-1] = 1.0
-        discrete_state.get_mutable_vector(self._filter_state).SetFromVector(x)
+        discrete_state.get_mutable_vector(self._filter_state).SetFromVector(
+            self._step.Eval(context)[2])
 
     def _calc_desired_wrench(self, context, output) -> None:
-        x_des = self.desired_state_input.Eval(context)
-        if self.commanded_base_state_input is not None:
-            base = np.array(self.commanded_base_state_input.Eval(context), dtype=float)
-            if self._filter_reference and np.isfinite(base[3:]).all():
-                base[3:] = self._filtered_reference_omega(context, base[3:])
-            x_des = angular_reference(x_des, base)
-        x_act = np.array(self.estimated_state_input.Eval(context), dtype=float)
-        if self._filter_state is not None and np.isfinite(x_act[6:]).all():
-            x_act[6:] = self._filtered_velocity(context, x_act[6:])
-        w_mpc = self.mpc_wrench_input.Eval(context)
-        out = np.empty(6)
-        # eq. 5-6 compiled (stabilizer_kernels); the numpy function raises the SensorError
-        # naming a non-finite input.
-        if not stabilizer_kernels.stabilizing_wrench(np.array(x_des, dtype=float), x_act,
-                                                     np.array(w_mpc, dtype=float),
-                                                     self._gains, out):
-            out = stabilizing_wrench(self._config, x_des, x_act, w_mpc)
-        if self.external_force_input.HasValue(context):
-            F = self.external_force_input.Eval(context)
-            if np.isfinite(F).all():  # the observer's output is finite by construction
-                out[3:] -= F
+        valid, out, new_state = self._step.Eval(context)
+        if not valid:  # the numpy functions name the non-finite input (SensorError)
+            base = (None if self.commanded_base_state_input is None
+                    else self.commanded_base_state_input.Eval(context))
+            F = (self.external_force_input.Eval(context)
+                 if self.external_force_input.HasValue(context) else None)
+            out = desired_wrench(
+                self._config, self.desired_state_input.Eval(context),
+                self.estimated_state_input.Eval(context), self.mpc_wrench_input.Eval(context),
+                base, F, None if self._filter_state is None else new_state)
         output.SetFromVector(out)
+
+
+def _float(x) -> np.ndarray:
+    """x as a writeable C float array (one numba type per argument)."""
+    return np.array(x, dtype=float)
+
+
+_ZERO3, _ZERO6 = np.zeros(3), np.zeros(6)
