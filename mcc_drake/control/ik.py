@@ -246,7 +246,7 @@ class WholeBodyIk:
               ) -> IkResult:
         """One tick from the commanded configuration q (nq,): QP, then q (+) v dt. R_WB: the
         base rotation of q, when the caller has it (kin.base_pose(q))."""
-        c, kin = self.config, self.kin
+        kin = self.kin
         dt = self.period
         kin.update(q)
         q = np.ascontiguousarray(q, dtype=float)
