@@ -276,3 +276,46 @@ def test_cached_distribution_rows_equal_the_contact_model():
         lo_ref, hi_ref = ridge_force_bounds(subset, weights, config)
         np.testing.assert_array_equal(lo, lo_ref)
         np.testing.assert_array_equal(hi, hi_ref)
+
+
+def test_compiled_solve_equals_the_numpy_solve():
+    """WrenchDistributor.solve_compiled (distribution_kernels.distribute, what the system
+    runs) against solve: cold and warm starts (also non-finite and out-of-bounds ones),
+    weights ramping a contact in and out, contact subsets, an infeasible pull; and the
+    compiled output re-expressions against wrench_in_contact_frame / wrench_about."""
+    from mcc_drake.control import distribution_kernels
+    from mcc_drake.control.contact import wrench_about
+
+    rng = np.random.default_rng(17)
+    contacts, poses = _feet_and_elbow()
+    distributor = WrenchDistributor()
+    warm = None
+    for k in range(60):
+        subset = [contacts, contacts[:2], contacts[1:]][k % 3]
+        _, w, c = _random_problem(rng)
+        if k % 10 == 9:
+            w[5] = -MG  # a pull: infeasible, the lower bounds
+        weights = rng.uniform(0.0, 1.0, len(subset)) if k % 2 else None
+        if warm is not None and k % 7 == 3:
+            warm = warm.copy()
+            warm[0], warm[1] = np.nan, 5e3
+        ref = distributor.solve(subset, w, c, weights=weights, warm_start=warm)
+        got, wrenches = distributor.solve_compiled(subset, w, c, weights=weights,
+                                                   warm_start=warm)
+        assert got.success == ref.success and got.iterations == ref.iterations
+        np.testing.assert_allclose(got.lambda_, ref.lambda_, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(got.wrench_W, ref.wrench_W, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(wrenches, np.array(ref.wrenches_W), rtol=0, atol=1e-9)
+        X_WC = np.array([poses[contacts.index(s)] for s in subset])
+        frame, world = np.empty((len(subset), 6)), np.empty((len(subset), 6))
+        distribution_kernels.contact_wrenches(wrenches, c, X_WC, frame, world)
+        for i in range(len(subset)):
+            np.testing.assert_allclose(frame[i], wrench_in_contact_frame(wrenches[i], c, X_WC[i]),
+                                       rtol=0, atol=1e-9)
+            np.testing.assert_allclose(world[i], wrench_about(wrenches[i], c, X_WC[i][:3, 3]),
+                                       rtol=0, atol=1e-9)
+        warm = ref.lambda_ if len(ref.lambda_) == 48 else warm
+    empty, stacked = distributor.solve_compiled([], np.zeros(6), np.zeros(3))
+    assert empty.no_contact and stacked.shape == (0, 6)
+    with pytest.raises(SensorError):
+        distributor.solve_compiled(contacts, np.r_[0, 0, np.nan, 0, 0, MG], np.zeros(3))

@@ -39,12 +39,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mcc_drake.control import distribution_kernels
 from mcc_drake.control.bvls import bvls_kernel
 from mcc_drake.control.contact import ContactConstraint
 from mcc_drake.control.so3 import cross
 from mcc_drake.errors import ConfigError, SensorError
 
 SOLVERS = ("active_set", "osqp")
+_NO_WARM_START = np.zeros(0)
 
 
 @dataclass
@@ -159,9 +161,17 @@ class ContactGeometryCache:
             Rho = np.concatenate([c.ridges_per_input for c in contacts])
             counts = [c.num_inputs for c in contacts]
             contact_max = np.array([c.max_ridge_force for c in contacts])
-            entry = (tuple(contacts), P, Rho, np.ascontiguousarray(Rho.T), counts, contact_max)
+            entry = (tuple(contacts), P, Rho, np.ascontiguousarray(Rho.T), counts, contact_max,
+                     np.array(counts, dtype=np.int64))
             self._entries[key] = entry
-        return entry[1:]
+        return entry[1:6]
+
+    def compiled(self, contacts: Sequence[ContactConstraint]) -> tuple:
+        """(P (n, 3), Rho (n, 3), counts (k,) int64, contact_max (k,)) of a contact set, the
+        arguments of distribution_kernels.distribute."""
+        self.get(contacts)
+        entry = self._entries[tuple(map(id, contacts))]
+        return entry[1], entry[2], entry[6], entry[5]
 
 
 def distribution_rows(
@@ -340,6 +350,47 @@ class WrenchDistributor:
             iterations=iterations,
             solve_time_s=time.perf_counter() - t0,
         )
+
+    def solve_compiled(
+        self,
+        contacts: Sequence[ContactConstraint],
+        w_des: np.ndarray,
+        c: np.ndarray,
+        *,
+        weights: Sequence[float] | None = None,
+        warm_start: np.ndarray | None = None,
+    ) -> tuple[DistributionResult, np.ndarray]:
+        """solve() (its specification) in one compiled call, distribution_kernels.distribute,
+        for the active-set solver (the OSQP option runs solve()). Returns the result and its
+        per-contact wrenches stacked (k, 6) (result.wrenches_W are its rows)."""
+        if self._osqp is not None:
+            result = self.solve(contacts, w_des, c, weights=weights, warm_start=warm_start)
+            return result, np.array(result.wrenches_W).reshape(-1, 6)
+        t0 = time.perf_counter()
+        w_des, c = np.array(w_des, dtype=float), np.array(c, dtype=float)
+        if w_des.shape != (6,) or not np.isfinite(w_des).all():
+            raise SensorError(f"w_des must be a finite wrench (6,), got {w_des!r}")
+        if c.shape != (3,) or not np.isfinite(c).all():
+            raise SensorError(f"c must be a finite point (3,), got {c!r}")
+        k = len(contacts)
+        if k == 0:
+            return DistributionResult(np.zeros(0), [], np.zeros(6), True, 0,
+                                      time.perf_counter() - t0, no_contact=True), np.zeros((0, 6))
+        weights = np.ones(k) if weights is None else np.array(weights, dtype=float)
+        if weights.shape != (k,):
+            raise ConfigError(f"one weight per contact expected, got {weights.shape} for {k}")
+        P, Rho, counts, contact_max = self._geometry.compiled(contacts)
+        n = P.shape[0]
+        has_x0 = warm_start is not None and np.shape(warm_start) == (n,)
+        x0 = np.array(warm_start, dtype=float) if has_x0 else _NO_WARM_START
+        lam, wrenches, wrench = np.empty(n), np.empty((k, 6)), np.empty(6)
+        cfg = self.config
+        ok, iterations = distribution_kernels.distribute(
+            P, Rho, counts, contact_max, weights, c, w_des, self._sqrt_W,
+            float(cfg.regularization), float(cfg.min_ridge_force), float(cfg.max_ridge_force),
+            x0, has_x0, int(cfg.active_set_max_iterations), 4, lam, wrenches, wrench)
+        return DistributionResult(lam, list(wrenches), wrench, bool(ok), int(iterations),
+                                  time.perf_counter() - t0), wrenches
 
     def _solve_qp(self, G, w_des, lo, hi, x0) -> tuple[np.ndarray, bool, int]:
         if self._osqp is None:

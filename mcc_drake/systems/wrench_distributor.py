@@ -6,14 +6,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from mcc_drake.control import bvls
-from mcc_drake.control.contact import wrench_about
-from mcc_drake.control.distribution import (
-    DistributionResult,
-    WrenchDistributor,
-    WrenchDistributorConfig,
-    wrench_in_contact_frame,
-)
+from mcc_drake.control import bvls, distribution_kernels
+from mcc_drake.control.distribution import WrenchDistributor, WrenchDistributorConfig
 from mcc_drake.control.distribution_state import (
     DISTRIBUTION_INFO,
     DistributorState,
@@ -62,6 +56,7 @@ class WrenchDistributorSystem(LeafSystem):
             raise ConfigError(f"WrenchDistributorSystem period must be > 0 [s], got {period}")
         self._distributor = WrenchDistributor(config)
         bvls.warm_up()  # no compile at the first tick of a real-time run
+        distribution_kernels.warm_up()
         self._max_variables = int(self._distributor.config.max_variables)
         self.contact_plan_input = self.DeclareAbstractInputPort(
             "contact_plan", AbstractValue.Make(object())
@@ -101,38 +96,41 @@ class WrenchDistributorSystem(LeafSystem):
         return decode(self._layout, context.get_discrete_state(self._state).get_value())
 
     def _calc_solution(self, context, value) -> None:
+        """(plan, c^d, DistributionResult, contact-frame wrenches, world wrenches) of the
+        tick: WrenchDistributor.solve_compiled and distribution_kernels.contact_wrenches (the
+        compiled solve, wrench_in_contact_frame and wrench_about)."""
         plan = self.contact_plan_input.Eval(context)
-        c_d = self.desired_state_input.Eval(context)[:3]
+        c_d = np.array(self.desired_state_input.Eval(context)[:3], dtype=float)
         w_des = self.desired_wrench_input.Eval(context)
-        result = self._distributor.solve(
-            [p.constraint for p in plan.contacts], w_des, c_d,
-            weights=[p.weight for p in plan.contacts],
+        contacts = plan.contacts
+        result, wrenches = self._distributor.solve_compiled(
+            [p.constraint for p in contacts], w_des, c_d,
+            weights=[p.weight for p in contacts],
             warm_start=self.state(context).warm_start,
         )
-        value.set_value((plan, np.array(c_d), result))
+        k = len(contacts)
+        X_WC = np.empty((k, 4, 4))
+        for i, p in enumerate(contacts):
+            X_WC[i] = p.X_WC
+        frame, world = np.empty((k, 6)), np.empty((k, 6))
+        distribution_kernels.contact_wrenches(wrenches, c_d, X_WC, frame, world)
+        limbs = [p.limb for p in contacts]
+        value.set_value((plan, c_d, result, dict(zip(limbs, frame, strict=True)),
+                         dict(zip(limbs, world, strict=True))))
 
-    def _eval(self, context) -> tuple[object, np.ndarray, DistributionResult]:
+    def _eval(self, context) -> tuple:
         return self._solution.Eval(context)
 
     def _store_solution(self, context, discrete_state) -> None:
-        _, _, result = self._eval(context)
+        result = self._eval(context)[2]
         new = remember(self.state(context), result, self._max_variables)
         discrete_state.get_mutable_vector(self._state).SetFromVector(encode(self._layout, new))
 
     def _calc_contact_frame_wrenches(self, context, output) -> None:
-        plan, c_d, result = self._eval(context)
-        output.set_value({
-            p.limb: wrench_in_contact_frame(w, c_d, p.X_WC)
-            for p, w in zip(plan.contacts, result.wrenches_W, strict=True)
-        })
+        output.set_value(dict(self._eval(context)[3]))
 
     def _calc_world_wrenches(self, context, output) -> None:
-        plan, c_d, result = self._eval(context)
-        output.set_value({
-            p.limb: wrench_about(w, c_d, np.asarray(p.X_WC)[:3, 3])
-            for p, w in zip(plan.contacts, result.wrenches_W, strict=True)
-        })
+        output.set_value(dict(self._eval(context)[4]))
 
     def _calc_info(self, context, output) -> None:
-        _, _, result = self._eval(context)
-        output.SetFromVector(distribution_info(result, self.state(context)))
+        output.SetFromVector(distribution_info(self._eval(context)[2], self.state(context)))
