@@ -7,6 +7,7 @@ mcc_drake.control.ddp (numba); this module packs the horizon into padded arrays,
 the tick itself (`mpc_step`) and the offline `solve`.
 """
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -177,7 +178,10 @@ class HorizonLayoutCache:
         self._entries: dict[tuple, tuple] = {}
 
     def get(self, mpc: "CentroidalMpc", contacts_per_knot) -> HorizonLayout:
-        key = tuple(tuple(map(id, knot)) for knot in contacts_per_knot)
+        # The knots' sizes and their contacts' ids in order name the plan (two C-level
+        # passes; a tuple per knot cost ~10 us per tick for the 40 knots).
+        key = (tuple(map(len, contacts_per_knot)),
+               tuple(map(id, itertools.chain.from_iterable(contacts_per_knot))))
         entry = self._entries.get(key)
         if entry is None:
             if len(self._entries) >= self._size:

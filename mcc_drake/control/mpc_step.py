@@ -99,6 +99,25 @@ def encode(layout: VectorLayout, s: MpcState) -> np.ndarray:
         n_lambda=n, lambda0=lambda0)
 
 
+def encode_into(layout: VectorLayout, s: MpcState, x: np.ndarray) -> None:
+    """x[:] = encode(layout, s), field by field in place (no vector of the state's size is
+    allocated; every field is written)."""
+    n = len(s.lambda0)
+    for name, value in (("initialized", float(s.initialized)), ("t_plan", s.t_plan),
+                        ("cost", s.cost), ("iterations", s.iterations),
+                        ("converged", float(s.converged)), ("status", s.status),
+                        ("solve_time_s", s.solve_time_s), ("failures", s.failures),
+                        ("skipped", float(s.skipped)), ("n_lambda", n)):
+        x[layout.index(name)] = value
+    for name, value in (("reg", s.reg), ("us", s.us), ("xs", s.xs), ("nu", s.nu),
+                        ("sig", s.sig), ("s_preview", s.s_preview), ("x_des", s.x_des),
+                        ("wrench", s.wrench)):
+        x[layout.slice(name)] = np.ravel(value)
+    lam = layout.slice("lambda0")
+    x[lam.start:lam.start + n] = s.lambda0
+    x[lam.start + n:lam.stop] = 0.0
+
+
 def decode(layout: VectorLayout, x: np.ndarray) -> MpcState:
     """The MpcState of a flat vector (arrays are views of x: treat them as read-only)."""
     g = layout.get

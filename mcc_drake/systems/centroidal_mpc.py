@@ -12,6 +12,7 @@ from mcc_drake.control.mpc_step import (
     MpcState,
     decode,
     encode,
+    encode_into,
     initial_state,
     mpc_state_layout,
     mpc_step,
@@ -112,7 +113,8 @@ class CentroidalMpcSystem(LeafSystem):
             horizon_contacts=plan.horizon_contacts, x_ref=plan.x_ref, t=context.get_time(),
             period=self._period, late=self._late(context), layouts=self._layouts,
             preview=self._preview)
-        discrete_state.get_mutable_vector(self._state).SetFromVector(encode(self._layout, new))
+        encode_into(self._layout, new,
+                    discrete_state.get_mutable_vector(self._state).get_mutable_value())
         return EventStatus.Succeeded()
 
     def _late(self, context) -> bool:
