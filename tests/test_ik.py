@@ -370,3 +370,14 @@ def test_compiled_base_state_equals_commanded_base_state(kin, q0):
         ik_kernels.base_state(np.ascontiguousarray(kin.base_pose(q)[1]), omega, out)
         ref = commanded_base_state(kin, IkState(q, True, np.zeros(IK_INFO.size), omega))
         np.testing.assert_array_equal(out, ref)
+
+
+def test_compiled_rpy_matrix_equals_rpy_to_matrix():
+    from mcc_drake.control import ik_kernels
+
+    rng = np.random.default_rng(9)
+    R = np.empty((3, 3))
+    for _ in range(500):
+        rpy = rng.uniform(-np.pi, np.pi, 3)
+        ik_kernels.rpy_matrix(rpy, R)
+        np.testing.assert_array_equal(R, rpy_to_matrix(rpy))

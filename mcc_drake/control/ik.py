@@ -26,7 +26,7 @@ import pinocchio as pin
 
 from mcc_drake.control import ik_kernels
 from mcc_drake.control.kinematics import RobotKinematics
-from mcc_drake.control.so3 import matrix_to_rpy, rpy_to_matrix
+from mcc_drake.control.so3 import matrix_to_rpy
 from mcc_drake.control.vector_layout import VectorLayout
 from mcc_drake.errors import ConfigError
 
@@ -248,17 +248,20 @@ class WholeBodyIk:
         base rotation of q, when the caller has it (kin.base_pose(q))."""
         kin = self.kin
         dt = self.period
-        kin.update(q)
         q = np.ascontiguousarray(q, dtype=float)
+        # kin.update(q) without its pass over all 139 frames: _tasks reads only the limb
+        # frames, whose placements getFrameJacobian updates (data.oMf[limb] = oMi * X_JF).
+        pin.computeJointJacobians(kin.model, kin.data, q)
+        pin.jacobianCenterOfMass(kin.model, kin.data, False)
         A, b, com_error, base_error, errors = self._tasks(q, targets, R_WB)
         # One compiled call: bounds, H = A^T A + damping + posture, g, the box QP (the numpy
         # formulation is _bounds and solve_box_qp; tests/test_ik.py compares them).
-        v = np.empty(kin.model.nv)
+        v, dq = np.empty(kin.model.nv), np.empty(kin.model.nv)
         active = ik_kernels.velocity_step(
             A, b, self._damping, q, self._iq, self._iv, self._q_min, self._q_max,
             self._qdot_max, dt, self._posture_w, self._posture_g, self.q_posture,
-            self._max_iterations, v)
-        q_next = pin.integrate(kin.model, q, v * dt)
+            self._max_iterations, v, dq)
+        q_next = pin.integrate(kin.model, q, dq)
         ik_kernels.clamp_joints(q_next, self._iq, self._q_min, self._q_max)
         return IkResult(q_next, v, com_error, base_error,
                         dict(zip(targets.limbs, errors, strict=True)), active, errors)
@@ -279,7 +282,8 @@ class WholeBodyIk:
         """Weighted task rows A (m, nv), b (m,) and the task errors (the limb errors (L, 6)
         in the order of targets.limbs); kin.update(q) called. One compiled call
         (ik_kernels.task_rows) on the stacked limb data; the numpy formulation is
-        _tasks_reference (tests/test_ik.py compares them)."""
+        _tasks_reference (tests/test_ik.py compares them). Reads the joint placements and
+        Jacobians and the CoM of kin.data (the limb frames are placed here)."""
         kin, dt = self.kin, self.period
         data, model = kin.data, kin.model
         limbs = targets.limbs
@@ -291,8 +295,8 @@ class WholeBodyIk:
         for l, (limb, task) in enumerate(limbs.items()):
             fid = frame_id[limb]
             X_targets[l] = task.X_WC
-            X_limbs[l] = oMf[fid].homogeneous
             J_limbs[l] = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+            X_limbs[l] = oMf[fid].homogeneous  # placed by getFrameJacobian
             if task.V_WC is not None:
                 V_ff[l] = task.V_WC
             w_rot[l], w_pos_l, gain = self._limb_weights(task)
@@ -462,8 +466,10 @@ def ik_step(ik: WholeBodyIk, s: IkState, *, x_d: np.ndarray, q_est: np.ndarray,
         q_c = reanchor_base(ik.kin, np.array(s.q_c, dtype=float), q_est,
                             ik.config.base_reanchor_gain)
     x_d = np.array(x_d, dtype=float)  # writeable C copies: one numba type per argument
-    targets = IkTargets(com_W=x_d[:3], R_WB=rpy_to_matrix(x_d[3:6]), com_velocity_W=x_d[6:9],
-                        omega_W=x_d[9:12], limbs=limbs)
+    R_d = np.empty((3, 3))
+    ik_kernels.rpy_matrix(x_d[3:6], R_d)  # so3.rpy_to_matrix compiled (tests compare)
+    targets = IkTargets(com_W=x_d[:3], R_WB=R_d, com_velocity_W=x_d[6:9], omega_W=x_d[9:12],
+                        limbs=limbs)
     R_WB = ik.kin.base_pose(q_c)[1]
     result = ik.solve(q_c, targets, R_WB)
     # Pinocchio's free-flyer velocity is in the base frame: omega_W = R_WB omega_B.

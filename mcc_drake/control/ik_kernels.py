@@ -223,9 +223,9 @@ def task_rows(com_on, com_target, com_velocity, com, Jcom, com_w, com_gain_dt,
 
 @njit(cache=True, error_model="numpy")
 def velocity_step(A, b, damping, q, iq, iv, q_min, q_max, qdot_max, dt, posture_w,
-                  posture_g, q_posture, max_iterations, v):
-    """The IK's box and QP of one tick from the task rows, into v (nv,): the joint angles
-    q[iq] of the configuration q (nq,), `velocity_bounds`, the posture target
+                  posture_g, q_posture, max_iterations, v, dq):
+    """The IK's box and QP of one tick from the task rows, into v (nv,) and dq = v dt: the
+    joint angles q[iq] of the configuration q (nq,), `velocity_bounds`, the posture target
     posture_g * (q_posture - joints) and `velocity_qp`; returns the number of active
     bounds."""
     n = iq.shape[0]
@@ -237,7 +237,22 @@ def velocity_step(A, b, damping, q, iq, iv, q_min, q_max, qdot_max, dt, posture_
     nv = v.shape[0]
     lower, upper = np.empty(nv), np.empty(nv)
     velocity_bounds(joints, q_min, q_max, qdot_max, dt, iv, lower, upper)
-    return velocity_qp(A, b, damping, iv, posture_w, target, lower, upper, max_iterations, v)
+    active = velocity_qp(A, b, damping, iv, posture_w, target, lower, upper, max_iterations, v)
+    for i in range(nv):
+        dq[i] = v[i] * dt
+    return active
+
+
+@njit(cache=True, error_model="numpy")
+def rpy_matrix(rpy, R):
+    """R = Rz(yaw) Ry(pitch) Rx(roll) of rpy (3,) [rad] into R (3, 3), the formulas of
+    so3.rpy_to_matrix."""
+    r, p, y = rpy[0], rpy[1], rpy[2]
+    cr, sr, cp, sp = np.cos(r), np.sin(r), np.cos(p), np.sin(p)
+    cy, sy = np.cos(y), np.sin(y)
+    R[0, 0], R[0, 1], R[0, 2] = cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr
+    R[1, 0], R[1, 1], R[1, 2] = sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr
+    R[2, 0], R[2, 1], R[2, 2] = -sp, cp * sr, cp * cr
 
 
 @njit(cache=True, error_model="numpy")
@@ -298,6 +313,7 @@ def warm_up() -> None:
     iq = np.arange(3, 9)
     velocity_step(np.vstack((A, np.eye(8))), np.concatenate((b, np.ones(8))), 1e-3, q, iq, iv,
                   -np.ones(6), np.ones(6), np.ones(6), 0.005, np.ones(6), np.ones(6),
-                  np.zeros(6), 60, v)
+                  np.zeros(6), 60, v, np.empty(8))
+    rpy_matrix(np.zeros(12)[3:6], np.empty((3, 3)))
     clamp_joints(q, iq, -np.ones(6), np.ones(6))
     base_state(np.eye(3), np.zeros(3), np.empty(6))
