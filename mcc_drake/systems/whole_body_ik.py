@@ -92,6 +92,9 @@ class WholeBodyIK(LeafSystem):
                                period=period)
         nq, n = self._kin.model.nq, self._kin.num_joints
         self._layout = ik_state_layout(nq)
+        self._q_c, self._info = self._layout.slice("q_c"), self._layout.slice("info")
+        self._initialized = self._layout.index("initialized")
+        self._base_omega = self._layout.slice("base_omega")
         self._state = self.DeclareDiscreteState(
             self._layout.pack(q_c=self._ik.clamp_to_limits(q_initial)))
         self.DeclarePeriodicDiscreteUpdateEvent(self._ik.period, 0.0, self._update)
@@ -140,9 +143,11 @@ class WholeBodyIK(LeafSystem):
         new = ik_step(self._ik, self.state(context),
                       x_d=self.desired_centroidal_state_input.Eval(context),
                       q_est=self.estimated_configuration_input.Eval(context), limbs=limbs)
-        discrete_state.get_mutable_vector(self._state).set_value(self._layout.pack(
-            q_c=new.q_c, initialized=float(new.initialized), info=new.info,
-            base_omega=new.base_omega_W))
+        x = discrete_state.get_mutable_vector(self._state).get_mutable_value()
+        x[self._q_c] = new.q_c  # every field of the layout, in place
+        x[self._initialized] = float(new.initialized)
+        x[self._info] = new.info
+        x[self._base_omega] = new.base_omega_W
 
     def _calc_command(self, context, output: BasicVector) -> None:
         x = context.get_discrete_state(self._state).get_value()
