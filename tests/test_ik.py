@@ -10,8 +10,8 @@ from mcc_drake.control.ik import (
     WholeBodyIkConfig,
     pose_error,
     reanchor_base,
-    solve_box_qp,
 )
+from mcc_drake.control.ik_reference import solve_box_qp
 from mcc_drake.control.kinematics import RobotKinematics
 from mcc_drake.control.so3 import exp_so3, rpy_to_matrix
 from mcc_drake.errors import ConfigError

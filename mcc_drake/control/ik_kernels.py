@@ -89,9 +89,10 @@ def velocity_bounds(joints, q_min, q_max, qdot_max, dt, iv, lower, upper):
 @njit(cache=True, error_model="numpy")
 def box_qp(H, g, lower, upper, max_iterations, x):
     """x = argmin 0.5 x^T H x - g^T x s.t. lower <= x <= upper (H positive definite, bounds
-    may be +-inf), the primal active set of `ik.solve_box_qp` (its specification): clamp the
-    violated variables, release the worst bound whose multiplier has the wrong sign, re-solve
-    the free block. Writes x (clipped into the box); returns the number of active bounds."""
+    may be +-inf), the primal active set of `ik_reference.solve_box_qp` (its specification):
+    clamp the violated variables, release the worst bound whose multiplier has the wrong
+    sign, re-solve the free block. Writes x (clipped into the box); returns the number of
+    active bounds."""
     n = g.shape[0]
     x[:] = np.linalg.solve(H, g)
     inside = True
