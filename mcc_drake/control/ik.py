@@ -15,7 +15,8 @@ QP over v = [v_B, omega_B, qdot] (nv = 38 for JVRC1), at configuration q^c:
 Tasks k: CoM position, base orientation, one 6-D pose task per limb (contact limbs at their
 compliance poses, swing limbs along their trajectories); e_k the task error, g_k in (0, 1] the
 fraction of it corrected per tick. The QP has bounds only, so it is solved exactly by a small
-primal active-set method on the normal equations (`solve_box_qp`): a generic solver through
+primal active-set method on the normal equations (ik_kernels.box_qp; its numpy
+specification `ik_reference.solve_box_qp`): a generic solver through
 MathematicalProgram costs ~10x the 0.3 ms budget for 38 variables.
 """
 
@@ -25,12 +26,11 @@ import numpy as np
 import pinocchio as pin
 
 from mcc_drake.control import ik_kernels
+from mcc_drake.control.ik_reference import task_rows_reference
 from mcc_drake.control.kinematics import RobotKinematics
-from mcc_drake.control.so3 import matrix_to_rpy, rpy_to_matrix
+from mcc_drake.control.so3 import matrix_to_rpy
 from mcc_drake.control.vector_layout import VectorLayout
 from mcc_drake.errors import ConfigError
-
-_ZERO6 = np.zeros(6)  # no feed-forward (read only by the kernel; writeable: one numba type)
 
 
 @dataclass
@@ -157,46 +157,8 @@ class IkResult:
     base_rotation_error: np.ndarray
     limb_errors: dict[str, np.ndarray]
     active_bounds: int
-
-
-def solve_box_qp(
-    H: np.ndarray,
-    g: np.ndarray,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    max_iterations: int = 60,
-) -> tuple[np.ndarray, int]:
-    """argmin 0.5 x^T H x - g^T x s.t. lower <= x <= upper (H positive definite, bounds may be
-    +-inf). Primal active set: clamp the violated variables, release those whose multiplier has
-    the wrong sign, re-solve the free block. Returns (x, number of active bounds); x is always
-    clipped into the box, so the bounds hold even if the iteration cap is hit."""
-    x = np.linalg.solve(H, g)
-    if (x >= lower).all() and (x <= upper).all():
-        return x, 0
-    # Warm start of the active set: the bounds the unconstrained minimum violates.
-    at_lower = x < lower
-    at_upper = x > upper
-    for _ in range(max_iterations):
-        active = at_lower | at_upper
-        free = ~active
-        x[at_lower] = lower[at_lower]
-        x[at_upper] = upper[at_upper]
-        rhs = g[free] - H[np.ix_(free, active)] @ x[active]
-        x[free] = np.linalg.solve(H[np.ix_(free, free)], rhs)
-        below = free & (x < lower - 1e-12)
-        above = free & (x > upper + 1e-12)
-        if below.any() or above.any():
-            at_lower |= below
-            at_upper |= above
-            continue
-        grad = H @ x - g  # multipliers: >= 0 at a lower bound, <= 0 at an upper bound
-        release = (at_lower & (grad < -1e-10)) | (at_upper & (grad > 1e-10))
-        if not release.any():
-            break
-        # Release only the worst one: releasing several at once can cycle.
-        worst = int(np.argmax(np.where(release, np.abs(grad), -1.0)))
-        at_lower[worst] = at_upper[worst] = False
-    return np.clip(x, lower, upper), int((at_lower | at_upper).sum())
+    # The limb errors stacked (L, 6) in the order of limb_errors (None: not stacked).
+    limb_error_rows: np.ndarray | None = None
 
 
 def pose_error(X_target: np.ndarray, X: np.ndarray) -> np.ndarray:
@@ -226,6 +188,12 @@ class WholeBodyIk:
         self._posture_w[12:] *= c.upper_body_posture_scale
         self._posture_g = self._posture_w * c.posture_gain / self.period
         self._iv = np.ascontiguousarray(kin.joint_v_index, dtype=np.int64)
+        self._iq = np.ascontiguousarray(kin.joint_q_index, dtype=np.int64)
+        self._damping = float(c.damping)
+        self._max_iterations = int(c.max_iterations)
+        self._com_w = float(np.sqrt(c.com_weight))
+        self._base_w = float(np.sqrt(c.base_orientation_weight))
+        self._I3 = np.eye(3)
 
     def clamp_to_limits(self, q: np.ndarray) -> np.ndarray:
         """q with its joint part clipped into the URDF limits (tightened by the margin)."""
@@ -234,76 +202,92 @@ class WholeBodyIk:
         q[idx] = np.clip(q[idx], self._q_min, self._q_max)
         return q
 
-    def solve(self, q: np.ndarray, targets: IkTargets) -> IkResult:
-        """One tick from the commanded configuration q (nq,): QP, then q (+) v dt."""
-        c, kin = self.config, self.kin
+    def solve(self, q: np.ndarray, targets: IkTargets, R_WB: np.ndarray | None = None
+              ) -> IkResult:
+        """One tick from the commanded configuration q (nq,): QP, then q (+) v dt. R_WB: the
+        base rotation of q, when the caller has it (kin.base_pose(q))."""
+        kin = self.kin
         dt = self.period
-        kin.update(q)
-        nv = kin.model.nv
-        A, b, com_error, base_error, limb_errors = self._tasks(q, targets)
-        joints = q[kin.joint_q_index]
+        q = np.ascontiguousarray(q, dtype=float)
+        # kin.update(q) without its pass over all 139 frames: _tasks reads only the limb
+        # frames, whose placements getFrameJacobian updates (data.oMf[limb] = oMi * X_JF).
+        pin.computeJointJacobians(kin.model, kin.data, q)
+        pin.jacobianCenterOfMass(kin.model, kin.data, False)
+        A, b, com_error, base_error, errors = self._tasks(q, targets, R_WB)
         # One compiled call: bounds, H = A^T A + damping + posture, g, the box QP (the numpy
         # formulation is _bounds and solve_box_qp; tests/test_ik.py compares them).
-        lower, upper, v = np.empty(nv), np.empty(nv), np.empty(nv)
-        ik_kernels.velocity_bounds(joints, self._q_min, self._q_max, self._qdot_max, dt,
-                                   self._iv, lower, upper)
-        active = ik_kernels.velocity_qp(
-            A, b, float(c.damping), self._iv, self._posture_w,
-            self._posture_g * (self.q_posture - joints), lower, upper, int(c.max_iterations), v)
-        q_next = self.clamp_to_limits(pin.integrate(kin.model, q, v * dt))
-        return IkResult(q_next, v, com_error, base_error, limb_errors, active)
+        v, dq = np.empty(kin.model.nv), np.empty(kin.model.nv)
+        active = ik_kernels.velocity_step(
+            A, b, self._damping, q, self._iq, self._iv, self._q_min, self._q_max,
+            self._qdot_max, dt, self._posture_w, self._posture_g, self.q_posture,
+            self._max_iterations, v, dq)
+        q_next = pin.integrate(kin.model, q, dq)
+        ik_kernels.clamp_joints(q_next, self._iq, self._q_min, self._q_max)
+        return IkResult(q_next, v, com_error, base_error,
+                        dict(zip(targets.limbs, errors, strict=True)), active, errors)
 
-    def _tasks(self, q: np.ndarray, targets: IkTargets):
-        """Weighted task rows A (m, nv), b (m,) and the task errors; kin.update(q) called."""
-        c, kin = self.config, self.kin
-        dt = self.period
-        A = np.zeros((6 + 6 * len(targets.limbs), kin.model.nv))
-        b = np.zeros(A.shape[0])
-        com_error = np.zeros(3)
-        if targets.com_W is not None:
-            com_error = np.asarray(targets.com_W, float) - kin.com()
-            w = np.sqrt(c.com_weight)
-            A[0:3] = kin.com_jacobian() * w
-            b[0:3] = (targets.com_velocity_W + c.com_gain / dt * com_error) * w
-        base_error = np.zeros(3)
-        if targets.R_WB is not None:
-            _, R_WB = kin.base_pose(q)
-            base_error = ik_kernels.log3(np.asarray(targets.R_WB, float) @ R_WB.T)
-            w = np.sqrt(c.base_orientation_weight)
-            A[3:6, 3:6] = R_WB * w  # omega_W = R_WB omega_B
-            b[3:6] = (targets.omega_W + c.base_orientation_gain / dt * base_error) * w
-        limb_errors = {}
-        r = 6
-        for limb, task in targets.limbs.items():
-            if task.in_contact:
-                w_rot, w_pos = c.contact_rotation_weight, c.contact_position_weight
-                gain = c.contact_gain
-                s = min(max(float(task.contact_blend), 0.0), 1.0)
-                if s < 1.0 and c.blend_contacts_being_made:
-                    # A contact being made: its weights move from the swing's to the
-                    # contact's as its force ramps in, geometrically (the IK trades a task
-                    # against the others by their weight ratio, so equal ratio steps spread
-                    # the body's motion over the ramp). Switched in one tick (x10 position,
-                    # x100 rotation), the IK settled at once the error the swing had left
-                    # where it conflicts with the CoM task: on knee-contact the commanded
-                    # knee was 20 mm and 1.5 deg off its block pose at the swing's end, moved
-                    # 6.5 mm in the first contact tick and dragged the base 8 mm; the stance
-                    # leg's joints jumped 1.6 deg and the stance foot lifted and slid 15 mm.
-                    w_rot = c.swing_rotation_weight ** (1.0 - s) * w_rot ** s
-                    w_pos = c.swing_position_weight ** (1.0 - s) * w_pos ** s
-                    gain = c.swing_gain + s * (gain - c.swing_gain)
-            else:
-                w_rot, w_pos, gain = c.swing_rotation_weight, c.swing_position_weight, c.swing_gain
-            # A writeable copy: the plan's twists can be read-only views of the motion
-            # timeline, a second numba type compiled mid-run (a 40 ms stall at the knee's
-            # lift-off, 6.0 s of knee-contact) had they been passed as they are.
-            V_ff = _ZERO6 if task.V_WC is None else np.array(task.V_WC, dtype=float)
-            limb_errors[limb] = ik_kernels.limb_task_rows(
-                np.array(task.X_WC, dtype=float), kin.limb_pose(limb),
-                kin.frame_jacobian_pinocchio_order(limb), gain / dt, V_ff, w_rot,
-                w_pos if task.track_position else 0.0, A[r : r + 6], b[r : r + 6])
-            r += 6
-        return A, b, com_error, base_error, limb_errors
+    def _limb_weights(self, task: LimbTask) -> tuple[float, float, float]:
+        """(rotation weight, position weight, gain) of a limb task (see _tasks_reference)."""
+        c = self.config
+        if not task.in_contact:
+            return c.swing_rotation_weight, c.swing_position_weight, c.swing_gain
+        s = min(max(float(task.contact_blend), 0.0), 1.0)
+        if s < 1.0 and c.blend_contacts_being_made:
+            return (c.swing_rotation_weight ** (1.0 - s) * c.contact_rotation_weight ** s,
+                    c.swing_position_weight ** (1.0 - s) * c.contact_position_weight ** s,
+                    c.swing_gain + s * (c.contact_gain - c.swing_gain))
+        return c.contact_rotation_weight, c.contact_position_weight, c.contact_gain
+
+    def _tasks(self, q: np.ndarray, targets: IkTargets, R_WB: np.ndarray | None = None):
+        """Weighted task rows A (m, nv), b (m,) and the task errors (the limb errors (L, 6)
+        in the order of targets.limbs); kin.update(q) called. One compiled call
+        (ik_kernels.task_rows) on the stacked limb data; the numpy formulation is
+        _tasks_reference (tests/test_ik.py compares them). Reads the joint placements and
+        Jacobians and the CoM of kin.data (the limb frames are placed here)."""
+        kin, dt = self.kin, self.period
+        data, model = kin.data, kin.model
+        limbs = targets.limbs
+        L, nv = len(limbs), model.nv
+        X_targets, X_limbs = np.empty((L, 4, 4)), np.empty((L, 4, 4))
+        J_limbs, V_ff = np.empty((L, 6, nv)), np.zeros((L, 6))
+        gains, w_rot, w_pos = np.empty(L), np.empty(L), np.empty(L)
+        oMf, frame_id = data.oMf, kin.limb_frame_id
+        for l, (limb, task) in enumerate(limbs.items()):
+            fid = frame_id[limb]
+            X_targets[l] = task.X_WC
+            J_limbs[l] = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+            X_limbs[l] = oMf[fid].homogeneous  # placed by getFrameJacobian
+            if task.V_WC is not None:
+                V_ff[l] = task.V_WC
+            w_rot[l], w_pos_l, gain = self._limb_weights(task)
+            w_pos[l] = w_pos_l if task.track_position else 0.0
+            gains[l] = gain / dt
+        com_on, base_on = targets.com_W is not None, targets.R_WB is not None
+        com_target = self._vector3(targets.com_W)
+        R_target = np.array(targets.R_WB, dtype=float, order="C") if base_on else self._I3
+        if base_on and R_WB is None:
+            R_WB = kin.base_pose(q)[1]
+        m = 6 + 6 * L
+        A, b = np.empty((m, nv)), np.empty(m)
+        com_error, base_error, errors = np.empty(3), np.empty(3), np.empty((L, 6))
+        c = self.config
+        ik_kernels.task_rows(
+            com_on, com_target, self._vector3(targets.com_velocity_W),
+            np.array(data.com[0]), np.ascontiguousarray(data.Jcom), self._com_w,
+            c.com_gain / dt, base_on, R_target, self._vector3(targets.omega_W),
+            np.ascontiguousarray(R_WB if base_on else self._I3, dtype=float), self._base_w,
+            c.base_orientation_gain / dt, X_targets, X_limbs, J_limbs, gains, V_ff, w_rot,
+            w_pos, A, b, com_error, base_error, errors)
+        return A, b, com_error, base_error, errors
+
+    @staticmethod
+    def _vector3(x) -> np.ndarray:
+        """A writeable C float (3,) copy of x (zeros for None): one numba type per argument."""
+        return np.zeros(3) if x is None else np.array(x, dtype=float)
+
+    def _tasks_reference(self, q: np.ndarray, targets: IkTargets):
+        """The numpy specification of _tasks (control/ik_reference.py)."""
+        return task_rows_reference(self, q, targets)
 
     def _bounds(self, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Box on v (nv,): joint rates within velocity limits and keeping q + qdot dt in range."""
@@ -341,6 +325,12 @@ IK_INFO = VectorLayout([
     ("com_error", 3), ("base_rotation_error", 3), ("limb_position_error", 1),
     ("limb_rotation_error", 1), ("active_bounds", 1), ("held", 1), ("rejected", 1),
 ])
+
+
+_INFO_COM, _INFO_BASE = IK_INFO.slice("com_error"), IK_INFO.slice("base_rotation_error")
+_INFO_POSITION, _INFO_ROTATION = IK_INFO.index("limb_position_error"), IK_INFO.index(
+    "limb_rotation_error")
+_INFO_ACTIVE, _INFO_REJECTED = IK_INFO.index("active_bounds"), IK_INFO.index("rejected")
 
 
 @dataclass
@@ -386,16 +376,24 @@ def ik_step(ik: WholeBodyIk, s: IkState, *, x_d: np.ndarray, q_est: np.ndarray,
     else:
         q_c = reanchor_base(ik.kin, np.array(s.q_c, dtype=float), q_est,
                             ik.config.base_reanchor_gain)
-    targets = IkTargets(com_W=x_d[:3], R_WB=rpy_to_matrix(x_d[3:6]), com_velocity_W=x_d[6:9],
-                        omega_W=x_d[9:12], limbs=limbs)
-    result = ik.solve(q_c, targets)
+    x_d = np.array(x_d, dtype=float)  # writeable C copies: one numba type per argument
+    R_d = np.empty((3, 3))
+    ik_kernels.rpy_matrix(x_d[3:6], R_d)  # so3.rpy_to_matrix compiled (tests compare)
+    targets = IkTargets(com_W=x_d[:3], R_WB=R_d, com_velocity_W=x_d[6:9], omega_W=x_d[9:12],
+                        limbs=limbs)
+    R_WB = ik.kin.base_pose(q_c)[1]
+    result = ik.solve(q_c, targets, R_WB)
     # Pinocchio's free-flyer velocity is in the base frame: omega_W = R_WB omega_B.
-    base_omega_W = ik.kin.base_pose(q_c)[1] @ result.v[3:6]
-    errors = list(result.limb_errors.values())
-    info = IK_INFO.pack(
-        com_error=result.com_error, base_rotation_error=result.base_rotation_error,
-        limb_position_error=max((np.linalg.norm(e[3:]) for e in errors), default=0.0),
-        limb_rotation_error=max((np.linalg.norm(e[:3]) for e in errors), default=0.0),
-        active_bounds=result.active_bounds, held=0.0,
-        rejected=info[IK_INFO.index("rejected")])
-    return IkState(result.q_next, True, info, base_omega_W)
+    base_omega_W = R_WB @ result.v[3:6]
+    errors = result.limb_error_rows
+    if errors is None:
+        errors = np.array(list(result.limb_errors.values())).reshape(-1, 6)
+    position, rotation = ik_kernels.largest_limb_errors(np.ascontiguousarray(errors))
+    out = np.zeros(IK_INFO.size)
+    out[_INFO_COM] = result.com_error
+    out[_INFO_BASE] = result.base_rotation_error
+    out[_INFO_POSITION] = position
+    out[_INFO_ROTATION] = rotation
+    out[_INFO_ACTIVE] = result.active_bounds
+    out[_INFO_REJECTED] = info[_INFO_REJECTED]
+    return IkState(result.q_next, True, out, base_omega_W)

@@ -13,6 +13,7 @@ from mcc_drake.control.mpc_step import (
     MpcState,
     decode,
     encode,
+    encode_into,
     initial_state,
     mpc_state_layout,
     mpc_step,
@@ -134,7 +135,8 @@ class CentroidalMpcSystem(LeafSystem):
                 horizon_contacts=plan.horizon_contacts, x_ref=plan.x_ref,
                 t=context.get_time(), period=self._period, late=late, layouts=self._layouts,
                 preview=self._preview)
-        discrete_state.get_mutable_vector(self._state).SetFromVector(encode(self._layout, new))
+        encode_into(self._layout, new,
+                    discrete_state.get_mutable_vector(self._state).get_mutable_value())
         return EventStatus.Succeeded()
 
     @property

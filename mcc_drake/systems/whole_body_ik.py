@@ -13,7 +13,6 @@ from mcc_drake.control.ik import (
     LimbTask,
     WholeBodyIk,
     WholeBodyIkConfig,
-    commanded_base_state,
     ik_state_layout,
     ik_step,
 )
@@ -93,6 +92,9 @@ class WholeBodyIK(LeafSystem):
                                period=period)
         nq, n = self._kin.model.nq, self._kin.num_joints
         self._layout = ik_state_layout(nq)
+        self._q_c, self._info = self._layout.slice("q_c"), self._layout.slice("info")
+        self._initialized = self._layout.index("initialized")
+        self._base_omega = self._layout.slice("base_omega")
         self._state = self.DeclareDiscreteState(
             self._layout.pack(q_c=self._ik.clamp_to_limits(q_initial)))
         self.DeclarePeriodicDiscreteUpdateEvent(self._ik.period, 0.0, self._update)
@@ -141,16 +143,23 @@ class WholeBodyIK(LeafSystem):
         new = ik_step(self._ik, self.state(context),
                       x_d=self.desired_centroidal_state_input.Eval(context),
                       q_est=self.estimated_configuration_input.Eval(context), limbs=limbs)
-        discrete_state.get_mutable_vector(self._state).set_value(self._layout.pack(
-            q_c=new.q_c, initialized=float(new.initialized), info=new.info,
-            base_omega=new.base_omega_W))
+        x = discrete_state.get_mutable_vector(self._state).get_mutable_value()
+        x[self._q_c] = new.q_c  # every field of the layout, in place
+        x[self._initialized] = float(new.initialized)
+        x[self._info] = new.info
+        x[self._base_omega] = new.base_omega_W
 
     def _calc_command(self, context, output: BasicVector) -> None:
         x = context.get_discrete_state(self._state).get_value()
         output.SetFromVector(self._kin.joints(self._layout.get(x, "q_c")))
 
     def _calc_base_state(self, context, output: BasicVector) -> None:
-        output.SetFromVector(commanded_base_state(self._kin, self.state(context)))
+        # commanded_base_state (its specification) compiled: ik_kernels.base_state.
+        x = context.get_discrete_state(self._state).get_value()
+        R_WB = np.ascontiguousarray(self._kin.base_pose(self._layout.get(x, "q_c"))[1])
+        out = np.empty(6)
+        ik_kernels.base_state(R_WB, np.array(self._layout.get(x, "base_omega")), out)
+        output.SetFromVector(out)
 
     def _calc_info(self, context, output: BasicVector) -> None:
         x = context.get_discrete_state(self._state).get_value()
