@@ -215,6 +215,68 @@ def _surrounded_by_load(i, positions, neighbours, f, basis, dead_neighbour_force
     return gap < np.pi - 1e-6
 
 
+@njit(cache=True, error_model="numpy")
+def masked_into(raw, state, params, neighbours, dead_configured, out):
+    """masked_forces with its settings packed in params (SheetKernel: gain, offset,
+    saturation, stuck_time, min_varying_fraction, dead_force, dead_time, noisy_factor,
+    noisy_min_rms, interpolate (> 0.5)), written into out (n + 5,) = [masked forces (n),
+    health counts (5)]: one dispatch of six arguments per tick."""
+    n = raw.size
+    forces, counts, _ = masked_forces(raw, state, params[0], params[1], params[2], neighbours,
+                                      dead_configured, params[3], params[4], params[5],
+                                      params[6], params[7], params[8], params[9] > 0.5)
+    out[:n] = forces
+    out[n:] = counts
+
+
+@njit(cache=True, error_model="numpy")
+def monitor_update_into(state, raw, params, neighbours, positions, basis, dt, learn_noise, out):
+    """monitor_update with its settings packed in params (SheetKernel: gain, offset,
+    saturation, use_positions (> 0.5), stuck_tolerance, dead_force, dead_neighbour_force,
+    dead_neighbour_fraction, noisy_time_constant, noisy_max_force, noisy_load_hold), written
+    into out (6n,) (the next monitor state)."""
+    out[:] = monitor_update(state, raw, params[0], params[1], params[2], neighbours,
+                            positions, basis, params[3] > 0.5, params[4], params[5], params[6],
+                            params[7], params[8], params[9], params[10], dt, learn_noise)
+
+
+@njit(cache=True, error_model="numpy")
+def clipped_wrench_into(f, A, out):
+    """out (n + 6,) = [clipped (n), A @ clipped (6)] of cell forces f (n,): the non-finite
+    forces read 0, the negative ones are clipped to 0 (ContactEstimator's
+    np.where(np.isfinite(f), np.maximum(f, 0.0), 0.0), then eq. 11 as w = A f)."""
+    n = f.size
+    for i in range(n):
+        v = f[i]
+        out[i] = v if np.isfinite(v) and v > 0.0 else 0.0
+    out[n:] = np.dot(A, out[:n])  # BLAS, as numpy's A @ f: the same rounding
+
+
+@njit(cache=True, error_model="numpy")
+def tared_into(f, bias, saturated_at, out):
+    """out (3n,) = [max(f - bias, 0) (the tared forces), 1.0 where f >= saturated_at else 0.0,
+    f] of cell forces f (n,) and their tare bias (n,) (SheetHealth's np.maximum(f - bias, 0)
+    and (f >= saturated_at).astype(float))."""
+    n = f.size
+    for i in range(n):
+        d = f[i] - bias[i]
+        out[i] = d if d > 0.0 or d != d else 0.0  # np.maximum: NaN stays NaN
+        out[n + i] = 1.0 if f[i] >= saturated_at else 0.0
+        out[2 * n + i] = f[i]
+
+
+@njit(cache=True, error_model="numpy")
+def low_pass_into(f, f_now, alpha, out):
+    """out = f + alpha (f_now - f), or f_now when f has a non-finite entry or alpha < 0 (no
+    filter): ContactEstimator's region filter."""
+    restart = alpha < 0.0
+    for i in range(f.size):
+        if not np.isfinite(f[i]):
+            restart = True
+    for i in range(f.size):
+        out[i] = f_now[i] if restart else f[i] + alpha * (f_now[i] - f[i])
+
+
 def sheet_plane_basis(positions: np.ndarray) -> np.ndarray:
     """(2, 3) the first two principal directions of the cell positions (_inside_load's)."""
     centred = positions - positions.mean(axis=0)
@@ -240,11 +302,38 @@ class SheetKernel:
         self._dead[list(faults.dead_cells)] = True
         self._basis = (np.zeros((2, 3)) if self._positions is None
                        else sheet_plane_basis(self._positions))
+        c = faults
+        self._masked_params = np.array(
+            [*self._cal, c.stuck_time, c.stuck_min_varying_fraction, c.dead_force, c.dead_time,
+             c.noisy_factor, c.noisy_min_rms, float(bool(c.interpolate_masked))], dtype=float)
+        self._update_params = np.array(
+            [*self._cal, float(self._positions is not None), c.stuck_tolerance, c.dead_force,
+             c.dead_neighbour_force, c.dead_neighbour_fraction, c.noisy_time_constant,
+             c.noisy_max_force, c.noisy_load_hold], dtype=float)
+        self._positions_or_zeros = (np.zeros((n, 3)) if self._positions is None
+                                    else self._positions)
         # Compile (or load from numba's cache) now, at construction, not at the first tick
-        # of a real-time run; the inputs are always passed as writeable float64 copies, so
-        # that this is the only signature.
+        # of a real-time run. masked / update take writeable float64 copies; the *_into
+        # calls of the TactileArray system take the raw input (a writeable array), the
+        # Context's monitor state (a read-only view) and a writeable output: those are
+        # the signatures warmed here.
         self.masked(np.zeros(n), np.zeros(STATE_BLOCKS * n))
         self.update(np.zeros(STATE_BLOCKS * n), np.zeros(n), 0.005)
+        state = np.zeros(STATE_BLOCKS * n)
+        state.setflags(write=False)
+        self.masked_into(np.zeros(n), state, np.zeros(n + 5))
+        self.update_into(state, np.zeros(n), 0.005, True, np.zeros(STATE_BLOCKS * n))
+
+    def masked_into(self, raw: np.ndarray, state: np.ndarray, out: np.ndarray) -> None:
+        """out (n + 5,) = [masked forces, health counts] of masked(raw, state) (no copies,
+        no shape checks: the caller's ports and state have the sheet's sizes)."""
+        masked_into(raw, state, self._masked_params, self._neighbours, self._dead, out)
+
+    def update_into(self, state: np.ndarray, raw: np.ndarray, dt: float, learn_noise: bool,
+                    out: np.ndarray) -> None:
+        """out (6n,) = update(state, raw, dt, learn_noise) (no copies, no shape checks)."""
+        monitor_update_into(state, raw, self._update_params, self._neighbours,
+                            self._positions_or_zeros, self._basis, dt, learn_noise, out)
 
     def _check(self, raw: np.ndarray, state: np.ndarray) -> None:
         if raw.shape != (self._n,) or state.shape != (STATE_BLOCKS * self._n,):

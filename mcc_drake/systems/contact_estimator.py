@@ -14,6 +14,7 @@ from mcc_drake.control.tactile import (
     transform_points,
     wrench_matrix,
 )
+from mcc_drake.control.tactile_kernels import clipped_wrench_into, low_pass_into
 from mcc_drake.errors import ConfigError
 
 
@@ -92,13 +93,21 @@ class ContactEstimator(LeafSystem):
         self._X_CS = inverse_transform(X_LC) @ X_LS
         cfg = self._config
         self._margin = cfg.margin_pitches * sheet.pitch if cfg.extend_half_pitch else 0.0
-        n = len(p_L)
+        # The region filter's gain per period; -1: no filter (region_filter_time 0).
+        tau = cfg.region_filter_time
+        self._alpha = self._period / (tau + self._period) if tau > 0.0 else -1.0
+        n = self._n = len(p_L)
         self.cell_forces_input = self.DeclareVectorInputPort("cell_forces", n)
-        # The clipped input forces, once per tick for the wrench, the filter and the regions.
+        # [the clipped input forces (n), their wrench A f (6)], once per tick for the wrench,
+        # the filter and the regions (one compiled call, written in place).
         self._forces_cache = self.DeclareCacheEntry(
-            "forces", ValueProducer(allocate=AbstractValue.Make(np.zeros(n)).Clone,
-                                    calc=self._calc_forces),
+            "forces and wrench", ValueProducer(allocate=AbstractValue.Make(np.zeros(n + 6)).Clone,
+                                               calc=self._calc_forces),
             prerequisites_of_calc={self.cell_forces_input.ticket()})
+        clipped_wrench_into(np.zeros(n), self._A, np.zeros(n + 6))  # compile now, not at a tick
+        f = np.zeros(n)
+        f.setflags(write=False)  # the Context's filter state is a read-only view
+        low_pass_into(f, np.zeros(n), 0.5, np.zeros(n))
         # 1 for a cell reading its saturation force (SheetHealth `saturated_cells`), else 0;
         # unconnected: no cell saturated.
         self.saturated_cells_input = self.DeclareVectorInputPort("saturated_cells", n)
@@ -106,22 +115,22 @@ class ContactEstimator(LeafSystem):
         self._filtered = self.DeclareDiscreteState(np.full(n, np.nan))
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update_filter)
         self.measured_wrench_output = self.DeclareVectorOutputPort(
-            "measured_wrench", 6, self._calc_wrench
-        )
+            "measured_wrench", 6, self._calc_wrench,
+            prerequisites_of_calc={self._forces_cache.ticket()})
         # The wrench of a unit normal force at every saturated cell (zero when none): the
         # direction along which `measured_wrench` is only a lower bound (a saturated cell
         # carries its clip or more), for the damping control's lower-bound error.
         self.saturation_wrench_output = self.DeclareVectorOutputPort(
-            "saturation_wrench", 6, self._calc_saturation_wrench
-        )
+            "saturation_wrench", 6, self._calc_saturation_wrench,
+            prerequisites_of_calc={self.saturated_cells_input.ticket()})
         self.contact_region_output = self.DeclareAbstractOutputPort(
-            "contact_region", lambda: AbstractValue.Make(ContactRegion.empty()), self._calc_region
-        )
+            "contact_region", lambda: AbstractValue.Make(ContactRegion.empty()), self._calc_region,
+            prerequisites_of_calc={self.xd_ticket(), self._forces_cache.ticket()})
         # The region of the instantaneous forces (tools and tests; the controller uses the
         # settled one).
         self.instantaneous_region_output = self.DeclareAbstractOutputPort(
             "instantaneous_region", lambda: AbstractValue.Make(ContactRegion.empty()),
-            self._calc_instantaneous_region)
+            self._calc_instantaneous_region, prerequisites_of_calc={self._forces_cache.ticket()})
 
     @property
     def config(self) -> ContactEstimatorConfig:
@@ -138,15 +147,16 @@ class ContactEstimator(LeafSystem):
         return self._n_C
 
     def _calc_forces(self, context, value) -> None:
-        f = np.asarray(self.cell_forces_input.Eval(context), dtype=float)
-        value.set_value(np.where(np.isfinite(f), np.maximum(f, 0.0), 0.0))  # never NaN out
+        # Never NaN out: non-finite forces read 0, negative ones are clipped.
+        clipped_wrench_into(self.cell_forces_input.Eval(context), self._A,
+                            value.get_mutable_value())
 
     def _forces(self, context) -> np.ndarray:
         """The input forces, non-finite ones as 0, negative ones clipped (read-only)."""
-        return self._forces_cache.Eval(context)
+        return self._forces_cache.Eval(context)[: self._n]
 
     def _calc_wrench(self, context, output: BasicVector) -> None:
-        output.SetFromVector(self._A @ self._forces(context))
+        output.SetFromVector(self._forces_cache.Eval(context)[self._n :])
 
     def _calc_saturation_wrench(self, context, output: BasicVector) -> None:
         port = self.saturated_cells_input
@@ -161,15 +171,12 @@ class ContactEstimator(LeafSystem):
                                  self._margin)
 
     def _settled_forces(self, context) -> np.ndarray:
-        f = context.get_discrete_state(self._filtered).value()
+        f = context.get_discrete_state_vector().value()  # the only state: the filtered forces
         return f if np.isfinite(f).all() else self._forces(context)
 
     def _update_filter(self, context, discrete_state) -> None:
-        f_now = self._forces(context)
-        f = context.get_discrete_state(self._filtered).value()
-        tau, dt = self._config.region_filter_time, self._period
-        new = f_now if not np.isfinite(f).all() or tau <= 0.0 else f + dt / (tau + dt) * (f_now - f)
-        discrete_state.get_mutable_vector(self._filtered).SetFromVector(new)
+        low_pass_into(context.get_discrete_state_vector().value(), self._forces(context),
+                      self._alpha, discrete_state.get_mutable_vector().get_mutable_value())
 
     def _calc_region(self, context, output) -> None:
         """Region of the settled (low-passed) forces, with the instantaneous total."""

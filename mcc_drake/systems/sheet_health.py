@@ -26,6 +26,7 @@ from mcc_drake.control.sheet_health import (
     residual_wrench_C,
     tare_step,
 )
+from mcc_drake.control.tactile_kernels import tared_into
 from mcc_drake.errors import ConfigError
 
 #: Status per limb: [trust, degraded, time degraded [s] (NaN never), reason code,
@@ -104,29 +105,34 @@ class SheetHealth(LeafSystem):
             x0[o : o + LIMB_STATE] = initial_limb_state()
         self._state = self.DeclareDiscreteState(x0)
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
-        # The tared cell forces of each sheet, once per tick for its output and the update.
+        # Per sheet, from one read of its input: [tared cell forces (n), saturated flags (n),
+        # the input forces (n)], once per tick for both outputs and the update (one compiled
+        # call, written in place).
         self._tared_caches = {
             limb: self.DeclareCacheEntry(
                 f"tared_{limb}", ValueProducer(
-                    allocate=AbstractValue.Make(np.zeros(n)).Clone,
-                    calc=lambda c, v, limb=limb: v.set_value(self._calc_tared(c, limb))),
+                    allocate=AbstractValue.Make(np.zeros(3 * n)).Clone,
+                    calc=lambda c, v, limb=limb: self._calc_tared(c, limb, v.get_mutable_value())),
                 prerequisites_of_calc={self.raw_inputs[limb].ticket(), self.xd_ticket()})
             for limb, n in self._sheets.items()}
+        state = np.zeros(k)
+        state.setflags(write=False)  # compile now, with the argument types of a tick
+        for n in set(self._sheets.values()):
+            tared_into(np.zeros(n), state[:n], self._saturated_at, np.zeros(3 * n))
         self.cell_forces_outputs = {}
         self.trust_outputs = {}
         self.saturated_outputs = {}
         for limb, n in self._sheets.items():
+            cached = {self._tared_caches[limb].ticket()}
             # 1 where the raw cell force reads the saturation (ContactEstimator
             # `saturated_cells`: the measured wrench is a lower bound there).
             self.saturated_outputs[limb] = self.DeclareVectorOutputPort(
-                f"saturated_cells_{limb}", n, lambda c, o, limb=limb: o.SetFromVector(
-                    (np.asarray(self.raw_inputs[limb].Eval(c)) >= self._saturated_at)
-                    .astype(float)),
-                prerequisites_of_calc={self.raw_inputs[limb].ticket()})
+                f"saturated_cells_{limb}", n, lambda c, o, limb=limb, n=n: o.SetFromVector(
+                    self._tared_caches[limb].Eval(c)[n : 2 * n]),
+                prerequisites_of_calc=cached)
             self.cell_forces_outputs[limb] = self.DeclareVectorOutputPort(
                 f"cell_forces_{limb}", n, lambda c, o, limb=limb: o.SetFromVector(
-                    self._tared(c, limb)),
-                prerequisites_of_calc={self.raw_inputs[limb].ticket(), self.xd_ticket()})
+                    self._tared(c, limb)), prerequisites_of_calc=cached)
             self.trust_outputs[limb] = self.DeclareVectorOutputPort(
                 f"sheet_trust_{limb}", 1, lambda c, o, limb=limb: o.SetFromVector(
                     [self._limb_x(c, limb)[0]]),
@@ -149,12 +155,12 @@ class SheetHealth(LeafSystem):
 
     def _tared(self, context, limb: str) -> np.ndarray:
         """The sheet's cell forces minus their tare, >= 0 (read-only: a cache entry)."""
-        return self._tared_caches[limb].Eval(context)
+        return self._tared_caches[limb].Eval(context)[: self._sheets[limb]]
 
-    def _calc_tared(self, context, limb: str) -> np.ndarray:
-        f = np.asarray(self.raw_inputs[limb].Eval(context), dtype=float)
-        bias = self._bias(context.get_discrete_state_vector().value(), limb)
-        return np.maximum(f - bias, 0.0)
+    def _calc_tared(self, context, limb: str, out: np.ndarray) -> None:
+        tared_into(self.raw_inputs[limb].Eval(context),
+                   self._bias(context.get_discrete_state_vector().value(), limb),
+                   self._saturated_at, out)
 
     def _sheet_wrench(self, context, limb: str) -> np.ndarray | None:
         port = self.wrench_inputs[limb]
@@ -212,12 +218,14 @@ class SheetHealth(LeafSystem):
         w_des = {}
         if self.desired_wrenches_input.HasValue(context):
             w_des = self.desired_wrenches_input.Eval(context) or {}
-        totals = {limb: float(self._tared(context, limb).sum()) for limb in self._limbs}
+        # [tared, saturated, input forces] of each sheet (the cache entries).
+        sheet_values = {limb: self._tared_caches[limb].Eval(context) for limb in self._limbs}
+        totals = {limb: float(v[: self._sheets[limb]].sum()) for limb, v in sheet_values.items()}
         t = context.get_time()
         for limb in self._limbs:
-            o = self._offsets[limb]
+            o, n = self._offsets[limb], self._sheets[limb]
             weight = _weight(plan, limb)
-            raw = np.asarray(self.raw_inputs[limb].Eval(context), dtype=float)
+            raw = sheet_values[limb][2 * n :]
             bias = self._bias(x, limb)
             x[o + LIMB_STATE : o + LIMB_STATE + len(bias)] = tare_step(bias, raw, weight, dt, cfg)
             target = plan.limb_targets.get(limb)
@@ -240,7 +248,7 @@ class SheetHealth(LeafSystem):
                 x[o : o + LIMB_STATE], t=t, dt=dt, weight=weight,
                 measured=totals[limb], expected=0.0 if np.isnan(expected) else expected,
                 faulty_fraction=faulty, config=cfg,
-                saturated=bool((raw >= self._saturated_at).any()), cop_offset=cop_offset)
+                saturated=bool(sheet_values[limb][n : 2 * n].any()), cop_offset=cop_offset)
         discrete_state.get_mutable_vector().SetFromVector(x)
 
     def _calc_status(self, context, output: BasicVector) -> None:

@@ -88,9 +88,10 @@ class TactileArray(LeafSystem):
             "contact_plan", AbstractValue.Make(object()))
         self._state = self.DeclareDiscreteState(initial_monitor_state(n))
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
+        # [masked forces (n), health counts (HEALTH_SIZE)], written in place by the kernel.
         self._masked_cache = self.DeclareCacheEntry(
             "masked cell forces and health counts",
-            ValueProducer(allocate=AbstractValue.Make((np.zeros(n), np.zeros(HEALTH_SIZE))).Clone,
+            ValueProducer(allocate=AbstractValue.Make(np.zeros(n + HEALTH_SIZE)).Clone,
                           calc=self._calc_masked),
             {self.input_port_ticket(self.raw_input.get_index()),
              self.discrete_state_ticket(self._state)},
@@ -114,21 +115,19 @@ class TactileArray(LeafSystem):
         return self._config
 
     def _calc_masked(self, context, value) -> None:
-        raw = self.raw_input.Eval(context)
-        state = context.get_discrete_state(self._state).value()
-        out, counts, _ = self._kernel.masked(raw, state)
-        value.set_value((out, counts))
+        self._kernel.masked_into(self.raw_input.Eval(context),
+                                 context.get_discrete_state_vector().value(),
+                                 value.get_mutable_value())
 
     def _calc_forces(self, context, output: BasicVector) -> None:
-        output.SetFromVector(self._masked_cache.Eval(context)[0])
+        output.SetFromVector(self._masked_cache.Eval(context)[: self._n])
 
     def _calc_health(self, context, output: BasicVector) -> None:
-        output.SetFromVector(self._masked_cache.Eval(context)[1])
+        output.SetFromVector(self._masked_cache.Eval(context)[self._n :])
 
     def _update(self, context, discrete_state) -> None:
-        raw = self.raw_input.Eval(context)
-        state = context.get_discrete_state(self._state).value()
         learn = (not self.contact_plan_input.HasValue(context)
                  or contact_weight(self.contact_plan_input.Eval(context), self._limb) <= 0.0)
-        new = self._kernel.update(state, raw, self._period, learn)
-        discrete_state.get_mutable_vector(self._state).SetFromVector(new)
+        self._kernel.update_into(context.get_discrete_state_vector().value(),
+                                 self.raw_input.Eval(context), self._period, learn,
+                                 discrete_state.get_mutable_vector().get_mutable_value())
