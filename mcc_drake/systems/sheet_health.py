@@ -21,11 +21,10 @@ from mcc_drake.control.sheet_health import (
     cop_of_wrench,
     cop_tolerance,
     expected_normal_force,
-    health_step,
     initial_limb_state,
     residual_wrench_C,
-    tare_step,
 )
+from mcc_drake.control.sheet_health_kernels import health_params, limb_step_into
 from mcc_drake.control.tactile_kernels import tared_into
 from mcc_drake.errors import ConfigError
 
@@ -119,6 +118,12 @@ class SheetHealth(LeafSystem):
         state.setflags(write=False)  # compile now, with the argument types of a tick
         for n in set(self._sheets.values()):
             tared_into(np.zeros(n), state[:n], self._saturated_at, np.zeros(3 * n))
+        self._params = health_params(self._config)
+        self._no_health, self._no_cop = np.zeros(5), np.full(2, np.nan)
+        x = np.zeros(_ACC + LIMB_STATE + 3)  # compile now, with a tick's argument types
+        for started in (False, True):
+            limb_step_into(x, _ACC, np.zeros(3), 0.0, np.zeros(5), 0.0, self._period, 0.0,
+                           0.0, 0.0, False, np.nan, np.nan, started, self._params)
         self.cell_forces_outputs = {}
         self.trust_outputs = {}
         self.saturated_outputs = {}
@@ -215,40 +220,39 @@ class SheetHealth(LeafSystem):
             x[3:6] += dt / (cfg.filter_time + dt) * (acc - x[3:6])
         if np.isfinite(v).all():
             x[:3], x[6] = v, 1.0
-        w_des = {}
-        if self.desired_wrenches_input.HasValue(context):
-            w_des = self.desired_wrenches_input.Eval(context) or {}
+        w_des = None
         # [tared, saturated, input forces] of each sheet (the cache entries).
         sheet_values = {limb: self._tared_caches[limb].Eval(context) for limb in self._limbs}
         totals = {limb: float(v[: self._sheets[limb]].sum()) for limb, v in sheet_values.items()}
         t = context.get_time()
+        started = t >= self._start_time - 1e-9
         for limb in self._limbs:
             o, n = self._offsets[limb], self._sheets[limb]
             weight = _weight(plan, limb)
-            raw = sheet_values[limb][2 * n :]
-            bias = self._bias(x, limb)
-            x[o + LIMB_STATE : o + LIMB_STATE + len(bias)] = tare_step(bias, raw, weight, dt, cfg)
+            values = sheet_values[limb]
             target = plan.limb_targets.get(limb)
-            expected, cop_offset = np.nan, None
+            expected, cop_offset = np.nan, self._no_cop
             if target is not None and weight > 0.0:
+                if w_des is None:  # read only when a limb in contact needs it
+                    w_des = {}
+                    if self.desired_wrenches_input.HasValue(context):
+                        w_des = self.desired_wrenches_input.Eval(context) or {}
                 X_WC = np.asarray(target.X_WL)
                 others = self._other_wrenches_W(context, plan, limb, w_des, totals)
                 expected = expected_normal_force(self._mass, x[3:6], X_WC[:3, 2],
                                                  [f for _, _, f in others])
-                w_sheet = self._sheet_wrench(context, limb)
-                if cfg.cop_check and w_sheet is not None and np.isfinite(com).all():
+                w_sheet = self._sheet_wrench(context, limb) if cfg.cop_check else None
+                if w_sheet is not None and np.isfinite(com).all():
                     w_bal = residual_wrench_C(self._mass, com, x[3:6], X_WC, others)
                     cop_offset = cop_of_wrench(w_sheet) - cop_of_wrench(w_bal)
-            if t < self._start_time - 1e-9:
-                x[o : o + LIMB_STATE] = initial_limb_state()
-                continue
-            health = np.asarray(self.health_inputs[limb].Eval(context), dtype=float)
-            faulty = float(health[:4].sum()) / max(float(health.sum()), 1.0)
-            x[o : o + LIMB_STATE] = health_step(
-                x[o : o + LIMB_STATE], t=t, dt=dt, weight=weight,
-                measured=totals[limb], expected=0.0 if np.isnan(expected) else expected,
-                faulty_fraction=faulty, config=cfg,
-                saturated=bool(sheet_values[limb][n : 2 * n].any()), cop_offset=cop_offset)
+            # tare_step, then health_step (or the initial state before the start), compiled.
+            forces = values[2 * n :]
+            limb_step_into(
+                x, o, forces, float(forces.sum()),
+                self.health_inputs[limb].Eval(context) if started else self._no_health,
+                t, dt, weight, totals[limb], 0.0 if np.isnan(expected) else expected,
+                bool(values[n : 2 * n].any()), cop_offset[0], cop_offset[1], started,
+                self._params)
         discrete_state.get_mutable_vector().SetFromVector(x)
 
     def _calc_status(self, context, output: BasicVector) -> None:
