@@ -5,7 +5,12 @@ import numpy as np
 import pytest
 
 from mcc_drake.control import tactile as T
-from mcc_drake.control.tactile_kernels import SheetKernel
+from mcc_drake.control.tactile_kernels import (
+    SheetKernel,
+    clipped_wrench_into,
+    low_pass_into,
+    tared_into,
+)
 from mcc_drake.errors import SensorError
 from mcc_drake.models.tactile_layout import TACTILE_SHEETS
 
@@ -47,6 +52,21 @@ def _raw_sequence(sheet, ticks: int, seed: int) -> np.ndarray:
     return raw
 
 
+def _check_in_place(kernel, raw, state, out, health, new_state, learn_noise=True):
+    """The in-place calls of the TactileArray system (read-only state view, output buffers
+    with stale contents) give exactly what masked / update give."""
+    n = len(raw)
+    view = np.array(state)
+    view.setflags(write=False)
+    buf = np.full(n + 5, -7.0)
+    kernel.masked_into(np.array(raw), view, buf)
+    np.testing.assert_array_equal(buf[:n], out)
+    np.testing.assert_array_equal(buf[n:], health)
+    nxt = np.full(len(state), -7.0)
+    kernel.update_into(view, np.array(raw), DT, learn_noise, nxt)
+    np.testing.assert_array_equal(nxt, new_state)
+
+
 def _run_both(sheet, faults, raw_seq, use_positions=True):
     p = sheet.cell_positions_L()
     nb = T.neighbour_table(p, 1.5 * sheet.pitch)
@@ -64,6 +84,7 @@ def _run_both(sheet, faults, raw_seq, use_positions=True):
                                            p if use_positions else None)
         new_state = kernel.update(state, raw, DT)
         np.testing.assert_allclose(new_state, ref_state, rtol=1e-12, atol=1e-12)
+        _check_in_place(kernel, raw, state, out, health, new_state)
         worst = max(worst, float(np.nanmax(np.abs(new_state - ref_state))))
         health_seen = np.maximum(health_seen, ref_health)
         state = ref_state
@@ -115,6 +136,7 @@ def test_kernel_equals_numpy_on_random_states():
                                      learn_noise=False)
         frozen = kernel.update(state, raw, DT, learn_noise=False)
         np.testing.assert_allclose(frozen, ref, rtol=1e-12, atol=1e-12)
+        _check_in_place(kernel, raw, state, out, health, frozen, learn_noise=False)
         np.testing.assert_array_equal(frozen[4 * n : 5 * n], state[4 * n : 5 * n])
 
 
@@ -124,3 +146,52 @@ def test_kernel_rejects_a_state_of_the_wrong_size():
     kernel = SheetKernel(CAL, T.TactileFaultConfig(), T.neighbour_table(p, 0.024), p)
     with pytest.raises(SensorError, match="monitor state"):
         kernel.masked(np.zeros(sheet.num_cells), np.zeros(3))
+
+
+def test_clipped_wrench_equals_numpy_on_nan_inf_and_negative_forces():
+    """ContactEstimator's clip (non-finite and negative forces read 0) and eq. 11 as A @ f:
+    bit-identical to numpy (the kernel's BLAS product, on the estimator's F-ordered A)."""
+    sheet = TACTILE_SHEETS["left_knee"]
+    p_C, n_C = T.cells_in_frame(np.eye(4), sheet.cell_positions_L(), sheet.cell_normals_L())
+    A = T.wrench_matrix(p_C, n_C)
+    rng = np.random.default_rng(5)
+    n = sheet.num_cells
+    for _ in range(500):
+        f = rng.uniform(-20.0, 200.0, n) * (rng.random(n) < 0.6)
+        f[rng.random(n) < 0.1] = rng.choice([np.nan, np.inf, -np.inf])
+        clipped = np.where(np.isfinite(f), np.maximum(f, 0.0), 0.0)
+        out = np.full(n + 6, np.nan)
+        clipped_wrench_into(f, A, out)
+        np.testing.assert_array_equal(out[:n], clipped)
+        np.testing.assert_array_equal(out[n:], A @ clipped)
+        np.testing.assert_allclose(out[n:], T.tactile_wrench(clipped, p_C, n_C), atol=1e-9)
+
+
+def test_tared_equals_numpy_with_saturation_and_nan():
+    rng = np.random.default_rng(6)
+    n, saturated_at = 36, 0.995 * CAL.saturation_force
+    for _ in range(500):
+        f = rng.choice([0.0, 2.0, 50.0, CAL.saturation_force, 189.0, np.nan], n) \
+            + rng.uniform(0.0, 1.0, n) * (rng.random(n) < 0.5)
+        bias = rng.uniform(0.0, 10.0, n)
+        out = np.full(3 * n, -1.0)
+        tared_into(f, bias, saturated_at, out)
+        np.testing.assert_array_equal(out[:n], np.maximum(f - bias, 0.0))  # NaN stays NaN
+        np.testing.assert_array_equal(out[n : 2 * n], (f >= saturated_at).astype(float))
+        np.testing.assert_array_equal(out[2 * n :], f)
+
+
+def test_low_pass_equals_numpy_and_restarts_on_nan():
+    rng = np.random.default_rng(7)
+    dt, tau = 0.005, 0.2
+    n = 24
+    for _ in range(500):
+        f, f_now = rng.uniform(0.0, 80.0, n), rng.uniform(0.0, 80.0, n)
+        if rng.random() < 0.2:
+            f[rng.integers(n)] = np.nan  # the state's NaN start: the filter restarts
+        ref = f_now if not np.isfinite(f).all() else f + dt / (tau + dt) * (f_now - f)
+        out = np.full(n, -1.0)
+        low_pass_into(f, f_now, dt / (tau + dt), out)
+        np.testing.assert_array_equal(out, ref)
+        low_pass_into(f, f_now, -1.0, out)  # region_filter_time 0: no filter
+        np.testing.assert_array_equal(out, f_now)

@@ -215,10 +215,10 @@ class SheetHealth(LeafSystem):
         cfg, dt = self._config, self._period
         centroidal = np.asarray(self.centroidal_state_input.Eval(context), dtype=float)
         com, v = centroidal[:3], centroidal[6:9]
-        if x[6] > 0.5 and np.isfinite(v).all():
-            acc = (v - x[:3]) / dt
-            x[3:6] += dt / (cfg.filter_time + dt) * (acc - x[3:6])
         if np.isfinite(v).all():
+            if x[6] > 0.5:
+                acc = (v - x[:3]) / dt
+                x[3:6] += dt / (cfg.filter_time + dt) * (acc - x[3:6])
             x[:3], x[6] = v, 1.0
         w_des = None
         # [tared, saturated, input forces] of each sheet (the cache entries).
