@@ -60,6 +60,7 @@ STAGES = {
     "ContactWrenchCollector": "contact_wrench_collector",
     "WholeBodyIK": "ik",
     "FootWrenchConverter": "foot_wrench_converter",
+    "DisturbanceObserver": "disturbance_observer",
 }
 
 
