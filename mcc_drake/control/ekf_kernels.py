@@ -3,8 +3,8 @@
 State R_WI (3, 3), gyro bias b_g (3,) [rad/s], covariance P (6, 6) of the error
 [d_theta (IMU frame); d_b], updated in place. The math is that of ImuOrientationEkf's docstring
 (error-state EKF on SO(3) x R^3, gravity-direction update in Joseph form), written with
-explicit 3 x 3 / 6 x 6 loops so that one tick is two short compiled calls instead of ~40 numpy
-calls on tiny arrays. No fastmath: the results equal the numpy formulation to rounding.
+explicit 3 x 3 / 6 x 6 loops so that one tick is one short compiled call (`step`, on the flat
+state) instead of ~40 numpy calls on tiny arrays. No fastmath: the results equal the numpy formulation to rounding.
 """
 
 from __future__ import annotations
@@ -90,6 +90,30 @@ def update(R, b_g, P, accel, gate, sigma) -> bool:
     return True
 
 
+@njit(cache=True, error_model="numpy")
+def step(x, gyro, accel, dt, gyro_var, bias_var, gate, sigma) -> None:
+    """predict then update on the flat state x (48,) [R_WI row-major 9, b_g 3, P row-major
+    36] (ImuOrientationEkf.to_vector), in place: one compiled call per tick."""
+    R = np.empty((3, 3))
+    P = np.empty((6, 6))
+    b_g = x[9:12].copy()
+    for i in range(3):
+        for j in range(3):
+            R[i, j] = x[3 * i + j]
+    for i in range(6):
+        for j in range(6):
+            P[i, j] = x[12 + 6 * i + j]
+    predict(R, b_g, P, gyro, dt, gyro_var, bias_var)
+    update(R, b_g, P, accel, gate, sigma)
+    for i in range(3):
+        x[9 + i] = b_g[i]
+        for j in range(3):
+            x[3 * i + j] = R[i, j]
+    for i in range(6):
+        for j in range(6):
+            x[12 + 6 * i + j] = P[i, j]
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) predict and update with the argument types of
     `estimation.ImuOrientationEkf` (writeable C float64 arrays, floats), so that no compile
@@ -97,3 +121,5 @@ def warm_up() -> None:
     R, b, P = np.eye(3), np.zeros(3), np.eye(6)
     predict(R, b, P, np.zeros(3), 0.005, 1e-6, 1e-8)
     update(R, b, P, np.array([0.0, 0.0, GRAVITY]), 1.0, 0.1)
+    step(np.concatenate((np.eye(3).ravel(), np.zeros(3), np.eye(6).ravel())), np.zeros(3),
+         np.array([0.0, 0.0, GRAVITY]), 0.005, 1e-6, 1e-8, 1.0, 0.1)

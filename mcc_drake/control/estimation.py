@@ -169,14 +169,13 @@ def ekf_reset_vector(accel_I: np.ndarray, config: ImuEkfConfig) -> np.ndarray:
 def ekf_step(x: np.ndarray, gyro_I: np.ndarray, accel_I: np.ndarray, dt: float,
              config: ImuEkfConfig, accel_noise: float | None = None) -> np.ndarray:
     """One prediction over dt [s] and one gravity update: the new flat state (x unchanged).
-    The compiled steps of ImuOrientationEkf.predict / update, in place on views of a copy."""
+    The compiled steps of ImuOrientationEkf.predict / update, as one call on a copy."""
     out = np.array(x[:ImuOrientationEkf.VECTOR_SIZE], dtype=float)
-    R, b_g, P = out[:9].reshape(3, 3), out[9:12], out[12:48].reshape(6, 6)
-    ekf_kernels.predict(R, b_g, P, np.array(gyro_I, dtype=float), float(dt),
-                        config.gyro_noise_density**2, config.gyro_bias_random_walk**2)
     sigma = (config.accel_noise if accel_noise is None else accel_noise) / GRAVITY
-    ekf_kernels.update(R, b_g, P, np.array(accel_I, dtype=float),
-                       float(config.accel_magnitude_gate), float(sigma))
+    ekf_kernels.step(out, np.ascontiguousarray(gyro_I, dtype=float),
+                     np.ascontiguousarray(accel_I, dtype=float), float(dt),
+                     config.gyro_noise_density**2, config.gyro_bias_random_walk**2,
+                     float(config.accel_magnitude_gate), float(sigma))
     return out
 
 
@@ -231,6 +230,7 @@ class AnchorPointCache:
 
     def __init__(self) -> None:
         self._memo: dict[tuple, tuple] = {}
+        self._stacked: dict[tuple, tuple] = {}
 
     def __call__(self, contacts) -> tuple[list[AnchorPoint], bool]:
         points, finite = [], True
@@ -250,6 +250,46 @@ class AnchorPointCache:
             points.append(AnchorPoint(contact.limb, hit[2], hit[3], weight))
             finite = finite and hit[4]
         return points, finite
+
+    def arrays(self, contacts) -> "AnchorArrays":
+        """The points of __call__ stacked for the compiled estimate, memoized on the contact
+        objects and weights (the same arrays while the plan's contacts and weights stay)."""
+        refs, key = [], []
+        for contact in contacts:
+            constraint, X_WC = contact.constraint, getattr(contact, "X_WC", None)
+            weight = float(getattr(contact, "anchor_weight", contact.weight))
+            refs += (constraint, X_WC)
+            key.append((contact.limb, id(constraint), id(X_WC), weight))
+        key = tuple(key)
+        hit = self._stacked.get(key)
+        if hit is not None and all(a is b for a, b in zip(hit[0], refs, strict=True)):
+            return hit[1]
+        points, finite = self(contacts)
+        stacked = AnchorArrays(
+            tuple(p.limb for p in points),
+            np.array([p.p_C for p in points], dtype=float).reshape(-1, 3),
+            np.array([p.p_W for p in points], dtype=float).reshape(-1, 3),
+            np.array([p.weight for p in points], dtype=float), finite)
+        if len(self._stacked) >= self.MAX_SIZE:
+            self._stacked.clear()
+        self._stacked[key] = (tuple(refs), stacked)
+        return stacked
+
+
+@dataclass(frozen=True)
+class AnchorArrays:
+    """AnchorPointCache's points as arrays: limbs (m,), p_C and p_W (m, 3) [m], weights (m,)
+    (> 0), and whether every point is finite. Shared by the ticks of one plan: do not modify."""
+
+    limbs: tuple[str, ...]
+    p_C: np.ndarray
+    p_W: np.ndarray
+    weights: np.ndarray
+    finite: bool
+
+    def points(self) -> list[AnchorPoint]:
+        return [AnchorPoint(limb, self.p_W[i], self.p_C[i], float(self.weights[i]))
+                for i, limb in enumerate(self.limbs)]
 
 
 @dataclass(frozen=True)
@@ -314,10 +354,53 @@ class BaseEstimate:
 
 
 class FloatingBaseEstimator:
-    """Anchor-point placement of the kinematic model (paper III-D)."""
+    """Anchor-point placement of the kinematic model (paper III-D).
+
+    `estimate` (numpy) is the specification of `estimate_from_imu` (what the StateEstimator
+    runs: the same steps as two compiled calls around the Pinocchio update, anchor_kernels)."""
 
     def __init__(self, kin: RobotKinematics) -> None:
         self.kin = kin
+        self._q_index = np.ascontiguousarray(kin.joint_q_index, dtype=np.int64)
+        self._v_index = np.ascontiguousarray(kin.joint_v_index, dtype=np.int64)
+        self._R_BI = np.asfortranarray(kin.R_BI, dtype=float)  # as Pinocchio's
+
+    def estimate_from_imu(
+        self,
+        joint_positions: np.ndarray,
+        joint_velocities: np.ndarray,
+        R_WI: np.ndarray,
+        gyro_bias: np.ndarray,
+        gyro_I: np.ndarray,
+        horizon: float,
+        anchor: AnchorArrays,
+        p_WB_fallback: np.ndarray,
+    ) -> BaseEstimate:
+        """`estimate` of the IMU orientation R_WI (3, 3), gyro bias (3,) and gyro reading (3,)
+        [rad/s] (R_WB = R_WI R_BI^T, omega_B = R_BI (gyro - bias)), with the IMU orientation
+        advanced by exp((gyro - bias) horizon) and the joints by their rates over horizon [s]
+        when horizon > 0, and the anchor points as arrays (AnchorPointCache.arrays)."""
+        kin = self.kin
+        def f(a, dtype):  # a writeable C copy: the types the kernels were compiled for
+            return np.array(a, dtype=dtype)
+
+        q, v = np.empty(kin.model.nq), np.empty(kin.model.nv)
+        R_WB, omega_B = np.empty((3, 3)), np.empty(3)
+        anchor_kernels.base_configuration(
+            f(R_WI, dtype=float), f(gyro_bias, dtype=float), f(gyro_I, dtype=float), self._R_BI,
+            f(joint_positions, dtype=float), f(joint_velocities, dtype=float), float(horizon),
+            self._q_index, self._v_index, q, v, R_WB, omega_B)
+        kin.update(q)
+        m = len(anchor.limbs)
+        X, J = np.empty((m, 4, 4)), np.empty((m, 6, kin.model.nv))
+        for i, limb in enumerate(anchor.limbs):
+            X[i] = kin.limb_pose(limb)
+            J[i] = kin.frame_jacobian_pinocchio_order(limb)
+        x = np.empty(12)
+        anchor_kernels.place_base(X, J, anchor.p_C, anchor.p_W, anchor.weights,
+                                  f(p_WB_fallback, dtype=float), kin.data.com[0],
+                                  kin.data.Jcom, R_WB, omega_B, q, v, x)
+        return BaseEstimate(q=q, v=v, x=x)
 
     def estimate(
         self,

@@ -176,11 +176,11 @@ class StateEstimator(LeafSystem):
         rates = self.joint_velocities_input.Eval(context)
         imu = self.imu_input.Eval(context)
         plan = self.contact_plan_input.Eval(context)
-        points, points_finite = self._anchor_points(getattr(plan, "contacts", None) or [])
+        anchor = self._anchor_points.arrays(getattr(plan, "contacts", None) or [])
         valid = bool(np.isfinite(joints).all() and np.isfinite(rates).all())
         valid = valid and bool(np.isfinite(imu[4:10]).all())
-        valid = valid and points_finite
-        return joints, rates, imu, points, valid
+        valid = valid and anchor.finite
+        return joints, rates, imu, anchor, valid
 
     def _horizon(self, context) -> float:
         if self.prediction_horizon_input is None:
@@ -188,7 +188,19 @@ class StateEstimator(LeafSystem):
         h = float(self.prediction_horizon_input.Eval(context)[0])
         return min(h, self._config.max_prediction) if h > 0.0 else 0.0  # NaN -> 0
 
-    def _estimate(self, x_state, joints, rates, imu, points, horizon=0.0) -> BaseEstimate:
+    def _estimate(self, x_state, joints, rates, imu, anchor, horizon=0.0) -> BaseEstimate:
+        """The estimate of `estimate_reference`, by the compiled steps of
+        FloatingBaseEstimator.estimate_from_imu."""
+        R_WI, b_g = ekf_orientation(x_state[: self._i_q] if x_state[self._i_init] > 0.5
+                                    else ekf_reset_vector(imu[7:10], self._config.ekf))
+        p_WB_last = x_state[self._i_q : self._i_q + 3]
+        return self._base.estimate_from_imu(joints, rates, R_WI, b_g, imu[4:7], horizon,
+                                            anchor, p_WB_last)
+
+    def estimate_reference(self, x_state, joints, rates, imu, anchor,
+                           horizon=0.0) -> BaseEstimate:
+        """The estimate from the discrete state x_state and the inputs, with numpy and
+        FloatingBaseEstimator.estimate (the specification of _estimate)."""
         kin = self._kin
         R_WI, b_g = ekf_orientation(x_state[: self._i_q] if x_state[self._i_init] > 0.5
                                     else ekf_reset_vector(imu[7:10], self._config.ekf))
@@ -199,7 +211,7 @@ class StateEstimator(LeafSystem):
         R_WB = R_WI @ kin.R_BI.T
         omega_B = kin.R_BI @ omega_I
         p_WB_last = x_state[self._i_q : self._i_q + 3]
-        return self._base.estimate(joints, rates, R_WB, omega_B, points, p_WB_last)
+        return self._base.estimate(joints, rates, R_WB, omega_B, anchor.points(), p_WB_last)
 
     def _held(self, x_state) -> BaseEstimate:
         return BaseEstimate(
@@ -210,9 +222,9 @@ class StateEstimator(LeafSystem):
 
     def _calc_estimate(self, context, value) -> None:
         x_state = context.get_discrete_state(self._state).get_value()
-        joints, rates, imu, points, valid = self._read_inputs(context)
+        joints, rates, imu, anchor, valid = self._read_inputs(context)
         if valid:
-            estimate = self._estimate(x_state, joints, rates, imu, points,
+            estimate = self._estimate(x_state, joints, rates, imu, anchor,
                                       self._horizon(context))
         else:
             estimate = self._held(x_state)
