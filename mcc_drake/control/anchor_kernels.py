@@ -18,6 +18,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from mcc_drake.control.so3_kernels import exp_so3, quaternion_xyzw
+
 
 @njit(cache=True, error_model="numpy")
 def add_anchor_point(X_WC, J, p_C, w, p_WA, J_A) -> None:
@@ -35,47 +37,6 @@ def add_anchor_point(X_WC, J, p_C, w, p_WA, J_A) -> None:
         J_A[0, k] += w * (J[0, k] - (r[1] * jz - r[2] * jy))
         J_A[1, k] += w * (J[1, k] - (r[2] * jx - r[0] * jz))
         J_A[2, k] += w * (J[2, k] - (r[0] * jy - r[1] * jx))
-
-
-@njit(cache=True, error_model="numpy")
-def exp_so3(w):
-    """so3.exp_so3 (Rodrigues, second-order series below 1e-9 rad), with the same numpy
-    operations (bitwise equal)."""
-    theta = np.sqrt(np.dot(w, w))
-    K = np.zeros((3, 3))
-    K[0, 1], K[0, 2], K[1, 2] = -w[2], w[1], -w[0]
-    K[1, 0], K[2, 0], K[2, 1] = w[2], -w[1], w[0]
-    if theta < 1e-9:
-        return np.eye(3) + K + (0.5 * K) @ K
-    return np.eye(3) + np.sin(theta) / theta * K + ((1.0 - np.cos(theta)) / theta**2 * K) @ K
-
-
-@njit(cache=True, error_model="numpy")
-def quaternion_xyzw(R, out) -> None:
-    """out (4,) = the unit quaternion [x, y, z, w] of the rotation R (3, 3), as Eigen's
-    Quaternion(Matrix3) (what pinocchio.SE3ToXYZQUAT uses)."""
-    t = R[0, 0] + (R[1, 1] + R[2, 2])  # Eigen's trace sums in this order (bitwise equal)
-    if t > 0.0:
-        t = np.sqrt(t + 1.0)
-        out[3] = 0.5 * t
-        t = 0.5 / t
-        out[0] = (R[2, 1] - R[1, 2]) * t
-        out[1] = (R[0, 2] - R[2, 0]) * t
-        out[2] = (R[1, 0] - R[0, 1]) * t
-    else:
-        i = 0
-        if R[1, 1] > R[0, 0]:
-            i = 1
-        if R[2, 2] > R[i, i]:
-            i = 2
-        j = (i + 1) % 3
-        k = (j + 1) % 3
-        t = np.sqrt(R[i, i] - R[j, j] - R[k, k] + 1.0)
-        out[i] = 0.5 * t
-        t = 0.5 / t
-        out[3] = (R[k, j] - R[j, k]) * t
-        out[j] = (R[j, i] + R[i, j]) * t
-        out[k] = (R[k, i] + R[i, k]) * t
 
 
 @njit(cache=True, error_model="numpy")

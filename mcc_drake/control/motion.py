@@ -95,17 +95,15 @@ def plan_at(
     """The contact plan at time t [s] for an MPC of `horizon` knots spaced dt [s]."""
     tl = motion.timeline(state)
     k = bisect.bisect_right(tl.events, t)
-    weights = np.array([p.weight(t, tl.ramp) for p in tl.segment_phases[k]])
-    contacts = [
-        PlannedContact(p.limb, p.constraint, float(w), p.X_WL, p.tactile,
-                       ramping_in=t < p.t_on + tl.ramp)
-        for p, w in zip(tl.segment_phases[k], weights, strict=True)
-    ]
+    phases = tl.segment_phases[k]
+    weights = tuple(p.weight(t, tl.ramp) for p in phases)
+    ramping = tuple(t < p.t_on + tl.ramp for p in phases)
     knot_times = t + dt * np.arange(horizon + 1)
     segments = np.searchsorted(tl.events, knot_times[:horizon], side="right")
     horizon_contacts = tl.horizon_contacts(segments)
     com_index = np.maximum(np.searchsorted(tl.com_times, knot_times, side="right") - 1, 0)
     x_ref = tl.com_rows[com_index]
+    contacts, anchor_W = _contacts(tl, k, weights, ramping, x_ref[0, :3])
     limb_targets = {limb: line.target(t) for limb, line in tl.limbs.items()}
     return ContactPlan(
         t=t,
@@ -113,8 +111,30 @@ def plan_at(
         horizon_contacts=horizon_contacts,
         x_ref=x_ref,
         limb_targets={limb: target for limb, target in limb_targets.items() if target},
-        anchor_W=_anchor(tl, k, weights, x_ref[0, :3]),
+        anchor_W=anchor_W,
     )
+
+
+def _contacts(tl: Timeline, k: int, weights: tuple, ramping: tuple,
+              c_ref: np.ndarray) -> tuple[list[PlannedContact], np.ndarray]:
+    """The planned contacts of segment k with these weights and ramp flags, and the anchor;
+    memoized per timeline (the same contact list while the segment's weights stay, i.e. on
+    every tick outside the weight ramps; a plan's contacts are read only)."""
+    key = (k, weights, ramping)
+    hit = tl.plan_memo.get(key)
+    if hit is not None:
+        return hit
+    phases = tl.segment_phases[k]
+    contacts = [
+        PlannedContact(p.limb, p.constraint, float(w), p.X_WL, p.tactile, ramping_in=r)
+        for p, w, r in zip(phases, weights, ramping, strict=True)
+    ]
+    anchor_W = _anchor(tl, k, np.array(weights, dtype=float), c_ref)
+    if len(tl.segment_centers[k]):  # else the anchor is c_ref, which moves with the time
+        if len(tl.plan_memo) >= 256:  # ramps give a new key per tick: keep the memo bounded
+            tl.plan_memo.clear()
+        tl.plan_memo[key] = (contacts, anchor_W)
+    return contacts, anchor_W
 
 
 def _anchor(tl: Timeline, k: int, weights: np.ndarray, c_ref: np.ndarray) -> np.ndarray:

@@ -146,6 +146,8 @@ class Timeline:
         self._build_com(spec)
         self._build_segments()
         self._horizons: dict[bytes, list[list[ContactConstraint]]] = {}
+        # plan_at's memo of (contacts, anchor) per (segment, weights, ramp flags).
+        self.plan_memo: dict[tuple, tuple] = {}
 
     def horizon_contacts(self, segments: np.ndarray) -> list[list[ContactConstraint]]:
         """The contacts of each knot of a horizon from its segment indices (N,), memoized per

@@ -28,7 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.trajectories import PiecewisePolynomial
 
-from mcc_drake.control.so3 import exp_so3, log_so3
+from mcc_drake.control import so3_kernels
+from mcc_drake.control.so3 import log_so3
 from mcc_drake.errors import ConfigError
 
 # Withdraw waypoint speed as a multiple of the phase's mean speed: below 3 the Hermite segment
@@ -109,7 +110,8 @@ class LimbTrajectory:
         """(X_WL (4, 4), V_WL (6,) [omega; v], A_WL (6,)) at time t [s], world frame."""
         # Drake clamps t to a polynomial's domain; the rates are zero outside it.
         s = self._s.value(t)[0, 0]
-        X = pose(self._R0 @ exp_so3(s * self._w_L), self._p.value(t)[:, 0])
+        # so3_kernels.exp_so3: so3.exp_so3 compiled, bitwise equal.
+        X = pose(self._R0 @ so3_kernels.exp_so3(s * self._w_L), self._p.value(t)[:, 0])
         V = np.zeros(6)
         A = np.zeros(6)
         if self._s_start < t < self._s_end:

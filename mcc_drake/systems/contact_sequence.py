@@ -12,6 +12,7 @@ from pydrake.systems.framework import (
     LeafSystem,
 )
 
+from mcc_drake.control import so3_kernels
 from mcc_drake.control.contact_plan import ContactPlan, SequenceState, TouchDown
 from mcc_drake.control.motion import Motion, plan_at
 from mcc_drake.control.touch_down import detect_touch_down
@@ -52,6 +53,7 @@ class ContactSequence(LeafSystem):
         start_time: float = 0.0,
     ) -> None:
         super().__init__()
+        so3_kernels.warm_up()  # the swings' compiled rotations: no compile at the first tick
         if horizon < 1 or not horizon_dt > 0.0 or not period > 0.0 or not start_time >= 0.0:
             raise ConfigError(
                 f"ContactSequence: need horizon >= 1 (got {horizon}), horizon_dt > 0 s (got "
