@@ -337,3 +337,89 @@ def test_compiled_kinematic_anchor_and_anchor_cache_equal_the_numpy_functions(ki
         p_WA, J_A = kinematic_anchor_compiled(kin, points)
         np.testing.assert_allclose(p_WA, p_ref, rtol=0, atol=1e-14)
         np.testing.assert_allclose(J_A, J_ref, rtol=0, atol=1e-14)
+
+
+def test_compiled_estimate_is_bitwise_equal_to_the_numpy_estimate(kin):
+    """FloatingBaseEstimator.estimate_from_imu (what the StateEstimator runs) against its
+    specification, the numpy orientation steps + estimate: equal bit for bit (a rounding
+    difference in the estimate can flip a later decision of the controller), with 0-3 anchor
+    points, without and with a prediction horizon."""
+    from mcc_drake.control.estimation import AnchorPointCache
+
+    rng = np.random.default_rng(11)
+    estimator, cache = FloatingBaseEstimator(kin), AnchorPointCache()
+    for trial in range(60):
+        joints, R_WB, p_WB = random_state(kin, rng)
+        contacts = planned_contacts(kin, kin.configuration(p_WB, R_WB, joints), rng)
+        anchor = cache.arrays(contacts[: trial % 4])
+        R_WI = exp_so3(rng.normal(scale=0.1, size=3)) @ R_WB @ kin.R_BI
+        bias, gyro = rng.normal(scale=0.01, size=3), rng.normal(scale=0.5, size=3)
+        rates = rng.normal(scale=0.5, size=kin.num_joints)
+        horizon = (0.0, 0.03)[trial % 2]
+        fallback = rng.normal(size=3)
+        new = estimator.estimate_from_imu(joints, rates, R_WI, bias, gyro, horizon, anchor,
+                                          fallback)
+        omega_I, R, q_joints = gyro - bias, R_WI, joints
+        if horizon > 0.0:
+            R, q_joints = R_WI @ exp_so3(omega_I * horizon), joints + rates * horizon
+        ref = estimator.estimate(q_joints, rates, R @ kin.R_BI.T, kin.R_BI @ omega_I,
+                                 anchor.points(), fallback)
+        np.testing.assert_array_equal(new.q, ref.q)
+        np.testing.assert_array_equal(new.v, ref.v)
+        np.testing.assert_array_equal(new.x, ref.x)
+        if not anchor.limbs:
+            np.testing.assert_array_equal(new.q[:3], fallback)
+
+
+def test_anchor_arrays_are_the_cached_points_memoized_on_the_contacts(kin):
+    from mcc_drake.control.estimation import AnchorPointCache
+
+    rng = np.random.default_rng(12)
+    joints, R_WB, p_WB = random_state(kin, rng)
+    contacts = planned_contacts(kin, kin.configuration(p_WB, R_WB, joints), rng)
+    contacts[2].weight = 0.0  # left out, as by anchor_points
+    cache = AnchorPointCache()
+    arrays = cache.arrays(contacts)
+    reference = anchor_points(contacts)
+    assert arrays.finite and arrays.limbs == tuple(p.limb for p in reference)
+    np.testing.assert_array_equal(arrays.p_W, [p.p_W for p in reference])
+    np.testing.assert_array_equal(arrays.p_C, [p.p_C for p in reference])
+    np.testing.assert_array_equal(arrays.weights, [p.weight for p in reference])
+    assert cache.arrays(contacts) is arrays  # the same list
+    assert cache.arrays(list(contacts)) is arrays  # the same contact objects and weights
+    changed = [Contact(c.limb, c.constraint, c.weight * 0.5, c.X_WC) for c in contacts]
+    other = cache.arrays(changed)
+    assert other is not arrays
+    np.testing.assert_array_equal(other.weights, arrays.weights * 0.5)
+    moved = [Contact(c.limb, Constraint(c.constraint.vertices_W + 0.1), c.weight, c.X_WC)
+             for c in contacts]
+    np.testing.assert_allclose(cache.arrays(moved).p_W, arrays.p_W + 0.1, rtol=0, atol=1e-15)
+    bad = [Contact(contacts[0].limb, Constraint(np.full((4, 3), np.nan)), 1.0, contacts[0].X_WC)]
+    assert not cache.arrays(bad).finite
+
+
+def test_ekf_step_into_is_ekf_step_in_place():
+    from mcc_drake.control.estimation import ekf_step_into
+
+    cfg = ImuEkfConfig()
+    accel = np.array([0.3, -0.2, GRAVITY])
+    state = np.concatenate((ekf_reset_vector(accel, cfg), [7.0, 8.0]))  # with a tail
+    for k in range(20):
+        gyro = np.array([0.05, -0.02, 0.01 * k])
+        expected = ekf_step(state[:48], gyro, accel, DT, cfg)
+        ekf_step_into(state[:48], gyro, accel, DT, cfg)
+        np.testing.assert_array_equal(state[:48], expected)
+        np.testing.assert_array_equal(state[48:], [7.0, 8.0])
+
+
+def test_inputs_finite_checks_joints_rates_and_the_imu_readings():
+    from mcc_drake.control.anchor_kernels import inputs_finite
+
+    joints, rates, imu = np.zeros(3), np.zeros(3), np.zeros(10)
+    assert inputs_finite(joints, rates, imu)
+    imu[:4] = np.nan  # the IMU quaternion is not used
+    assert inputs_finite(joints, rates, imu)
+    for array, i in ((joints, 1), (rates, 2), (imu, 4), (imu, 9)):
+        array[i] = np.inf
+        assert not inputs_finite(joints, rates, imu)
+        array[i] = 0.0

@@ -330,3 +330,23 @@ def test_only_a_contact_being_made_is_ramping_in():
         flags = {c.limb: c.ramping_in for c in plan.contacts}
         assert flags.get("left_foot", False) is expected, t
         assert flags["right_foot"] is False
+
+
+def test_plan_memo_gives_the_plan_of_a_fresh_computation():
+    """plan_at's memo of the contacts and anchor per segment and weights: the same values as
+    without the memo at every tick of the knee motion, and the same contact list on the ticks
+    between the weight ramps."""
+    motion = load_motion("knee_contact")
+    timeline = motion.timeline(None)
+    times = np.arange(0.0, 8.0, 0.005)
+    plans = [plan_at(motion, float(t), 4, 0.05) for t in times]  # through the memo
+    shared = sum(a.contacts is b.contacts for a, b in zip(plans, plans[1:]))
+    assert shared > 1000  # most of the 1600 ticks are outside the ramps
+    for t, plan in zip(times, plans, strict=True):
+        timeline.plan_memo.clear()
+        fresh = plan_at(motion, float(t), 4, 0.05)
+        assert [(c.limb, c.weight, c.ramping_in, c.tactile) for c in plan.contacts] == [
+            (c.limb, c.weight, c.ramping_in, c.tactile) for c in fresh.contacts]
+        for c, f in zip(plan.contacts, fresh.contacts, strict=True):
+            assert c.constraint is f.constraint and c.X_WC is f.X_WC
+        np.testing.assert_array_equal(plan.anchor_W, fresh.anchor_W)

@@ -107,12 +107,26 @@ def place_base(X, J, p_C, p_W, weights, p_WB_fallback, com0, Jcom, R_WB, omega_B
     x[5] = np.arctan2(R_WB[1, 0], R_WB[0, 0])
 
 
+@njit(cache=True)
+def inputs_finite(joints, rates, imu) -> bool:
+    """All of joints, rates and the IMU's gyro and specific force (imu[4:10]) finite."""
+    for a in (joints, rates):
+        for i in range(a.shape[0]):
+            if not np.isfinite(a[i]):
+                return False
+    for i in range(4, 10):
+        if not np.isfinite(imu[i]):
+            return False
+    return True
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) the kernels with the argument types of
     `estimation.FloatingBaseEstimator` (writeable C float64 arrays, int64 index arrays, floats;
     the CoM Jacobian in Pinocchio's column-major layout)."""
     add_anchor_point(np.eye(4), np.zeros((6, 8)), np.zeros(3), 1.0, np.zeros(3),
                      np.zeros((3, 8)))
+    inputs_finite(np.zeros(2), np.zeros(2), np.zeros(10))
     nv = 8
     q, v, R_WB, omega_B = np.zeros(nv + 1), np.zeros(nv), np.eye(3), np.zeros(3)
     index = np.arange(2, dtype=np.int64)

@@ -171,12 +171,18 @@ def ekf_step(x: np.ndarray, gyro_I: np.ndarray, accel_I: np.ndarray, dt: float,
     """One prediction over dt [s] and one gravity update: the new flat state (x unchanged).
     The compiled steps of ImuOrientationEkf.predict / update, as one call on a copy."""
     out = np.array(x[:ImuOrientationEkf.VECTOR_SIZE], dtype=float)
+    ekf_step_into(out, gyro_I, accel_I, dt, config, accel_noise)
+    return out
+
+
+def ekf_step_into(x: np.ndarray, gyro_I: np.ndarray, accel_I: np.ndarray, dt: float,
+                  config: ImuEkfConfig, accel_noise: float | None = None) -> None:
+    """ekf_step in place on x (48,), a writeable C-contiguous float64 array (or view)."""
     sigma = (config.accel_noise if accel_noise is None else accel_noise) / GRAVITY
-    ekf_kernels.step(out, np.ascontiguousarray(gyro_I, dtype=float),
+    ekf_kernels.step(x, np.ascontiguousarray(gyro_I, dtype=float),
                      np.ascontiguousarray(accel_I, dtype=float), float(dt),
                      config.gyro_noise_density**2, config.gyro_bias_random_walk**2,
                      float(config.accel_magnitude_gate), float(sigma))
-    return out
 
 
 def ekf_orientation(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -231,6 +237,7 @@ class AnchorPointCache:
     def __init__(self) -> None:
         self._memo: dict[tuple, tuple] = {}
         self._stacked: dict[tuple, tuple] = {}
+        self._last: tuple = (None, None)  # (the contact list of the last call, its arrays)
 
     def __call__(self, contacts) -> tuple[list[AnchorPoint], bool]:
         points, finite = [], True
@@ -253,7 +260,10 @@ class AnchorPointCache:
 
     def arrays(self, contacts) -> "AnchorArrays":
         """The points of __call__ stacked for the compiled estimate, memoized on the contact
-        objects and weights (the same arrays while the plan's contacts and weights stay)."""
+        objects and weights (the same arrays while the plan's contacts and weights stay;
+        plan_at hands the same contact list while they do, a plan's contacts are read only)."""
+        if contacts is self._last[0]:
+            return self._last[1]
         refs, key = [], []
         for contact in contacts:
             constraint, X_WC = contact.constraint, getattr(contact, "X_WC", None)
@@ -263,6 +273,7 @@ class AnchorPointCache:
         key = tuple(key)
         hit = self._stacked.get(key)
         if hit is not None and all(a is b for a, b in zip(hit[0], refs, strict=True)):
+            self._last = (contacts, hit[1])
             return hit[1]
         points, finite = self(contacts)
         stacked = AnchorArrays(
@@ -273,6 +284,7 @@ class AnchorPointCache:
         if len(self._stacked) >= self.MAX_SIZE:
             self._stacked.clear()
         self._stacked[key] = (tuple(refs), stacked)
+        self._last = (contacts, stacked)
         return stacked
 
 

@@ -1,6 +1,7 @@
 """ContactSequence: the motion file played over time -> the contact plan (METHOD.md §9)."""
 
 import dataclasses
+import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -166,8 +167,8 @@ class ContactSequence(LeafSystem):
             return EventStatus.DidNothing()
         normal_forces = {}
         for limb, wrench_C in self.measured_contact_wrenches_input.Eval(context).items():
-            f_n = -float(np.asarray(wrench_C)[5])
-            if np.isfinite(f_n):  # a NaN reading never triggers a touch-down
+            f_n = -float(wrench_C[5])
+            if math.isfinite(f_n):  # a NaN reading never triggers a touch-down
                 normal_forces[limb] = f_n
         current = self.sequence_state(context)
         # The state decided in this update is what the plan uses from the next tick on: decide

@@ -1,6 +1,5 @@
 """ContactWrenchCollector: per-limb measured contact wrenches -> one map for ContactSequence."""
 
-import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
@@ -38,5 +37,6 @@ class ContactWrenchCollector(LeafSystem):
         return self._limbs
 
     def _calc(self, context, output: AbstractValue) -> None:
-        output.set_value({limb: np.array(port.Eval(context), dtype=float)
+        # A vector port's Eval is already a new float64 array (a copy of the upstream value).
+        output.set_value({limb: port.Eval(context)
                           for limb, port in self.measured_wrench_inputs.items()})

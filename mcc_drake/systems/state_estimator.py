@@ -15,7 +15,7 @@ from mcc_drake.control.estimation import (
     ImuOrientationEkf,
     ekf_orientation,
     ekf_reset_vector,
-    ekf_step,
+    ekf_step_into,
 )
 from mcc_drake.control.kinematics import RobotKinematics
 from mcc_drake.control.so3 import exp_so3
@@ -177,9 +177,7 @@ class StateEstimator(LeafSystem):
         imu = self.imu_input.Eval(context)
         plan = self.contact_plan_input.Eval(context)
         anchor = self._anchor_points.arrays(getattr(plan, "contacts", None) or [])
-        valid = bool(np.isfinite(joints).all() and np.isfinite(rates).all())
-        valid = valid and bool(np.isfinite(imu[4:10]).all())
-        valid = valid and anchor.finite
+        valid = anchor.finite and bool(anchor_kernels.inputs_finite(joints, rates, imu))
         return joints, rates, imu, anchor, valid
 
     def _horizon(self, context) -> float:
@@ -245,7 +243,7 @@ class StateEstimator(LeafSystem):
             imu = self.imu_input.Eval(context)
             if x_state[self._i_init] > 0.5:
                 static = context.get_time() < self._config.ekf.static_time
-                x_state[: self._i_q] = ekf_step(
+                ekf_step_into(  # in place on the state's EKF block (a C view of the copy)
                     x_state[: self._i_q], imu[4:7], imu[7:10], dt, self._config.ekf,
                     self._config.ekf.static_accel_noise if static else None)
             else:
