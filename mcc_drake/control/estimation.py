@@ -376,6 +376,17 @@ class FloatingBaseEstimator:
         self._q_index = np.ascontiguousarray(kin.joint_q_index, dtype=np.int64)
         self._v_index = np.ascontiguousarray(kin.joint_v_index, dtype=np.int64)
         self._R_BI = np.asfortranarray(kin.R_BI, dtype=float)  # as Pinocchio's
+        self._nq, self._nv = int(kin.model.nq), int(kin.model.nv)
+        self._views: tuple = (None, None, None)  # (kin.data, its CoM, its CoM Jacobian)
+        self._R_WB, self._omega_B = np.empty((3, 3)), np.empty(3)  # scratch
+
+    def _com_views(self) -> tuple[np.ndarray, np.ndarray]:
+        """Views of the CoM (3,) and its Jacobian (3, nv) in kin.data (updated in place by
+        kin.update), taken once per data object."""
+        data = self.kin.data
+        if self._views[0] is not data:
+            self._views = (data, data.com[0], data.Jcom)
+        return self._views[1], self._views[2]
 
     def estimate_from_imu(
         self,
@@ -396,22 +407,23 @@ class FloatingBaseEstimator:
         def f(a, dtype):  # a writeable C copy: the types the kernels were compiled for
             return np.array(a, dtype=dtype)
 
-        q, v = np.empty(kin.model.nq), np.empty(kin.model.nv)
-        R_WB, omega_B = np.empty((3, 3)), np.empty(3)
+        q, v = np.empty(self._nq), np.empty(self._nv)
+        R_WB, omega_B = self._R_WB, self._omega_B
         anchor_kernels.base_configuration(
             f(R_WI, dtype=float), f(gyro_bias, dtype=float), f(gyro_I, dtype=float), self._R_BI,
             f(joint_positions, dtype=float), f(joint_velocities, dtype=float), float(horizon),
             self._q_index, self._v_index, q, v, R_WB, omega_B)
         kin.update(q)
         m = len(anchor.limbs)
-        X, J = np.empty((m, 4, 4)), np.empty((m, 6, kin.model.nv))
+        X, J = np.empty((m, 4, 4)), np.empty((m, 6, self._nv))
         for i, limb in enumerate(anchor.limbs):
             X[i] = kin.limb_pose(limb)
             J[i] = kin.frame_jacobian_pinocchio_order(limb)
         x = np.empty(12)
+        com, Jcom = self._com_views()
         anchor_kernels.place_base(X, J, anchor.p_C, anchor.p_W, anchor.weights,
-                                  f(p_WB_fallback, dtype=float), kin.data.com[0],
-                                  kin.data.Jcom, R_WB, omega_B, q, v, x)
+                                  f(p_WB_fallback, dtype=float), com, Jcom, R_WB, omega_B,
+                                  q, v, x)
         return BaseEstimate(q=q, v=v, x=x)
 
     def estimate(

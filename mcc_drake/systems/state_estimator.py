@@ -229,14 +229,14 @@ class StateEstimator(LeafSystem):
         value.set_value((estimate, not valid))
 
     def _update(self, context, discrete_state) -> None:
-        x_state = np.array(context.get_discrete_state(self._state).get_value())
+        # discrete_state holds the current state on entry: updated in place (a C view).
+        x_state = discrete_state.get_mutable_vector(self._state).get_mutable_value()
         # The estimate the outputs show at this tick (from the EKF state before this step),
         # usually already cached since downstream stages evaluated it; it also says whether
         # the inputs were valid, so they are read and checked once per tick.
         estimate, held = self._estimate_cache.Eval(context)
         if held:
             x_state[self._i_count] += 1.0
-            discrete_state.get_mutable_vector(self._state).set_value(x_state)
             return
         dt = self._step(context, x_state)
         if dt is not None:  # a new sample: fuse it
@@ -252,7 +252,6 @@ class StateEstimator(LeafSystem):
         x_state[self._i_q : self._i_v] = estimate.q
         x_state[self._i_v : self._i_x] = estimate.v
         x_state[self._i_x : self._i_count] = estimate.x
-        discrete_state.get_mutable_vector(self._state).set_value(x_state)
 
     def _step(self, context, x_state) -> float | None:
         """EKF prediction step [s] for this tick: one period, or with robot timestamps the
