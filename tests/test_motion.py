@@ -340,7 +340,7 @@ def test_plan_memo_gives_the_plan_of_a_fresh_computation():
     timeline = motion.timeline(None)
     times = np.arange(0.0, 8.0, 0.005)
     plans = [plan_at(motion, float(t), 4, 0.05) for t in times]  # through the memo
-    shared = sum(a.contacts is b.contacts for a, b in zip(plans, plans[1:]))
+    shared = sum(a.contacts is b.contacts for a, b in zip(plans[:-1], plans[1:], strict=True))
     assert shared > 1000  # most of the 1600 ticks are outside the ramps
     for t, plan in zip(times, plans, strict=True):
         timeline.plan_memo.clear()

@@ -4,7 +4,8 @@ State R_WI (3, 3), gyro bias b_g (3,) [rad/s], covariance P (6, 6) of the error
 [d_theta (IMU frame); d_b], updated in place. The math is that of ImuOrientationEkf's docstring
 (error-state EKF on SO(3) x R^3, gravity-direction update in Joseph form), written with
 explicit 3 x 3 / 6 x 6 loops so that one tick is one short compiled call (`step`, on the flat
-state) instead of ~40 numpy calls on tiny arrays. No fastmath: the results equal the numpy formulation to rounding.
+state) instead of ~40 numpy calls on tiny arrays. No fastmath: the results equal the numpy
+formulation to rounding.
 """
 
 from __future__ import annotations

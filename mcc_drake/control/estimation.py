@@ -388,25 +388,15 @@ class FloatingBaseEstimator:
             self._views = (data, data.com[0], data.Jcom)
         return self._views[1], self._views[2]
 
-    def estimate_from_imu(
-        self,
-        joint_positions: np.ndarray,
-        joint_velocities: np.ndarray,
-        R_WI: np.ndarray,
-        gyro_bias: np.ndarray,
-        gyro_I: np.ndarray,
-        horizon: float,
-        anchor: AnchorArrays,
-        p_WB_fallback: np.ndarray,
-    ) -> BaseEstimate:
+    def estimate_from_imu(self, joint_positions: np.ndarray, joint_velocities: np.ndarray,
+                          R_WI: np.ndarray, gyro_bias: np.ndarray, gyro_I: np.ndarray,
+                          horizon: float, anchor: AnchorArrays,
+                          p_WB_fallback: np.ndarray) -> BaseEstimate:
         """`estimate` of the IMU orientation R_WI (3, 3), gyro bias (3,) and gyro reading (3,)
         [rad/s] (R_WB = R_WI R_BI^T, omega_B = R_BI (gyro - bias)), with the IMU orientation
         advanced by exp((gyro - bias) horizon) and the joints by their rates over horizon [s]
         when horizon > 0, and the anchor points as arrays (AnchorPointCache.arrays)."""
-        kin = self.kin
-        def f(a, dtype):  # a writeable C copy: the types the kernels were compiled for
-            return np.array(a, dtype=dtype)
-
+        kin, f = self.kin, np.array  # writeable C copies: the kernels' compiled types
         q, v = np.empty(self._nq), np.empty(self._nv)
         R_WB, omega_B = self._R_WB, self._omega_B
         anchor_kernels.base_configuration(
