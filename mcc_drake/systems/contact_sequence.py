@@ -1,6 +1,7 @@
 """ContactSequence: the motion file played over time -> the contact plan (METHOD.md §9)."""
 
 import dataclasses
+import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -12,6 +13,7 @@ from pydrake.systems.framework import (
     LeafSystem,
 )
 
+from mcc_drake.control import so3_kernels
 from mcc_drake.control.contact_plan import ContactPlan, SequenceState, TouchDown
 from mcc_drake.control.motion import Motion, plan_at
 from mcc_drake.control.touch_down import detect_touch_down
@@ -52,6 +54,7 @@ class ContactSequence(LeafSystem):
         start_time: float = 0.0,
     ) -> None:
         super().__init__()
+        so3_kernels.warm_up()  # the swings' compiled rotations: no compile at the first tick
         if horizon < 1 or not horizon_dt > 0.0 or not period > 0.0 or not start_time >= 0.0:
             raise ConfigError(
                 f"ContactSequence: need horizon >= 1 (got {horizon}), horizon_dt > 0 s (got "
@@ -164,8 +167,8 @@ class ContactSequence(LeafSystem):
             return EventStatus.DidNothing()
         normal_forces = {}
         for limb, wrench_C in self.measured_contact_wrenches_input.Eval(context).items():
-            f_n = -float(np.asarray(wrench_C)[5])
-            if np.isfinite(f_n):  # a NaN reading never triggers a touch-down
+            f_n = -float(wrench_C[5])
+            if math.isfinite(f_n):  # a NaN reading never triggers a touch-down
                 normal_forces[limb] = f_n
         current = self.sequence_state(context)
         # The state decided in this update is what the plan uses from the next tick on: decide

@@ -15,7 +15,7 @@ from mcc_drake.control.estimation import (
     ImuOrientationEkf,
     ekf_orientation,
     ekf_reset_vector,
-    ekf_step,
+    ekf_step_into,
 )
 from mcc_drake.control.kinematics import RobotKinematics
 from mcc_drake.control.so3 import exp_so3
@@ -176,11 +176,9 @@ class StateEstimator(LeafSystem):
         rates = self.joint_velocities_input.Eval(context)
         imu = self.imu_input.Eval(context)
         plan = self.contact_plan_input.Eval(context)
-        points, points_finite = self._anchor_points(getattr(plan, "contacts", None) or [])
-        valid = bool(np.isfinite(joints).all() and np.isfinite(rates).all())
-        valid = valid and bool(np.isfinite(imu[4:10]).all())
-        valid = valid and points_finite
-        return joints, rates, imu, points, valid
+        anchor = self._anchor_points.arrays(getattr(plan, "contacts", None) or [])
+        valid = anchor.finite and bool(anchor_kernels.inputs_finite(joints, rates, imu))
+        return joints, rates, imu, anchor, valid
 
     def _horizon(self, context) -> float:
         if self.prediction_horizon_input is None:
@@ -188,7 +186,19 @@ class StateEstimator(LeafSystem):
         h = float(self.prediction_horizon_input.Eval(context)[0])
         return min(h, self._config.max_prediction) if h > 0.0 else 0.0  # NaN -> 0
 
-    def _estimate(self, x_state, joints, rates, imu, points, horizon=0.0) -> BaseEstimate:
+    def _estimate(self, x_state, joints, rates, imu, anchor, horizon=0.0) -> BaseEstimate:
+        """The estimate of `estimate_reference`, by the compiled steps of
+        FloatingBaseEstimator.estimate_from_imu."""
+        R_WI, b_g = ekf_orientation(x_state[: self._i_q] if x_state[self._i_init] > 0.5
+                                    else ekf_reset_vector(imu[7:10], self._config.ekf))
+        p_WB_last = x_state[self._i_q : self._i_q + 3]
+        return self._base.estimate_from_imu(joints, rates, R_WI, b_g, imu[4:7], horizon,
+                                            anchor, p_WB_last)
+
+    def estimate_reference(self, x_state, joints, rates, imu, anchor,
+                           horizon=0.0) -> BaseEstimate:
+        """The estimate from the discrete state x_state and the inputs, with numpy and
+        FloatingBaseEstimator.estimate (the specification of _estimate)."""
         kin = self._kin
         R_WI, b_g = ekf_orientation(x_state[: self._i_q] if x_state[self._i_init] > 0.5
                                     else ekf_reset_vector(imu[7:10], self._config.ekf))
@@ -199,7 +209,7 @@ class StateEstimator(LeafSystem):
         R_WB = R_WI @ kin.R_BI.T
         omega_B = kin.R_BI @ omega_I
         p_WB_last = x_state[self._i_q : self._i_q + 3]
-        return self._base.estimate(joints, rates, R_WB, omega_B, points, p_WB_last)
+        return self._base.estimate(joints, rates, R_WB, omega_B, anchor.points(), p_WB_last)
 
     def _held(self, x_state) -> BaseEstimate:
         return BaseEstimate(
@@ -210,30 +220,30 @@ class StateEstimator(LeafSystem):
 
     def _calc_estimate(self, context, value) -> None:
         x_state = context.get_discrete_state(self._state).get_value()
-        joints, rates, imu, points, valid = self._read_inputs(context)
+        joints, rates, imu, anchor, valid = self._read_inputs(context)
         if valid:
-            estimate = self._estimate(x_state, joints, rates, imu, points,
+            estimate = self._estimate(x_state, joints, rates, imu, anchor,
                                       self._horizon(context))
         else:
             estimate = self._held(x_state)
         value.set_value((estimate, not valid))
 
     def _update(self, context, discrete_state) -> None:
-        x_state = np.array(context.get_discrete_state(self._state).get_value())
+        # discrete_state holds the current state on entry: updated in place (a C view).
+        x_state = discrete_state.get_mutable_vector(self._state).get_mutable_value()
         # The estimate the outputs show at this tick (from the EKF state before this step),
         # usually already cached since downstream stages evaluated it; it also says whether
         # the inputs were valid, so they are read and checked once per tick.
         estimate, held = self._estimate_cache.Eval(context)
         if held:
             x_state[self._i_count] += 1.0
-            discrete_state.get_mutable_vector(self._state).set_value(x_state)
             return
         dt = self._step(context, x_state)
         if dt is not None:  # a new sample: fuse it
             imu = self.imu_input.Eval(context)
             if x_state[self._i_init] > 0.5:
                 static = context.get_time() < self._config.ekf.static_time
-                x_state[: self._i_q] = ekf_step(
+                ekf_step_into(  # in place on the state's EKF block (a C view of the copy)
                     x_state[: self._i_q], imu[4:7], imu[7:10], dt, self._config.ekf,
                     self._config.ekf.static_accel_noise if static else None)
             else:
@@ -242,7 +252,6 @@ class StateEstimator(LeafSystem):
         x_state[self._i_q : self._i_v] = estimate.q
         x_state[self._i_v : self._i_x] = estimate.v
         x_state[self._i_x : self._i_count] = estimate.x
-        discrete_state.get_mutable_vector(self._state).set_value(x_state)
 
     def _step(self, context, x_state) -> float | None:
         """EKF prediction step [s] for this tick: one period, or with robot timestamps the
