@@ -34,6 +34,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from mcc_drake.sim import readout_kernels
 from mcc_drake.sim.disturbance import MujocoDisturbances
 from mcc_drake.sim.mujoco_robot_index import RobotIndex, measure_contacts
 from mcc_drake.sim.mujoco_tactile import MujocoTactile, TactileSimConfig, contact_snapshot
@@ -106,6 +107,7 @@ class MujocoRobot(LeafSystem):
         self._disturbances = MujocoDisturbances(self._model, self.config.disturbances)
         self._gyro_bias = self.config.sensors.drawn_gyro_bias(self.config.seed)
         self._layout = self._make_layout()
+        self._init_readout()
         self._declare_ports_and_state(initial_qpos)
 
     # ---------------------------------------------------------------------------------------
@@ -135,6 +137,32 @@ class MujocoRobot(LeafSystem):
             layout[name] = slice(start, start + size)
             start += size
         return layout
+
+    def _init_readout(self) -> None:
+        """The compiled read-out's constants and views of the scratch MjData's arrays (fixed
+        buffers for the MjData's lifetime; the contact arrays change size and are read per
+        call)."""
+        readout_kernels.warm_up()
+        d, L, noise = self._data, self._layout, self.config.sensors
+        self._noise = readout_kernels.PeriodNoise(self.config.seed)
+        self._views = {k: getattr(d, k) for k in ("qpos", "qvel", "sensordata", "site_xmat",
+                                                  "xmat", "subtree_com")}
+        self._pyramidal = self._model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
+        self._quat = np.empty(4)
+        self._no_imu_sum = np.zeros(6)
+        self._stds = np.array([noise.joint_position_noise_std, noise.joint_velocity_noise_std,
+                               noise.gyro_noise_std, noise.accel_noise_std])
+        self._offsets = np.array([L[k].start for k in ("joint_positions", "joint_velocities",
+                                                        "imu", "true_base_pose",
+                                                        "true_base_velocity", "true_com")],
+                                 dtype=np.int64)
+        # The period's draws, in the order of the specification (Generator.normal per
+        # read-out): joint q (32), qd (32), gyro (3), accelerometer (3), the noisy sheets.
+        self._num_draws = 70 + self._tactile.all_sensors.num_draws
+        names = self._tactile.sheet_names
+        self._tactile_rows = (slice(L[f"tactile_{names[0]}"].start, L[f"tactile_{names[-1]}"].stop)
+                              if names else slice(0, 0))
+        self._size = L[next(reversed(L))].stop
 
     def _declare_ports_and_state(self, initial_qpos) -> None:
         m, d = self._model, self._data
@@ -231,39 +259,30 @@ class MujocoRobot(LeafSystem):
     def _measure(self, t_tick: int, imu_sum: np.ndarray | None = None,
                  imu_samples: int = 0) -> tuple[np.ndarray, dict]:
         """Every output at the scratch MjData's state (runs one mj_forward). imu_sum: the sum
-        of `imu_samples` earlier gyro+accelerometer samples of this period, averaged in."""
-        m, d, cfg = self._model, self._data, self.config
+        of `imu_samples` earlier gyro+accelerometer samples of this period, averaged in.
+
+        The noise of the period is drawn from a generator seeded with (seed, t_tick), in one
+        call: joint q, qd, gyro, accelerometer, then the noisy sheets (what one
+        Generator.normal(0, std) per read-out draws, scaled here)."""
+        m, d, v, idx = self._model, self._data, self._views, self._index
         mujoco.mj_forward(m, d)
-        # = np.random.default_rng([seed, t_tick]) without its argument coercion (~7 us).
-        rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence([cfg.seed, t_tick])))
-        noise = cfg.sensors
-        snapshot = contact_snapshot(m, d)
-        idx = self._index
-        out = np.empty(self._layout[next(reversed(self._layout))].stop)
-        L = self._layout
-        out[L["joint_positions"]] = d.qpos[idx.qpos_adr] + rng.normal(
-            0.0, noise.joint_position_noise_std, 32
-        )
-        out[L["joint_velocities"]] = d.qvel[idx.dof_adr] + rng.normal(
-            0.0, noise.joint_velocity_noise_std, 32
-        )
-        imu = idx.imu(d)
-        if imu_samples > 0:
-            imu[4:10] = (imu[4:10] + imu_sum) / (imu_samples + 1)
-        imu[4:7] += self._gyro_bias + rng.normal(0.0, noise.gyro_noise_std, 3)
-        imu[7:10] += rng.normal(0.0, noise.accel_noise_std, 3)
-        out[L["imu"]] = imu
+        z = self._noise.generator(t_tick).standard_normal(self._num_draws)
+        snapshot = contact_snapshot(m, d, self._pyramidal)
+        out = np.empty(self._size)
+        mujoco.mju_mat2Quat(self._quat, v["site_xmat"][idx.imu_site])
+        readout_kernels.robot_readout(
+            v["qpos"], v["qvel"], idx.qpos_adr, idx.dof_adr, idx.base_q0, idx.base_v0,
+            v["xmat"][idx.base_body], v["subtree_com"][idx.base_body], self._quat,
+            v["sensordata"], idx.gyro_start, idx.accel_start,
+            self._no_imu_sum if imu_sum is None else imu_sum, imu_samples, self._gyro_bias, z,
+            self._stds, self._offsets, out)
         truth = measure_contacts(idx, d, snapshot)
-        out[L["foot_wrenches"]] = truth.foot_wrenches
-        out[L["true_base_pose"]] = idx.base_pose(d)
-        out[L["true_base_velocity"]] = idx.base_velocity(d)
-        out[L["true_com"]] = d.subtree_com[idx.base_body]
-        forces = self._tactile.cell_forces(m, d, snapshot)
-        for name, raw in self._tactile.raw_intensities(forces, rng).items():
-            out[L[f"tactile_{name}"]] = raw
+        out[self._layout["foot_wrenches"]] = truth.foot_wrenches
+        forces = self._tactile.all_cell_forces(m, d, snapshot)
+        self._tactile.raw_into(forces, z[70:], out[self._tactile_rows])
         contacts = ContactSummary(
             true_contact_wrenches=truth.wrenches,
             true_contact_bodies=truth.bodies,
-            true_tactile_forces=forces,
+            true_tactile_forces=self._tactile.split(forces),
         )
         return out, contacts

@@ -47,6 +47,7 @@ class RobotIndex:
             raise ModelError(f"'{jvrc1.BASE_LINK}' has no free joint in the MuJoCo model")
         self.base_qpos = model.jnt_qposadr[base_jnt] + np.arange(7)
         self.base_dof = model.jnt_dofadr[base_jnt] + np.arange(6)
+        self.base_q0, self.base_v0 = int(self.base_qpos[0]), int(self.base_dof[0])
         joint_ids = [_id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in jvrc1.JOINT_NAMES]
         missing = [n for n, j in zip(jvrc1.JOINT_NAMES, joint_ids, strict=True) if j < 0]
         if missing:
@@ -117,6 +118,9 @@ class RobotIndex:
         self._gyro_adr = slice(int(self._gyro_adr[0]), int(self._gyro_adr[0]) + 3)
         self._accel_adr = slice(int(self._accel_adr[0]), int(self._accel_adr[0]) + 3)
         self._imu_site = gyro_site  # the IMU frame I is the gyro's site
+        # The same addresses for the compiled read-out (readout_kernels.robot_readout).
+        self.imu_site = int(gyro_site)
+        self.gyro_start, self.accel_start = self._gyro_adr.start, self._accel_adr.start
         self._foot_frames = [
             _frame_ref(model, jvrc1.LEFT_FT_FRAME),
             _frame_ref(model, jvrc1.RIGHT_FT_FRAME),

@@ -28,7 +28,11 @@ The raw intensities (inverse calibration, noise, quantization, saturation, fault
 the sensor model `mcc_drake.control.tactile.simulate_raw_intensities`, run compiled per sheet
 (`mcc_drake.sim.sensor_kernels.SheetSensor`, bound to the config's sensor models when the
 object is made); `MujocoTactile.raw_intensities` only supplies the cell forces and a seeded
-generator.
+generator, `raw_into` runs every sheet in one call on the period's normal draws.
+
+Steps 1-2 of every sheet run in one compiled call (`tactile_sim_kernels.all_sheet_forces`);
+`sheet_forces` here is their numpy specification, and the path of the cases the kernel
+leaves to it (an environment geom that is neither a plane nor a box, cells on one line).
 """
 
 from __future__ import annotations
@@ -39,7 +43,6 @@ from typing import Protocol
 
 import mujoco
 import numpy as np
-from numba import njit
 
 from mcc_drake.control.so3 import cross
 from mcc_drake.control.tactile import (
@@ -47,8 +50,9 @@ from mcc_drake.control.tactile import (
     TactileSensorModel,
 )
 from mcc_drake.errors import ConfigError, ModelError
-from mcc_drake.sim import mujoco_rays
-from mcc_drake.sim.sensor_kernels import SheetSensor
+from mcc_drake.sim import mujoco_rays, tactile_sim_kernels
+from mcc_drake.sim.readout_kernels import contact_wrenches, contact_wrenches_W
+from mcc_drake.sim.sensor_kernels import SheetSensor, SheetSensors
 
 _PRESSURE_MODELS = ("affine", "penetration")
 
@@ -128,42 +132,26 @@ class ContactSnapshot:
         return len(self.geom1)
 
 
-def contact_snapshot(model: mujoco.MjModel, data: mujoco.MjData) -> ContactSnapshot:
-    """The contacts of `data` (after mj_forward / mj_step) with their world-frame wrenches."""
-    k = data.ncon
+def contact_snapshot(model: mujoco.MjModel, data: mujoco.MjData,
+                     pyramidal: bool | None = None) -> ContactSnapshot:
+    """The contacts of `data` (after mj_forward / mj_step) with their world-frame wrenches
+    (mj_contactForce's decoding of efc_force, compiled: `readout_kernels.contact_wrenches`).
+    pyramidal: whether model.opt.cone is pyramidal (read from the model when None)."""
+    if pyramidal is None:
+        pyramidal = model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
     contact = data.contact
-    geoms = np.asarray(contact.geom[:k], dtype=np.int64).reshape(k, 2)
-    F_C = np.zeros((k, 6))
-    for i in range(k):  # mj_contactForce decodes the cone; one C call per contact
-        mujoco.mj_contactForce(model, data, i, F_C[i])
+    k = len(contact.dim)
+    geoms = np.asarray(contact.geom, dtype=np.int64).reshape(k, 2)
     bodies = model.geom_bodyid[geoms].astype(np.int64) if k else np.zeros((0, 2), np.int64)
     return ContactSnapshot(
         geom1=geoms[:, 0],
         geom2=geoms[:, 1],
         body1=np.ascontiguousarray(bodies[:, 0]),
         body2=np.ascontiguousarray(bodies[:, 1]),
-        p_W=np.asarray(contact.pos[:k], dtype=float).reshape(k, 3).copy(),
-        F_2_W=contact_wrenches_W(np.asarray(contact.frame[:k], dtype=float).reshape(k, 9), F_C),
+        p_W=np.array(contact.pos, dtype=float).reshape(k, 3),
+        F_2_W=contact_wrenches(data.efc_force, contact.efc_address, contact.dim,
+                               contact.friction, contact.frame, pyramidal),
     )
-
-
-@njit(cache=True, error_model="numpy")
-def contact_wrenches_W(frame, F_C):
-    """(k,6) [torque; force] in W of the contact-frame wrenches F_C (k,6) [force; torque]
-    (mj_contactForce's order); frame (k,9): each contact frame's axes as rows (MuJoCo's
-    contact.frame), so x_W = frame^T x_C."""
-    k = F_C.shape[0]
-    out = np.empty((k, 6))
-    for i in range(k):
-        for j in range(3):
-            f = 0.0
-            t = 0.0
-            for a in range(3):
-                f += frame[i, 3 * a + j] * F_C[i, a]
-                t += frame[i, 3 * a + j] * F_C[i, 3 + a]
-            out[i, j] = t
-            out[i, 3 + j] = f
-    return out
 
 
 def robot_body_mask(model: mujoco.MjModel, root_body: str) -> np.ndarray:
@@ -260,6 +248,57 @@ def _plane_basis(n: np.ndarray) -> np.ndarray:
     return np.stack([e1, cross(n, e1)])
 
 
+def sheet_forces(model, data, contacts: ContactSnapshot, link_id: int, p_L: np.ndarray,
+                 n_L: np.ndarray, on1: np.ndarray, on2: np.ndarray,
+                 cfg: TactileSimConfig) -> np.ndarray:
+    """True normal cell forces [N] (n,) >= 0 of one sheet (cells p_L, n_L (n,3) on body
+    link_id) whose link touches the environment in the contacts on1 (the link is body1) /
+    on2 (body2) (k,) bool: steps 1-2 of the module docstring in numpy, the specification of
+    `tactile_sim_kernels.all_sheet_forces`."""
+    R_WL = data.xmat[link_id].reshape(3, 3)
+    p_W = p_L @ R_WL.T + data.xpos[link_id]
+    n_W = n_L @ R_WL.T
+    idx = np.flatnonzero(on1 | on2)
+    sign = np.where(on2[idx], 1.0, -1.0)
+    p_c = contacts.p_W[idx]
+    near = np.linalg.norm(p_c[:, None, :] - p_W[None], axis=2).min(axis=1)
+    covered = near <= cfg.coverage_margin
+    if not covered.any():
+        return np.zeros(len(p_L))
+    idx, sign, p_c = idx[covered], sign[covered], p_c[covered]
+    f_c = sign[:, None] * contacts.F_2_W[idx, 3:]  # (k,3) forces on the link
+    env_geoms = np.unique(np.where(on2[idx], contacts.geom1[idx], contacts.geom2[idx]))
+    overlap = ray_overlaps(model, data, env_geoms, p_W, n_W, cfg.ray_start_depth)
+    footprint = overlap > -cfg.skin_thickness
+    if not footprint.any():
+        # The covered contacts lie on the areas of their nearest cells (hexagons of radius
+        # pitch / sqrt(3) around the centres the rays start from; the sheet covers the pad
+        # face, jvrc1.py), which feel them where every ray at a centre finds a gap: a pad
+        # tilted by > ~4 deg resting on its corner, 1.2-1.9 cm beyond the last cell
+        # centres (the elbow pad on a lower wall read 0 N of 130-150 N without this). A
+        # footprint found by the rays already carries the whole force (affine model).
+        footprint[np.argmin(np.linalg.norm(p_c[:, None, :] - p_W[None], axis=2),
+                            axis=1)] = True
+    n_mean = n_W[footprint].sum(axis=0)
+    n_mean /= np.linalg.norm(n_mean)
+    f_normal = -(f_c @ n_mean)  # per contact, pushing into the skin
+    total = float(f_normal.sum())
+    if total <= 0.0:
+        return np.zeros(len(p_L))
+    cos = n_W[footprint] @ n_mean  # a cell's force projects on n_mean by its cosine
+    if cfg.pressure_model == "penetration":
+        # Cells added for a contact on their area past the ray's gap weigh ~0.
+        w = np.maximum(overlap[footprint] + cfg.skin_thickness, 1e-9)
+        f_fp = w * (total / float(w @ cos))
+    else:
+        E = _plane_basis(n_mean)
+        cop_u = E @ (np.clip(f_normal, 0.0, None) @ p_c / max(f_normal.clip(0.0).sum(), 1e-12))
+        f_fp = affine_pressure(p_W[footprint] @ E.T, cop_u, total) / cos
+    forces = np.zeros(len(p_L))
+    forces[footprint] = f_fp
+    return forces
+
+
 class MujocoTactile:
     """Cell forces and raw intensities of every tactile sheet of a MuJoCo model.
 
@@ -295,71 +334,64 @@ class MujocoTactile:
         self._sensors = {name: SheetSensor(name, n, cfg.sheet_sensors.get(name, cfg.sensor),
                                            cfg.calibration)
                          for name, n in self.num_cells.items()}
+        self.all_sensors = SheetSensors([self._sensors[n] for n in self.sheet_names])
+        # The sheets' cells concatenated, in sheet order (the kernel's arrays).
+        sizes = [len(p_L) for _, _, p_L, _ in self._sheets]
+        self._starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        self.rows = {name: slice(int(self._starts[i]), int(self._starts[i + 1]))
+                     for i, name in enumerate(self.sheet_names)}
+        self._links = np.array([link for _, link, _, _ in self._sheets], dtype=np.int64)
+        cells = [np.concatenate([sh[i] for sh in self._sheets]) if self._sheets
+                 else np.zeros((0, 3)) for i in (2, 3)]
+        self._p_L, self._n_L = (np.ascontiguousarray(c) for c in cells)
+        self._status = np.zeros(len(self._sheets), np.int64)
+        self._affine = self.config.pressure_model == "affine"
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        self.all_cell_forces(model, data, contact_snapshot(model, data))  # compile now
 
     def cell_forces(
-        self, model: mujoco.MjModel, data: mujoco.MjData, contacts: ContactSnapshot
+        self, model: mujoco.MjModel, data: mujoco.MjData, contacts: ContactSnapshot,
+        *, compiled: bool = True
     ) -> dict[str, np.ndarray]:
-        """Sheet name -> true normal cell forces [N] (n_cells,) >= 0 at the current state."""
-        env1 = ~self._robot_bodies[contacts.body1]
-        env2 = ~self._robot_bodies[contacts.body2]
-        # The robot bodies touching the environment (a set: the sheets of the other links,
-        # usually all but one or two, cost nothing).
-        touching = set(contacts.body2[env1].tolist()) | set(contacts.body1[env2].tolist())
-        out = {}
-        for name, link_id, p_L, n_L in self._sheets:
-            forces = np.zeros(len(p_L))
-            if link_id in touching:
-                # Wrench on the link: + when the link is body2, - when it is body1.
-                on2 = (contacts.body2 == link_id) & env1
-                on1 = (contacts.body1 == link_id) & env2
-                forces = self._sheet_forces(model, data, contacts, link_id, p_L, n_L, on1, on2)
-            out[name] = forces
+        """Sheet name -> true normal cell forces [N] (n_cells,) >= 0 at the current state
+        (compiled=False: the numpy specification, `sheet_forces`, for every sheet)."""
+        if compiled:
+            return self.split(self.all_cell_forces(model, data, contacts))
+        return {name: self._numpy_sheet(model, data, contacts, link_id, p_L, n_L)
+                for name, link_id, p_L, n_L in self._sheets}
+
+    def split(self, forces: np.ndarray) -> dict[str, np.ndarray]:
+        """Sheet name -> its rows (views) of the concatenated cells (N,)."""
+        return {name: forces[rows] for name, rows in self.rows.items()}
+
+    def all_cell_forces(self, model, data, contacts: ContactSnapshot) -> np.ndarray:
+        """Every sheet's true normal cell forces [N], concatenated in sheet order (N,)."""
+        cfg = self.config
+        out = np.empty(len(self._p_L))
+        status = self._status
+        tactile_sim_kernels.all_sheet_forces(
+            self._links, self._starts, self._p_L, self._n_L, data.xpos, data.xmat,
+            contacts.body1, contacts.body2, contacts.geom1, contacts.geom2, contacts.p_W,
+            contacts.F_2_W, self._robot_bodies, model.geom_type, data.geom_xpos,
+            data.geom_xmat, model.geom_size, cfg.ray_start_depth, cfg.skin_thickness,
+            cfg.coverage_margin, self._affine, out, status)
+        if status.any():  # the cases left to the numpy specification
+            for s in np.flatnonzero(status):
+                name, link_id, p_L, n_L = self._sheets[s]
+                out[self.rows[name]] = self._numpy_sheet(model, data, contacts, link_id, p_L,
+                                                         n_L)
         return out
 
-    def _sheet_forces(self, model, data, contacts, link_id, p_L, n_L, on1, on2) -> np.ndarray:
-        cfg = self.config
-        R_WL = data.xmat[link_id].reshape(3, 3)
-        p_W = p_L @ R_WL.T + data.xpos[link_id]
-        n_W = n_L @ R_WL.T
-        idx = np.flatnonzero(on1 | on2)
-        sign = np.where(on2[idx], 1.0, -1.0)
-        p_c = contacts.p_W[idx]
-        near = np.linalg.norm(p_c[:, None, :] - p_W[None], axis=2).min(axis=1)
-        covered = near <= cfg.coverage_margin
-        if not covered.any():
+    def _numpy_sheet(self, model, data, contacts, link_id, p_L, n_L) -> np.ndarray:
+        env1 = ~self._robot_bodies[contacts.body1]
+        env2 = ~self._robot_bodies[contacts.body2]
+        # Wrench on the link: + when the link is body2, - when it is body1.
+        on2 = (contacts.body2 == link_id) & env1
+        on1 = (contacts.body1 == link_id) & env2
+        if not (on1.any() or on2.any()):
             return np.zeros(len(p_L))
-        idx, sign, p_c = idx[covered], sign[covered], p_c[covered]
-        f_c = sign[:, None] * contacts.F_2_W[idx, 3:]  # (k,3) forces on the link
-        env_geoms = np.unique(np.where(on2[idx], contacts.geom1[idx], contacts.geom2[idx]))
-        overlap = ray_overlaps(model, data, env_geoms, p_W, n_W, cfg.ray_start_depth)
-        footprint = overlap > -cfg.skin_thickness
-        if not footprint.any():
-            # The covered contacts lie on the areas of their nearest cells (hexagons of radius
-            # pitch / sqrt(3) around the centres the rays start from; the sheet covers the pad
-            # face, jvrc1.py), which feel them where every ray at a centre finds a gap: a pad
-            # tilted by > ~4 deg resting on its corner, 1.2-1.9 cm beyond the last cell
-            # centres (the elbow pad on a lower wall read 0 N of 130-150 N without this). A
-            # footprint found by the rays already carries the whole force (affine model).
-            footprint[np.argmin(np.linalg.norm(p_c[:, None, :] - p_W[None], axis=2),
-                                axis=1)] = True
-        n_mean = n_W[footprint].sum(axis=0)
-        n_mean /= np.linalg.norm(n_mean)
-        f_normal = -(f_c @ n_mean)  # per contact, pushing into the skin
-        total = float(f_normal.sum())
-        if total <= 0.0:
-            return np.zeros(len(p_L))
-        cos = n_W[footprint] @ n_mean  # a cell's force projects on n_mean by its cosine
-        if cfg.pressure_model == "penetration":
-            # Cells added for a contact on their area past the ray's gap weigh ~0.
-            w = np.maximum(overlap[footprint] + cfg.skin_thickness, 1e-9)
-            f_fp = w * (total / float(w @ cos))
-        else:
-            E = _plane_basis(n_mean)
-            cop_u = E @ (np.clip(f_normal, 0.0, None) @ p_c / max(f_normal.clip(0.0).sum(), 1e-12))
-            f_fp = affine_pressure(p_W[footprint] @ E.T, cop_u, total) / cos
-        forces = np.zeros(len(p_L))
-        forces[footprint] = f_fp
-        return forces
+        return sheet_forces(model, data, contacts, link_id, p_L, n_L, on1, on2, self.config)
 
     def raw_intensities(
         self, forces: Mapping[str, np.ndarray], rng: np.random.Generator
@@ -367,3 +399,9 @@ class MujocoTactile:
         """Sheet name -> raw intensities (sensor model of control/tactile.py, compiled in
         sim/sensor_kernels.py) of cell forces."""
         return {name: self._sensors[name].raw(forces[name], rng) for name in self.sheet_names}
+
+    def raw_into(self, forces: np.ndarray, z: np.ndarray, out: np.ndarray) -> None:
+        """out (N,) = every sheet's raw intensities of the concatenated cell forces (N,) [N],
+        z (all_sensors.num_draws,): the standard normal draws of the noisy sheets' cells (what
+        raw_intensities draws from its generator, in the same order)."""
+        self.all_sensors.raw_into(forces, z, out)
