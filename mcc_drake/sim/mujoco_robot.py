@@ -97,6 +97,16 @@ class MujocoRobot(LeafSystem):
         self._model.opt.timestep = self.config.time_step
         self._data = mujoco.MjData(self._model)  # scratch, see the module docstring
         self._index = RobotIndex(self._model)
+        self._state_size = mujoco.mj_stateSize(self._model, _STATE_SPEC)
+        # mj_step = mj_step1 (position and velocity stages) + mj_step2 (actuation,
+        # acceleration, constraint solve, integration) for these integrators (RK4 has no
+        # split step): after _measure's mj_forward at a state, mj_step1 there recomputes the
+        # same values (their inputs, the integration state, are unchanged; the new ctrl enters
+        # in mj_step2), so an update that starts from that state runs mj_step2 only.
+        integrators = (mujoco.mjtIntegrator.mjINT_EULER, mujoco.mjtIntegrator.mjINT_IMPLICIT,
+                       mujoco.mjtIntegrator.mjINT_IMPLICITFAST)
+        self._split_step = self._model.opt.integrator in integrators
+        self._forwarded: np.ndarray | None = None
         if sheets is None:
             from mcc_drake.models.tactile_layout import TACTILE_SHEETS
 
@@ -174,7 +184,7 @@ class MujocoRobot(LeafSystem):
         self._index.set_servo_targets(d, self._q_hold)
         self._settle()
         measurements, contacts = self._measure(t_tick=0)
-        self._mj_state_index = self.DeclareDiscreteState(self._get_state())
+        self._mj_state_index = self.DeclareDiscreteState(self._forwarded_state())
         self._measurements_index = self.DeclareDiscreteState(measurements)
         self._contacts_index = self.DeclareAbstractState(AbstractValue.Make(contacts))
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.config.control_period, 0.0, self._update)
@@ -201,10 +211,13 @@ class MujocoRobot(LeafSystem):
                 prerequisites_of_calc=abstract_ticket,
             )
 
-    def _load_state(self, context) -> None:
-        """Overwrite the scratch MjData with the Context's MuJoCo state."""
+    def _load_state(self, context) -> bool:
+        """Overwrite the scratch MjData with the Context's MuJoCo state. True when the
+        scratch data already holds mj_forward at exactly this state (the end of this
+        Context's previous update): the first physics step then needs only mj_step2."""
         mj_state = context.get_discrete_state(self._mj_state_index).value()
         mujoco.mj_setState(self._model, self._data, mj_state, _STATE_SPEC)
+        return self._forwarded is not None and np.array_equal(self._forwarded, mj_state)
 
     def _settle(self) -> None:
         """Let the robot come to rest in its initial posture for config.settle_time, then
@@ -216,8 +229,15 @@ class MujocoRobot(LeafSystem):
         d.time = 0.0
 
     def _get_state(self) -> np.ndarray:
-        state = np.empty(mujoco.mj_stateSize(self._model, _STATE_SPEC))
+        state = np.empty(self._state_size)
         mujoco.mj_getState(self._model, self._data, state, _STATE_SPEC)
+        return state
+
+    def _forwarded_state(self) -> np.ndarray:
+        """The scratch data's state, right after _measure's mj_forward at it: marked as
+        forwarded (see _load_state) until the next _measure."""
+        state = self._get_state()
+        self._forwarded = state if self._split_step else None
         return state
 
     # ---------------------------------------------------------------------------------------
@@ -228,13 +248,13 @@ class MujocoRobot(LeafSystem):
         d.qpos[:] = qpos
         d.qvel[:] = 0.0 if qvel is None else qvel
         measurements, contacts = self._measure(t_tick=round(d.time / self.config.control_period))
-        context.SetDiscreteState(self._mj_state_index, self._get_state())
+        context.SetDiscreteState(self._mj_state_index, self._forwarded_state())
         context.SetDiscreteState(self._measurements_index, measurements)
         context.SetAbstractState(self._contacts_index, contacts)
 
     def _update(self, context, state) -> None:
         m, d, cfg = self._model, self._data, self.config
-        self._load_state(context)
+        forwarded = self._load_state(context)
         if self.joint_position_command_port.HasValue(context):
             q_cmd = self.joint_position_command_port.Eval(context)
         else:
@@ -248,11 +268,14 @@ class MujocoRobot(LeafSystem):
         for i in range(cfg.substeps):
             self._index.apply_servo_torques(d)
             self._disturbances.apply(d)
-            mujoco.mj_step(m, d)  # its sensors describe the state at the start of the step
+            if i == 0 and forwarded:
+                mujoco.mj_step2(m, d)  # = mj_step here (see __init__)
+            else:
+                mujoco.mj_step(m, d)  # its sensors describe the state at the start of the step
             if i > 0:
                 self._index.add_imu_rates(d, imu_sum)
         measurements, contacts = self._measure(t_tick + 1, imu_sum, cfg.substeps - 1)
-        state.get_mutable_discrete_state(self._mj_state_index).set_value(self._get_state())
+        state.get_mutable_discrete_state(self._mj_state_index).set_value(self._forwarded_state())
         state.get_mutable_discrete_state(self._measurements_index).set_value(measurements)
         state.get_mutable_abstract_state(self._contacts_index).set_value(contacts)
 
@@ -265,6 +288,7 @@ class MujocoRobot(LeafSystem):
         call: joint q, qd, gyro, accelerometer, then the noisy sheets (what one
         Generator.normal(0, std) per read-out draws, scaled here)."""
         m, d, v, idx = self._model, self._data, self._views, self._index
+        self._forwarded = None  # see _forwarded_state
         mujoco.mj_forward(m, d)
         z = self._noise.generator(t_tick).standard_normal(self._num_draws)
         snapshot = contact_snapshot(m, d, self._pyramidal)

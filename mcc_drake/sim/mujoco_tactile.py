@@ -51,7 +51,7 @@ from mcc_drake.control.tactile import (
 )
 from mcc_drake.errors import ConfigError, ModelError
 from mcc_drake.sim import mujoco_rays, tactile_sim_kernels
-from mcc_drake.sim.readout_kernels import contact_wrenches, contact_wrenches_W
+from mcc_drake.sim.readout_kernels import contact_arrays, contact_wrenches_W
 from mcc_drake.sim.sensor_kernels import SheetSensor, SheetSensors
 
 _PRESSURE_MODELS = ("affine", "penetration")
@@ -135,23 +135,15 @@ class ContactSnapshot:
 def contact_snapshot(model: mujoco.MjModel, data: mujoco.MjData,
                      pyramidal: bool | None = None) -> ContactSnapshot:
     """The contacts of `data` (after mj_forward / mj_step) with their world-frame wrenches
-    (mj_contactForce's decoding of efc_force, compiled: `readout_kernels.contact_wrenches`).
+    (mj_contactForce's decoding of efc_force, compiled: `readout_kernels.contact_arrays`).
     pyramidal: whether model.opt.cone is pyramidal (read from the model when None)."""
     if pyramidal is None:
         pyramidal = model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
-    contact = data.contact
-    k = len(contact.dim)
-    geoms = np.asarray(contact.geom, dtype=np.int64).reshape(k, 2)
-    bodies = model.geom_bodyid[geoms].astype(np.int64) if k else np.zeros((0, 2), np.int64)
-    return ContactSnapshot(
-        geom1=geoms[:, 0],
-        geom2=geoms[:, 1],
-        body1=np.ascontiguousarray(bodies[:, 0]),
-        body2=np.ascontiguousarray(bodies[:, 1]),
-        p_W=np.array(contact.pos, dtype=float).reshape(k, 3),
-        F_2_W=contact_wrenches(data.efc_force, contact.efc_address, contact.dim,
-                               contact.friction, contact.frame, pyramidal),
-    )
+    c = data.contact
+    g1, g2, b1, b2, p_W, F_2_W = contact_arrays(c.geom, c.pos, c.frame, c.efc_address, c.dim,
+                                                c.friction, data.efc_force, model.geom_bodyid,
+                                                pyramidal)
+    return ContactSnapshot(geom1=g1, geom2=g2, body1=b1, body2=b2, p_W=p_W, F_2_W=F_2_W)
 
 
 def robot_body_mask(model: mujoco.MjModel, root_body: str) -> np.ndarray:

@@ -8,7 +8,7 @@ as its specification (the tests compare them):
   the PCG64 seeding done on Python ints; one Generator is reseeded each period.
 - `contact_wrenches`: mujoco.mj_contactForce of every contact (one binding call each; the
   pyramidal or elliptic cone decoded from efc_force as MuJoCo does) rotated to the world by
-  `contact_wrenches_W`.
+  `contact_wrenches_W`; `contact_arrays`: with it, the rest of the contact snapshot.
 - `robot_readout`: the joint, IMU and base read-outs of RobotIndex (`imu`, `base_pose`,
   `base_velocity`) with the period's noise, as MujocoRobot._measure composes them.
 No fastmath: the results equal the specifications' to rounding.
@@ -170,6 +170,24 @@ def contact_wrenches(efc_force, efc_address, dim, friction, frame, pyramidal):
 
 
 @njit(cache=True, error_model="numpy")
+def contact_arrays(geom, pos, frame, efc_address, dim, friction, efc_force, geom_bodyid,
+                   pyramidal):
+    """The contact snapshot's arrays from MjData.contact's fields (k contacts): geom1, geom2,
+    body1, body2 (k,) int64, p_W (k,3) and F_2_W (k,6) (`contact_wrenches`)."""
+    k = dim.shape[0]
+    g1, g2 = np.empty(k, np.int64), np.empty(k, np.int64)
+    b1, b2 = np.empty(k, np.int64), np.empty(k, np.int64)
+    p = np.empty((k, 3))
+    for i in range(k):
+        g1[i], g2[i] = geom[i, 0], geom[i, 1]
+        b1[i], b2[i] = geom_bodyid[g1[i]], geom_bodyid[g2[i]]
+        for r in range(3):
+            p[i, r] = pos[i, r]
+    return g1, g2, b1, b2, p, contact_wrenches(efc_force, efc_address, dim, friction, frame,
+                                               pyramidal)
+
+
+@njit(cache=True, error_model="numpy")
 def robot_readout(qpos, qvel, qpos_adr, dof_adr, base_q0, base_v0, xmat_base, com, quat,
                   sensordata, gyro0, accel0, imu_sum, samples, gyro_bias, z, stds, offsets,
                   out):
@@ -216,8 +234,12 @@ def warm_up() -> None:
     for k, step in ((1, 1), (2, 3)):
         frame, friction = np.zeros((k, 9 * step))[:, ::step], np.ones((k, 5 * step))[:, ::step]
         i32 = np.zeros(k * step, np.int32)[::step]
+        geom = np.zeros((k, 2 * step), np.int32)[:, ::step]
+        pos = np.zeros((k, 3 * step))[:, ::step]
         for pyramidal in (True, False):
             contact_wrenches(np.zeros(8), i32, i32 + 3, friction, frame, pyramidal)
+            contact_arrays(geom, pos, frame, i32, i32 + 3, friction, np.zeros(8),
+                           np.zeros(2, np.int32), pyramidal)
     robot_readout(np.zeros(9), np.zeros(8), np.zeros(1, np.int64), np.zeros(1, np.int64), 0, 0,
                   np.eye(3).ravel(), np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(6), 0, 3,
                   np.zeros(6), 0, np.zeros(3), np.zeros(8), np.zeros(4),
