@@ -120,6 +120,11 @@ class MujocoDisturbances:
     def forces(self) -> list[ExternalForce]:
         return list(self._forces)
 
+    @property
+    def empty(self) -> bool:
+        """True when there is no force to apply (apply is a no-op)."""
+        return not self._rows
+
     def apply(self, data) -> None:
         """Set xfrc_applied for the owned bodies from the forces active at data.time."""
         if not self._rows:

@@ -28,6 +28,7 @@ from __future__ import annotations
 import copy
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import mujoco
 import numpy as np
@@ -36,8 +37,9 @@ from pydrake.systems.framework import LeafSystem
 
 from mcc_drake.sim import readout_kernels
 from mcc_drake.sim.disturbance import MujocoDisturbances
-from mcc_drake.sim.mujoco_robot_index import RobotIndex, measure_contacts
-from mcc_drake.sim.mujoco_tactile import MujocoTactile, TactileSimConfig, contact_snapshot
+from mcc_drake.sim.measure_kernel import Readout
+from mcc_drake.sim.mujoco_robot_index import RobotIndex, contact_dicts
+from mcc_drake.sim.mujoco_tactile import MujocoTactile, TactileSimConfig
 from mcc_drake.sim.robot_config import SimRobotConfig
 
 _STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -155,11 +157,20 @@ class MujocoRobot(LeafSystem):
         readout_kernels.warm_up()
         d, L, noise = self._data, self._layout, self.config.sensors
         self._noise = readout_kernels.PeriodNoise(self.config.seed)
-        self._views = {k: getattr(d, k) for k in ("qpos", "qvel", "sensordata", "site_xmat",
-                                                  "xmat", "subtree_com")}
-        self._pyramidal = self._model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
-        self._quat = np.empty(4)
-        self._no_imu_sum = np.zeros(6)
+        # Attribute reads of MjData / MjModel build a numpy view per call (~0.5 us each):
+        # the read-outs take these views (fixed arrays: the same memory for the objects'
+        # lifetime) through a namespace with the attributes they read.
+        names = ("qpos", "qvel", "sensordata", "site_xpos", "site_xmat", "xpos", "xmat",
+                 "subtree_com", "geom_xpos", "geom_xmat")
+        self._views = SimpleNamespace(**{k: getattr(d, k) for k in names},
+                                      geom_type=self._model.geom_type,
+                                      geom_size=self._model.geom_size,
+                                      geom_bodyid=self._model.geom_bodyid)
+        g, a = self._index._gyro_adr, self._index._accel_adr
+        # The per-step IMU samples: one slice when the accelerometer follows the gyro.
+        self._imu_rows = slice(g.start, a.stop) if a.start == g.stop else None
+        # Per-step inputs: motor servos' torques, pushes (none: no call between the steps).
+        self._per_step = not (self._index.servo_in_model and self._disturbances.empty)
         self._stds = np.array([noise.joint_position_noise_std, noise.joint_velocity_noise_std,
                                noise.gyro_noise_std, noise.accel_noise_std])
         self._offsets = np.array([L[k].start for k in ("joint_positions", "joint_velocities",
@@ -173,6 +184,9 @@ class MujocoRobot(LeafSystem):
         self._tactile_rows = (slice(L[f"tactile_{names[0]}"].start, L[f"tactile_{names[-1]}"].stop)
                               if names else slice(0, 0))
         self._size = L[next(reversed(L))].stop
+        self._readout = Readout(self._model, self._index, self._tactile, self._views,
+                                self._stds, self._offsets, L["foot_wrenches"].start,
+                                self._tactile_rows.start, self._gyro_bias)
 
     def _declare_ports_and_state(self, initial_qpos) -> None:
         m, d = self._model, self._data
@@ -217,7 +231,8 @@ class MujocoRobot(LeafSystem):
         Context's previous update): the first physics step then needs only mj_step2."""
         mj_state = context.get_discrete_state(self._mj_state_index).value()
         mujoco.mj_setState(self._model, self._data, mj_state, _STATE_SPEC)
-        return self._forwarded is not None and np.array_equal(self._forwarded, mj_state)
+        return self._forwarded is not None and readout_kernels.same_values(self._forwarded,
+                                                                            mj_state)
 
     def _settle(self) -> None:
         """Let the robot come to rest in its initial posture for config.settle_time, then
@@ -265,14 +280,20 @@ class MujocoRobot(LeafSystem):
         # period (delta angle / delta velocity); a single sample at the period's end aliases
         # the servo's high-frequency vibration into a drifting orientation estimate.
         imu_sum = np.zeros(6)
+        sensordata, rows = self._views.sensordata, self._imu_rows
         for i in range(cfg.substeps):
-            self._index.apply_servo_torques(d)
-            self._disturbances.apply(d)
+            if self._per_step:
+                self._index.apply_servo_torques(d)
+                self._disturbances.apply(d)
             if i == 0 and forwarded:
                 mujoco.mj_step2(m, d)  # = mj_step here (see __init__)
             else:
                 mujoco.mj_step(m, d)  # its sensors describe the state at the start of the step
-            if i > 0:
+            if i == 0:
+                continue
+            if rows is not None:  # = self._index.add_imu_rates(d, imu_sum)
+                imu_sum += sensordata[rows]
+            else:
                 self._index.add_imu_rates(d, imu_sum)
         measurements, contacts = self._measure(t_tick + 1, imu_sum, cfg.substeps - 1)
         state.get_mutable_discrete_state(self._mj_state_index).set_value(self._forwarded_state())
@@ -287,26 +308,16 @@ class MujocoRobot(LeafSystem):
         The noise of the period is drawn from a generator seeded with (seed, t_tick), in one
         call: joint q, qd, gyro, accelerometer, then the noisy sheets (what one
         Generator.normal(0, std) per read-out draws, scaled here)."""
-        m, d, v, idx = self._model, self._data, self._views, self._index
+        m, d = self._model, self._data
         self._forwarded = None  # see _forwarded_state
         mujoco.mj_forward(m, d)
         z = self._noise.generator(t_tick).standard_normal(self._num_draws)
-        snapshot = contact_snapshot(m, d, self._pyramidal)
         out = np.empty(self._size)
-        mujoco.mju_mat2Quat(self._quat, v["site_xmat"][idx.imu_site])
-        readout_kernels.robot_readout(
-            v["qpos"], v["qvel"], idx.qpos_adr, idx.dof_adr, idx.base_q0, idx.base_v0,
-            v["xmat"][idx.base_body], v["subtree_com"][idx.base_body], self._quat,
-            v["sensordata"], idx.gyro_start, idx.accel_start,
-            self._no_imu_sum if imu_sum is None else imu_sum, imu_samples, self._gyro_bias, z,
-            self._stds, self._offsets, out)
-        truth = measure_contacts(idx, d, snapshot)
-        out[self._layout["foot_wrenches"]] = truth.foot_wrenches
-        forces = self._tactile.all_cell_forces(m, d, snapshot)
-        self._tactile.raw_into(forces, z[70:], out[self._tactile_rows])
+        _, W, count, forces = self._readout.measure(d, z, imu_sum, imu_samples, out)
+        wrenches, bodies = contact_dicts(self._index, W, count)
         contacts = ContactSummary(
-            true_contact_wrenches=truth.wrenches,
-            true_contact_bodies=truth.bodies,
+            true_contact_wrenches=wrenches,
+            true_contact_bodies=bodies,
             true_tactile_forces=self._tactile.split(forces),
         )
         return out, contacts

@@ -284,15 +284,22 @@ def _add_shifted(W, row, m0, m1, m2, f0, f1, f2, p_P, p_Q):
 
 
 def measure_contacts(index: RobotIndex, data, contacts: ContactSnapshot) -> ContactTruth:
-    """Wrenches applied BY the environment ON the robot, per limb link / body and per foot."""
+    """Wrenches applied BY the environment ON the robot, per limb link / body and per foot.
+    data: the MjData, or an object with its xpos, xmat, site_xpos, site_xmat as attributes."""
     p_WF, R_WF = index.foot_frames(data)
     W, count, foot = link_wrenches(contacts.body1, contacts.body2, contacts.F_2_W,
                                    contacts.p_W, index.robot_bodies, index.rigid_link,
                                    data.xpos, data.xmat, index.contact_offset_L,
                                    index.foot_links, p_WF, R_WF)
+    return ContactTruth(foot, *contact_dicts(index, W, count))
+
+
+def contact_dicts(index: RobotIndex, W: np.ndarray, count: np.ndarray) -> tuple[dict, tuple]:
+    """(limb or body name -> W[link], sorted names of the touching links) of link_wrenches'
+    W (nbody,6) and count (nbody,)."""
     wrenches, bodies = {}, []
-    for link in np.flatnonzero(count):
-        limb = index.limb_of_link.get(int(link))
+    for link in np.flatnonzero(count).tolist():
+        limb = index.limb_of_link.get(link)
         wrenches[limb or index.body_names[link]] = W[link]
         bodies.append(index.body_names[link])
-    return ContactTruth(foot, wrenches, tuple(sorted(bodies)))
+    return wrenches, tuple(sorted(bodies))

@@ -357,17 +357,23 @@ class MujocoTactile:
         """Sheet name -> its rows (views) of the concatenated cells (N,)."""
         return {name: forces[rows] for name, rows in self.rows.items()}
 
-    def all_cell_forces(self, model, data, contacts: ContactSnapshot) -> np.ndarray:
-        """Every sheet's true normal cell forces [N], concatenated in sheet order (N,)."""
+    def all_cell_forces(self, model, data, contacts: ContactSnapshot,
+                        arrays=None) -> np.ndarray:
+        """Every sheet's true normal cell forces [N], concatenated in sheet order (N,).
+        arrays: an object with data's xpos, xmat, geom_xpos, geom_xmat and model's geom_type,
+        geom_size as attributes (views kept by the caller), default data and model."""
         cfg = self.config
         out = np.empty(len(self._p_L))
         status = self._status
+        a = data if arrays is None else arrays
+        geom_type, geom_size = ((model.geom_type, model.geom_size) if arrays is None
+                                else (arrays.geom_type, arrays.geom_size))
         tactile_sim_kernels.all_sheet_forces(
-            self._links, self._starts, self._p_L, self._n_L, data.xpos, data.xmat,
+            self._links, self._starts, self._p_L, self._n_L, a.xpos, a.xmat,
             contacts.body1, contacts.body2, contacts.geom1, contacts.geom2, contacts.p_W,
-            contacts.F_2_W, self._robot_bodies, model.geom_type, data.geom_xpos,
-            data.geom_xmat, model.geom_size, cfg.ray_start_depth, cfg.skin_thickness,
-            cfg.coverage_margin, self._affine, out, status)
+            contacts.F_2_W, self._robot_bodies, geom_type, a.geom_xpos, a.geom_xmat,
+            geom_size, cfg.ray_start_depth, cfg.skin_thickness, cfg.coverage_margin,
+            self._affine, out, status)
         if status.any():  # the cases left to the numpy specification
             for s in np.flatnonzero(status):
                 name, link_id, p_L, n_L = self._sheets[s]

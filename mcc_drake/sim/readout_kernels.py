@@ -73,6 +73,18 @@ def seed_sequence_words(entropy):
     return out
 
 
+@njit(cache=True)
+def same_values(a, b) -> bool:
+    """a == b element by element (same length; NaN differs), without np.array_equal's
+    Python-level checks."""
+    if a.shape[0] != b.shape[0]:
+        return False
+    for i in range(a.shape[0]):
+        if a[i] != b[i]:
+            return False
+    return True
+
+
 def _words(n: int) -> list[int]:
     """SeedSequence's uint32 words of a non-negative int (least significant first)."""
     if n == 0:
@@ -229,6 +241,7 @@ def robot_readout(qpos, qvel, qpos_adr, dof_adr, base_q0, base_v0, xmat_base, co
 def warm_up() -> None:
     """Compile (or load from numba's cache) the kernels with a tick's argument types."""
     seed_sequence_words(np.zeros(2, np.int64))
+    same_values(np.zeros(2), np.zeros(2))
     # MjData.contact's fields are strided views of its struct array (numba layout "A"), C
     # contiguous with one contact or none: both layouts, both cones.
     for k, step in ((1, 1), (2, 3)):
