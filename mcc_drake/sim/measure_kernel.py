@@ -34,7 +34,8 @@ def measure_kernel(geom, pos, frame, efc_address, dim, friction, efc_force, geom
                    cell_gain, cell_bias, cal, noise_std, z_cells, draw_cells, quantization,
                    raw_max, dead, stuck, stuck_value, nan_cells, tactile0, out):
     """Every numeric output into out; returns the snapshot arrays (geom1, geom2, body1, body2,
-    p_W, F_2_W), the link wrenches W (nbody,6) and counts (nbody,), and the cell forces (N,).
+    p_W, F_2_W), the link wrenches W (nbody,6), the links touching the environment (the
+    nonzero counts), the cell forces (N,) and the number of sheets left to numpy.
     sheet_cfg: (ray_start_depth, skin_thickness, coverage_margin); cal: (offset, gain,
     saturation_force); foot0 / tactile0: the offsets of foot_wrenches / the tactile rows in
     out; z holds the joint and IMU draws (70) then the noisy cells' draws, in draw_cells
@@ -66,7 +67,7 @@ def measure_kernel(geom, pos, frame, efc_address, dim, friction, efc_force, geom
     raw_all_kernel(forces, cell_gain, cell_bias, cal[0], cal[1], cal[2], noise_std, z_cells,
                    quantization, raw_max, dead, stuck, stuck_value, nan_cells,
                    out[tactile0:tactile0 + n])
-    return g1, g2, b1, b2, p_c, F, W, count, forces
+    return g1, g2, b1, b2, p_c, F, W, np.flatnonzero(count), forces, status.sum()
 
 
 class Readout:
@@ -117,7 +118,7 @@ class Readout:
 
     def measure(self, data, z: np.ndarray, imu_sum, imu_samples: int, out: np.ndarray):
         """Fill out at data's state (after mj_forward); returns (ContactSnapshot, link
-        wrenches W, counts, concatenated cell forces)."""
+        wrenches W, the links touching the environment, concatenated cell forces)."""
         v, idx, t = self.views, self.index, self.tactile
         c = data.contact
         mujoco.mju_mat2Quat(self.quat, v.site_xmat[idx.imu_site])
@@ -126,7 +127,7 @@ class Readout:
         gain, bias, cal, noise_std, z_cells, draws, quant, raw_max, dead, stuck, stuck_value, \
             nan = self._const_sensors
         status = t._status
-        g1, g2, b1, b2, p_c, F, W, count, forces = measure_kernel(
+        g1, g2, b1, b2, p_c, F, W, touching, forces, numpy_sheets = measure_kernel(
             c.geom, c.pos, c.frame, c.efc_address, c.dim, c.friction, data.efc_force,
             v.geom_bodyid, self.pyramidal, v.qpos, v.qvel, qa, da, bq, bv, bb, v.xpos, v.xmat,
             v.subtree_com, self.quat, v.sensordata, idx.gyro_start, idx.accel_start,
@@ -137,11 +138,11 @@ class Readout:
             v.geom_size, self.sheet_cfg, t._affine, status, gain, bias, cal, noise_std,
             z_cells, draws, quant, raw_max, dead, stuck, stuck_value, nan, self._tactile0, out)
         snapshot = ContactSnapshot(geom1=g1, geom2=g2, body1=b1, body2=b2, p_W=p_c, F_2_W=F)
-        if status.any():  # sheets on geoms the kernel does not cast: the numpy path
+        if numpy_sheets:  # sheets on geoms the kernel does not cast: the numpy path
             for s in np.flatnonzero(status):
                 name, link_id, sp_L, sn_L = t._sheets[s]
                 forces[t.rows[name]] = t._numpy_sheet(self.model, data, snapshot, link_id,
                                                       sp_L, sn_L)
             rows = slice(self._tactile0, self._tactile0 + len(forces))
             t.raw_into(forces, z[70:], out[rows])
-        return snapshot, W, count, forces
+        return snapshot, W, touching, forces

@@ -13,7 +13,10 @@ State lives in the Context, never in self:
   publish at 10-30 Hz and the controller reads once per period);
 - abstract state: the ground-truth contact summary (wrench per limb or body, touching bodies).
 The MjData on self is a scratch workspace, fully overwritten from the Context (mj_setState)
-at the start of each update, so two Contexts of one system never interfere.
+at the start of each update, so two Contexts of one system never interfere. What self keeps
+is a cache: the state at which the scratch data last ran mj_forward (the end of an update),
+so that an update starting from exactly that state skips the first step's mj_step1 (same
+values, bit-identical physics; tests/test_sim_readout.py).
 
 Timing: the update at t_k advances the physics from t_k to t_k + period, so after it the
 outputs describe the robot one period ahead of the Drake clock (as a discrete
@@ -313,8 +316,8 @@ class MujocoRobot(LeafSystem):
         mujoco.mj_forward(m, d)
         z = self._noise.generator(t_tick).standard_normal(self._num_draws)
         out = np.empty(self._size)
-        _, W, count, forces = self._readout.measure(d, z, imu_sum, imu_samples, out)
-        wrenches, bodies = contact_dicts(self._index, W, count)
+        _, W, touching, forces = self._readout.measure(d, z, imu_sum, imu_samples, out)
+        wrenches, bodies = contact_dicts(self._index, W, touching)
         contacts = ContactSummary(
             true_contact_wrenches=wrenches,
             true_contact_bodies=bodies,

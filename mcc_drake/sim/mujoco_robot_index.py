@@ -291,14 +291,14 @@ def measure_contacts(index: RobotIndex, data, contacts: ContactSnapshot) -> Cont
                                    contacts.p_W, index.robot_bodies, index.rigid_link,
                                    data.xpos, data.xmat, index.contact_offset_L,
                                    index.foot_links, p_WF, R_WF)
-    return ContactTruth(foot, *contact_dicts(index, W, count))
+    return ContactTruth(foot, *contact_dicts(index, W, np.flatnonzero(count)))
 
 
-def contact_dicts(index: RobotIndex, W: np.ndarray, count: np.ndarray) -> tuple[dict, tuple]:
-    """(limb or body name -> W[link], sorted names of the touching links) of link_wrenches'
-    W (nbody,6) and count (nbody,)."""
+def contact_dicts(index: RobotIndex, W: np.ndarray, links: np.ndarray) -> tuple[dict, tuple]:
+    """(limb or body name -> W[link], sorted names of the links) of link_wrenches' W
+    (nbody,6) at the links with a nonzero count."""
     wrenches, bodies = {}, []
-    for link in np.flatnonzero(count).tolist():
+    for link in links.tolist():
         limb = index.limb_of_link.get(link)
         wrenches[limb or index.body_names[link]] = W[link]
         bodies.append(index.body_names[link])

@@ -63,6 +63,22 @@ def seed_sequence_words(entropy):
         for i_dst in range(4):
             v, h = _hashmix(entropy[i_src], h)
             pool[i_dst] = _mix(pool[i_dst], v)
+    return _generate_state(pool)
+
+
+@njit(cache=True)
+def period_seed_words(seed_words, t):
+    """seed_sequence_words of [seed, t] for 0 <= t < 2^32 (one entropy word), seed_words
+    the seed's words: without building the entropy array in Python."""
+    n = seed_words.shape[0]
+    entropy = np.empty(n + 1, np.int64)
+    entropy[:n] = seed_words
+    entropy[n] = t
+    return seed_sequence_words(entropy)
+
+
+@njit(cache=True, inline="always")
+def _generate_state(pool):
     out = np.empty(8, np.int64)
     hb = np.int64(_INIT_B)
     for i in range(8):
@@ -120,6 +136,7 @@ class PeriodNoise:
         self._generator = np.random.Generator(self._bits)
         self._seed_words = _words(seed) if isinstance(seed, int | np.integer) and seed >= 0 \
             else None
+        self._seed_array = np.array(self._seed_words or [0], dtype=np.int64)
         self._state = {"bit_generator": "PCG64", "state": {"state": 0, "inc": 0},
                        "has_uint32": 0, "uinteger": 0}
         self.generator(0)  # compile now, not at a tick
@@ -127,8 +144,11 @@ class PeriodNoise:
     def generator(self, t: int) -> np.random.Generator:
         if self._seed_words is None or not t >= 0:
             return np.random.default_rng([self.seed, t])  # the specification (and its errors)
-        entropy = np.array(self._seed_words + _words(int(t)), dtype=np.int64)
-        state, inc = pcg64_state(seed_sequence_words(entropy))
+        if t <= _M32:
+            words = period_seed_words(self._seed_array, t)
+        else:
+            words = seed_sequence_words(np.array(self._seed_words + _words(int(t)), np.int64))
+        state, inc = pcg64_state(words)
         self._state["state"] = {"state": state, "inc": inc}
         self._bits.state = self._state
         return self._generator
@@ -241,6 +261,7 @@ def robot_readout(qpos, qvel, qpos_adr, dof_adr, base_q0, base_v0, xmat_base, co
 def warm_up() -> None:
     """Compile (or load from numba's cache) the kernels with a tick's argument types."""
     seed_sequence_words(np.zeros(2, np.int64))
+    period_seed_words(np.zeros(1, np.int64), 0)
     same_values(np.zeros(2), np.zeros(2))
     # MjData.contact's fields are strided views of its struct array (numba layout "A"), C
     # contiguous with one contact or none: both layouts, both cones.
