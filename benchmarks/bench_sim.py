@@ -4,7 +4,10 @@ period of the MujocoRobot system (5 steps + one mj_forward + sensors, F/T, tacti
 `tactile_rays_knee_sheet`: the footprint rays of the left-knee sheet pressed on the knee
 block of the knee-contact scene (`ray_overlaps` against the block and the floor, every cell
 of the sheet, the sheet 1 mm into the block top): the part of a tick that the standing
-robot (no sheet in contact) does not show."""
+robot (no sheet in contact) does not show. The tick itself casts them inside the compiled
+read-out (`sim/tactile_sim_kernels.all_sheet_forces`); `ray_overlaps` is the numpy path of
+its specification. The read-out at recorded knee-run states, interleaved with the DDP
+iteration: `python -m benchmarks.interleaved_sim LABEL TICKS RECORDING`."""
 
 from __future__ import annotations
 
