@@ -163,7 +163,7 @@ class MujocoRobot(LeafSystem):
         # Attribute reads of MjData / MjModel build a numpy view per call (~0.5 us each):
         # the read-outs take these views (fixed arrays: the same memory for the objects'
         # lifetime) through a namespace with the attributes they read.
-        names = ("qpos", "qvel", "sensordata", "site_xpos", "site_xmat", "xpos", "xmat",
+        names = ("qpos", "qvel", "ctrl", "sensordata", "site_xpos", "site_xmat", "xpos", "xmat",
                  "subtree_com", "geom_xpos", "geom_xmat")
         self._views = SimpleNamespace(**{k: getattr(d, k) for k in names},
                                       geom_type=self._model.geom_type,
@@ -278,7 +278,7 @@ class MujocoRobot(LeafSystem):
         else:
             q_cmd = self._q_hold
         t_tick = round(d.time / cfg.control_period)
-        self._index.set_servo_targets(d, np.asarray(q_cmd))
+        self._index.set_servo_targets(self._views, q_cmd)  # views: its data.ctrl
         # A real IMU samples at >= 1 kHz and reports the mean rate and specific force of the
         # period (delta angle / delta velocity); a single sample at the period's end aliases
         # the servo's high-frequency vibration into a drifting orientation estimate.
