@@ -23,10 +23,13 @@ from mcc_drake.sim.robot_config import SensorNoiseConfig
 from mcc_drake.sim.sensor_kernels import SheetSensor, SheetSensors
 
 
+@pytest.mark.parametrize("raw_state", [True, False])
 @pytest.mark.parametrize("seed", [0, 3, 2**32 - 1, 2**32, 2**45 + 17])
-def test_period_noise_draws_what_default_rng_draws(seed):
+def test_period_noise_draws_what_default_rng_draws(seed, raw_state):
     noise = rk.PeriodNoise(seed)
-    for t in (0, 1, 2, 199, 2**32 - 1, 2**32 + 5, 10**13):
+    if not raw_state:
+        noise._raw = None  # the state set through PCG64.state (the fallback)
+    for t in (0, 1, 2, 199, 2**31 + 7, 2**32 - 1, 2**32 + 5, 10**13):
         expected = np.random.default_rng([seed, t])
         got = noise.generator(t)
         np.testing.assert_array_equal(got.standard_normal(40), expected.standard_normal(40))
@@ -35,6 +38,17 @@ def test_period_noise_draws_what_default_rng_draws(seed):
         np.testing.assert_array_equal(
             rk.seed_sequence_words(words),
             np.random.SeedSequence([seed, t]).generate_state(8, np.uint32).astype(np.int64))
+
+
+def test_the_pcg64_state_on_limbs_equals_the_python_integer_one():
+    rng = np.random.default_rng(3)
+    out = np.empty(4, np.int64)
+    for _ in range(500):
+        words = rng.integers(0, 2**32, 8)
+        state, inc = rk.pcg64_state(words)
+        rk.pcg64_raw_state(words, rk._PCG_MULT_LIMBS, out)
+        u = [int(x) for x in out.view(np.uint64)]
+        assert (u[0] | u[1] << 64, u[2] | u[3] << 64) == (state, inc)
 
 
 def test_period_noise_of_a_negative_seed_is_numpys_error():

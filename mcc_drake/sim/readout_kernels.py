@@ -4,8 +4,10 @@ Each piece replaces numpy / MuJoCo-binding calls on small arrays and keeps what 
 as its specification (the tests compare them):
 - `PeriodNoise.generator(t)`: the period's generator, equal to np.random.default_rng([seed, t])
   (same stream), without SeedSequence's Python-level mixing (~13 us per period): the
-  SeedSequence hash (numpy's bit_generator, after M. O'Neill's seed_seq_fe) is compiled and
-  the PCG64 seeding done on Python ints; one Generator is reseeded each period.
+  SeedSequence hash (numpy's bit_generator, after M. O'Neill's seed_seq_fe) and the PCG64
+  seeding (on 16-bit limbs; `pcg64_state` on Python ints is its specification) are compiled
+  and written into one Generator's state struct each period (its layout checked against
+  PCG64.state when the object is made; PCG64.state is set where it does not check out).
 - `contact_wrenches`: mujoco.mj_contactForce of every contact (one binding call each; the
   pyramidal or elliptic cone decoded from efc_force as MuJoCo does) rotated to the world by
   `contact_wrenches_W`; `contact_arrays`: with it, the rest of the contact snapshot.
@@ -125,6 +127,77 @@ def pcg64_state(words: np.ndarray) -> tuple[int, int]:
     return (state * _PCG_MULT + inc) & _M128, inc
 
 
+_PCG_MULT_LIMBS = np.array([(_PCG_MULT >> (16 * i)) & 0xFFFF for i in range(8)], np.int64)
+
+
+@njit(cache=True, inline="always")
+def _carry(r):
+    """Normalize 16-bit limbs (int64, little end first) mod 2^128."""
+    c = 0
+    for i in range(8):
+        v = r[i] + c
+        r[i] = v & 0xFFFF
+        c = v >> 16
+
+
+@njit(cache=True)
+def pcg64_raw_state(words, mult, out):
+    """`pcg64_state` of generate_state's words (8,) into out (4,) int64 = the uint64 words
+    [state low, state high, inc low, inc high] of numpy's pcg64 state struct, computed on
+    16-bit limbs (128-bit arithmetic mod 2^128); mult: the multiplier's limbs."""
+    # 128-bit value: uint64 0 (words 0 low, 1 high) is the high half, uint64 1 the low one.
+    s = np.empty(8, np.int64)
+    q = np.empty(8, np.int64)
+    for j, (lo, hi) in enumerate(((2, 3), (0, 1))):
+        s[4 * j], s[4 * j + 1] = words[lo] & 0xFFFF, words[lo] >> 16
+        s[4 * j + 2], s[4 * j + 3] = words[hi] & 0xFFFF, words[hi] >> 16
+        q[4 * j], q[4 * j + 1] = words[lo + 4] & 0xFFFF, words[lo + 4] >> 16
+        q[4 * j + 2], q[4 * j + 3] = words[hi + 4] & 0xFFFF, words[hi + 4] >> 16
+    inc = np.empty(8, np.int64)
+    for i in range(8):  # inc = (initseq << 1) | 1
+        inc[i] = ((q[i] << 1) & 0xFFFF) | (q[i - 1] >> 15 if i > 0 else 1)
+    a = np.empty(8, np.int64)
+    for i in range(8):  # state = inc + initstate (one step from 0, then + initstate)
+        a[i] = inc[i] + s[i]
+    _carry(a)
+    r = np.zeros(8, np.int64)
+    for i in range(8):  # state * mult + inc
+        for j in range(8 - i):
+            r[i + j] += a[i] * mult[j]
+        _carry(r)
+    for i in range(8):
+        r[i] += inc[i]
+    _carry(r)
+    for k, limbs in enumerate((r, inc)):
+        for h in range(2):
+            b = 4 * h
+            out[2 * k + h] = (limbs[b] | (limbs[b + 1] << 16) | (limbs[b + 2] << 32)
+                              | (limbs[b + 3] << 48))
+
+
+def _raw_state_view(bits: np.random.PCG64):
+    """(int64 (4,) view of the generator's 128-bit state and increment, int32 (2,) view of
+    has_uint32 / uinteger) in numpy's pcg64 state struct, or None where the layout is not
+    the one checked here (then the state is set through PCG64.state)."""
+    import ctypes
+
+    try:
+        address = bits.ctypes.state_address
+        pcg = ctypes.c_void_p.from_address(address).value
+        words = np.ctypeslib.as_array((ctypes.c_int64 * 4).from_address(pcg))
+        flags = np.ctypeslib.as_array((ctypes.c_int32 * 2).from_address(address + 8))
+    except (AttributeError, TypeError, ValueError):
+        return None
+    for t in (0, 7, 2**31 + 5):  # the layout check: what PCG64.state reads back
+        expected = np.random.PCG64(np.random.SeedSequence([12345, t])).state["state"]
+        pcg64_raw_state(seed_sequence_words(np.array([12345, t], np.int64)),
+                        _PCG_MULT_LIMBS, words)
+        flags[:] = 0
+        if bits.state["state"] != expected:
+            return None
+    return words, flags
+
+
 class PeriodNoise:
     """The reproducible generator of each control period: generator(t) draws what
     np.random.default_rng([seed, t]) draws. One Generator, reseeded at each call: use it
@@ -139,6 +212,9 @@ class PeriodNoise:
         self._seed_array = np.array(self._seed_words or [0], dtype=np.int64)
         self._state = {"bit_generator": "PCG64", "state": {"state": 0, "inc": 0},
                        "has_uint32": 0, "uinteger": 0}
+        # The state is written into the generator's C struct by a kernel where its layout
+        # checks out (one call per period), else set through PCG64.state.
+        self._raw = _raw_state_view(self._bits)
         self.generator(0)  # compile now, not at a tick
 
     def generator(self, t: int) -> np.random.Generator:
@@ -148,6 +224,10 @@ class PeriodNoise:
             words = period_seed_words(self._seed_array, t)
         else:
             words = seed_sequence_words(np.array(self._seed_words + _words(int(t)), np.int64))
+        if self._raw is not None:
+            pcg64_raw_state(words, _PCG_MULT_LIMBS, self._raw[0])
+            self._raw[1][:] = 0  # has_uint32, uinteger
+            return self._generator
         state, inc = pcg64_state(words)
         self._state["state"] = {"state": state, "inc": inc}
         self._bits.state = self._state
