@@ -47,6 +47,7 @@ class RobotIndex:
             raise ModelError(f"'{jvrc1.BASE_LINK}' has no free joint in the MuJoCo model")
         self.base_qpos = model.jnt_qposadr[base_jnt] + np.arange(7)
         self.base_dof = model.jnt_dofadr[base_jnt] + np.arange(6)
+        self.base_q0, self.base_v0 = int(self.base_qpos[0]), int(self.base_dof[0])
         joint_ids = [_id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in jvrc1.JOINT_NAMES]
         missing = [n for n, j in zip(jvrc1.JOINT_NAMES, joint_ids, strict=True) if j < 0]
         if missing:
@@ -117,6 +118,9 @@ class RobotIndex:
         self._gyro_adr = slice(int(self._gyro_adr[0]), int(self._gyro_adr[0]) + 3)
         self._accel_adr = slice(int(self._accel_adr[0]), int(self._accel_adr[0]) + 3)
         self._imu_site = gyro_site  # the IMU frame I is the gyro's site
+        # The same addresses for the compiled read-out (readout_kernels.robot_readout).
+        self.imu_site = int(gyro_site)
+        self.gyro_start, self.accel_start = self._gyro_adr.start, self._accel_adr.start
         self._foot_frames = [
             _frame_ref(model, jvrc1.LEFT_FT_FRAME),
             _frame_ref(model, jvrc1.RIGHT_FT_FRAME),
@@ -280,15 +284,22 @@ def _add_shifted(W, row, m0, m1, m2, f0, f1, f2, p_P, p_Q):
 
 
 def measure_contacts(index: RobotIndex, data, contacts: ContactSnapshot) -> ContactTruth:
-    """Wrenches applied BY the environment ON the robot, per limb link / body and per foot."""
+    """Wrenches applied BY the environment ON the robot, per limb link / body and per foot.
+    data: the MjData, or an object with its xpos, xmat, site_xpos, site_xmat as attributes."""
     p_WF, R_WF = index.foot_frames(data)
     W, count, foot = link_wrenches(contacts.body1, contacts.body2, contacts.F_2_W,
                                    contacts.p_W, index.robot_bodies, index.rigid_link,
                                    data.xpos, data.xmat, index.contact_offset_L,
                                    index.foot_links, p_WF, R_WF)
+    return ContactTruth(foot, *contact_dicts(index, W, np.flatnonzero(count)))
+
+
+def contact_dicts(index: RobotIndex, W: np.ndarray, links: np.ndarray) -> tuple[dict, tuple]:
+    """(limb or body name -> W[link], sorted names of the links) of link_wrenches' W
+    (nbody,6) at the links with a nonzero count."""
     wrenches, bodies = {}, []
-    for link in np.flatnonzero(count):
-        limb = index.limb_of_link.get(int(link))
+    for link in links.tolist():
+        limb = index.limb_of_link.get(link)
         wrenches[limb or index.body_names[link]] = W[link]
         bodies.append(index.body_names[link])
-    return ContactTruth(foot, wrenches, tuple(sorted(bodies)))
+    return wrenches, tuple(sorted(bodies))
