@@ -21,6 +21,7 @@ _SPECIAL = {
     "mpc.planner": "preview",
     "distribution.solver": "osqp",
     "stabilizer.orientation_reference": "planned",
+    "mpc_prefetch": "on",
     "tactile.array.faults.dead_cells": [1],
 }
 

@@ -90,7 +90,8 @@ _USED = (
     "mcc_drake.control.sheet_health_kernels.limb_step_into",
     "mcc_drake.sim.mujoco_rays.ray_distances",
     "mcc_drake.sim.mujoco_robot_index.link_wrenches",
-    "mcc_drake.sim.mujoco_tactile.contact_wrenches_W",
+    "mcc_drake.sim.readout_kernels.contact_wrenches_W",
+    "mcc_drake.sim.measure_kernel.measure_kernel",
     "mcc_drake.sim.sensor_kernels.raw_kernel",
 )
 

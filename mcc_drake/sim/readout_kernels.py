@@ -342,7 +342,12 @@ def warm_up() -> None:
     """Compile (or load from numba's cache) the kernels with a tick's argument types."""
     seed_sequence_words(np.zeros(2, np.int64))
     period_seed_words(np.zeros(1, np.int64), 0)
+    # The forwarded state is kept writeable; the state it is compared with may come read-only
+    # (a Context's vector): both signatures.
+    read_only = np.zeros(2)
+    read_only.flags.writeable = False
     same_values(np.zeros(2), np.zeros(2))
+    same_values(np.zeros(2), read_only)
     # MjData.contact's fields are strided views of its struct array (numba layout "A"), C
     # contiguous with one contact or none: both layouts, both cones.
     for k, step in ((1, 1), (2, 3)):
