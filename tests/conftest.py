@@ -120,6 +120,16 @@ def feet_contacts(poses: dict[str, np.ndarray]) -> list[StandInContact]:
 
 
 # ---- MPC contacts ------------------------------------------------------------------------
+@dataclass
+class MpcStandInPlan:
+    """The fields of motion.ContactPlan that the MPC reads."""
+
+    horizon_contacts: list
+    x_ref: np.ndarray
+    t: float = 0.0
+    contacts: list = field(default_factory=list)
+
+
 def mpc_feet() -> list:
     """Two 0.2 x 0.08 m soles at y = +-0.1 m on the floor (ContactConstraint, mu 0.5)."""
     from mcc_drake.control.contact import ContactConstraint

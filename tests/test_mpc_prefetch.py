@@ -2,11 +2,11 @@
 thread is taken only when the update's inputs are the ones it used, so every tick's plan is
 the in-line plan bit for bit."""
 
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest import mpc_elbow, mpc_feet
+from conftest import MpcStandInPlan, mpc_elbow, mpc_feet
 from pydrake.systems.analysis import Simulator
 
 from mcc_drake.control.centroidal_mpc import CentroidalMpcConfig
@@ -21,20 +21,12 @@ N = 10
 PERIOD = 0.005
 
 
-@dataclass
-class StandInPlan:
-    """The fields of motion.ContactPlan that the MPC reads."""
-
-    horizon_contacts: list
-    x_ref: np.ndarray
-    t: float = 0.0
-    contacts: list = field(default_factory=list)
 
 
-def _plan(y: float = -0.2) -> StandInPlan:
+def _plan(y: float = -0.2) -> MpcStandInPlan:
     x_ref = np.zeros((N + 1, 12))
     x_ref[:, 1], x_ref[:, 2] = y, 0.8
-    return StandInPlan([mpc_feet() + [mpc_elbow()]] * N, x_ref)
+    return MpcStandInPlan([mpc_feet() + [mpc_elbow()]] * N, x_ref)
 
 
 def _pair(schedule_input=False):

@@ -1,10 +1,9 @@
 """CentroidalMpcSystem: FixValue the inputs, run its update, compare with the pure planner."""
 
-from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
-from conftest import mpc_elbow, mpc_feet
+from conftest import MpcStandInPlan, mpc_elbow, mpc_feet
 from pydrake.systems.analysis import Simulator
 
 from mcc_drake.control.centroidal_mpc import CentroidalMpc, CentroidalMpcConfig
@@ -16,25 +15,17 @@ from mcc_drake.systems.centroidal_mpc import CentroidalMpcSystem
 N = 10
 
 
-@dataclass
-class StandInPlan:
-    """The fields of motion.ContactPlan that the MPC reads."""
-
-    horizon_contacts: list
-    x_ref: np.ndarray
-    t: float = 0.0
-    contacts: list = field(default_factory=list)
 
 
 
 
-def _plan(with_elbow: bool) -> StandInPlan:
+def _plan(with_elbow: bool) -> MpcStandInPlan:
     contacts = mpc_feet() + ([mpc_elbow()] if with_elbow else [])
     x_ref = np.zeros((N + 1, 12))
     # With the elbow, the reference CoM lies outside the feet (y < -0.14): only the wall
     # contact can hold it there.
     x_ref[:, 1], x_ref[:, 2] = (-0.2 if with_elbow else 0.0), 0.8
-    return StandInPlan([contacts] * N, x_ref)
+    return MpcStandInPlan([contacts] * N, x_ref)
 
 
 def _context(system, plan, x_est):

@@ -7,22 +7,10 @@ the specification; tests/test_stabilizer.py runs both side by side).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 
-from mcc_drake.control.ik_kernels import log3
-
-
-@njit(cache=True, error_model="numpy")
-def _rpy_to_matrix(r, p, y, R):
-    """R = Rz(yaw) Ry(pitch) Rx(roll) into R (3, 3) (as so3.rpy_to_matrix)."""
-    cr, sr, cp, sp = math.cos(r), math.sin(r), math.cos(p), math.sin(p)
-    cy, sy = math.cos(y), math.sin(y)
-    R[0, 0], R[0, 1], R[0, 2] = cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr
-    R[1, 0], R[1, 1], R[1, 2] = sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr
-    R[2, 0], R[2, 1], R[2, 2] = -sp, cp * sr, cp * cr
+from mcc_drake.control.ik_kernels import log3, rpy_matrix
 
 
 @njit(cache=True, error_model="numpy")
@@ -36,8 +24,8 @@ def stabilizing_wrench(x_des, x_act, w_mpc, gains, out) -> bool:
         if not np.isfinite(w_mpc[i]):
             return False
     R_d, R_a, E = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
-    _rpy_to_matrix(x_des[3], x_des[4], x_des[5], R_d)
-    _rpy_to_matrix(x_act[3], x_act[4], x_act[5], R_a)
+    rpy_matrix(x_des[3:6], R_d)
+    rpy_matrix(x_act[3:6], R_a)
     for i in range(3):
         for j in range(3):
             E[i, j] = R_d[i, 0] * R_a[j, 0] + R_d[i, 1] * R_a[j, 1] + R_d[i, 2] * R_a[j, 2]
