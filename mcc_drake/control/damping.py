@@ -190,7 +190,8 @@ class DampingConfig:
     # sheet reading 0 N for 15-30 % of the balance phase); in simulation-time link emulation
     # (benchmarks/study_link_faults) the loop is stable at 10 ms of jitter (force std 1.8 N)
     # and cycles at 20 ms, and K_f x 0.33 there (the scale this gives at 24 ms) restores the
-    # plain simulation's steady contact. Loopback links measure 3-8 ms: no change.
+    # plain simulation's steady contact. Loopback runs measured 7.8-8.8 ms from state to
+    # command (2026-12-18): a scale of at most ~0.9 there.
     reference_loop_delay: float = 0.008
 
     def __post_init__(self) -> None:
