@@ -189,19 +189,21 @@ def test_delay_gain_scale():
     assert D.delay_gain_scale(0.005, 0.008) == 1.0  # a quick link: the gains as tuned
     assert D.delay_gain_scale(float("nan"), 0.008) == 1.0  # not measured yet
     assert D.delay_gain_scale(0.05, 0.0) == 1.0  # off
+    assert D.DampingConfig().reference_loop_delay == 0.0  # off by default (the comment)
     with pytest.raises(ConfigError, match="reference_loop_delay"):
         D.DampingConfig(reference_loop_delay=-0.001)
 
 
 @pytest.mark.parametrize("loop_delay", [0.004, 0.024, float("nan")])
 def test_a_slow_link_scales_the_force_feedback_down(loop_delay):
-    """With the loop_delay input, a 100 N normal-force error on the elbow integrates its
+    """With the loop_delay input and reference_loop_delay 0.008 (the default is 0: off), a 100 N normal-force error on the elbow integrates its
     offset at K_f / K_d scaled by reference / loop_delay (a third at 24 ms), and as tuned on
     a link at or below the reference, or before the delay is known."""
     err = np.r_[0, 0, 0, 0, 0, 100.0]
     offsets_after = []
     for with_input in (False, True):
-        system = DampingController(LIMBS, period=0.005, loop_delay_input=with_input)
+        system = DampingController(LIMBS, D.DampingConfig(reference_loop_delay=0.008),
+                                   period=0.005, loop_delay_input=with_input)
         sim = Simulator(system)
         ctx = sim.get_mutable_context()
         system.contact_plan_input.FixValue(
@@ -213,7 +215,7 @@ def test_a_slow_link_scales_the_force_feedback_down(loop_delay):
             system.loop_delay_input.FixValue(ctx, [loop_delay])
         sim.AdvanceTo(0.2)
         offsets_after.append(offsets(system, ctx)[1, 5])
-    expected = D.delay_gain_scale(loop_delay, D.DampingConfig().reference_loop_delay)
+    expected = D.delay_gain_scale(loop_delay, 0.008)
     assert offsets_after[0] > 0.0
     assert offsets_after[1] == pytest.approx(expected * offsets_after[0], rel=1e-9)
     if loop_delay == 0.024:

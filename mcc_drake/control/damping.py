@@ -180,19 +180,20 @@ class DampingConfig:
     # saturated cell bounds the load from below but says nothing about how much of the
     # shortfall it carries.
     saturation_lower_bound: bool = False
-    # Force feedback over a slow link (an addition to the paper; a real robot's link only):
-    # with the link's measured loop delay (RobotHardwareInterface `loop_delay`: from a sensor
-    # sample to the arrival of the command computed from it) above this [s], every limb's K_f
-    # is scaled by reference_loop_delay / loop_delay, so that each force loop's crossover
-    # times its delay stays where it was checked. 0: off. Why (2026-12-18): the knee's
-    # normal-force loop (K_f / K_d z = 1 / 2e3) over the fault relay (10 % loss, 0-20 ms
-    # jitter, loop delay ~24 ms) entered a 3-6 Hz limit cycle of lift-off and impact (the
-    # sheet reading 0 N for 15-30 % of the balance phase); in simulation-time link emulation
-    # (benchmarks/study_link_faults) the loop is stable at 10 ms of jitter (force std 1.8 N)
-    # and cycles at 20 ms, and K_f x 0.33 there (the scale this gives at 24 ms) restores the
-    # plain simulation's steady contact. Loopback runs measured 7.8-8.8 ms from state to
-    # command (2026-12-18): a scale of at most ~0.9 there.
-    reference_loop_delay: float = 0.008
+    # Force feedback over a slow link (an addition to the paper; a real robot's link only),
+    # OFF by default (0): with a reference > 0 and the link's measured loop delay
+    # (RobotHardwareInterface `loop_delay`: from a sensor sample to the arrival of the command
+    # computed from it) above it, every limb's K_f is scaled by reference / loop_delay, to
+    # keep each force loop's crossover times its delay. Why it exists (2026-12-18): the
+    # knee's normal-force loop (K_f / K_d z = 1 / 2e3) over the fault relay (10 % loss, 0-20
+    # ms jitter, loop delay ~24 ms) runs a 3-6 Hz limit cycle of lift-off and impact; in
+    # simulation-time link emulation (benchmarks/study_link_faults' LinkEmulator) K_f x 0.33
+    # (the scale 0.008 gives at 24 ms) removes it. Why it is off: over the real relay with
+    # 0.008 the knee motion fell in 1 of 10 runs at full real-time speed (8.26 s: the knee,
+    # once lifted off, came back three times slower and the robot rolled over it), where the
+    # unscaled gains had completed 20 of 20. Scaling the gain trades the cycle for slower
+    # re-contact; a remedy for both (e.g. a predictor of the delayed force) is not built.
+    reference_loop_delay: float = 0.0
 
     def __post_init__(self) -> None:
         if not self.gain_ramp_time > 0.0:
